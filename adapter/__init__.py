@@ -1,0 +1,1 @@
+"""Laptop side of cheetah-adapt: steady-state MLP, DMDc model, recursive least squares, DMDc-MPC."""

@@ -1,0 +1,216 @@
+"""DMDc-MPC (paper 3.3): a box-constrained finite-horizon LQR on the DMDc error model, condensed form.
+
+Problem, with the tape ``du_0 .. du_{H-1}`` applied at ticks t, t+1, ... (``du_i`` during [t+i, t+i+1)):
+
+    min  sum_{i=1..H} z_i^T Q z_i + sum_{i=0..H-1} du_i^T R du_i
+    s.t. z_{i+1} = A z_i + B du_i,  z_0 = z_t,  |du_i| <= du_max (elementwise).
+
+(The paper sums ``du_1 .. du_H``; with ``z_1 = A z_0 + B du_0`` the input that no kept state depends on
+is ``du_H``, so the consistent sum is over ``du_0 .. du_{H-1}``.)
+
+Condensed: stacking ``Z = Phi z_0 + Gamma U`` gives ``1/2 U^T G U + (F z_0)^T U`` with
+``G = Gamma^T Qbar Gamma + Rbar`` and ``F = Gamma^T Qbar Phi``. G and F depend only on (A, B, Q, R),
+so they are built once per model change; a tick only changes the linear term (OSQP ``update(q=...)``,
+warm-started from the previous tape shifted by one step). A model change (recursive DMDc) updates
+G through ``update(Px=...)`` on a fixed dense upper-triangle pattern, without a new set-up.
+"""
+
+from __future__ import annotations
+
+import enum
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+import osqp
+import scipy.linalg
+import scipy.sparse
+
+from adapter.delay_embedding import ERROR_DIM
+from adapter.dmdc import DmdcModel
+
+
+WEIGHT_RANK_TOLERANCE = 1e-12  # eigenvalues of Q below this fraction of the largest are treated as zero
+
+
+class MpcStatus(str, enum.Enum):
+    """Outcome of one DMDc-MPC solve."""
+
+    SOLVED = "solved"
+    SOLVER_FAILED = "solver_failed"  # OSQP did not report 'solved'; the tape is zero
+    INVALID_STATE = "invalid_state"  # z_0 was not finite; the tape is zero
+
+
+@dataclass(frozen=True)
+class MpcConfig:
+    """Weights, horizon, bounds and solver tolerances of the DMDc-MPC."""
+
+    horizon_steps: int = 10  # H_mpc, tape length in adapter steps
+    step_s: float = 0.02  # duration of one step (the 50 Hz adapter period), s
+    error_weight: tuple[float, float, float] = (1.0, 1.0, 1.0)  # Q diagonal on e: 1/(rad/s)^2, 1/(m/s)^2, 1/(m/s)^2
+    weight_all_delays: bool = False  # False: Q weighs only the newest error block of z (each e counted once)
+    offset_weight: tuple[float, float, float] = (0.1, 0.1, 0.1)  # R diagonal: 1/(rad/s)^2, 1/(m/s)^2, 1/(m/s)^2
+    max_offset: tuple[float, float, float] = (0.5, 0.5, 0.5)  # |du| bound: rad/s, m/s, m/s
+    absolute_tolerance: float = 1e-6  # OSQP eps_abs
+    relative_tolerance: float = 1e-6  # OSQP eps_rel
+    max_iterations: int = 4000  # OSQP max_iter
+    polish: bool = True  # OSQP solution polishing (exact active set on small problems)
+
+
+@dataclass(frozen=True)
+class MpcResult:
+    """A control tape (H, m) with the solve's status."""
+
+    tape: np.ndarray
+    status: MpcStatus
+    solver_status: str
+    iterations: int
+    solve_time_s: float
+
+
+def state_weight_matrix(error_weight: np.ndarray, n_delays: int, weight_all_delays: bool) -> np.ndarray:
+    """Q for a newest-first delay embedding: error weights on block 0 only, or on every block."""
+    block_weights = np.ones(n_delays) if weight_all_delays else np.eye(1, n_delays).ravel()
+    return np.diag(np.kron(block_weights, np.asarray(error_weight, dtype=np.float64)))
+
+
+def weight_root(weight: np.ndarray) -> np.ndarray:
+    """Return L (r, n) with ``L^T L = weight`` for a symmetric PSD weight, r its numerical rank."""
+    eigenvalues, eigenvectors = np.linalg.eigh(0.5 * (weight + weight.T))
+    if eigenvalues[0] < -WEIGHT_RANK_TOLERANCE * max(eigenvalues[-1], 1.0):
+        raise ValueError(f"state weight Q must be positive semidefinite, smallest eigenvalue {eigenvalues[0]}")
+    keep = eigenvalues > WEIGHT_RANK_TOLERANCE * max(eigenvalues[-1], 0.0)
+    return (eigenvectors[:, keep] * np.sqrt(eigenvalues[keep])).T
+
+
+def condensed_matrices(
+    A: np.ndarray, B: np.ndarray, state_weight_root: np.ndarray, stacked_offset_weight: np.ndarray, horizon: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Return (G, F): the condensed Hessian (Hm, Hm) and the map (Hm, n) from z_0 to the linear term.
+
+    With ``Q = L^T L`` only ``L A^k`` is needed (r rows per step, r = 3 for the newest-block Q), so
+    ``L Gamma`` is (H r, H m) and ``L Phi`` is (H r, n) instead of (H n, .).
+    """
+    state_dim, input_dim = B.shape
+    rank = state_weight_root.shape[0]
+    weighted_powers = np.empty((horizon + 1, rank, state_dim))  # L A^k, k = 0..H
+    weighted_powers[0] = state_weight_root
+    for step in range(horizon):
+        weighted_powers[step + 1] = weighted_powers[step] @ A
+    weighted_impulse = np.zeros((horizon + 1, rank, input_dim))  # L A^k B, k = 0..H-1, then a zero block
+    weighted_impulse[:horizon] = (weighted_powers[:horizon].reshape(-1, state_dim) @ B).reshape(horizon, rank, -1)
+    weighted_gamma = weighted_impulse[_impulse_lag(horizon)].transpose(0, 2, 1, 3).reshape(horizon * rank, horizon * input_dim)
+    weighted_phi = weighted_powers[1:].reshape(horizon * rank, state_dim)
+    hessian = weighted_gamma.T @ weighted_gamma + stacked_offset_weight
+    return hessian, weighted_gamma.T @ weighted_phi
+
+
+@functools.lru_cache(maxsize=8)
+def _impulse_lag(horizon: int) -> np.ndarray:
+    """Block (i, j) of Gamma is A^lag B with lag = i - j (z_{i+1} sees du_j); lag = horizon marks a zero block."""
+    state_step, input_step = np.meshgrid(np.arange(horizon), np.arange(horizon), indexing="ij")
+    lag = np.where(input_step <= state_step, state_step - input_step, horizon)
+    lag.flags.writeable = False
+    return lag
+
+
+class DmdcMpc:
+    """Condensed DMDc-MPC with a persistent OSQP solver and a cached unconstrained solution."""
+
+    def __init__(
+        self, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, max_offset: np.ndarray, config: MpcConfig
+    ) -> None:
+        self.config = config
+        self.horizon = config.horizon_steps
+        self.state_dim, self.input_dim = B.shape
+        self._state_weight_root = weight_root(np.asarray(Q, dtype=np.float64))
+        self._stacked_offset_weight = np.kron(np.eye(self.horizon), np.asarray(R, dtype=np.float64))
+        self.max_offset = np.broadcast_to(np.asarray(max_offset, dtype=np.float64), (self.input_dim,)).copy()
+        num_variables = self.horizon * self.input_dim
+        self._upper_cols, self._upper_rows = np.tril_indices(num_variables)  # CSC order of the upper triangle
+        self._build_condensed(A, B)
+        self._solver = self._setup_solver(num_variables)
+        self._last_primal = np.zeros(num_variables)
+        self._last_dual = np.zeros(num_variables)
+
+    def set_model(self, A: np.ndarray, B: np.ndarray) -> None:
+        """Use new A, B (e.g. after a recursive DMDc update): rebuild G, F and update OSQP in place."""
+        if A.shape != (self.state_dim, self.state_dim) or B.shape != (self.state_dim, self.input_dim):
+            raise ValueError(f"model shapes changed: A {A.shape}, B {B.shape}")
+        self._build_condensed(A, B)
+        self._solver.update(Px=self._hessian[self._upper_rows, self._upper_cols])
+
+    def solve(self, initial_state: np.ndarray) -> MpcResult:
+        """Solve the box-constrained problem from ``z_0``; a zero tape and a status flag on failure."""
+        if not np.isfinite(initial_state).all():
+            return self._zero_result(MpcStatus.INVALID_STATE, "not run", 0, 0.0)
+        self._solver.update(q=self._linear_map @ initial_state)
+        self._solver.warm_start(x=self._shifted(self._last_primal), y=self._shifted(self._last_dual))
+        result = self._solver.solve(raise_error=False)
+        info = result.info
+        if info.status_val != osqp.SolverStatus.OSQP_SOLVED or not np.isfinite(result.x).all():
+            self._last_primal[:] = 0.0
+            self._last_dual[:] = 0.0
+            return self._zero_result(MpcStatus.SOLVER_FAILED, info.status, info.iter, info.run_time)
+        self._last_primal[:] = result.x
+        self._last_dual[:] = result.y
+        tape = np.clip(result.x.reshape(self.horizon, self.input_dim), -self.max_offset, self.max_offset)
+        return MpcResult(tape, MpcStatus.SOLVED, info.status, info.iter, info.run_time)
+
+    def solve_unconstrained(self, initial_state: np.ndarray) -> np.ndarray:
+        """Exact minimiser without the box limits, from the cached Cholesky factor of G, shape (H, m)."""
+        if self._unconstrained_gain is None:
+            factor = scipy.linalg.cho_factor(self._hessian, lower=False, check_finite=False)
+            self._unconstrained_gain = -scipy.linalg.cho_solve(factor, self._linear_map, check_finite=False)
+        return (self._unconstrained_gain @ initial_state).reshape(self.horizon, self.input_dim)
+
+    def _build_condensed(self, A: np.ndarray, B: np.ndarray) -> None:
+        """Compute G and F; the Cholesky factor and unconstrained gain follow lazily on first use."""
+        self._hessian, self._linear_map = condensed_matrices(
+            A, B, self._state_weight_root, self._stacked_offset_weight, self.horizon
+        )
+        self._unconstrained_gain: np.ndarray | None = None
+
+    def _setup_solver(self, num_variables: int) -> osqp.OSQP:
+        """One OSQP set-up on the dense upper-triangle pattern of G with box constraints I U in [-b, b]."""
+        column_starts = np.concatenate([[0], np.cumsum(np.arange(1, num_variables + 1))])
+        hessian = scipy.sparse.csc_matrix(
+            (self._hessian[self._upper_rows, self._upper_cols], self._upper_rows, column_starts),
+            shape=(num_variables, num_variables),
+        )
+        bound = np.tile(self.max_offset, self.horizon)
+        solver = osqp.OSQP()
+        solver.setup(
+            hessian,
+            np.zeros(num_variables),
+            scipy.sparse.identity(num_variables, format="csc"),
+            -bound,
+            bound,
+            verbose=False,
+            eps_abs=self.config.absolute_tolerance,
+            eps_rel=self.config.relative_tolerance,
+            max_iter=self.config.max_iterations,
+            polishing=self.config.polish,
+            warm_starting=True,
+        )
+        return solver
+
+    def _shifted(self, stacked_tape: np.ndarray) -> np.ndarray:
+        """Receding-horizon warm start: drop the first step, repeat zero at the end."""
+        shifted = np.zeros_like(stacked_tape)
+        shifted[: -self.input_dim] = stacked_tape[self.input_dim :]
+        return shifted
+
+    def _zero_result(self, status: MpcStatus, solver_status: str, iterations: int, time_s: float) -> MpcResult:
+        """A zero tape with a failure status."""
+        return MpcResult(np.zeros((self.horizon, self.input_dim)), status, solver_status, iterations, time_s)
+
+
+def build_dmdc_mpc(model: DmdcModel, config: MpcConfig) -> DmdcMpc:
+    """Wire a DmdcMpc for a DMDc model on a newest-first delay embedding of [omega_z, v_x, v_y] errors."""
+    n_delays, remainder = divmod(model.state_dim, ERROR_DIM)
+    if remainder or model.input_dim != ERROR_DIM:
+        raise ValueError(f"model sizes n={model.state_dim}, m={model.input_dim} do not fit a {ERROR_DIM}-D embedding")
+    state_weight = state_weight_matrix(np.asarray(config.error_weight), n_delays, config.weight_all_delays)
+    offset_weight = np.diag(np.asarray(config.offset_weight, dtype=np.float64))
+    return DmdcMpc(model.A, model.B, state_weight, offset_weight, np.asarray(config.max_offset), config)

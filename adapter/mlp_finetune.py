@@ -1,0 +1,97 @@
+"""Online finetuning of the steady-state MLP's last layer by recursive least squares (paper 3.4.2, eq. 6).
+
+Two forms, both a linear model on the embedding features ``phi = [psi; 1]`` (or ``psi``):
+
+- ``"correction"`` (default, recommended): ``v_ss_hat = head(psi) + C^T phi`` with ``C_0 = 0``; the filter
+  learns C from the residual ``v - head(psi)``. At the start the estimate is exactly the pretrained one,
+  so switching finetuning on changes nothing until data arrive. (Mathematically this equals RLS on the
+  whole last layer started from the pretrained weights; keeping C separate makes "C = 0" bit-exact.)
+- ``"replace"`` (the paper's literal "initialise W_0^MLP to zero"): ``v_ss_hat = W^T phi`` with ``W_0 = 0``.
+  The estimate starts at zero and the pretrained last layer is thrown away, so ``e = v_ss_hat - v`` is
+  ``-v`` at switch-on and the DMDc-MPC would brake the robot until the filter converges.
+
+The bias feature (on by default) lets the filter learn a constant offset such as a payload's effect on
+the steady-state speed; psi alone (16 LayerNorm outputs) cannot represent a constant exactly.
+Pairing: ``phi`` from the observation ``o_{t-H:t}`` with ``v_t``, the estimate at the same tick (the
+quantity the MLP was trained to predict).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from adapter.rls import RecursiveLeastSquares, RlsConfig
+from adapter.steady_state_mlp import OUTPUT_DIM, MlpNumpy
+
+FinetuneForm = Literal["correction", "replace"]
+BIAS_FEATURE = 1.0  # constant appended to psi when use_bias_feature is on
+PAPER_INITIAL_VARIANCE = 100.0  # P0_MLP = 100 I (paper 3.4.2)
+PAPER_MLP_PROCESS_NOISE = 1e-3  # R1_MLP = 1e-3 I (paper 3.4.3)
+PAPER_MLP_MEASUREMENT_NOISE = 1e3  # R2_MLP = 1e3 (m/s)^2 (paper 3.4.3)
+
+
+@dataclass(frozen=True)
+class FinetuneConfig:
+    """Form, features and filter settings of the MLP last-layer finetuning."""
+
+    form: FinetuneForm = "correction"
+    use_bias_feature: bool = True
+    initial_variance: float = PAPER_INITIAL_VARIANCE  # P0 = initial_variance * I
+    rls: RlsConfig = field(
+        default_factory=lambda: RlsConfig(
+            process_noise=PAPER_MLP_PROCESS_NOISE, measurement_noise=PAPER_MLP_MEASUREMENT_NOISE
+        )
+    )
+
+
+@dataclass(frozen=True)
+class SteadyStateEstimate:
+    """One tick's MLP output: the estimate used by the adapter, the pretrained one and the features."""
+
+    velocity: np.ndarray  # v_ss_hat [omega_z, v_x, v_y], finetuned
+    pretrained_velocity: np.ndarray  # the pretrained network's estimate, same layout
+    features: np.ndarray  # phi = [psi; 1] (or psi), the RLS regressor
+
+
+class FinetunedSteadyStateEstimator:
+    """MLP numpy inference with an RLS-finetuned last layer in correction or replace form."""
+
+    def __init__(self, network: MlpNumpy, config: FinetuneConfig) -> None:
+        if config.form not in ("correction", "replace"):
+            raise ValueError(f"unknown finetune form '{config.form}', use 'correction' or 'replace'")
+        self.network = network
+        self.config = config
+        num_features = network.config.embedding_dim + int(config.use_bias_feature)
+        self.filter = RecursiveLeastSquares(
+            initial_weights=np.zeros((num_features, OUTPUT_DIM)),
+            initial_covariance=config.initial_variance * np.eye(num_features),
+            config=config.rls,
+        )
+
+    @property
+    def num_features(self) -> int:
+        """Length of phi (embedding size, plus one with the bias feature)."""
+        return self.filter.num_features
+
+    def features(self, embedding: np.ndarray) -> np.ndarray:
+        """phi from psi: psi with the bias feature appended when configured."""
+        if self.config.use_bias_feature:
+            return np.append(embedding, BIAS_FEATURE)
+        return embedding
+
+    def estimate(self, observation: np.ndarray) -> SteadyStateEstimate:
+        """Run the MLP once and return the finetuned and pretrained estimates with the features."""
+        embedding = self.network.embedding(observation)
+        pretrained = self.network.head(embedding)
+        features = self.features(embedding)
+        learned = self.filter.predict(features)
+        velocity = pretrained + learned if self.config.form == "correction" else learned
+        return SteadyStateEstimate(velocity=velocity, pretrained_velocity=pretrained, features=features)
+
+    def update(self, estimate: SteadyStateEstimate, velocity_measured: np.ndarray) -> bool:
+        """One eq. 6 update pairing ``estimate``'s features with the measured ``v``; False if frozen/skipped."""
+        target = velocity_measured - estimate.pretrained_velocity if self.config.form == "correction" else velocity_measured
+        return self.filter.update(estimate.features, target)

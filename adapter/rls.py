@@ -1,0 +1,143 @@
+"""Recursive least squares with a random-walk parameter model (paper 3.4, eqs. 3-6).
+
+One filter serves both uses of the paper. Weights ``W`` have shape (p, q) and predict ``y = W^T psi``:
+
+- recursive DMDc: ``psi = [z_{t-1}; du_{t-1}]`` (p = n + m), ``y = z_t`` (q = n), ``W = [A B]^T``;
+- MLP last layer: ``psi`` = the MLP embedding (p = 16, or 17 with a bias feature), ``y = v_t`` (q = 3).
+
+Per update (paper eqs. 3-5, with R1 = k I):
+``K = P psi / (R2 + psi^T P psi)``, ``W += K (y - W^T psi)^T``, ``P = P + R1 - K psi^T P``.
+
+Safety: P is symmetrised after every update and its trace is capped (a uniform rescale that keeps
+its shape, see ``RlsConfig.max_covariance_trace``); updates with non-finite inputs, a non-finite
+residual or a non-positive innovation variance are skipped and counted, never applied.
+
+Gain magnitude: ``last_gain_norm`` is the Euclidean norm ``||K||_2`` of the gain vector K of eq. 3,
+the figure the paper quotes (about 0.025 for the MLP filter and 0.0015 for DMDc). Its units are
+those of 1/psi; ``last_correction_fraction = psi^T K`` in [0, 1) is the dimensionless share of the
+residual removed at the sample.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+SKIP_NON_FINITE_INPUT = "non-finite features or target"
+SKIP_BAD_INNOVATION = "non-positive or non-finite innovation variance"
+SKIP_NON_FINITE_RESIDUAL = "non-finite residual"
+DEFAULT_TRACE_RATIO = 10.0  # max trace(P) as a multiple of trace(P0) when no absolute cap is given
+
+
+@dataclass(frozen=True)
+class RlsConfig:
+    """Noise levels and covariance cap of one recursive least-squares filter."""
+
+    process_noise: float = 1e-3  # k of R1 = k I, added to P per update (units of W^2)
+    measurement_noise: float = 1e5  # R2, scalar (units of y^2); the paper uses 1e5 (DMDc), 1e3 (MLP)
+    max_covariance_trace: float | None = None  # absolute cap on trace(P); None: DEFAULT_TRACE_RATIO * trace(P0)
+    frozen: bool = False  # start with updates off
+
+    def __post_init__(self) -> None:
+        if self.process_noise < 0.0 or self.measurement_noise <= 0.0:
+            raise ValueError(
+                f"need process_noise >= 0 and measurement_noise > 0, got {self.process_noise}, "
+                f"{self.measurement_noise}"
+            )
+
+
+class RecursiveLeastSquares:
+    """Multi-output RLS filter for weights W (p, q) with ``y = W^T psi``."""
+
+    def __init__(self, initial_weights: np.ndarray, initial_covariance: np.ndarray, config: RlsConfig) -> None:
+        self.config = config
+        self.frozen = config.frozen
+        self._initial_weights = np.array(initial_weights, dtype=np.float64, ndmin=2)
+        self._initial_covariance = np.array(initial_covariance, dtype=np.float64)
+        num_features = self._initial_weights.shape[0]
+        if self._initial_covariance.shape != (num_features, num_features):
+            raise ValueError(
+                f"covariance shape {self._initial_covariance.shape} does not match {num_features} features"
+            )
+        initial_trace = float(np.trace(self._initial_covariance))
+        self.max_covariance_trace = (
+            config.max_covariance_trace
+            if config.max_covariance_trace is not None
+            else DEFAULT_TRACE_RATIO * max(initial_trace, num_features * config.process_noise)
+        )
+        self._diagonal = np.arange(num_features)
+        self.reset()
+
+    def reset(self) -> None:
+        """Return to the initial weights and covariance; clear the counters."""
+        self._weights = self._initial_weights.copy()
+        self._covariance = self._initial_covariance.copy()
+        self.num_updates = 0
+        self.num_skipped = 0
+        self.num_trace_clips = 0
+        self.last_gain_norm = 0.0
+        self.last_correction_fraction = 0.0
+        self.last_skip_reason = ""
+
+    @property
+    def weights(self) -> np.ndarray:
+        """Current W (p, q), read-only view."""
+        view = self._weights.view()
+        view.flags.writeable = False
+        return view
+
+    @property
+    def covariance(self) -> np.ndarray:
+        """Current P (p, p), read-only view."""
+        view = self._covariance.view()
+        view.flags.writeable = False
+        return view
+
+    @property
+    def num_features(self) -> int:
+        """p, the length of psi."""
+        return self._weights.shape[0]
+
+    def predict(self, features: np.ndarray) -> np.ndarray:
+        """Return ``W^T psi``, shape (q,)."""
+        return features @ self._weights
+
+    def update(self, features: np.ndarray, target: np.ndarray) -> bool:
+        """Apply one rank-one update with ``(psi, y)``; return False if frozen or skipped."""
+        if self.frozen:
+            return False
+        if not (np.isfinite(features).all() and np.isfinite(target).all()):
+            return self._skip(SKIP_NON_FINITE_INPUT)
+        covariance_features = self._covariance @ features
+        innovation_variance = self.config.measurement_noise + features @ covariance_features
+        if not (np.isfinite(innovation_variance) and innovation_variance > 0.0):
+            return self._skip(SKIP_BAD_INNOVATION)
+        residual = target - features @ self._weights
+        if not np.isfinite(residual).all():
+            return self._skip(SKIP_NON_FINITE_RESIDUAL)
+        gain = covariance_features / innovation_variance
+        self._weights += np.outer(gain, residual)
+        self._covariance -= np.outer(gain, covariance_features)
+        self._covariance[self._diagonal, self._diagonal] += self.config.process_noise
+        self._symmetrise_and_bound()
+        self.num_updates += 1
+        self.last_gain_norm = float(np.sqrt(gain @ gain))
+        self.last_correction_fraction = float(features @ gain)
+        return True
+
+    def _symmetrise_and_bound(self) -> None:
+        """Make P exactly symmetric and rescale it if its trace exceeds the cap."""
+        covariance = self._covariance
+        covariance += covariance.T
+        covariance *= 0.5
+        trace = covariance.trace()
+        if trace > self.max_covariance_trace:
+            covariance *= self.max_covariance_trace / trace
+            self.num_trace_clips += 1
+
+    def _skip(self, reason: str) -> bool:
+        """Count a skipped update and remember why."""
+        self.num_skipped += 1
+        self.last_skip_reason = reason
+        return False

@@ -1,0 +1,170 @@
+"""Training of the steady-state MLP as in paper 3.1: AdamW, batch 32, 15,000 iterations, lr 1e-3 x0.1 on plateau.
+
+Data are split by episode (train / validation / test), never by sample, so that test episodes are
+unseen commands. The metric is the paper's: the maximum over test episodes of the per-episode mean
+absolute error (averaged over [omega_z, v_x, v_y]); the per-component maxima are reported too.
+The loss is the mean squared error in standardised output units; the checkpoint with the lowest
+validation loss is kept. Training is deterministic for a given seed (and torch thread count).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from adapter.steady_state_mlp import OUTPUT_DIM, MlpConfig, SteadyStateMlp
+
+MIN_EPISODES = 3  # one each for train, validation and test
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Optimiser, schedule, split and seed of one training run."""
+
+    iterations: int = 15_000
+    batch_size: int = 32
+    learning_rate: float = 1e-3
+    weight_decay: float = 1e-2  # AdamW decoupled weight decay (torch default)
+    plateau_factor: float = 0.1  # lr multiplier when the validation loss plateaus
+    plateau_patience: int = 4  # evaluations without improvement before the lr is reduced
+    evaluation_interval: int = 250  # iterations between validation evaluations
+    min_learning_rate: float = 1e-6
+    validation_fraction: float = 0.15  # share of episodes
+    test_fraction: float = 0.15  # share of episodes
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class EpisodeSplit:
+    """Episode ids of each part."""
+
+    train: np.ndarray
+    validation: np.ndarray
+    test: np.ndarray
+
+
+@dataclass(frozen=True)
+class MaeReport:
+    """Per-episode mean absolute errors and the paper's max-over-episodes metric (raw units)."""
+
+    episode_ids: np.ndarray  # (E,)
+    episode_mae: np.ndarray  # (E, 3): per-episode MAE of omega_z (rad/s), v_x (m/s), v_y (m/s)
+    max_episode_mae: float  # max over episodes of the per-episode MAE averaged over components
+    max_episode_mae_per_component: np.ndarray  # (3,): max over episodes, per component
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """The trained model (best validation checkpoint), the split and the metrics."""
+
+    model: SteadyStateMlp
+    split: EpisodeSplit
+    test_report: MaeReport
+    validation_history: list[tuple[int, float, float]]  # (iteration, validation loss, learning rate)
+    best_iteration: int
+
+
+def split_episodes(
+    episode_id: np.ndarray, validation_fraction: float, test_fraction: float, rng: np.random.Generator
+) -> EpisodeSplit:
+    """Shuffle the distinct episode ids and cut them into train / validation / test (each at least one)."""
+    episodes = rng.permutation(np.unique(episode_id))
+    if episodes.size < MIN_EPISODES:
+        raise ValueError(f"need at least {MIN_EPISODES} episodes to split, got {episodes.size}")
+    num_test = max(1, round(test_fraction * episodes.size))
+    num_validation = max(1, round(validation_fraction * episodes.size))
+    if num_test + num_validation >= episodes.size:
+        raise ValueError(f"fractions leave no training episode out of {episodes.size}")
+    return EpisodeSplit(
+        train=np.sort(episodes[num_test + num_validation :]),
+        validation=np.sort(episodes[num_test : num_test + num_validation]),
+        test=np.sort(episodes[:num_test]),
+    )
+
+
+def predict(model: SteadyStateMlp, observations: np.ndarray) -> np.ndarray:
+    """Raw-unit predictions for a (N, input_dim) array, as float64."""
+    with torch.no_grad():
+        return model(torch.as_tensor(observations, dtype=torch.float32)).double().numpy()
+
+
+def episode_mae_report(model: SteadyStateMlp, observations: np.ndarray, targets: np.ndarray, episode_id: np.ndarray) -> MaeReport:
+    """Per-episode MAE and its maximum over the episodes present in ``episode_id``."""
+    absolute_error = np.abs(predict(model, observations) - targets)
+    episodes, index = np.unique(episode_id, return_inverse=True)
+    sums = np.zeros((episodes.size, OUTPUT_DIM))
+    np.add.at(sums, index, absolute_error)
+    episode_mae = sums / np.bincount(index)[:, None]
+    return MaeReport(
+        episode_ids=episodes,
+        episode_mae=episode_mae,
+        max_episode_mae=float(episode_mae.mean(axis=1).max()),
+        max_episode_mae_per_component=episode_mae.max(axis=0),
+    )
+
+
+def train_steady_state_mlp(
+    observations: np.ndarray, targets: np.ndarray, episode_id: np.ndarray, mlp_config: MlpConfig, config: TrainConfig
+) -> TrainResult:
+    """Train on (N, input_dim) observations and (N, 3) targets split by episode; return the best model."""
+    if observations.shape != (targets.shape[0], mlp_config.input_dim) or targets.shape[1:] != (OUTPUT_DIM,):
+        raise ValueError(f"expected (N, {mlp_config.input_dim}) and (N, {OUTPUT_DIM}), got {observations.shape}, {targets.shape}")
+    rng = np.random.default_rng(config.seed)
+    split = split_episodes(episode_id, config.validation_fraction, config.test_fraction, rng)
+    train_rows = np.flatnonzero(np.isin(episode_id, split.train))
+    validation_rows = np.flatnonzero(np.isin(episode_id, split.validation))
+    test_rows = np.flatnonzero(np.isin(episode_id, split.test))
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(config.seed)
+        model = SteadyStateMlp(mlp_config)
+    model.set_normalisation(observations[train_rows], targets[train_rows])
+    train_inputs = torch.as_tensor(observations[train_rows], dtype=torch.float32)
+    train_targets = model.standardise_targets(torch.as_tensor(targets[train_rows], dtype=torch.float32))
+    validation_inputs = torch.as_tensor(observations[validation_rows], dtype=torch.float32)
+    validation_targets = model.standardise_targets(torch.as_tensor(targets[validation_rows], dtype=torch.float32))
+    optimiser = torch.optim.AdamW(model.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
+    scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(
+        optimiser, mode="min", factor=config.plateau_factor, patience=config.plateau_patience, min_lr=config.min_learning_rate
+    )
+    history: list[tuple[int, float, float]] = []
+    best_loss, best_iteration, best_state = np.inf, 0, _copy_state(model)
+    batches = _batch_indices(train_rows.size, config.batch_size, rng)
+    for iteration in range(1, config.iterations + 1):
+        batch = torch.as_tensor(next(batches))
+        loss = torch.mean((model.forward_standardised(train_inputs[batch]) - train_targets[batch]) ** 2)
+        optimiser.zero_grad(set_to_none=True)
+        loss.backward()
+        optimiser.step()
+        if iteration % config.evaluation_interval == 0 or iteration == config.iterations:
+            validation_loss = _mean_squared_error(model, validation_inputs, validation_targets)
+            scheduler.step(validation_loss)
+            history.append((iteration, validation_loss, optimiser.param_groups[0]["lr"]))
+            if validation_loss < best_loss:
+                best_loss, best_iteration, best_state = validation_loss, iteration, _copy_state(model)
+    model.load_state_dict(best_state)
+    model.eval()
+    report = episode_mae_report(model, observations[test_rows], targets[test_rows], episode_id[test_rows])
+    return TrainResult(model, split, report, history, best_iteration)
+
+
+def _batch_indices(num_rows: int, batch_size: int, rng: np.random.Generator):
+    """Endless minibatches: a fresh permutation of the training rows per epoch."""
+    while True:
+        order = rng.permutation(num_rows)
+        for start in range(0, num_rows - batch_size + 1, batch_size):
+            yield order[start : start + batch_size]
+        if num_rows < batch_size:
+            yield order
+
+
+def _mean_squared_error(model: SteadyStateMlp, inputs: torch.Tensor, targets: torch.Tensor) -> float:
+    """Validation loss in standardised units."""
+    with torch.no_grad():
+        return float(torch.mean((model.forward_standardised(inputs) - targets) ** 2))
+
+
+def _copy_state(model: SteadyStateMlp) -> dict[str, torch.Tensor]:
+    """Detached copy of the state dict (for the best checkpoint)."""
+    return {name: value.detach().clone() for name, value in model.state_dict().items()}

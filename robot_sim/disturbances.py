@@ -1,0 +1,75 @@
+"""Disturbances the experiments need: impulses, a time-varying gravity field, the water box.
+
+All are switched on from the scenario config. Times are seconds of locomotion (t = 0 when the
+robot has stood up and starts trotting).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from robot_sim.constants import GRAVITY_MPS2
+from robot_sim.payload import WaterBoxConfig
+
+
+@dataclass(frozen=True)
+class ImpulseEvent:
+    """An impulse J (N s, world frame) applied over one physics step through the trunk CoM."""
+
+    time_s: float
+    impulse_ns: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class GravityConfig:
+    """g(t) = base + amplitude sin(2 pi t / period); the paper's Figure 4 uses amplitude (0, 1.5, 0), 3 s."""
+
+    enabled: bool = False
+    base_mps2: tuple[float, float, float] = (0.0, 0.0, -GRAVITY_MPS2)
+    amplitude_mps2: tuple[float, float, float] = (0.0, 1.5, 0.0)
+    period_s: float = 3.0
+
+
+@dataclass(frozen=True)
+class DisturbanceConfig:
+    """Every disturbance of a scenario."""
+
+    impulses: tuple[ImpulseEvent, ...] = ()
+    gravity: GravityConfig = field(default_factory=GravityConfig)
+    water_box: WaterBoxConfig = field(default_factory=WaterBoxConfig)
+
+
+class DisturbanceSchedule:
+    """Decides, per physics step, which impulse fires and what gravity is."""
+
+    def __init__(self, config: DisturbanceConfig, physics_dt_s: float):
+        if config.gravity.enabled and config.gravity.period_s <= 0:
+            raise ValueError(f"gravity period must be positive, got {config.gravity.period_s} s")
+        self.config = config
+        self.dt = physics_dt_s
+        self._impulses = sorted(config.impulses, key=lambda event: event.time_s)
+        self._base = np.array(config.gravity.base_mps2)
+        self._amplitude = np.array(config.gravity.amplitude_mps2)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget which impulses have fired."""
+        self._next_impulse = 0
+
+    def gravity(self, time_s: float) -> np.ndarray | None:
+        """Gravity vector at time t, or None when the field is constant (not enabled)."""
+        if not self.config.gravity.enabled:
+            return None
+        return self._base + self._amplitude * np.sin(2 * np.pi * time_s / self.config.gravity.period_s)
+
+    def impulse_due(self, time_s: float) -> np.ndarray | None:
+        """The impulse to apply during the physics step starting at t, if one is due."""
+        if self._next_impulse >= len(self._impulses):
+            return None
+        event = self._impulses[self._next_impulse]
+        if time_s + 0.5 * self.dt < event.time_s:
+            return None
+        self._next_impulse += 1
+        return np.array(event.impulse_ns, dtype=float)

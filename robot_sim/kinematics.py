@@ -1,0 +1,68 @@
+"""Analytic leg kinematics of the Mini Cheetah, vectorised over the four legs.
+
+The controller side uses these (from encoder angles) and never asks MuJoCo for Jacobians, as on
+the robot. Frames: the leg ("hip") frame has the body's orientation and its origin at the ab/ad
+pivot; joint angles are zero with the leg straight down, positive hip/knee angles move the foot
+towards +x (Mini Cheetah convention).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from robot_sim.constants import FRONT_SIGN, NUM_LEGS, SIDE_SIGN
+
+
+@dataclass(frozen=True)
+class LegGeometry:
+    """Link lengths (m) and ab/ad pivot placement of one Mini Cheetah leg."""
+
+    abad_x_m: float = 0.19
+    abad_y_m: float = 0.049
+    abad_link_m: float = 0.062
+    thigh_m: float = 0.209
+    shank_m: float = 0.195
+    knee_y_offset_m: float = 0.004
+
+    def hip_positions(self) -> np.ndarray:
+        """(4, 3) ab/ad pivot positions in the body frame, relative to the trunk CoM."""
+        return np.stack(
+            [FRONT_SIGN * self.abad_x_m, SIDE_SIGN * self.abad_y_m, np.zeros(NUM_LEGS)], axis=1
+        )
+
+
+def foot_position_and_jacobian(geometry: LegGeometry, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Foot positions (4, 3) in the leg frames and Jacobians (4, 3, 3) from joint angles q (4, 3)."""
+    l1 = (geometry.abad_link_m + geometry.knee_y_offset_m) * SIDE_SIGN
+    l2, l3 = geometry.thigh_m, geometry.shank_m
+    s1, c1 = np.sin(q[:, 0]), np.cos(q[:, 0])
+    s2, c2 = np.sin(q[:, 1]), np.cos(q[:, 1])
+    s23, c23 = np.sin(q[:, 1] + q[:, 2]), np.cos(q[:, 1] + q[:, 2])
+    reach = l3 * c23 + l2 * c2  # length of the leg projected into its sagittal plane
+    position = np.stack([l3 * s23 + l2 * s2, l1 * c1 + reach * s1, l1 * s1 - reach * c1], axis=1)
+    jacobian = np.empty((q.shape[0], 3, 3))
+    jacobian[:, 0, 0] = 0.0
+    jacobian[:, 0, 1] = l3 * c23 + l2 * c2
+    jacobian[:, 0, 2] = l3 * c23
+    jacobian[:, 1, 0] = reach * c1 - l1 * s1
+    jacobian[:, 1, 1] = -(l3 * s23 + l2 * s2) * s1
+    jacobian[:, 1, 2] = -l3 * s23 * s1
+    jacobian[:, 2, 0] = l1 * c1 + reach * s1
+    jacobian[:, 2, 1] = (l3 * s23 + l2 * s2) * c1
+    jacobian[:, 2, 2] = l3 * s23 * c1
+    return position, jacobian
+
+
+def inverse_kinematics(geometry: LegGeometry, position: np.ndarray) -> np.ndarray:
+    """Joint angles (4, 3) placing each foot at ``position`` (4, 3) in its leg frame, knee bent forward."""
+    l1 = (geometry.abad_link_m + geometry.knee_y_offset_m) * SIDE_SIGN
+    l2, l3 = geometry.thigh_m, geometry.shank_m
+    x, y, z = position[:, 0], position[:, 1], position[:, 2]
+    reach = np.sqrt(np.maximum(y**2 + z**2 - l1**2, 1e-9))
+    q_abad = np.arctan2(z * l1 + y * reach, y * l1 - z * reach)
+    cos_knee = np.clip((x**2 + reach**2 - l2**2 - l3**2) / (2 * l2 * l3), -1.0, 1.0)
+    q_knee = np.arccos(cos_knee)
+    q_hip = np.arctan2(x, reach) - np.arctan2(l3 * np.sin(q_knee), l2 + l3 * np.cos(q_knee))
+    return np.stack([q_abad, q_hip, q_knee], axis=1)

@@ -1,0 +1,137 @@
+"""Convex MPC locomotion: velocity command to MPC reference, stance forces and swing feet.
+
+Mirrors the Mini Cheetah's ConvexMPCLocomotion split into parts: the gait clock (gait.py),
+footholds and swing paths (swing.py), the force QP (cmpc.py). This class only wires them and
+turns their outputs into a LegCommand for the leg controller.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from robot_sim.cmpc import ConvexMpc, ConvexMpcConfig, MpcProblem
+from robot_sim.constants import GRAVITY_MPS2, NUM_LEGS
+from robot_sim.gait import GaitConfig, OffsetDurationGait
+from robot_sim.kinematics import LegGeometry
+from robot_sim.leg_control import LegCommand
+from robot_sim.swing import FootholdConfig, FootholdPlanner, swing_reference
+
+
+@dataclass(frozen=True)
+class LocomotionConfig:
+    """Locomotion settings of the Mini Cheetah convex MPC controller."""
+
+    body_height_m: float = 0.29
+    command_filter_gain: float = 0.1  # per control tick: v_des += gain (v_cmd - v_des)
+    position_error_clamp_m: float = 0.1  # MPC start point within this of the estimate
+    swing_kp_npm: tuple[float, float, float] = (700.0, 700.0, 150.0)
+    swing_kd_nspm: tuple[float, float, float] = (7.0, 7.0, 7.0)
+    stance_kd_nspm: tuple[float, float, float] = (7.0, 7.0, 7.0)
+    stance_joint_kd_nmsprad: float = 0.2
+    attitude_integral_limit: float = 0.25  # rad per (m/s), integral pitch/roll compensation
+    gait: GaitConfig = field(default_factory=GaitConfig)
+    footholds: FootholdConfig = field(default_factory=FootholdConfig)
+    mpc: ConvexMpcConfig = field(default_factory=ConvexMpcConfig)
+
+
+class ConvexMpcLocomotion:
+    """Trotting controller: one `step` per control tick gives the leg command."""
+
+    def __init__(self, config: LocomotionConfig, geometry: LegGeometry, control_dt_s: float):
+        self.config = config
+        self.dt = control_dt_s
+        self.hip_positions = geometry.hip_positions()
+        self.gait = OffsetDurationGait(config.gait, config.mpc.iterations_between_mpc)
+        self.mpc = ConvexMpc(config.mpc, control_dt_s)
+        self.stance_time = float(self.gait.stance_time_s(control_dt_s)[0])
+        self.swing_time = float(self.gait.swing_time_s(control_dt_s)[0])
+        self.planner = FootholdPlanner(config.footholds, self.hip_positions, self.stance_time)
+        self.command = LegCommand.zeros()
+        self._swing_kp = np.array(config.swing_kp_npm)
+        self._swing_kd = np.array(config.swing_kd_nspm)
+        self._stance_kd = np.array(config.stance_kd_nspm)
+        self.reset()
+
+    def reset(self, position: np.ndarray | None = None, yaw: float = 0.0) -> None:
+        """Start a new run from the given estimated position and yaw."""
+        self.gait.reset()
+        self.v_des = np.zeros(2)
+        self.position_des = np.zeros(2) if position is None else np.array(position[:2], dtype=float)
+        self.forces_world = np.zeros((NUM_LEGS, 3))
+        self.swing_start = np.zeros((NUM_LEGS, 3))
+        self.was_stance = np.ones(NUM_LEGS, dtype=bool)
+        self.attitude_integral = np.zeros(2)  # roll, pitch
+        self.footholds = np.zeros((NUM_LEGS, 3))
+        self.tick = 0
+
+    def step(self, estimate, foot_rel_body: np.ndarray, command: np.ndarray) -> LegCommand:
+        """Leg command for this tick from the state estimate, foot positions and [wz, vx, vy]."""
+        yaw_rate = float(command[0])
+        self.v_des += self.config.command_filter_gain * (np.asarray(command[1:3]) - self.v_des)
+        R_wb = estimate.R_wb
+        v_des_world = R_wb @ np.array([self.v_des[0], self.v_des[1], 0.0])
+        self.position_des += self.dt * v_des_world[:2]
+        self._update_attitude_integral(estimate)
+        if self.tick % self.config.mpc.iterations_between_mpc == 0:
+            self._solve_mpc(estimate, foot_rel_body, yaw_rate, v_des_world)
+        leg_command = self._leg_command(estimate, foot_rel_body, yaw_rate)
+        self.gait.advance()
+        self.tick += 1
+        return leg_command
+
+    def _update_attitude_integral(self, estimate) -> None:
+        """Integral pitch/roll compensation, scaled by speed as on the Mini Cheetah."""
+        limit = self.config.attitude_integral_limit
+        roll, pitch = estimate.rpy[0], estimate.rpy[1]
+        if abs(self.v_des[0]) > 0.2:
+            self.attitude_integral[1] += self.dt * (0.0 - pitch) / self.v_des[0]
+        if abs(self.v_des[1]) > 0.1:
+            self.attitude_integral[0] += self.dt * (0.0 - roll) / self.v_des[1]
+        np.clip(self.attitude_integral, -limit, limit, out=self.attitude_integral)
+
+    def _solve_mpc(self, estimate, foot_rel_body: np.ndarray, yaw_rate: float, v_des_world: np.ndarray) -> None:
+        """Build the reference over the horizon and solve for the stance forces."""
+        horizon, dt_mpc = self.mpc.horizon, self.mpc.dt
+        position = estimate.position
+        clamp = self.config.position_error_clamp_m
+        self.position_des = np.clip(self.position_des, position[:2] - clamp, position[:2] + clamp)
+        yaw = float(estimate.rpy[2])
+        steps = np.arange(1, horizon + 1)
+        reference = np.zeros((horizon, 12))
+        reference[:, 0] = self.v_des[1] * self.attitude_integral[0]
+        reference[:, 1] = self.v_des[0] * self.attitude_integral[1]
+        reference[:, 2] = yaw + steps * dt_mpc * yaw_rate
+        reference[:, 3:5] = self.position_des + np.outer(steps * dt_mpc, v_des_world[:2])
+        reference[:, 5] = self.config.body_height_m
+        reference[:, 8] = yaw_rate
+        reference[:, 9:11] = v_des_world[:2]
+        x0 = np.concatenate([estimate.rpy, position, estimate.omega_world, estimate.velocity_world, [-GRAVITY_MPS2]])
+        problem = MpcProblem(x0, reference, foot_rel_body @ estimate.R_wb.T, yaw,
+                             self.gait.mpc_contact_table(horizon))
+        self.last_problem = problem
+        self.forces_world = self.mpc.solve(problem)
+
+    def _leg_command(self, estimate, foot_rel_body: np.ndarray, yaw_rate: float) -> LegCommand:
+        """Stance legs push with the MPC forces; swing legs follow their swing paths."""
+        R_wb, position, velocity = estimate.R_wb, estimate.position, estimate.velocity_world
+        stance = self.gait.in_stance()
+        swing_progress = self.gait.swing_progress()
+        lift_off = ~stance & self.was_stance
+        if lift_off.any():
+            foot_world = position + foot_rel_body @ R_wb.T
+            self.swing_start[lift_off] = foot_world[lift_off]
+        self.was_stance = stance
+        remaining = np.where(stance, self.swing_time, (1.0 - swing_progress) * self.swing_time)
+        self.footholds = self.planner.plan(position, velocity, R_wb, self.v_des, yaw_rate, remaining)
+        p_world, v_world = swing_reference(self.swing_start, self.footholds, swing_progress, self.swing_time,
+                                           self.config.footholds.swing_height_m)
+        command, column = self.command, stance[:, None]
+        command.p_des = (p_world - position) @ R_wb - self.hip_positions
+        command.v_des = np.where(column, -velocity @ R_wb, (v_world - velocity) @ R_wb)
+        command.kp_cartesian = np.where(column, 0.0, self._swing_kp)
+        command.kd_cartesian = np.where(column, self._stance_kd, self._swing_kd)
+        command.force_ff = np.where(column, -(self.forces_world @ R_wb), 0.0)
+        command.kd_joint = np.where(column, self.config.stance_joint_kd_nmsprad, 0.0)
+        return command

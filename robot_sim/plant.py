@@ -1,0 +1,184 @@
+"""The MuJoCo plant: the robot's body, motors and sensors, stepped at the physics rate.
+
+This is the only module that reads MuJoCo state. The controller side receives `SensorReadings`
+(IMU and encoders, with noise) and nothing else; `GroundTruth` exists for tests, plots and the
+debug channel.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from robot_sim.actuator import MotorModel
+from robot_sim.constants import NUM_LEGS, foot_name, joint_names
+from robot_sim.kinematics import inverse_kinematics
+from robot_sim.model import STAND_UP_START_HEIGHT_M, build_mjcf
+from robot_sim.payload import WaterBoxConfig
+from robot_sim.robot_config import RobotConfig
+
+
+@dataclass(frozen=True)
+class ImuConfig:
+    """IMU noise, uniform in +-bound as in the Mini Cheetah simulator."""
+
+    accel_noise_mps2: float = 0.005
+    gyro_noise_rps: float = 0.005
+    orientation_noise_rad: float = 0.003  # bound of a random rotation vector applied to the quaternion
+    encoder_angle_noise_rad: float = 0.0
+    encoder_speed_noise_rps: float = 0.0
+
+
+@dataclass(frozen=True)
+class SensorReadings:
+    """What the robot's controller board sees: IMU (body frame) and joint encoders."""
+
+    imu_quat_wxyz: np.ndarray
+    gyro_rps: np.ndarray
+    accel_mps2: np.ndarray
+    joint_angle_rad: np.ndarray  # (4, 3), leg order FR, FL, HR, HL
+    joint_speed_rps: np.ndarray  # (4, 3)
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """True trunk state from the simulator (world frame unless named body)."""
+
+    time_s: float
+    position_m: np.ndarray
+    quat_wxyz: np.ndarray
+    R_wb: np.ndarray
+    velocity_world_mps: np.ndarray
+    velocity_body_mps: np.ndarray
+    omega_world_rps: np.ndarray
+    omega_body_rps: np.ndarray
+    foot_contact: np.ndarray  # (4,) bool
+    trunk_ground_contact: bool
+
+
+def _quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of two (w, x, y, z) quaternions."""
+    aw, ax, ay, az = a.tolist()
+    bw, bx, by, bz = b.tolist()
+    return np.array([
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    ])
+
+
+class Plant:
+    """MuJoCo model and data of one robot, with its motor model and sensors."""
+
+    def __init__(self, robot: RobotConfig, water_box: WaterBoxConfig | None, imu: ImuConfig,
+                 rng: np.random.Generator):
+        self.config = robot
+        self.imu_config = imu
+        self.rng = rng
+        self.model = mujoco.MjModel.from_xml_string(build_mjcf(robot, water_box))
+        self.data = mujoco.MjData(self.model)
+        self.motors = MotorModel(robot.actuator)
+        self.dt = self.model.opt.timestep
+        self._lookup_ids()
+        self._impulse_steps_left = 0
+        self._noise_bounds = np.repeat([imu.orientation_noise_rad, imu.gyro_noise_rps, imu.accel_noise_mps2], 3)
+
+    def _lookup_ids(self) -> None:
+        """Find every address by name once, so nothing indexes qpos by position."""
+        model = self.model
+        joints = [model.joint(name) for name in joint_names()]
+        self.joint_qpos = np.array([j.qposadr[0] for j in joints])
+        self.joint_qvel = np.array([j.dofadr[0] for j in joints])
+        self.actuator_ids = np.array([model.actuator(name).id for name in joint_names()])
+        root = model.joint("root")
+        self.root_qpos, self.root_qvel = root.qposadr[0], root.dofadr[0]
+        self.trunk_id = model.body("trunk").id
+        self.trunk_geom = model.geom("trunk").id
+        self.foot_geoms = np.array([model.geom(foot_name(leg)).id for leg in range(NUM_LEGS)])
+        self.sensor_adr = {
+            name: model.sensor(name).adr[0] for name in ("imu_quat", "imu_gyro", "imu_accel")
+        }
+
+    @property
+    def time(self) -> float:
+        """Simulated time (s)."""
+        return float(self.data.time)
+
+    def reset_folded(self) -> None:
+        """Put the robot at rest on the ground: trunk low, legs folded under the hips."""
+        mujoco.mj_resetData(self.model, self.data)
+        g = self.config.geometry
+        foot_z = -(STAND_UP_START_HEIGHT_M - self.config.foot_radius_m)
+        lateral = (g.abad_link_m + g.knee_y_offset_m) * np.array([-1.0, 1.0, -1.0, 1.0])
+        feet = np.stack([np.zeros(NUM_LEGS), lateral, np.full(NUM_LEGS, foot_z)], axis=1)
+        q = inverse_kinematics(g, feet)
+        self.data.qpos[self.root_qpos:self.root_qpos + 3] = [0.0, 0.0, STAND_UP_START_HEIGHT_M]
+        self.data.qpos[self.root_qpos + 3:self.root_qpos + 7] = [1.0, 0.0, 0.0, 0.0]
+        self.data.qpos[self.joint_qpos] = q.ravel()
+        mujoco.mj_forward(self.model, self.data)
+
+    def set_gravity(self, gravity_mps2: np.ndarray) -> None:
+        """Set the world gravity vector for the next steps."""
+        self.model.opt.gravity[:] = gravity_mps2
+
+    def apply_impulse(self, impulse_ns: np.ndarray) -> None:
+        """Apply impulse J (N s) through the trunk CoM over the next physics step."""
+        self.data.xfrc_applied[self.trunk_id, :3] = np.asarray(impulse_ns) / self.dt
+        self._impulse_steps_left = 1
+
+    def step(self, desired_torque_nm: np.ndarray) -> None:
+        """One physics step with the motor model between desired (12,) and produced torque."""
+        speed = self.data.qvel[self.joint_qvel]
+        self.data.ctrl[self.actuator_ids] = self.motors.torque(desired_torque_nm, speed)
+        mujoco.mj_step(self.model, self.data)
+        if self._impulse_steps_left:
+            self._impulse_steps_left -= 1
+            if not self._impulse_steps_left:
+                self.data.xfrc_applied[self.trunk_id, :3] = 0.0
+
+    def read_sensors(self) -> SensorReadings:
+        """IMU and encoder readings with the configured noise."""
+        cfg, sd, adr = self.imu_config, self.data.sensordata, self.sensor_adr
+        noise = self.rng.uniform(-1.0, 1.0, 9) * self._noise_bounds
+        quat = _quat_multiply(sd[adr["imu_quat"]:adr["imu_quat"] + 4], _small_rotation(noise[0:3]))
+        gyro = sd[adr["imu_gyro"]:adr["imu_gyro"] + 3] + noise[3:6]
+        accel = sd[adr["imu_accel"]:adr["imu_accel"] + 3] + noise[6:9]
+        q = self.data.qpos[self.joint_qpos].reshape(NUM_LEGS, 3)
+        qd = self.data.qvel[self.joint_qvel].reshape(NUM_LEGS, 3)
+        if cfg.encoder_angle_noise_rad:
+            q = q + self.rng.normal(0.0, cfg.encoder_angle_noise_rad, q.shape)
+        if cfg.encoder_speed_noise_rps:
+            qd = qd + self.rng.normal(0.0, cfg.encoder_speed_noise_rps, qd.shape)
+        return SensorReadings(quat, gyro, accel, q, qd)
+
+    def ground_truth(self) -> GroundTruth:
+        """True trunk state and contacts, for tests, plots and the debug channel only."""
+        d = self.data
+        quat = d.qpos[self.root_qpos + 3:self.root_qpos + 7].copy()
+        R_wb = d.xmat[self.trunk_id].reshape(3, 3).copy()
+        v_world = d.qvel[self.root_qvel:self.root_qvel + 3].copy()
+        omega_body = d.qvel[self.root_qvel + 3:self.root_qvel + 6].copy()
+        contacts = np.zeros(NUM_LEGS, dtype=bool)
+        trunk_contact = False
+        for geom1, geom2 in zip(d.contact.geom1[:d.ncon], d.contact.geom2[:d.ncon]):
+            for geom in (geom1, geom2):
+                contacts |= self.foot_geoms == geom
+                trunk_contact |= geom == self.trunk_geom
+        return GroundTruth(
+            float(d.time), d.qpos[self.root_qpos:self.root_qpos + 3].copy(), quat, R_wb, v_world,
+            R_wb.T @ v_world, R_wb @ omega_body, omega_body, contacts, bool(trunk_contact),
+        )
+
+
+def _small_rotation(rotation_vector: np.ndarray) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) of a rotation vector."""
+    x, y, z = rotation_vector.tolist()
+    angle = math.sqrt(x * x + y * y + z * z)
+    if angle < 1e-12:
+        return np.array([1.0, 0.0, 0.0, 0.0])
+    scale = math.sin(angle / 2) / angle
+    return np.array([math.cos(angle / 2), scale * x, scale * y, scale * z])

@@ -1,0 +1,80 @@
+"""A scenario: robot, sensors, estimator, controller and disturbances, composed from YAML files.
+
+`config/robot.yaml`, `config/estimator.yaml` and `config/controller.yaml` hold the base values;
+a scenario file (`config/scenarios/*.yaml`) overrides any section. Every file is checked against
+its dataclass on its own, so an unknown or mistyped key is reported with the file it is in.
+"""
+
+from __future__ import annotations
+
+import pathlib
+from dataclasses import dataclass, field
+from typing import Any
+
+import yaml
+
+from robot_sim.disturbances import DisturbanceConfig
+from robot_sim.estimator import EstimatorConfig
+from robot_sim.locomotion import LocomotionConfig
+from robot_sim.plant import ImuConfig
+from robot_sim.robot_config import RobotConfig
+from robot_sim.standup import FallConfig, StandUpConfig
+from robot_sim.typed_config import ConfigError, from_mapping
+
+CONFIG_DIR = pathlib.Path(__file__).resolve().parent.parent / "config"
+BASE_FILES = {"robot": "robot.yaml", "estimator": "estimator.yaml", "locomotion": "controller.yaml"}
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """Everything needed to build one simulated robot run."""
+
+    control_dt_s: float = 0.002  # leg control and estimator period
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    imu: ImuConfig = field(default_factory=ImuConfig)
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    locomotion: LocomotionConfig = field(default_factory=LocomotionConfig)
+    stand_up: StandUpConfig = field(default_factory=StandUpConfig)
+    fall: FallConfig = field(default_factory=FallConfig)
+    disturbances: DisturbanceConfig = field(default_factory=DisturbanceConfig)
+
+
+def _read(path: pathlib.Path) -> dict[str, Any]:
+    """A YAML mapping from a file, or a ConfigError naming the file."""
+    if not path.is_file():
+        raise ConfigError(f"{path}: config file not found")
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as error:
+        raise ConfigError(f"{path}: not valid YAML: {error}") from error
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: must contain a mapping of keys, got {type(data).__name__}")
+    return data
+
+
+def _merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
+    """Nested dict update: override's leaves win."""
+    merged = dict(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = _merge(merged[key], value)
+        else:
+            merged[key] = value
+    return merged
+
+
+def load_scenario(path: str | pathlib.Path | None = None, config_dir: pathlib.Path = CONFIG_DIR,
+                  overrides: dict[str, Any] | None = None) -> ScenarioConfig:
+    """Base config files merged with an optional scenario file and in-code overrides."""
+    raw: dict[str, Any] = {}
+    for section, name in BASE_FILES.items():
+        data = _read(config_dir / name)
+        from_mapping(type(getattr(ScenarioConfig(), section)), data, source=str(config_dir / name))
+        raw[section] = data
+    if path is not None:
+        scenario = _read(pathlib.Path(path))
+        from_mapping(ScenarioConfig, _merge(raw, scenario), source=str(path))
+        raw = _merge(raw, scenario)
+    if overrides:
+        raw = _merge(raw, overrides)
+    return from_mapping(ScenarioConfig, raw, source=str(path or config_dir))

@@ -1,0 +1,191 @@
+"""The simulated robot, in process: plant, estimator, gait, convex MPC and leg control, one tick a call.
+
+`build_simulation(scenario, seed)` wires the parts; `Simulation.reset()` stands the robot up from
+rest; `Simulation.step(command, delta_u)` advances one control tick (2 ms, two physics steps) and
+returns what the robot publishes. Same scenario and seed give the same trajectory.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+
+from robot_sim.constants import NUM_LEGS
+from robot_sim.disturbances import DisturbanceSchedule
+from robot_sim.estimator import StateEstimate, StateEstimator
+from robot_sim.kinematics import foot_position_and_jacobian
+from robot_sim.leg_control import leg_torques
+from robot_sim.locomotion import ConvexMpcLocomotion
+from robot_sim.plant import GroundTruth, Plant
+from robot_sim.scenario import ScenarioConfig
+from robot_sim.standup import StandUp, fall_reason
+
+STAND_UP_CONTACT_PHASE = 0.5  # all feet fully trusted while standing
+
+
+class RobotStatus(enum.IntEnum):
+    """What the robot is doing; values match the wire status field."""
+
+    OK = 0
+    STANDING_UP = 1
+    FALLEN = 2
+    ESTOP = 3
+
+
+@dataclass(frozen=True)
+class RobotState:
+    """What the robot publishes each control tick (no ground truth)."""
+
+    time_s: float  # locomotion time, 0 when trotting starts
+    estimate: StateEstimate
+    contact_phase: np.ndarray  # (4,) paper's phase variable, 0 mid-swing, 0.5 mid-stance
+    stance_progress: np.ndarray  # (4,) 0..1 in stance, 0 in swing
+    command_operator: np.ndarray  # (3,) [wz rad/s, vx m/s, vy m/s]
+    command_total: np.ndarray  # (3,) operator command plus the adapter's delta
+    status: RobotStatus
+    fall_reason: str | None = None
+
+
+def _check_rate(period_s: float, physics_dt_s: float, name: str) -> int:
+    """Whole number of physics steps in a period, or ValueError naming both."""
+    ratio = period_s / physics_dt_s
+    if ratio < 1 or abs(ratio - round(ratio)) > 1e-9:
+        raise ValueError(f"{name} period {period_s} s is not a whole number of physics steps of {physics_dt_s} s")
+    return int(round(ratio))
+
+
+class Simulation:
+    """One simulated Mini Cheetah with its on-board software."""
+
+    def __init__(self, scenario: ScenarioConfig, seed: int):
+        self.scenario = scenario
+        self.seed = seed
+        robot = scenario.robot
+        self.control_dt = scenario.control_dt_s
+        self.physics_per_tick = _check_rate(self.control_dt, robot.physics_dt_s, "control")
+        _check_rate(scenario.estimator.dt_s, robot.physics_dt_s, "estimator")
+        if abs(scenario.estimator.dt_s - self.control_dt) > 1e-12:
+            raise ValueError(f"estimator period {scenario.estimator.dt_s} s must equal the control period "
+                             f"{self.control_dt} s (the estimator runs once per control tick)")
+        self.rng = np.random.default_rng(seed)
+        water_box = scenario.disturbances.water_box
+        self.plant = Plant(robot, water_box, scenario.imu, self.rng)
+        self.geometry = robot.geometry
+        self.hip_positions = robot.geometry.hip_positions()
+        self.estimator = StateEstimator(scenario.estimator)
+        self.locomotion = ConvexMpcLocomotion(scenario.locomotion, robot.geometry, self.control_dt)
+        self.stand_up = StandUp(scenario.stand_up, robot.geometry, self.control_dt)
+        self.disturbances = DisturbanceSchedule(scenario.disturbances, robot.physics_dt_s)
+        self.state: RobotState | None = None
+
+    # ---- episode ---------------------------------------------------------------------------
+    def reset(self) -> RobotState:
+        """Robot at rest on the ground, stood up; returns the state at locomotion time 0."""
+        self.rng = np.random.default_rng(self.seed)
+        self.plant.rng = self.rng
+        self.plant.reset_folded()
+        truth = self.plant.ground_truth()
+        self.estimator.reset(truth.position_m * np.array([0.0, 0.0, 1.0]))
+        self.stand_up.reset(None)
+        self.disturbances.reset()
+        self.locomotion_start_s = None
+        self.fall = None
+        zero = np.zeros(3)
+        while not self.stand_up.done:
+            self._tick(zero, zero, standing_up=True)
+        estimate = self.state.estimate
+        self.locomotion.reset(estimate.position, float(estimate.rpy[2]))
+        self.locomotion_start_s = self.plant.time
+        self.state = self._publish(estimate, zero, zero, RobotStatus.OK)
+        return self.state
+
+    @property
+    def time_s(self) -> float:
+        """Locomotion time (s), 0 when trotting starts."""
+        start = self.locomotion_start_s
+        return 0.0 if start is None else self.plant.time - start
+
+    def step(self, command: np.ndarray, delta_u: np.ndarray | None = None) -> RobotState:
+        """Advance one control tick with operator command [wz, vx, vy] and an optional adapter delta."""
+        command = np.asarray(command, dtype=float)
+        delta = np.zeros(3) if delta_u is None else np.asarray(delta_u, dtype=float)
+        if self.fall is not None:
+            return self.state
+        return self._tick(command, delta, standing_up=False)
+
+    def ground_truth(self) -> GroundTruth:
+        """True state, for tests and plots only."""
+        return self.plant.ground_truth()
+
+    # ---- one control tick ------------------------------------------------------------------
+    def _tick(self, command: np.ndarray, delta: np.ndarray, standing_up: bool) -> RobotState:
+        """Sense, estimate, control, and step the physics for one control period."""
+        sensors = self.plant.read_sensors()
+        foot_leg, jacobian = foot_position_and_jacobian(self.geometry, sensors.joint_angle_rad)
+        foot_vel = np.matmul(jacobian, sensors.joint_speed_rps[:, :, None])[:, :, 0]
+        foot_rel_body = self.hip_positions + foot_leg
+        gait = self.locomotion.gait
+        phase = np.full(NUM_LEGS, STAND_UP_CONTACT_PHASE) if standing_up else gait.stance_progress()
+        estimate = self.estimator.update(sensors.imu_quat_wxyz, sensors.gyro_rps, sensors.accel_mps2,
+                                         foot_rel_body, foot_vel, phase)
+        total = command + delta
+        if standing_up:
+            leg_command = self.stand_up.step(foot_leg)
+            state = self._publish(estimate, command, total, RobotStatus.STANDING_UP, phase)
+        else:
+            state = self._publish(estimate, command, total, RobotStatus.OK, phase)
+            leg_command = self.locomotion.step(estimate, foot_rel_body, total)
+        torque = leg_torques(leg_command, sensors.joint_angle_rad, sensors.joint_speed_rps, foot_leg, foot_vel,
+                             jacobian).ravel()
+        self._physics(torque)
+        self.state = state
+        return state
+
+    def _physics(self, torque: np.ndarray) -> None:
+        """The physics steps of one control tick, with the disturbances due in them."""
+        plant = self.plant
+        for _ in range(self.physics_per_tick):
+            if self.locomotion_start_s is not None:
+                t = plant.time - self.locomotion_start_s
+                gravity = self.disturbances.gravity(t)
+                if gravity is not None:
+                    plant.set_gravity(gravity)
+                impulse = self.disturbances.impulse_due(t)
+                if impulse is not None:
+                    plant.apply_impulse(impulse)
+            plant.step(torque)
+        if self.locomotion_start_s is not None:
+            self._check_fall()
+
+    def _check_fall(self) -> None:
+        """Stop the episode when the trunk state says the robot has fallen."""
+        plant = self.plant
+        data = plant.data
+        position = data.qpos[plant.root_qpos:plant.root_qpos + 3]
+        R_wb = data.xmat[plant.trunk_id].reshape(3, 3)
+        ncon = data.ncon
+        trunk_on_ground = bool(ncon) and bool(np.any(data.contact.geom[:ncon] == plant.trunk_geom))
+        reason = fall_reason(self.scenario.fall, position, R_wb, trunk_on_ground)
+        if reason is not None and self.fall is None:
+            self.fall = reason
+
+    def _publish(self, estimate: StateEstimate, command: np.ndarray, total: np.ndarray, status: RobotStatus,
+                 stance: np.ndarray | None = None) -> RobotState:
+        """The published state of this tick."""
+        gait = self.locomotion.gait
+        if self.fall is not None:
+            status = RobotStatus.FALLEN
+        return RobotState(self.time_s, estimate, gait.contact_phase(), gait.stance_progress() if stance is None
+                          else stance, command.copy(), total.copy(), status, self.fall)
+
+    @property
+    def fallen(self) -> bool:
+        """Whether the episode ended in a fall."""
+        return self.fall is not None
+
+
+def build_simulation(scenario: ScenarioConfig | None = None, seed: int = 0) -> Simulation:
+    """A simulation from a scenario (defaults if None) and a seed."""
+    return Simulation(scenario or ScenarioConfig(), seed)

@@ -1,0 +1,118 @@
+"""Choose the LCM URL and check that UDP multicast works on this host.
+
+The URL comes from, in order: an explicit argument (``--lcm-url``), the ``LCM_DEFAULT_URL``
+environment variable (the same variable the LCM library reads), a config value, and finally
+``DEFAULT_LCM_URL``, whose ``ttl=0`` keeps every packet on this host. A real robot is reached by
+passing its network's URL explicitly; nothing here ever raises the TTL on its own.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import secrets
+import sys
+import time
+import urllib.parse
+from collections.abc import Mapping
+
+import lcm
+
+DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
+LCM_URL_ENVIRONMENT_VARIABLE = "LCM_DEFAULT_URL"
+MULTICAST_FIX = "sudo ip link set lo multicast on; sudo ip route add 224.0.0.0/4 dev lo"
+SELF_TEST_CHANNEL_PREFIX = "LCM_SELF_TEST_"
+SELF_TEST_RESEND_S = 0.2
+
+
+def resolve_lcm_url(
+    explicit: str | None = None,
+    config_url: str | None = None,
+    environ: Mapping[str, str] | None = None,
+) -> str:
+    """The LCM URL to use: explicit, then $LCM_DEFAULT_URL, then config, then the ttl=0 default."""
+    environ = os.environ if environ is None else environ
+    for candidate in (explicit, environ.get(LCM_URL_ENVIRONMENT_VARIABLE), config_url):
+        if candidate:
+            return candidate
+    return DEFAULT_LCM_URL
+
+
+def url_ttl(url: str) -> int | None:
+    """The ``ttl`` query value of a ``udpm://`` URL (LCM's default is 0), or None for other schemes."""
+    parsed = urllib.parse.urlparse(url)
+    if parsed.scheme != "udpm":
+        return None
+    values = urllib.parse.parse_qs(parsed.query).get("ttl", ["0"])
+    return int(values[-1])
+
+
+def add_lcm_url_argument(parser: argparse.ArgumentParser) -> None:
+    """Add the shared ``--lcm-url`` option to a tool's argument parser."""
+    parser.add_argument(
+        "--lcm-url",
+        default=None,
+        help=f"LCM URL (default: ${LCM_URL_ENVIRONMENT_VARIABLE}, else {DEFAULT_LCM_URL})",
+    )
+
+
+def multicast_self_test(url: str, timeout_s: float = 1.0) -> tuple[bool, str]:
+    """Publish on a private channel and wait for the echo; ``(ok, one-line message)``."""
+    scheme = urllib.parse.urlparse(url).scheme
+    if scheme == "memq":
+        return True, "memq:// is in-process; no multicast needed"
+    if scheme != "udpm":
+        return True, f"{scheme}:// is not UDP multicast; self-test not applicable"
+    failure = f"LCM multicast self-test failed on {url}: {{}}; to fix, run: {MULTICAST_FIX}"
+    try:
+        lcm_handle = lcm.LCM(url)
+    except (RuntimeError, OSError) as error:
+        return False, failure.format(f"cannot open it ({error}; check the address too)")
+    channel = f"{SELF_TEST_CHANNEL_PREFIX}{os.getpid()}_{secrets.token_hex(4)}"
+    token = secrets.token_bytes(16)
+    received: list[bytes] = []
+    subscription = lcm_handle.subscribe(channel, lambda _channel, data: received.append(data))
+    try:
+        if _wait_for_echo(lcm_handle, channel, token, received, timeout_s):
+            return True, f"LCM multicast works on {url}"
+        return False, failure.format(f"own message not received within {timeout_s:g} s")
+    except OSError as error:
+        return False, failure.format(f"publish failed ({error})")
+    finally:
+        lcm_handle.unsubscribe(subscription)
+
+
+def _wait_for_echo(lcm_handle: lcm.LCM, channel: str, token: bytes, received: list[bytes], timeout_s: float) -> bool:
+    """Publish ``token`` every SELF_TEST_RESEND_S until it comes back or ``timeout_s`` passes."""
+    deadline = time.monotonic() + timeout_s
+    next_send = time.monotonic()
+    while token not in received:
+        now = time.monotonic()
+        if now >= deadline:
+            return False
+        if now >= next_send:
+            lcm_handle.publish(channel, token)
+            next_send = now + SELF_TEST_RESEND_S
+        wait_s = min(deadline, next_send) - now
+        lcm_handle.handle_timeout(max(1, int(wait_s * 1000)))
+    return True
+
+
+def run(*, lcm_url: str, timeout_s: float) -> int:
+    """Print the resolved URL and the self-test result; 0 when multicast works."""
+    ok, message = multicast_self_test(lcm_url, timeout_s)
+    print(message)
+    return 0 if ok else 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Parse arguments and run the LCM self-test."""
+    parser = argparse.ArgumentParser(description="Check that LCM messages come back on this host.")
+    add_lcm_url_argument(parser)
+    parser.add_argument("--timeout", type=float, default=1.0, help="seconds to wait for the echo")
+    args = parser.parse_args(argv)
+    return run(lcm_url=resolve_lcm_url(args.lcm_url), timeout_s=args.timeout)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

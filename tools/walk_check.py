@@ -1,0 +1,89 @@
+"""Walk check: many episodes of commands from the paper's distribution; falls and tracking error.
+
+    python -m tools.walk_check --episodes 100 --seed 0
+
+prints one line per episode and, last, a JSON summary with `episodes`, `falls`, `vx_mae`, `vy_mae`,
+`wz_mae`: mean absolute error of the true velocity against the command from 2 s to 10 s, averaged
+over the episodes that did not fall.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import os
+import sys
+import time
+
+import numpy as np
+
+from robot_sim.episodes import CommandDistribution, run_episode
+from robot_sim.scenario import load_scenario
+
+SETTLE_S = 2.0  # transient dropped before measuring tracking
+RECORD_EVERY = 5  # ticks: 100 Hz is plenty for a mean error
+
+
+def _episode(job: tuple[str | None, int, list[float], float]) -> dict:
+    """One episode in a worker process; returns its summary."""
+    scenario_path, seed, command, duration = job
+    record = run_episode(load_scenario(scenario_path), seed, np.array(command), duration, RECORD_EVERY)
+    summary = {"seed": seed, "command": command, "fall": record.fall_reason}
+    if record.fall_reason is None:
+        keep = record.time_s >= SETTLE_S
+        error = np.abs(record.true[keep] - record.command[keep]).mean(axis=0)
+        summary.update(wz_mae=float(error[0]), vx_mae=float(error[1]), vy_mae=float(error[2]))
+    return summary
+
+
+def run(episodes: int, seed: int, duration_s: float = 10.0, scenario: str | None = None,
+        workers: int | None = None, quiet: bool = False) -> dict:
+    """Run the check and return the summary dictionary."""
+    rng = np.random.default_rng(seed)
+    distribution = CommandDistribution()
+    jobs = [(scenario, seed * 100_000 + i, distribution.sample(rng).tolist(), duration_s) for i in range(episodes)]
+    workers = workers or os.cpu_count() or 1
+    start = time.perf_counter()
+    with multiprocessing.get_context("spawn").Pool(workers) as pool:
+        results = []
+        for result in pool.imap(_episode, jobs):
+            results.append(result)
+            if not quiet:
+                wz, vx, vy = result["command"]
+                status = f"FALL ({result['fall']})" if result["fall"] else f"vx_mae {result['vx_mae']:.3f}"
+                print(f"episode {len(results):4d} cmd wz={wz:+.2f} vx={vx:+.2f} vy={vy:+.2f}: {status}", flush=True)
+    walked = [r for r in results if r["fall"] is None]
+    summary = {
+        "episodes": episodes,
+        "falls": episodes - len(walked),
+        "vx_mae": float(np.mean([r["vx_mae"] for r in walked])) if walked else None,
+        "vy_mae": float(np.mean([r["vy_mae"] for r in walked])) if walked else None,
+        "wz_mae": float(np.mean([r["wz_mae"] for r in walked])) if walked else None,
+        "seed": seed,
+        "duration_s": duration_s,
+        "command_limit": list(distribution.limit),
+        "fall_commands": [r["command"] for r in results if r["fall"]],
+        "wall_s": round(time.perf_counter() - start, 1),
+    }
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command-line entry point."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--duration", type=float, default=10.0, help="seconds per episode")
+    parser.add_argument("--scenario", default=None, help="scenario YAML (default: base configs)")
+    parser.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
+    parser.add_argument("--quiet", action="store_true")
+    args = parser.parse_args(argv)
+    summary = run(episodes=args.episodes, seed=args.seed, duration_s=args.duration, scenario=args.scenario,
+                  workers=args.workers, quiet=args.quiet)
+    print(json.dumps(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
