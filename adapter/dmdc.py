@@ -3,6 +3,12 @@
 The paper prints ``W = Z'(Z^T Z)^{-1} Z^T``; the least-squares solution of ``Z' ~ W Z`` is
 ``W = Z' Z^T (Z Z^T)^{-1} = Z' Z^+``, which is what is computed here, by ``numpy.linalg.lstsq`` on
 ``Z^T W^T = Z'^T`` (an SVD: no normal equations, so the condition number is not squared).
+
+P0 for the recursive updates (3.4.1): the paper sets ``P0 = Z Z^T``, the information matrix of the
+fit data, where Bayesian RLS would use its inverse ``sigma^2 (Z Z^T)^-1``. The gain depends only on
+P/R2 and R1/R2. For 4 min of 50 Hz data with errors of about 0.1 (a simulated check), ``Z Z^T`` with
+R2 = 1e5 gives gains ||K|| of order 1e-3, as the paper reports (0.0015); the inverse gives ~1e-7.
+``rls_initial_covariance`` offers both; the default is the paper's.
 """
 
 from __future__ import annotations

@@ -23,14 +23,15 @@ from dataclasses import dataclass
 
 import numpy as np
 import osqp
-import scipy.linalg
+import scipy.linalg.lapack
 import scipy.sparse
 
 from adapter.delay_embedding import ERROR_DIM
 from adapter.dmdc import DmdcModel
 
-
 WEIGHT_RANK_TOLERANCE = 1e-12  # eigenvalues of Q below this fraction of the largest are treated as zero
+ACTIVE_BOUND_TOLERANCE = 1e-5  # an offset within this fraction of its bound counts as at the bound
+GRADIENT_SIGN_TOLERANCE = 1e-9  # slack (relative to 1 + |q|) on the KKT sign of an active bound
 
 
 class MpcStatus(str, enum.Enum):
@@ -54,7 +55,8 @@ class MpcConfig:
     absolute_tolerance: float = 1e-6  # OSQP eps_abs
     relative_tolerance: float = 1e-6  # OSQP eps_rel
     max_iterations: int = 4000  # OSQP max_iter
-    polish: bool = True  # OSQP solution polishing (exact active set on small problems)
+    polish: bool = False  # OSQP polishing; off: osqp 1.1.3 prints "Polishing not needed" to stdout even when quiet
+    refine_active_set: bool = True  # re-solve exactly on OSQP's active set (our own polish, silent)
 
 
 @dataclass(frozen=True)
@@ -66,6 +68,7 @@ class MpcResult:
     solver_status: str
     iterations: int
     solve_time_s: float
+    refined: bool = False  # True when the tape is the exact solution on the detected active set
 
 
 def state_weight_matrix(error_weight: np.ndarray, n_delays: int, weight_all_delays: bool) -> np.ndarray:
@@ -99,7 +102,8 @@ def condensed_matrices(
         weighted_powers[step + 1] = weighted_powers[step] @ A
     weighted_impulse = np.zeros((horizon + 1, rank, input_dim))  # L A^k B, k = 0..H-1, then a zero block
     weighted_impulse[:horizon] = (weighted_powers[:horizon].reshape(-1, state_dim) @ B).reshape(horizon, rank, -1)
-    weighted_gamma = weighted_impulse[_impulse_lag(horizon)].transpose(0, 2, 1, 3).reshape(horizon * rank, horizon * input_dim)
+    blocks = weighted_impulse[_impulse_lag(horizon)]  # (H, H, r, m): block (i, j) = L A^(i-j) B
+    weighted_gamma = blocks.transpose(0, 2, 1, 3).reshape(horizon * rank, horizon * input_dim)
     weighted_phi = weighted_powers[1:].reshape(horizon * rank, state_dim)
     hessian = weighted_gamma.T @ weighted_gamma + stacked_offset_weight
     return hessian, weighted_gamma.T @ weighted_phi
@@ -128,6 +132,7 @@ class DmdcMpc:
         self.max_offset = np.broadcast_to(np.asarray(max_offset, dtype=np.float64), (self.input_dim,)).copy()
         num_variables = self.horizon * self.input_dim
         self._upper_cols, self._upper_rows = np.tril_indices(num_variables)  # CSC order of the upper triangle
+        self._stacked_bound = np.tile(self.max_offset, self.horizon)
         self._build_condensed(A, B)
         self._solver = self._setup_solver(num_variables)
         self._last_primal = np.zeros(num_variables)
@@ -144,7 +149,8 @@ class DmdcMpc:
         """Solve the box-constrained problem from ``z_0``; a zero tape and a status flag on failure."""
         if not np.isfinite(initial_state).all():
             return self._zero_result(MpcStatus.INVALID_STATE, "not run", 0, 0.0)
-        self._solver.update(q=self._linear_map @ initial_state)
+        linear_term = self._linear_map @ initial_state
+        self._solver.update(q=linear_term)
         self._solver.warm_start(x=self._shifted(self._last_primal), y=self._shifted(self._last_dual))
         result = self._solver.solve(raise_error=False)
         info = result.info
@@ -154,22 +160,56 @@ class DmdcMpc:
             return self._zero_result(MpcStatus.SOLVER_FAILED, info.status, info.iter, info.run_time)
         self._last_primal[:] = result.x
         self._last_dual[:] = result.y
-        tape = np.clip(result.x.reshape(self.horizon, self.input_dim), -self.max_offset, self.max_offset)
-        return MpcResult(tape, MpcStatus.SOLVED, info.status, info.iter, info.run_time)
+        primal, refined = result.x, False
+        if self.config.refine_active_set:
+            primal, refined = self._refine(primal, linear_term)
+        tape = np.clip(primal.reshape(self.horizon, self.input_dim), -self.max_offset, self.max_offset)
+        return MpcResult(tape, MpcStatus.SOLVED, info.status, info.iter, info.run_time, refined)
 
     def solve_unconstrained(self, initial_state: np.ndarray) -> np.ndarray:
         """Exact minimiser without the box limits, from the cached Cholesky factor of G, shape (H, m)."""
-        if self._unconstrained_gain is None:
-            factor = scipy.linalg.cho_factor(self._hessian, lower=False, check_finite=False)
-            self._unconstrained_gain = -scipy.linalg.cho_solve(factor, self._linear_map, check_finite=False)
-        return (self._unconstrained_gain @ initial_state).reshape(self.horizon, self.input_dim)
+        return self._unconstrained(self._linear_map @ initial_state).reshape(self.horizon, self.input_dim)
+
+    def _unconstrained(self, linear_term: np.ndarray) -> np.ndarray:
+        """``-G^-1 q`` with G's Cholesky factor, computed once per model on first use."""
+        if self._hessian_factor is None:
+            factor, info = scipy.linalg.lapack.dpotrf(self._hessian, lower=0)  # LAPACK directly: 2 us, not 7
+            if info != 0:
+                raise np.linalg.LinAlgError(f"condensed Hessian is not positive definite (dpotrf info {info})")
+            self._hessian_factor = factor
+        solution, _ = scipy.linalg.lapack.dpotrs(self._hessian_factor, linear_term, lower=0)
+        return -solution
+
+    def _refine(self, primal: np.ndarray, linear_term: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Exact box-QP solution on OSQP's active set if it passes the KKT checks, else OSQP's own answer."""
+        bound = self._stacked_bound
+        upper = primal >= bound * (1.0 - ACTIVE_BOUND_TOLERANCE)
+        lower = primal <= -bound * (1.0 - ACTIVE_BOUND_TOLERANCE)
+        active = upper | lower
+        if not active.any():
+            unconstrained = self._unconstrained(linear_term)
+            inside = np.all(np.abs(unconstrained) <= bound)
+            return (unconstrained, True) if inside else (primal, False)
+        free = ~active
+        refined = np.where(upper, bound, -bound)
+        if free.any():
+            coupling = self._hessian[np.ix_(free, active)] @ refined[active]
+            refined[free] = np.linalg.solve(self._hessian[np.ix_(free, free)], -(linear_term[free] + coupling))
+        gradient = self._hessian @ refined + linear_term
+        slack = GRADIENT_SIGN_TOLERANCE * (1.0 + np.max(np.abs(linear_term)))
+        consistent = (
+            np.all(np.abs(refined[free]) <= bound[free])
+            and np.all(gradient[upper] <= slack)
+            and np.all(gradient[lower] >= -slack)
+        )
+        return (refined, True) if consistent else (primal, False)
 
     def _build_condensed(self, A: np.ndarray, B: np.ndarray) -> None:
-        """Compute G and F; the Cholesky factor and unconstrained gain follow lazily on first use."""
+        """Compute G and F; G's Cholesky factor follows lazily on first use."""
         self._hessian, self._linear_map = condensed_matrices(
             A, B, self._state_weight_root, self._stacked_offset_weight, self.horizon
         )
-        self._unconstrained_gain: np.ndarray | None = None
+        self._hessian_factor: np.ndarray | None = None
 
     def _setup_solver(self, num_variables: int) -> osqp.OSQP:
         """One OSQP set-up on the dense upper-triangle pattern of G with box constraints I U in [-b, b]."""
@@ -178,14 +218,13 @@ class DmdcMpc:
             (self._hessian[self._upper_rows, self._upper_cols], self._upper_rows, column_starts),
             shape=(num_variables, num_variables),
         )
-        bound = np.tile(self.max_offset, self.horizon)
         solver = osqp.OSQP()
         solver.setup(
             hessian,
             np.zeros(num_variables),
             scipy.sparse.identity(num_variables, format="csc"),
-            -bound,
-            bound,
+            -self._stacked_bound,
+            self._stacked_bound,
             verbose=False,
             eps_abs=self.config.absolute_tolerance,
             eps_rel=self.config.relative_tolerance,
@@ -196,7 +235,7 @@ class DmdcMpc:
         return solver
 
     def _shifted(self, stacked_tape: np.ndarray) -> np.ndarray:
-        """Receding-horizon warm start: drop the first step, repeat zero at the end."""
+        """Receding-horizon warm start: drop the first step and append a zero step."""
         shifted = np.zeros_like(stacked_tape)
         shifted[: -self.input_dim] = stacked_tape[self.input_dim :]
         return shifted

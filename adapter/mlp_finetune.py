@@ -93,5 +93,7 @@ class FinetunedSteadyStateEstimator:
 
     def update(self, estimate: SteadyStateEstimate, velocity_measured: np.ndarray) -> bool:
         """One eq. 6 update pairing ``estimate``'s features with the measured ``v``; False if frozen/skipped."""
-        target = velocity_measured - estimate.pretrained_velocity if self.config.form == "correction" else velocity_measured
+        target = velocity_measured
+        if self.config.form == "correction":
+            target = velocity_measured - estimate.pretrained_velocity
         return self.filter.update(estimate.features, target)

@@ -8,9 +8,11 @@ One filter serves both uses of the paper. Weights ``W`` have shape (p, q) and pr
 Per update (paper eqs. 3-5, with R1 = k I):
 ``K = P psi / (R2 + psi^T P psi)``, ``W += K (y - W^T psi)^T``, ``P = P + R1 - K psi^T P``.
 
-Safety: P is symmetrised after every update and its trace is capped (a uniform rescale that keeps
-its shape, see ``RlsConfig.max_covariance_trace``); updates with non-finite inputs, a non-finite
-residual or a non-positive innovation variance are skipped and counted, never applied.
+Safety: P is symmetrised when set and then kept exactly (bitwise) symmetric, because eq. 5 is applied
+as ``P - (P psi)(P psi)^T / s`` whose floating-point product is symmetric; its trace is capped (a
+uniform rescale that keeps its shape, see ``RlsConfig.max_covariance_trace``), which bounds every
+eigenvalue. Updates with non-finite inputs, a non-finite residual or a non-positive innovation
+variance are skipped and counted, never applied.
 
 Gain magnitude: ``last_gain_norm`` is the Euclidean norm ``||K||_2`` of the gain vector K of eq. 3,
 the figure the paper quotes (about 0.025 for the MLP filter and 0.0015 for DMDc). Its units are
@@ -66,13 +68,12 @@ class RecursiveLeastSquares:
             if config.max_covariance_trace is not None
             else DEFAULT_TRACE_RATIO * max(initial_trace, num_features * config.process_noise)
         )
-        self._diagonal = np.arange(num_features)
         self.reset()
 
     def reset(self) -> None:
         """Return to the initial weights and covariance; clear the counters."""
         self._weights = self._initial_weights.copy()
-        self._covariance = self._initial_covariance.copy()
+        self._covariance = 0.5 * (self._initial_covariance + self._initial_covariance.T)
         self.num_updates = 0
         self.num_skipped = 0
         self.num_trace_clips = 0
@@ -82,14 +83,14 @@ class RecursiveLeastSquares:
 
     @property
     def weights(self) -> np.ndarray:
-        """Current W (p, q), read-only view."""
+        """Current W (p, q) as a live read-only view (copy it to keep a snapshot)."""
         view = self._weights.view()
         view.flags.writeable = False
         return view
 
     @property
     def covariance(self) -> np.ndarray:
-        """Current P (p, p), read-only view."""
+        """Current P (p, p) as a live read-only view."""
         view = self._covariance.view()
         view.flags.writeable = False
         return view
@@ -107,34 +108,39 @@ class RecursiveLeastSquares:
         """Apply one rank-one update with ``(psi, y)``; return False if frozen or skipped."""
         if self.frozen:
             return False
-        if not (np.isfinite(features).all() and np.isfinite(target).all()):
-            return self._skip(SKIP_NON_FINITE_INPUT)
-        covariance_features = self._covariance @ features
+        covariance_features = self._covariance @ features  # P psi
         innovation_variance = self.config.measurement_noise + features @ covariance_features
-        if not (np.isfinite(innovation_variance) and innovation_variance > 0.0):
-            return self._skip(SKIP_BAD_INNOVATION)
         residual = target - features @ self._weights
-        if not np.isfinite(residual).all():
-            return self._skip(SKIP_NON_FINITE_RESIDUAL)
-        gain = covariance_features / innovation_variance
-        self._weights += np.outer(gain, residual)
-        self._covariance -= np.outer(gain, covariance_features)
-        self._covariance[self._diagonal, self._diagonal] += self.config.process_noise
-        self._symmetrise_and_bound()
+        # A non-finite psi or y makes these non-finite too, so one check covers inputs and results.
+        if not (innovation_variance > 0.0 and np.isfinite(innovation_variance) and np.isfinite(residual).all()):
+            return self._skip(self._skip_reason(features, target, innovation_variance))
+        inverse_variance = 1.0 / innovation_variance
+        gain = covariance_features * inverse_variance  # eq. 3
+        self._weights += np.outer(gain, residual)  # eq. 4
+        # eq. 5 as P - (P psi)(P psi)^T / s: the product is exactly symmetric, so P stays symmetric
+        self._covariance -= np.outer(covariance_features, covariance_features) * inverse_variance
+        self._covariance.flat[:: self.num_features + 1] += self.config.process_noise
+        self._bound_trace()
         self.num_updates += 1
         self.last_gain_norm = float(np.sqrt(gain @ gain))
         self.last_correction_fraction = float(features @ gain)
         return True
 
-    def _symmetrise_and_bound(self) -> None:
-        """Make P exactly symmetric and rescale it if its trace exceeds the cap."""
-        covariance = self._covariance
-        covariance += covariance.T
-        covariance *= 0.5
-        trace = covariance.trace()
+    def _bound_trace(self) -> None:
+        """Rescale P if its trace exceeds the cap (a uniform scale keeps P symmetric and its shape)."""
+        trace = self._covariance.trace()
         if trace > self.max_covariance_trace:
-            covariance *= self.max_covariance_trace / trace
+            self._covariance *= self.max_covariance_trace / trace
             self.num_trace_clips += 1
+
+    @staticmethod
+    def _skip_reason(features: np.ndarray, target: np.ndarray, innovation_variance: float) -> str:
+        """Name the first failed check of a skipped update (slow path only)."""
+        if not (np.isfinite(features).all() and np.isfinite(target).all()):
+            return SKIP_NON_FINITE_INPUT
+        if not (innovation_variance > 0.0 and np.isfinite(innovation_variance)):
+            return SKIP_BAD_INNOVATION
+        return SKIP_NON_FINITE_RESIDUAL
 
     def _skip(self, reason: str) -> bool:
         """Count a skipped update and remember why."""

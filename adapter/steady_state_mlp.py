@@ -16,7 +16,8 @@ are all reproduced by H input samples (not H+1) and hidden sizes (16, 64, 64, 16
 ``count_parameters(MlpConfig(history_steps=9, hidden_sizes=(16, 64, 64, 16))) == 7635``; this module
 keeps the architecture the text describes and makes the sizes configurable.
 
-Inputs and outputs are standardised with statistics stored in the model (and its file).
+Inputs and outputs are standardised with statistics stored in the model (and its file). Online
+finetuning of the last layer lives in ``adapter.mlp_finetune``.
 """
 
 from __future__ import annotations
@@ -162,7 +163,8 @@ class MlpNumpy:
         layers: list[_NumpyLayer] = []
         for name, module in model.hidden.named_children():
             if isinstance(module, nn.Linear):
-                layers.append(_NumpyLayer(tensors[f"hidden.{name}.weight"], tensors[f"hidden.{name}.bias"], False, None, None))
+                weight, bias = tensors[f"hidden.{name}.weight"], tensors[f"hidden.{name}.bias"]
+                layers.append(_NumpyLayer(weight, bias, relu=False, norm_gain=None, norm_shift=None))
             elif isinstance(module, nn.ReLU):
                 layers[-1] = dataclasses.replace(layers[-1], relu=True)
             elif isinstance(module, nn.LayerNorm):
@@ -196,21 +198,27 @@ class MlpNumpy:
         return self.head(self.embedding(observation))
 
 
-def save_mlp(path: str | pathlib.Path, model: SteadyStateMlp, metadata: Mapping[str, object] | None = None) -> pathlib.Path:
+def save_mlp(
+    path: str | pathlib.Path, model: SteadyStateMlp, metadata: Mapping[str, object] | None = None
+) -> pathlib.Path:
     """Write config, weights and standardisation to a versioned ``.npz`` file."""
     arrays = {name: value.detach().cpu().numpy() for name, value in model.state_dict().items()}
     config = dataclasses.asdict(model.config)
-    return write_artifact(path, MLP_FILE_KIND, MLP_FORMAT_VERSION, arrays, {**(metadata or {}), CONFIG_METADATA_KEY: config})
+    metadata = {**(metadata or {}), CONFIG_METADATA_KEY: config}
+    return write_artifact(path, MLP_FILE_KIND, MLP_FORMAT_VERSION, arrays, metadata)
 
 
-def load_mlp(path: str | pathlib.Path, expected_input_dim: int | None = None) -> tuple[SteadyStateMlp, dict[str, object]]:
+def load_mlp(
+    path: str | pathlib.Path, expected_input_dim: int | None = None
+) -> tuple[SteadyStateMlp, dict[str, object]]:
     """Read a model saved by ``save_mlp``; raise ArtifactFileError naming the file on any mismatch."""
     arrays, metadata = read_artifact(path, MLP_FILE_KIND, MLP_FORMAT_VERSION, MLP_REMEDY)
     raw_config = metadata.get(CONFIG_METADATA_KEY)
     try:
         config = MlpConfig(**{**raw_config, "hidden_sizes": tuple(raw_config["hidden_sizes"])})
     except (TypeError, KeyError) as error:
-        raise ArtifactFileError(f"{path}: missing or invalid '{CONFIG_METADATA_KEY}' ({error}); {MLP_REMEDY}") from error
+        problem = f"missing or invalid '{CONFIG_METADATA_KEY}' ({error})"
+        raise ArtifactFileError(f"{path}: {problem}; {MLP_REMEDY}") from error
     if expected_input_dim is not None and config.input_dim != expected_input_dim:
         raise ArtifactFileError(
             f"{path}: model input size is {config.input_dim}, the adapter builds {expected_input_dim} "

@@ -28,5 +28,5 @@ mpc:
   force_weight: 4.0e-05
   friction_coefficient: 0.4
   max_normal_force_n: 120.0
-  solver_eps: 1.0e-05
+  solver_eps: 2.0e-06
   solver_max_iter: 4000

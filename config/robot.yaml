@@ -35,4 +35,5 @@ abad_range_rad: [-1.5, 1.5]
 hip_range_rad: [-5.0, 5.0]
 knee_range_rad: [0.12, 2.9]
 physics_dt_s: 0.001
-contact_solref_time_s: 0.005
+contact_solref_time_s: 0.004
+contact_solimp: [0.99, 0.999, 0.001]

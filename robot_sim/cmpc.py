@@ -38,7 +38,7 @@ class ConvexMpcConfig:
     force_weight: float = 4e-5
     friction_coefficient: float = 0.4
     max_normal_force_n: float = 120.0
-    solver_eps: float = 1e-5  # OSQP absolute and relative tolerance
+    solver_eps: float = 2e-6  # OSQP abs. and rel. tolerance: forces within 0.5 N of a tight solve (tests/test_cmpc.py)
     solver_max_iter: int = 4000
 
 
@@ -192,7 +192,7 @@ class ConvexMpc:
         reference = np.concatenate([problem.reference, np.zeros((self.horizon, 1))], axis=1).reshape(-1)
         self._linear[:self._n_dyn] = -2.0 * self._state_weights * reference
         self._solver.update(q=self._linear, l=self._lower, u=self._upper, Ax=self._values[self._data_slots])
-        result = self._solver.solve()
+        result = self._solver.solve(raise_error=False)
         if result.info.status_val not in (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE):
             self.failures += 1
             return self._fallback_forces(problem)

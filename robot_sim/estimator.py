@@ -192,7 +192,14 @@ class LinearKFEstimator:
         self._C[VERTICAL, ROW_HEIGHTS, BLOCK_FEET] = np.eye(NUM_LEGS)
         self._C_T = self._C.transpose(0, 2, 1).copy()
         self._q_body = [dt / 20.0 * config.imu_process_noise_position, dt * 9.8 / 20.0 * config.imu_process_noise_velocity]
-        self._q_foot = dt * config.foot_process_noise_position
+        self._r_offsets = [config.foot_sensor_noise_position] * NUM_LEGS
+        self._r_padding = [self.PADDING_VARIANCE] * NUM_LEGS
+        self._noise = np.zeros(BLOCK_STATES + 2 * BLOCK_ROWS)  # this tick's Q and R diagonals
+        self._q_diag = self._noise[:BLOCK_STATES]  # same for both blocks
+        self._r_diag = self._noise[BLOCK_STATES:].reshape(2, BLOCK_ROWS)
+        self._feet_minus_body = np.zeros((BLOCK_STATES, NUM_LEGS))  # X @ this = p_foot - p_body
+        self._feet_minus_body[BLOCK_POSITION] = -1.0
+        self._feet_minus_body[BLOCK_FEET] = np.eye(NUM_LEGS)
         self._X = np.zeros((3, BLOCK_STATES))  # rows x, y, z; columns p_body, v_body, feet
         self._position, self._velocity, self._feet = self._X[:, 0], self._X[:, 1], self._X[:, BLOCK_FEET]
         self._P = np.zeros((2, BLOCK_STATES, BLOCK_STATES))  # horizontal (x and y), vertical (z)
@@ -202,6 +209,10 @@ class LinearKFEstimator:
         self._S = np.empty((2, BLOCK_ROWS, BLOCK_ROWS))
         self._S_diag = self._S.reshape(2, -1)[:, :: BLOCK_ROWS + 1]
         self._innovation = np.zeros((3, BLOCK_ROWS))  # rows x, y, z; x and y height rows stay 0
+        self._innovation_offsets = self._innovation[:, ROW_OFFSETS]
+        self._innovation_velocity = self._innovation[:, ROW_VELOCITY]
+        self._innovation_heights = self._innovation[2, ROW_HEIGHTS]
+        self._X_horizontal, self._innovation_horizontal = self._X[0:2], self._innovation[0:2]
         self._inputs = _InputBuffer({
             "R_wb": (3, 3), "omega_body": (3,), "accel_world": (3,), "foot_rel_body": (NUM_LEGS, 3),
             "foot_vel_rel_body": (NUM_LEGS, 3), "contact_phase": (NUM_LEGS,),
@@ -259,52 +270,57 @@ class LinearKFEstimator:
         R_wb, omega_body, accel_world, *_, contact_phase = self._inputs.load(arrays)
         self._step(R_wb, omega_body, accel_world, self._feet_input, contact_phase)
 
-    def _noise(self, contact_phase: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Q and R diagonals per block, fused-velocity weights and 1 - trust, from the trust law."""
+    def _update_noise(self, contact_phase: np.ndarray) -> tuple[list[float], list[float]]:
+        """Write this tick's Q and R diagonals (trust law); return fused-velocity weights and 1 - trust."""
         config = self._config
         trust = [_trust(phase, config.trust_window) for phase in contact_phase.tolist()]
         suspicion = [1.0 + config.high_suspect_number * (1.0 - t) for t in trust]
-        information = sum(1.0 / s for s in suspicion)  # of the four velocity rows, in 1 / R_velocity
-        q_row = self._q_body + [self._q_foot * s for s in suspicion]
-        r_head = [config.foot_sensor_noise_position] * NUM_LEGS + [config.foot_sensor_noise_velocity / information]
-        r_heights = [config.foot_height_sensor_noise * s for s in suspicion]
-        r_rows = [r_head + [self.PADDING_VARIANCE] * NUM_LEGS, r_head + r_heights]
-        weights = [t / (s * information) for t, s in zip(trust, suspicion)]
-        weights_distrust = np.array([weights, [1.0 - t for t in trust]])
-        return np.array([q_row, q_row]), np.array(r_rows), weights_distrust[0], weights_distrust[1]
+        information = sum([1.0 / s for s in suspicion])  # of the four velocity rows, in 1 / R_velocity
+        foot_process = config.dt_s * config.foot_process_noise_position
+        r_head = self._r_offsets + [config.foot_sensor_noise_velocity / information]
+        self._noise[:] = (
+            self._q_body + [foot_process * s for s in suspicion] + r_head + self._r_padding + r_head
+            + [config.foot_height_sensor_noise * s for s in suspicion]
+        )
+        return [t / (s * information) for t, s in zip(trust, suspicion)], [1.0 - t for t in trust]
 
     def _step(self, R_wb: np.ndarray, omega_body: np.ndarray, accel_world: np.ndarray,
               feet_body: np.ndarray, contact_phase: np.ndarray) -> None:
         """Update from checked inputs; feet_body (8, 3) stacks foot positions and foot velocities."""
-        X, P, innovation = self._X, self._P, self._innovation
-        q_diag, r_diag, velocity_weights, distrust = self._noise(contact_phase)
+        X, P = self._X, self._P
+        velocity_weights, distrust = self._update_noise(contact_phase)
         # Predict: p += dt v, v += dt a, feet constant; P = A P A^T + Q.
         self._position += self._config.dt_s * self._velocity
         self._velocity += self._config.dt_s * accel_world
         np.matmul(self._A, P, out=self._P_work)
         np.matmul(self._P_work, self._A_T, out=P)
-        self._P_diag += q_diag
-        # Innovations y - C x per axis, with the trust blend against the predicted state.
-        kinematics = R_wb.dot(feet_body.T)  # (3, 8): R p_rel, then R v_rel
-        offsets = kinematics[:, :NUM_LEGS]
-        wx, wy, wz = R_wb.dot(omega_body).tolist()
-        leg_velocity = np.array([[0.0, -wz, wy], [wz, 0.0, -wx], [-wy, wx, 0.0]]).dot(offsets)
-        leg_velocity += kinematics[:, NUM_LEGS:]  # R (omega x p_rel + v_rel)
-        np.subtract(self._feet, offsets, out=innovation[:, ROW_OFFSETS])  # y = -R p_rel vs p - p_foot
-        innovation[:, ROW_OFFSETS] -= self._position[:, None]
-        leg_velocity += self._velocity[:, None]  # y = v - trust (v + R (...)) vs v
-        np.negative(leg_velocity.dot(velocity_weights), out=innovation[:, ROW_VELOCITY])
-        heights = innovation[2, ROW_HEIGHTS]  # y = (1 - trust) (p_z + (R p_rel)_z) vs p_foot,z
-        np.add(offsets[2], X[2, BLOCK_POSITION], out=heights)
-        heights *= distrust
-        heights -= X[2, BLOCK_FEET]
+        self._P_diag += self._q_diag
+        # Innovations y - C x per axis, blended by trust against the predicted state.
+        offsets = R_wb.dot(feet_body[:NUM_LEGS].T)  # (3, 4): R p_rel, foot minus body in world axes
+        np.subtract(X.dot(self._feet_minus_body), offsets, out=self._innovation_offsets)  # y = -R p_rel
+        # Velocity rows: y_i = v - trust_i (v + R (omega x p_rel,i + v_rel,i)), fused with the weights.
+        # The sum over feet is linear in p_rel and v_rel, so it is taken in the body frame first.
+        (px, py, pz), (vx, vy, vz) = np.matmul(velocity_weights, feet_body.reshape(2, NUM_LEGS, 3)).tolist()
+        wx, wy, wz = omega_body.tolist()
+        u = (wy * pz - wz * py + vx, wz * px - wx * pz + vy, wx * py - wy * px + vz)
+        weight_sum = sum(velocity_weights)
+        self._innovation_velocity[:] = [
+            -(r0 * u[0] + r1 * u[1] + r2 * u[2]) - weight_sum * v
+            for (r0, r1, r2), v in zip(R_wb.tolist(), self._velocity.tolist())
+        ]
+        # Height rows (z only): y_i = (1 - trust_i) (p_z + (R p_rel,i)_z) against p_foot,z.
+        body_z = X[2, BLOCK_POSITION]
+        self._innovation_heights[:] = [
+            d * (body_z + offset_z) - foot_z
+            for d, offset_z, foot_z in zip(distrust, offsets[2].tolist(), self._feet[2].tolist())
+        ]
         # Correct: K = P C^T S^-1 = (S^-1 C P)^T, S by LU; x and y share the horizontal gain.
         CP = np.matmul(self._C, P, out=self._CP)
-        S = np.matmul(CP, self._C_T, out=self._S)
-        self._S_diag += r_diag
-        gain_T = np.linalg.solve(S, CP)
-        X[0:2] += innovation[0:2].dot(gain_T[HORIZONTAL])
-        X[2] += innovation[2].dot(gain_T[VERTICAL])
+        np.matmul(CP, self._C_T, out=self._S)
+        self._S_diag += self._r_diag
+        gain_T = np.linalg.solve(self._S, CP)
+        self._X_horizontal += self._innovation_horizontal.dot(gain_T[HORIZONTAL])
+        X[2] += self._innovation[2].dot(gain_T[VERTICAL])
         P -= np.matmul(gain_T.transpose(0, 2, 1), CP, out=self._P_work)
         np.add(P, P.transpose(0, 2, 1), out=self._P_work)
         np.multiply(self._P_work, 0.5, out=P)

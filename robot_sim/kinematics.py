@@ -66,3 +66,27 @@ def inverse_kinematics(geometry: LegGeometry, position: np.ndarray) -> np.ndarra
     q_knee = np.arccos(cos_knee)
     q_hip = np.arctan2(x, reach) - np.arctan2(l3 * np.sin(q_knee), l2 + l3 * np.cos(q_knee))
     return np.stack([q_abad, q_hip, q_knee], axis=1)
+
+
+def shank_angular_velocity(q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+    """(4, 3) angular velocity of each shank relative to the trunk, in the body frame.
+
+    Ab/ad turns about body +x; hip and knee turn about -y of the ab/ad frame, which is the body
+    y axis rotated by the ab/ad angle about x.
+    """
+    sagittal_rate = qd[:, 1] + qd[:, 2]
+    c1, s1 = np.cos(q[:, 0]), np.sin(q[:, 0])
+    return np.stack([qd[:, 0], -sagittal_rate * c1, -sagittal_rate * s1], axis=1)
+
+
+def contact_point(foot_rel_body: np.ndarray, foot_vel_rel_body: np.ndarray, shank_rate: np.ndarray,
+                  down_body: np.ndarray, foot_radius_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Position and velocity (4, 3), relative to the trunk in the body frame, of each foot's lowest point.
+
+    On a foot sphere rolling without slip this material point is at rest on the ground, while the
+    sphere's centre moves by (shank rate x radius): using it removes a rolling bias of about
+    r v / L (0.04 to 0.07 m/s at 1 m/s) from the leg-odometry velocity. ``down_body`` is world -z
+    expressed in the body frame.
+    """
+    offset = foot_radius_m * down_body
+    return foot_rel_body + offset, foot_vel_rel_body + np.cross(shank_rate, offset)

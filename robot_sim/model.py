@@ -137,6 +137,9 @@ def build_mjcf(config: RobotConfig, water_box: WaterBoxConfig | None = None) -> 
     legs = "".join(_leg_mjcf(config, leg) for leg in range(len(LEG_NAMES)))
     payload = water_box_mjcf(water_box, lz / 2) if water_box is not None and water_box.enabled else ""
     mu = config.ground_friction
+    # Both geoms of a contact carry the same parameters: MuJoCo mixes the two geoms' values.
+    solref = f"{config.contact_solref_time_s} 1"
+    solimp = _vec(config.contact_solimp)
     return f"""<mujoco model="mini_cheetah">
   <compiler angle="radian" fusestatic="true" autolimits="true"/>
   <option timestep="{config.physics_dt_s}" integrator="implicitfast" cone="pyramidal"/>
@@ -144,7 +147,7 @@ def build_mjcf(config: RobotConfig, water_box: WaterBoxConfig | None = None) -> 
     <geom contype="0" conaffinity="0" rgba="0.3 0.3 0.35 1"/>
     <default class="visual"><geom contype="0" conaffinity="0" group="1" density="0"/></default>
     <default class="foot"><geom type="sphere" contype="1" conaffinity="0" condim="3" friction="{mu} 0.005 0.0001"
-      solref="{config.contact_solref_time_s} 1" density="0" rgba="0.1 0.1 0.1 1"/></default>
+      solref="{solref}" solimp="{solimp}" density="0" rgba="0.1 0.1 0.1 1"/></default>
   </default>
   <visual><global offwidth="960" offheight="540"/></visual>
   <asset>
@@ -154,12 +157,12 @@ def build_mjcf(config: RobotConfig, water_box: WaterBoxConfig | None = None) -> 
   <worldbody>
     <light pos="0 0 3" dir="0 0 -1" directional="true"/>
     <geom name="ground" type="plane" size="0 0 0.05" material="grid" contype="2" conaffinity="1"
-          condim="3" friction="{mu} 0.005 0.0001"/>
+          condim="3" friction="{mu} 0.005 0.0001" solref="{solref}" solimp="{solimp}"/>
     <body name="trunk" pos="0 0 {STAND_UP_START_HEIGHT_M}">
       <freejoint name="root"/>
       {_inertial(body.mass_kg, np.array(body.com_m), body.inertia)}
       <geom name="trunk" type="box" size="{_vec([lx / 2, ly / 2, lz / 2])}" contype="1" conaffinity="0"
-            condim="3" density="0" rgba="0.55 0.55 0.6 1"/>
+            condim="3" density="0" solref="{solref}" solimp="{solimp}" rgba="0.55 0.55 0.6 1"/>
       <site name="imu" pos="0 0 0" size="0.01"/>
       {_trunk_rotors(config)}{legs}{payload}
     </body>

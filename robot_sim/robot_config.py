@@ -77,4 +77,5 @@ class RobotConfig:
     hip_range_rad: tuple[float, float] = (-5.0, 5.0)
     knee_range_rad: tuple[float, float] = (0.12, 2.9)  # no-flip lower bound; folded pose upper bound
     physics_dt_s: float = 0.001
-    contact_solref_time_s: float = 0.005  # MuJoCo contact stiffness time constant
+    contact_solref_time_s: float = 0.004  # MuJoCo contact time constant (s), critically damped
+    contact_solimp: tuple[float, float, float] = (0.99, 0.999, 0.001)  # MuJoCo impedance: nearly hard ground

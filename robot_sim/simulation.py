@@ -14,8 +14,8 @@ import numpy as np
 
 from robot_sim.constants import NUM_LEGS
 from robot_sim.disturbances import DisturbanceSchedule
-from robot_sim.estimator import StateEstimate, StateEstimator
-from robot_sim.kinematics import foot_position_and_jacobian
+from robot_sim.estimator import StateEstimate, StateEstimator, quat_to_rotation
+from robot_sim.kinematics import contact_point, foot_position_and_jacobian, shank_angular_velocity
 from robot_sim.leg_control import leg_torques
 from robot_sim.locomotion import ConvexMpcLocomotion
 from robot_sim.plant import GroundTruth, Plant
@@ -74,6 +74,7 @@ class Simulation:
         self.plant = Plant(robot, water_box, scenario.imu, self.rng)
         self.geometry = robot.geometry
         self.hip_positions = robot.geometry.hip_positions()
+        self.foot_radius = robot.foot_radius_m
         self.estimator = StateEstimator(scenario.estimator)
         self.locomotion = ConvexMpcLocomotion(scenario.locomotion, robot.geometry, self.control_dt)
         self.stand_up = StandUp(scenario.stand_up, robot.geometry, self.control_dt)
@@ -128,8 +129,12 @@ class Simulation:
         foot_rel_body = self.hip_positions + foot_leg
         gait = self.locomotion.gait
         phase = np.full(NUM_LEGS, STAND_UP_CONTACT_PHASE) if standing_up else gait.stance_progress()
+        down_body = -quat_to_rotation(sensors.imu_quat_wxyz)[2]  # world -z in the body frame
+        contact_rel, contact_vel = contact_point(
+            foot_rel_body, foot_vel, shank_angular_velocity(sensors.joint_angle_rad, sensors.joint_speed_rps),
+            down_body, self.foot_radius)
         estimate = self.estimator.update(sensors.imu_quat_wxyz, sensors.gyro_rps, sensors.accel_mps2,
-                                         foot_rel_body, foot_vel, phase)
+                                         contact_rel, contact_vel, phase)
         total = command + delta
         if standing_up:
             leg_command = self.stand_up.step(foot_leg)

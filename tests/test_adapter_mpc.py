@@ -6,7 +6,16 @@ import numpy as np
 import pytest
 
 from adapter.dmdc import DmdcModel
-from adapter.dmdc_mpc import DmdcMpc, MpcConfig, MpcStatus, build_dmdc_mpc, condensed_matrices, state_weight_matrix, weight_root
+from adapter.tick_benchmark import PART_NAMES, run_tick_benchmark
+from adapter.dmdc_mpc import (
+    DmdcMpc,
+    MpcConfig,
+    MpcStatus,
+    build_dmdc_mpc,
+    condensed_matrices,
+    state_weight_matrix,
+    weight_root,
+)
 
 # Unstable (eigenvalue 1.15), controllable 3-state, 2-input system.
 UNSTABLE_A = np.array([[1.15, 0.2, 0.0], [0.0, 0.95, 0.1], [0.0, 0.0, 0.9]])
@@ -33,7 +42,8 @@ def riccati_tape(A, B, Q, R, horizon, initial_state):
 
 
 def make_mpc(bound=BOUND, **config):
-    return DmdcMpc(UNSTABLE_A, UNSTABLE_B, STATE_WEIGHT, OFFSET_WEIGHT, bound, MpcConfig(horizon_steps=HORIZON, **config))
+    config = MpcConfig(horizon_steps=HORIZON, **config)
+    return DmdcMpc(UNSTABLE_A, UNSTABLE_B, STATE_WEIGHT, OFFSET_WEIGHT, bound, config)
 
 
 def test_condensed_matrices_match_a_brute_force_stacking():
@@ -61,7 +71,10 @@ def test_unconstrained_solutions_match_riccati_when_no_bound_is_active():
     result = mpc.solve(initial_state)
     assert result.status is MpcStatus.SOLVED
     assert result.tape.shape == (HORIZON, 2)
-    assert np.allclose(result.tape, expected, atol=1e-5)
+    assert result.refined
+    assert np.allclose(result.tape, expected, atol=1e-10)
+    rough = make_mpc(refine_active_set=False).solve(initial_state)
+    assert np.allclose(rough.tape, expected, atol=1e-4) and not rough.refined
 
 
 def test_closed_loop_drives_the_unstable_system_to_zero_within_bounds():
@@ -79,6 +92,30 @@ def test_closed_loop_drives_the_unstable_system_to_zero_within_bounds():
     assert np.linalg.norm(state) < 1e-4
 
 
+def projected_gradient_tape(mpc_problem, initial_state, bound, iterations=20_000):
+    """Box-QP minimiser by projected gradient descent on the condensed problem (independent of OSQP)."""
+    hessian, linear_map = mpc_problem
+    linear_term = linear_map @ initial_state
+    step = 1.0 / np.max(np.linalg.eigvalsh(hessian))
+    stacked_bound = np.tile(bound, HORIZON)
+    offsets = np.zeros(linear_term.size)
+    for _ in range(iterations):
+        offsets = np.clip(offsets - step * (hessian @ offsets + linear_term), -stacked_bound, stacked_bound)
+    return offsets.reshape(HORIZON, -1)
+
+
+def test_solution_with_active_bounds_matches_projected_gradient():
+    initial_state = np.array([1.0, -0.5, 0.5])
+    problem = condensed_matrices(
+        UNSTABLE_A, UNSTABLE_B, weight_root(STATE_WEIGHT), np.kron(np.eye(HORIZON), OFFSET_WEIGHT), HORIZON
+    )
+    expected = projected_gradient_tape(problem, initial_state, BOUND)
+    result = make_mpc().solve(initial_state)
+    assert np.sum(np.isclose(np.abs(expected), 0.4)) >= 2  # several bounds active
+    assert result.refined
+    assert np.allclose(result.tape, expected, atol=1e-8)
+
+
 def test_set_model_gives_the_same_solution_as_a_fresh_build():
     mpc = make_mpc()
     initial_state = np.array([0.6, 0.2, -0.4])
@@ -86,7 +123,7 @@ def test_set_model_gives_the_same_solution_as_a_fresh_build():
     new_a = UNSTABLE_A + 0.05 * np.eye(3)
     mpc.set_model(new_a, UNSTABLE_B)
     fresh = DmdcMpc(new_a, UNSTABLE_B, STATE_WEIGHT, OFFSET_WEIGHT, BOUND, MpcConfig(horizon_steps=HORIZON))
-    assert np.allclose(mpc.solve(initial_state).tape, fresh.solve(initial_state).tape, atol=1e-5)
+    assert np.allclose(mpc.solve(initial_state).tape, fresh.solve(initial_state).tape, atol=1e-10)
     assert np.allclose(mpc.solve_unconstrained(initial_state), fresh.solve_unconstrained(initial_state), atol=1e-12)
     with pytest.raises(ValueError, match="shapes"):
         mpc.set_model(np.eye(4), UNSTABLE_B)
@@ -121,3 +158,9 @@ def test_build_for_a_30_state_embedding_model():
     assert result.status is MpcStatus.SOLVED
     assert result.tape.shape == (config.horizon_steps, 3)
     assert np.all(np.abs(result.tape) <= np.array(config.max_offset))
+
+
+def test_tick_benchmark_runs_every_part():
+    medians = run_tick_benchmark(num_ticks=20)
+    assert set(medians) == set(PART_NAMES)
+    assert all(medians[name] > 0.0 for name in PART_NAMES)  # timings themselves are never asserted

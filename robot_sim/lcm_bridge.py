@@ -1,0 +1,176 @@
+"""The robot side's LCM edge: the only robot module that knows the wire types.
+
+Outgoing: ``state_message`` turns a ``RobotState`` and the mux's playback into robot_state_t;
+``ground_truth_message`` turns ``GroundTruth`` into ground_truth_t (debug channel only).
+Incoming: ``RobotLink`` subscribes to operator commands and adapter tapes, decodes them into the
+plain ``OperatorCommand`` and ``CommandTape`` and hands them to callbacks. Bad packets are counted
+per channel and reason in ``RobotLink.bad_input`` and logged rate-limited; they never raise.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import lcm
+import numpy as np
+
+from lcm_types import channels
+from lcm_types.cheetah_lcm import command_tape_t, ground_truth_t, robot_state_t, velocity_command_t
+from lcm_types.receiving import BadInputLog, handle_pending
+from robot_sim.command_mux import CommandTape, MuxOutput
+from robot_sim.plant import GroundTruth
+from robot_sim.simulation import RobotState, RobotStatus
+
+__all__ = ["ClockMode", "CommandTape", "OperatorCommand", "RobotLink", "ground_truth_message", "state_message",
+           "wire_status"]
+
+
+class ClockMode(enum.IntEnum):
+    """How the robot process paces itself; values are robot_state_t.CLOCK_*."""
+
+    REALTIME = robot_state_t.CLOCK_REAL_TIME
+    FAST = robot_state_t.CLOCK_AS_FAST_AS_POSSIBLE
+    LOCKSTEP = robot_state_t.CLOCK_LOCKSTEP
+
+
+_WIRE_STATUS = {
+    RobotStatus.OK: robot_state_t.STATUS_OK,
+    RobotStatus.STANDING_UP: robot_state_t.STATUS_STANDING_UP,
+    RobotStatus.FALLEN: robot_state_t.STATUS_FALLEN,
+    RobotStatus.ESTOP: robot_state_t.STATUS_ESTOP,
+}
+
+
+def wire_status(status: RobotStatus) -> int:
+    """robot_state_t.STATUS_* of a simulation status (the two enums number differently)."""
+    return _WIRE_STATUS[status]
+
+
+@dataclass(frozen=True)
+class OperatorCommand:
+    """An operator velocity command u with its switches (decoded velocity_command_t)."""
+
+    utime: int  # operator clock when set, us
+    sequence: int
+    command: np.ndarray  # (3,) [omega_z rad/s, v_x m/s, v_y m/s], heading frame
+    flags: int  # velocity_command_t.FLAG_* bits
+
+    @property
+    def estop(self) -> bool:
+        """Whether the operator pressed the emergency stop."""
+        return bool(self.flags & velocity_command_t.FLAG_ESTOP)
+
+
+def state_flags(playback: MuxOutput, resent: bool = False, overrun: bool = False) -> int:
+    """robot_state_t.flags for one published state."""
+    flags = 0
+    flags |= robot_state_t.FLAG_TAPE_PLAYING if playback.tape_playing else 0
+    flags |= robot_state_t.FLAG_TAPE_EXPIRED if playback.tape_expired else 0
+    flags |= robot_state_t.FLAG_TAPE_REJECTED if playback.tape_rejected else 0
+    flags |= robot_state_t.FLAG_RESENT if resent else 0
+    flags |= robot_state_t.FLAG_DEADLINE_OVERRUN if overrun else 0
+    return flags
+
+
+def state_message(state: RobotState, utime: int, sequence: int, playback: MuxOutput, clock_mode: ClockMode,
+                  flags: int, status: RobotStatus | None = None) -> robot_state_t:
+    """The robot_state_t of one control tick; ``status`` overrides the simulation's (e-stop)."""
+    estimate = state.estimate
+    message = robot_state_t()
+    message.utime, message.sequence = int(utime), int(sequence)
+    message.p = estimate.position.tolist()
+    message.vWorld = estimate.velocity_world.tolist()
+    message.vBody = estimate.velocity_body.tolist()
+    message.rpy = estimate.rpy.tolist()
+    message.omegaBody = estimate.omega_body.tolist()
+    message.omegaWorld = estimate.omega_world.tolist()
+    message.quat = estimate.quat_wxyz.tolist()
+    message.contact_phase = np.asarray(state.contact_phase, dtype=float).tolist()
+    message.stance_progress = np.asarray(state.stance_progress, dtype=float).tolist()
+    message.command_operator = np.asarray(state.command_operator, dtype=float).tolist()
+    message.command_total = np.asarray(state.command_total, dtype=float).tolist()
+    message.tape_sequence, message.tape_step = int(playback.tape_sequence), int(playback.tape_step)
+    message.status = wire_status(state.status if status is None else status)
+    message.clock_mode = int(clock_mode)
+    message.flags = int(flags)
+    return message
+
+
+def ground_truth_message(truth: GroundTruth, utime: int, sequence: int, disturbance_force_world: np.ndarray,
+                         disturbance_torque_world: np.ndarray, gravity_world: np.ndarray) -> ground_truth_t:
+    """The ground_truth_t of one control tick (debug channel)."""
+    message = ground_truth_t()
+    message.utime, message.sequence = int(utime), int(sequence)
+    message.position_world = truth.position_m.tolist()
+    message.quat = truth.quat_wxyz.tolist()
+    message.velocity_world = truth.velocity_world_mps.tolist()
+    message.velocity_body = truth.velocity_body_mps.tolist()
+    message.angular_velocity_world = truth.omega_world_rps.tolist()
+    message.angular_velocity_body = truth.omega_body_rps.tolist()
+    message.foot_contact = [bool(contact) for contact in truth.foot_contact]
+    message.disturbance_force_world = np.asarray(disturbance_force_world, dtype=float).tolist()
+    message.disturbance_torque_world = np.asarray(disturbance_torque_world, dtype=float).tolist()
+    message.gravity_world = np.asarray(gravity_world, dtype=float).tolist()
+    return message
+
+
+def decode_operator(message: velocity_command_t) -> OperatorCommand:
+    """Plain operator command of a decoded velocity_command_t."""
+    return OperatorCommand(int(message.utime), int(message.sequence), np.array(message.command, dtype=float),
+                           int(message.flags))
+
+
+def decode_tape(message: command_tape_t) -> CommandTape:
+    """Plain tape of a decoded command_tape_t (validated later by the command mux)."""
+    delta = np.array(message.delta_u, dtype=float).reshape(message.num_steps, command_tape_t.COMMAND_SIZE)
+    return CommandTape(int(message.sequence), int(message.answers_sequence), int(message.answers_utime),
+                       float(message.step_s), delta, int(message.policy))
+
+
+class RobotLink:
+    """The robot process's LCM endpoint: publishes state, receives operator commands and tapes."""
+
+    def __init__(self, url: str, on_operator: Callable[[OperatorCommand], None],
+                 on_tape: Callable[[CommandTape], None], bad_input: BadInputLog | None = None):
+        self.lcm = lcm.LCM(url)
+        self.bad_input = bad_input or BadInputLog()
+        self._on_operator, self._on_tape = on_operator, on_tape
+        self.received = {channels.OPERATOR_COMMAND: 0, channels.ADAPTER_TAPE: 0}
+        self._subscriptions = [
+            self.lcm.subscribe(channels.OPERATOR_COMMAND, self._handle_operator),
+            self.lcm.subscribe(channels.ADAPTER_TAPE, self._handle_tape),
+        ]
+
+    def _handle_operator(self, channel: str, data: bytes) -> None:
+        """Decode an operator command or count it as bad."""
+        message = self.bad_input.decode(channel, velocity_command_t, data)
+        if message is not None:
+            self.received[channel] += 1
+            self._on_operator(decode_operator(message))
+
+    def _handle_tape(self, channel: str, data: bytes) -> None:
+        """Decode a tape or count it as bad."""
+        message = self.bad_input.decode(channel, command_tape_t, data)
+        if message is not None:
+            self.received[channel] += 1
+            self._on_tape(decode_tape(message))
+
+    def publish_state(self, message: robot_state_t) -> None:
+        """Send one state on the state_estimator channel."""
+        self.lcm.publish(channels.STATE_ESTIMATOR, message.encode())
+
+    def publish_ground_truth(self, message: ground_truth_t) -> None:
+        """Send one ground-truth sample on its debug channel."""
+        self.lcm.publish(channels.GROUND_TRUTH, message.encode())
+
+    def handle(self, timeout_s: float = 0.0) -> int:
+        """Run the handlers of queued messages, waiting up to ``timeout_s`` for the first."""
+        return handle_pending(self.lcm, timeout_s)
+
+    def close(self) -> None:
+        """Unsubscribe (the LCM object closes when collected)."""
+        for subscription in self._subscriptions:
+            self.lcm.unsubscribe(subscription)
+        self._subscriptions = []
