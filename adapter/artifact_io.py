@@ -40,10 +40,17 @@ def write_artifact(
         np.savez(
             handle,
             **{KIND_KEY: np.array(kind), FORMAT_VERSION_KEY: np.array(format_version)},
-            **{METADATA_KEY: np.array(json.dumps(dict(metadata), sort_keys=True))},
+            **{METADATA_KEY: np.array(json.dumps(dict(metadata), sort_keys=True, default=_to_json))},
             **{name: np.asarray(value) for name, value in arrays.items()},
         )
     return path
+
+
+def _to_json(value: object) -> object:
+    """JSON form of numpy scalars and arrays found in metadata."""
+    if isinstance(value, (np.generic, np.ndarray)):
+        return value.tolist()
+    raise TypeError(f"metadata value {value!r} of type {type(value).__name__} is not JSON-serialisable")
 
 
 def read_artifact(

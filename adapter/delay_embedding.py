@@ -85,7 +85,7 @@ def embed_sequence(errors: np.ndarray, n_delays: int = DEFAULT_NUM_DELAYS) -> np
     return np.concatenate(ages, axis=1)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # holds arrays: compare fields explicitly
 class Snapshots:
     """DMDc regression data (paper eq. 2), one column per transition ``z_t, du_t -> z_{t+1}``."""
 

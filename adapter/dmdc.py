@@ -30,7 +30,7 @@ DMDC_REMEDY = "refit the model with adapter.dmdc.fit_dmdc and save it with adapt
 CovarianceForm = Literal["gram", "inverse_gram"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # holds arrays: compare fields explicitly
 class DmdcModel:
     """Error-system model: A (n, n), B (n, m), the fit data's Gram matrix Z Z^T (n+m, n+m), metadata."""
 

@@ -59,7 +59,7 @@ class MpcConfig:
     refine_active_set: bool = True  # re-solve exactly on OSQP's active set (our own polish, silent)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # holds arrays: compare fields explicitly
 class MpcResult:
     """A control tape (H, m) with the solve's status."""
 

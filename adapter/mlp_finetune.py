@@ -18,7 +18,7 @@ quantity the MLP was trained to predict).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -35,19 +35,27 @@ PAPER_MLP_MEASUREMENT_NOISE = 1e3  # R2_MLP = 1e3 (m/s)^2 (paper 3.4.3)
 
 @dataclass(frozen=True)
 class FinetuneConfig:
-    """Form, features and filter settings of the MLP last-layer finetuning."""
+    """Form, features and filter settings of the MLP last-layer finetuning (flat, so YAML stays simple)."""
 
     form: FinetuneForm = "correction"
     use_bias_feature: bool = True
-    initial_variance: float = PAPER_INITIAL_VARIANCE  # P0 = initial_variance * I
-    rls: RlsConfig = field(
-        default_factory=lambda: RlsConfig(
-            process_noise=PAPER_MLP_PROCESS_NOISE, measurement_noise=PAPER_MLP_MEASUREMENT_NOISE
+    initial_variance: float = PAPER_INITIAL_VARIANCE  # P0 = initial_variance * I, (m/s)^2 per unit feature^2
+    process_noise: float = PAPER_MLP_PROCESS_NOISE  # k of R1 = k I
+    measurement_noise: float = PAPER_MLP_MEASUREMENT_NOISE  # R2, (m/s)^2
+    max_covariance_trace: float | None = None  # None: the RLS default cap (a multiple of trace(P0))
+    frozen: bool = False  # start with updates off
+
+    def rls_config(self) -> RlsConfig:
+        """The recursive least-squares settings of this finetuner."""
+        return RlsConfig(
+            process_noise=self.process_noise,
+            measurement_noise=self.measurement_noise,
+            max_covariance_trace=self.max_covariance_trace,
+            frozen=self.frozen,
         )
-    )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # holds arrays: compare fields explicitly
 class SteadyStateEstimate:
     """One tick's MLP output: the estimate used by the adapter, the pretrained one and the features."""
 
@@ -68,7 +76,7 @@ class FinetunedSteadyStateEstimator:
         self.filter = RecursiveLeastSquares(
             initial_weights=np.zeros((num_features, OUTPUT_DIM)),
             initial_covariance=config.initial_variance * np.eye(num_features),
-            config=config.rls,
+            config=config.rls_config(),
         )
 
     @property

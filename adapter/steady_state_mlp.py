@@ -129,7 +129,7 @@ class SteadyStateMlp(nn.Module):
         return sum(parameter.numel() for parameter in self.parameters() if parameter.requires_grad)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # holds arrays
 class _NumpyLayer:
     """One hidden layer of the numpy copy: affine, optional ReLU, optional LayerNorm (gain, shift)."""
 

@@ -36,7 +36,7 @@ class TrainConfig:
     seed: int = 0
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # holds arrays: compare fields explicitly
 class EpisodeSplit:
     """Episode ids of each part."""
 
@@ -45,7 +45,7 @@ class EpisodeSplit:
     test: np.ndarray
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # holds arrays: compare fields explicitly
 class MaeReport:
     """Per-episode mean absolute errors and the paper's max-over-episodes metric (raw units)."""
 
@@ -55,7 +55,7 @@ class MaeReport:
     max_episode_mae_per_component: np.ndarray  # (3,): max over episodes, per component
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # holds arrays: compare fields explicitly
 class TrainResult:
     """The trained model (best validation checkpoint), the split and the metrics."""
 

@@ -24,6 +24,10 @@ BLOCK_STATES = 2 + NUM_LEGS
 ROW_OFFSETS, ROW_VELOCITY, ROW_HEIGHTS = slice(0, NUM_LEGS), NUM_LEGS, slice(NUM_LEGS + 1, 2 * NUM_LEGS + 1)
 BLOCK_ROWS = 2 * NUM_LEGS + 1
 HORIZONTAL, VERTICAL = 0, 1  # covariance blocks: x and y share one, z has its own
+COVARIANCE_SIZE = BLOCK_STATES * BLOCK_STATES
+NOISE_SCALES = NUM_LEGS + 1  # per-foot suspicion factors, fused velocity variance
+PRIOR_INPUTS = COVARIANCE_SIZE + NOISE_SCALES + 1  # [vec P, noise scales, 1]
+PRIOR_OUTPUTS = COVARIANCE_SIZE + BLOCK_ROWS * BLOCK_STATES + BLOCK_ROWS * BLOCK_ROWS  # P^-, C P^-, S
 
 
 @dataclass(frozen=True)
@@ -76,22 +80,30 @@ class StateEstimate:
     foot_positions_world: np.ndarray  # (4, 3) m, KF foot states in leg order
 
 
-def quat_to_rotation(quat_wxyz: np.ndarray) -> np.ndarray:
-    """Body-to-world rotation matrix of a (not necessarily unit) quaternion (w, x, y, z)."""
-    w, x, y, z = np.asarray(quat_wxyz, dtype=float).tolist()
+def _rotation_rows(w: float, x: float, y: float, z: float) -> list[list[float]]:
+    """Rows of the body-to-world rotation of a (not necessarily unit) quaternion."""
     s = 2.0 / (w * w + x * x + y * y + z * z)
-    return np.array([
+    return [
         [1.0 - s * (y * y + z * z), s * (x * y - w * z), s * (x * z + w * y)],
         [s * (x * y + w * z), 1.0 - s * (x * x + z * z), s * (y * z - w * x)],
         [s * (x * z - w * y), s * (y * z + w * x), 1.0 - s * (x * x + y * y)],
-    ])
+    ]
+
+
+def _rpy_of_rows(rows: list[list[float]]) -> list[float]:
+    """ZYX roll, pitch, yaw of rotation rows R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    (r00, _, _), (r10, _, _), (r20, r21, r22) = rows
+    return [math.atan2(r21, r22), math.asin(max(-1.0, min(1.0, -r20))), math.atan2(r10, r00)]
+
+
+def quat_to_rotation(quat_wxyz: np.ndarray) -> np.ndarray:
+    """Body-to-world rotation matrix of a (not necessarily unit) quaternion (w, x, y, z)."""
+    return np.array(_rotation_rows(*np.asarray(quat_wxyz, dtype=float).tolist()))
 
 
 def rotation_to_rpy(R_wb: np.ndarray) -> np.ndarray:
     """ZYX Euler angles (roll, pitch, yaw) in rad of R_wb = Rz(yaw) Ry(pitch) Rx(roll)."""
-    (r00, _, _), (r10, _, _), (r20, r21, r22) = np.asarray(R_wb, dtype=float).tolist()
-    pitch = math.asin(max(-1.0, min(1.0, -r20)))
-    return np.array([math.atan2(r21, r22), pitch, math.atan2(r10, r00)])
+    return np.array(_rpy_of_rows(np.asarray(R_wb, dtype=float).tolist()))
 
 
 def _trust(phase: float, trust_window: float) -> float:
@@ -145,10 +157,10 @@ class OrientationEstimator:
 
     def update(self, quat_wxyz: np.ndarray, gyro: np.ndarray, accel: np.ndarray) -> OrientationEstimate:
         """Orientation from the IMU quaternion, gyro (rad/s, body) and specific force (m/s^2, body)."""
-        return self._step(*self._inputs.load((quat_wxyz, gyro, accel)))
+        return OrientationEstimate(*self._step(*self._inputs.load((quat_wxyz, gyro, accel))))
 
-    def _step(self, quat_wxyz: np.ndarray, gyro: np.ndarray, accel: np.ndarray) -> OrientationEstimate:
-        """Update from inputs already checked for shape and finiteness."""
+    def _step(self, quat_wxyz: np.ndarray, gyro: np.ndarray, accel: np.ndarray) -> tuple[np.ndarray, ...]:
+        """OrientationEstimate fields from inputs already checked for shape and finiteness."""
         w, x, y, z = quat_wxyz.tolist()
         norm = math.sqrt(w * w + x * x + y * y + z * z)
         if norm == 0.0:
@@ -158,11 +170,12 @@ class OrientationEstimator:
             self._initial_half_yaw = (math.cos(half_yaw), math.sin(half_yaw))
         c, s = self._initial_half_yaw
         # q(yaw0)^-1 (x) q, with q(yaw0) = (c, 0, 0, s).
-        quat = np.array([c * w + s * z, c * x + s * y, c * y - s * x, c * z - s * w]) / norm
-        R_wb = quat_to_rotation(quat)
+        quat = [(c * w + s * z) / norm, (c * x + s * y) / norm, (c * y - s * x) / norm, (c * z - s * w) / norm]
+        rows = _rotation_rows(*quat)
+        R_wb = np.array(rows)
         accel_world = R_wb.dot(accel)
         accel_world -= GRAVITY_WORLD_MPS2
-        return OrientationEstimate(R_wb, rotation_to_rpy(R_wb), quat, gyro.copy(), R_wb.dot(gyro), accel_world)
+        return R_wb, np.array(_rpy_of_rows(rows)), np.array(quat), gyro.copy(), R_wb.dot(gyro), accel_world
 
 
 class LinearKFEstimator:
@@ -181,38 +194,37 @@ class LinearKFEstimator:
 
     def __init__(self, config: EstimatorConfig):
         self._config = config
-        dt = config.dt_s
         self._A = np.eye(BLOCK_STATES)
-        self._A[BLOCK_POSITION, BLOCK_VELOCITY] = dt
-        self._A_T = self._A.T.copy()
+        self._A[BLOCK_POSITION, BLOCK_VELOCITY] = config.dt_s
         self._C = np.zeros((2, BLOCK_ROWS, BLOCK_STATES))
         self._C[:, ROW_OFFSETS, BLOCK_POSITION] = 1.0
         self._C[:, ROW_OFFSETS, BLOCK_FEET] = -np.eye(NUM_LEGS)
         self._C[:, ROW_VELOCITY, BLOCK_VELOCITY] = 1.0
         self._C[VERTICAL, ROW_HEIGHTS, BLOCK_FEET] = np.eye(NUM_LEGS)
-        self._C_T = self._C.transpose(0, 2, 1).copy()
-        self._q_body = [dt / 20.0 * config.imu_process_noise_position, dt * 9.8 / 20.0 * config.imu_process_noise_velocity]
-        self._r_offsets = [config.foot_sensor_noise_position] * NUM_LEGS
-        self._r_padding = [self.PADDING_VARIANCE] * NUM_LEGS
-        self._noise = np.zeros(BLOCK_STATES + 2 * BLOCK_ROWS)  # this tick's Q and R diagonals
-        self._q_diag = self._noise[:BLOCK_STATES]  # same for both blocks
-        self._r_diag = self._noise[BLOCK_STATES:].reshape(2, BLOCK_ROWS)
-        self._feet_minus_body = np.zeros((BLOCK_STATES, NUM_LEGS))  # X @ this = p_foot - p_body
-        self._feet_minus_body[BLOCK_POSITION] = -1.0
-        self._feet_minus_body[BLOCK_FEET] = np.eye(NUM_LEGS)
-        self._X = np.zeros((3, BLOCK_STATES))  # rows x, y, z; columns p_body, v_body, feet
-        self._position, self._velocity, self._feet = self._X[:, 0], self._X[:, 1], self._X[:, BLOCK_FEET]
-        self._P = np.zeros((2, BLOCK_STATES, BLOCK_STATES))  # horizontal (x and y), vertical (z)
-        self._P_diag = self._P.reshape(2, -1)[:, :: BLOCK_STATES + 1]
-        self._P_work = np.empty_like(self._P)
-        self._CP = np.empty((2, BLOCK_ROWS, BLOCK_STATES))
-        self._S = np.empty((2, BLOCK_ROWS, BLOCK_ROWS))
-        self._S_diag = self._S.reshape(2, -1)[:, :: BLOCK_ROWS + 1]
-        self._innovation = np.zeros((3, BLOCK_ROWS))  # rows x, y, z; x and y height rows stay 0
-        self._innovation_offsets = self._innovation[:, ROW_OFFSETS]
-        self._innovation_velocity = self._innovation[:, ROW_VELOCITY]
+        self._feet_minus_body_T = -self._C[VERTICAL, ROW_OFFSETS].T  # X @ this = p_foot - p_body
+        # State rows x, y, z and a zero pad row, so the two blocks batch as (2 blocks, 2 rows).
+        self._X = np.zeros((4, BLOCK_STATES))
+        self._X_blocks = self._X.reshape(2, 2, BLOCK_STATES)
+        self._X_axes, self._body = self._X[:3], self._X[:3, : BLOCK_VELOCITY + 1]
+        self._innovation = np.zeros((4, BLOCK_ROWS))  # x and y height rows and the pad row stay 0
+        self._innovation_blocks = self._innovation.reshape(2, 2, BLOCK_ROWS)
+        self._innovation_offsets = self._innovation[:3, ROW_OFFSETS]
+        self._innovation_velocity = self._innovation[:3, ROW_VELOCITY]
         self._innovation_heights = self._innovation[2, ROW_HEIGHTS]
-        self._X_horizontal, self._innovation_horizontal = self._X[0:2], self._innovation[0:2]
+        self._correction = np.empty((2, 2, BLOCK_STATES))
+        # Input of the tabulated prior step: covariance blocks, this tick's noise scales, 1.
+        self._prior_input = np.zeros((2, PRIOR_INPUTS))
+        self._prior_input[:, -1] = 1.0
+        self._P = self._prior_input[:, :COVARIANCE_SIZE].reshape(2, BLOCK_STATES, BLOCK_STATES)
+        self._P_diag = self._prior_input[:, : COVARIANCE_SIZE : BLOCK_STATES + 1]
+        self._noise_scales = self._prior_input[:, COVARIANCE_SIZE:-1]
+        self._prior_map = self._tabulate_prior_map()
+        self._prior_output = np.empty((2, PRIOR_OUTPUTS))
+        gain_rows = COVARIANCE_SIZE + BLOCK_ROWS * BLOCK_STATES
+        self._P_prior = self._prior_output[:, :COVARIANCE_SIZE].reshape(2, BLOCK_STATES, BLOCK_STATES)
+        self._CP = self._prior_output[:, COVARIANCE_SIZE:gain_rows].reshape(2, BLOCK_ROWS, BLOCK_STATES)
+        self._S = self._prior_output[:, gain_rows:].reshape(2, BLOCK_ROWS, BLOCK_ROWS)
+        self._P_work = np.empty((2, BLOCK_STATES, BLOCK_STATES))
         self._inputs = _InputBuffer({
             "R_wb": (3, 3), "omega_body": (3,), "accel_world": (3,), "foot_rel_body": (NUM_LEGS, 3),
             "foot_vel_rel_body": (NUM_LEGS, 3), "contact_phase": (NUM_LEGS,),
@@ -220,34 +232,58 @@ class LinearKFEstimator:
         self._feet_input = self._inputs.rows("foot_rel_body", 2 * NUM_LEGS)
         self.reset(np.zeros(3))
 
+    def _tabulate_prior_map(self) -> np.ndarray:
+        """(2, PRIOR_INPUTS, PRIOR_OUTPUTS): [vec P, noise scales, 1] to [vec P^-, vec C P^-, vec S].
+
+        P^- = A P A^T + Q, C P^- and S = C P^- C^T + R are linear in that input (Q and R are
+        diagonal and linear in the noise scales), so evaluating them on each unit input gives the
+        matrix, and one product per tick does the prior step.
+        """
+        c, dt = self._config, self._config.dt_s
+        table = np.empty((2, PRIOR_INPUTS, PRIOR_OUTPUTS))
+        for block in (HORIZONTAL, VERTICAL):
+            for index, unit in enumerate(np.eye(PRIOR_INPUTS)):
+                P = unit[:COVARIANCE_SIZE].reshape(BLOCK_STATES, BLOCK_STATES)
+                suspicion, fused_velocity_variance, one = unit[COVARIANCE_SIZE:-2], unit[-2], unit[-1]
+                q_body = [dt / 20.0 * c.imu_process_noise_position, dt * 9.8 / 20.0 * c.imu_process_noise_velocity]
+                q = np.r_[one * np.array(q_body), dt * c.foot_process_noise_position * suspicion]
+                heights = c.foot_height_sensor_noise * suspicion if block == VERTICAL else one * self.PADDING_VARIANCE
+                r = np.r_[one * np.full(NUM_LEGS, c.foot_sensor_noise_position), fused_velocity_variance,
+                          np.broadcast_to(heights, NUM_LEGS)]
+                P_prior = self._A @ P @ self._A.T + np.diag(q)
+                CP = self._C[block] @ P_prior
+                table[block, index] = np.r_[P_prior.ravel(), CP.ravel(), (CP @ self._C[block].T + np.diag(r)).ravel()]
+        return table
+
     def reset(self, position: np.ndarray, velocity_world: np.ndarray | None = None,
               foot_positions_world: np.ndarray | None = None) -> None:
         """Restart at ``position`` (m) and ``velocity_world`` (m/s, default 0) with P = P0 I.
 
         Feet (4, 3, m, world) default to the ground point directly below the body.
         """
-        self._position[:] = position
-        self._velocity[:] = 0.0 if velocity_world is None else velocity_world
-        self._feet[:] = [[position[0]], [position[1]], [0.0]]
+        X = self._X_axes
+        X[:, BLOCK_POSITION] = position
+        X[:, BLOCK_VELOCITY] = 0.0 if velocity_world is None else velocity_world
+        X[:, BLOCK_FEET] = [[position[0]], [position[1]], [0.0]]
         if foot_positions_world is not None:
-            self._feet[:] = np.asarray(foot_positions_world, dtype=float).T
+            X[:, BLOCK_FEET] = np.asarray(foot_positions_world, dtype=float).T
         self._P[:] = 0.0
         self._P_diag[:] = self._config.initial_covariance
 
     @property
     def position(self) -> np.ndarray:
         """(3,) m, body CoM in the world frame."""
-        return self._position.copy()
+        return self._X_axes[:, BLOCK_POSITION].copy()
 
     @property
     def velocity_world(self) -> np.ndarray:
         """(3,) m/s, body velocity in the world frame."""
-        return self._velocity.copy()
+        return self._X_axes[:, BLOCK_VELOCITY].copy()
 
     @property
     def foot_positions_world(self) -> np.ndarray:
         """(4, 3) m, foot positions in the world frame, leg order FR, FL, HR, HL."""
-        return self._feet.T.copy()
+        return self._X_axes[:, BLOCK_FEET].T.copy()
 
     @property
     def covariance(self) -> np.ndarray:
@@ -270,61 +306,52 @@ class LinearKFEstimator:
         R_wb, omega_body, accel_world, *_, contact_phase = self._inputs.load(arrays)
         self._step(R_wb, omega_body, accel_world, self._feet_input, contact_phase)
 
-    def _update_noise(self, contact_phase: np.ndarray) -> tuple[list[float], list[float]]:
-        """Write this tick's Q and R diagonals (trust law); return fused-velocity weights and 1 - trust."""
+    def _set_noise(self, contact_phase: np.ndarray) -> tuple[list[float], list[float]]:
+        """Write this tick's noise scales (trust law); return fused-velocity weights and 1 - trust."""
         config = self._config
         trust = [_trust(phase, config.trust_window) for phase in contact_phase.tolist()]
         suspicion = [1.0 + config.high_suspect_number * (1.0 - t) for t in trust]
         information = sum([1.0 / s for s in suspicion])  # of the four velocity rows, in 1 / R_velocity
-        foot_process = config.dt_s * config.foot_process_noise_position
-        r_head = self._r_offsets + [config.foot_sensor_noise_velocity / information]
-        self._noise[:] = (
-            self._q_body + [foot_process * s for s in suspicion] + r_head + self._r_padding + r_head
-            + [config.foot_height_sensor_noise * s for s in suspicion]
-        )
+        self._noise_scales[:] = suspicion + [config.foot_sensor_noise_velocity / information]
         return [t / (s * information) for t, s in zip(trust, suspicion)], [1.0 - t for t in trust]
 
     def _step(self, R_wb: np.ndarray, omega_body: np.ndarray, accel_world: np.ndarray,
               feet_body: np.ndarray, contact_phase: np.ndarray) -> None:
         """Update from checked inputs; feet_body (8, 3) stacks foot positions and foot velocities."""
-        X, P = self._X, self._P
-        velocity_weights, distrust = self._update_noise(contact_phase)
-        # Predict: p += dt v, v += dt a, feet constant; P = A P A^T + Q.
-        self._position += self._config.dt_s * self._velocity
-        self._velocity += self._config.dt_s * accel_world
-        np.matmul(self._A, P, out=self._P_work)
-        np.matmul(self._P_work, self._A_T, out=P)
-        self._P_diag += self._q_diag
+        velocity_weights, distrust = self._set_noise(contact_phase)
+        np.matmul(self._prior_input[:, None], self._prior_map, out=self._prior_output[:, None])
+        # Predict the state: p += dt v, v += dt a, feet constant.
+        dt = self._config.dt_s
+        (px, vx), (py, vy), (pz, vz) = self._body.tolist()
+        ax, ay, az = accel_world.tolist()
+        body = [[px + dt * vx, vx + dt * ax], [py + dt * vy, vy + dt * ay], [pz + dt * vz, vz + dt * az]]
+        self._body[:] = body
         # Innovations y - C x per axis, blended by trust against the predicted state.
         offsets = R_wb.dot(feet_body[:NUM_LEGS].T)  # (3, 4): R p_rel, foot minus body in world axes
-        np.subtract(X.dot(self._feet_minus_body), offsets, out=self._innovation_offsets)  # y = -R p_rel
-        # Velocity rows: y_i = v - trust_i (v + R (omega x p_rel,i + v_rel,i)), fused with the weights.
-        # The sum over feet is linear in p_rel and v_rel, so it is taken in the body frame first.
-        (px, py, pz), (vx, vy, vz) = np.matmul(velocity_weights, feet_body.reshape(2, NUM_LEGS, 3)).tolist()
+        np.subtract(self._X_axes.dot(self._feet_minus_body_T), offsets, out=self._innovation_offsets)
+        # Velocity rows y_i = v - trust_i (v + R (omega x p_rel,i + v_rel,i)), fused with the weights;
+        # the weighted sum over feet is linear in p_rel and v_rel, so it is taken first.
+        (qx, qy, qz), (ux, uy, uz) = np.matmul(velocity_weights, feet_body.reshape(2, NUM_LEGS, 3)).tolist()
         wx, wy, wz = omega_body.tolist()
-        u = (wy * pz - wz * py + vx, wz * px - wx * pz + vy, wx * py - wy * px + vz)
+        leg = (wy * qz - wz * qy + ux, wz * qx - wx * qz + uy, wx * qy - wy * qx + uz)
         weight_sum = sum(velocity_weights)
         self._innovation_velocity[:] = [
-            -(r0 * u[0] + r1 * u[1] + r2 * u[2]) - weight_sum * v
-            for (r0, r1, r2), v in zip(R_wb.tolist(), self._velocity.tolist())
+            -(r0 * leg[0] + r1 * leg[1] + r2 * leg[2]) - weight_sum * v
+            for (r0, r1, r2), (_, v) in zip(R_wb.tolist(), body)
         ]
         # Height rows (z only): y_i = (1 - trust_i) (p_z + (R p_rel,i)_z) against p_foot,z.
-        body_z = X[2, BLOCK_POSITION]
         self._innovation_heights[:] = [
-            d * (body_z + offset_z) - foot_z
-            for d, offset_z, foot_z in zip(distrust, offsets[2].tolist(), self._feet[2].tolist())
+            d * (body[2][0] + offset_z) - foot_z
+            for d, offset_z, foot_z in zip(distrust, offsets[2].tolist(), self._X[2, BLOCK_FEET].tolist())
         ]
         # Correct: K = P C^T S^-1 = (S^-1 C P)^T, S by LU; x and y share the horizontal gain.
-        CP = np.matmul(self._C, P, out=self._CP)
-        np.matmul(CP, self._C_T, out=self._S)
-        self._S_diag += self._r_diag
-        gain_T = np.linalg.solve(self._S, CP)
-        self._X_horizontal += self._innovation_horizontal.dot(gain_T[HORIZONTAL])
-        X[2] += self._innovation[2].dot(gain_T[VERTICAL])
-        P -= np.matmul(gain_T.transpose(0, 2, 1), CP, out=self._P_work)
-        np.add(P, P.transpose(0, 2, 1), out=self._P_work)
-        np.multiply(self._P_work, 0.5, out=P)
-        horizontal = P[HORIZONTAL]  # det(P[0:2, 0:2]) = P_xx P_yy, and P_xx = P_yy
+        gain_T = np.linalg.solve(self._S, self._CP)
+        self._X_blocks += np.matmul(self._innovation_blocks, gain_T, out=self._correction)
+        np.matmul(gain_T.transpose(0, 2, 1), self._CP, out=self._P_work)
+        np.subtract(self._P_prior, self._P_work, out=self._P_work)
+        np.add(self._P_work, self._P_work.transpose(0, 2, 1), out=self._P)
+        self._P *= 0.5
+        horizontal = self._P[HORIZONTAL]  # det(P[0:2, 0:2]) = P_xx P_yy, and P_xx = P_yy
         if horizontal[0, 0] ** 2 > HORIZONTAL_DET_LIMIT_M4:
             horizontal[0, 1:] = 0.0
             horizontal[1:, 0] = 0.0
@@ -353,14 +380,9 @@ class StateEstimator:
         """Estimate from one IMU sample (wxyz, rad/s, m/s^2 specific force) and the leg kinematics."""
         arrays = (imu_quat, gyro, accel, foot_rel_body, foot_vel_rel_body, contact_phase)
         quat, gyro, accel, *_, contact_phase = self._inputs.load(arrays)
-        orientation = self.orientation._step(quat, gyro, accel)
-        R_wb = orientation.R_wb
-        self.kf._step(R_wb, orientation.omega_body, orientation.accel_world, self._feet_input, contact_phase)
-        state = self.kf._X.T.copy()  # rows p_body, v_body, feet
-        return StateEstimate(
-            position=state[BLOCK_POSITION], velocity_world=state[BLOCK_VELOCITY],
-            velocity_body=state[BLOCK_VELOCITY].dot(R_wb), rpy=orientation.rpy,
-            omega_body=orientation.omega_body, omega_world=orientation.omega_world,
-            quat_wxyz=orientation.quat_wxyz, R_wb=R_wb, accel_world=orientation.accel_world,
-            foot_positions_world=state[BLOCK_FEET],
-        )
+        R_wb, rpy, quat, omega_body, omega_world, accel_world = self.orientation._step(quat, gyro, accel)
+        self.kf._step(R_wb, omega_body, accel_world, self._feet_input, contact_phase)
+        state = self.kf._X_axes.T.copy()  # rows p_body, v_body, feet
+        velocity = state[BLOCK_VELOCITY]
+        return StateEstimate(state[BLOCK_POSITION], velocity, velocity.dot(R_wb), rpy, omega_body, omega_world,
+                             quat, R_wb, accel_world, state[BLOCK_FEET])

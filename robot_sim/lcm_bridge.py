@@ -18,13 +18,13 @@ import numpy as np
 
 from lcm_types import channels
 from lcm_types.cheetah_lcm import command_tape_t, ground_truth_t, robot_state_t, velocity_command_t
-from lcm_types.receiving import BadInputLog, handle_pending
+from lcm_types.receiving import REJECTED, BadInputLog, handle_pending
 from robot_sim.command_mux import CommandTape, MuxOutput
 from robot_sim.plant import GroundTruth
 from robot_sim.simulation import RobotState, RobotStatus
 
-__all__ = ["ClockMode", "CommandTape", "OperatorCommand", "RobotLink", "ground_truth_message", "state_message",
-           "wire_status"]
+__all__ = ["ClockMode", "CommandTape", "OperatorCommand", "RobotLink", "ground_truth_message", "mark_resent",
+           "state_flags", "state_message", "wire_status"]
 
 
 class ClockMode(enum.IntEnum):
@@ -72,6 +72,12 @@ def state_flags(playback: MuxOutput, resent: bool = False, overrun: bool = False
     flags |= robot_state_t.FLAG_RESENT if resent else 0
     flags |= robot_state_t.FLAG_DEADLINE_OVERRUN if overrun else 0
     return flags
+
+
+def mark_resent(message: robot_state_t) -> robot_state_t:
+    """The same state flagged as a lockstep resend (same sequence and utime)."""
+    message.flags |= robot_state_t.FLAG_RESENT
+    return message
 
 
 def state_message(state: RobotState, utime: int, sequence: int, playback: MuxOutput, clock_mode: ClockMode,
@@ -156,6 +162,11 @@ class RobotLink:
         if message is not None:
             self.received[channel] += 1
             self._on_tape(decode_tape(message))
+
+    def record_rejected_tape(self, tape: CommandTape, reason: str) -> None:
+        """Count a decoded tape that the command mux would not play."""
+        self.bad_input.record(channels.ADAPTER_TAPE, f"{REJECTED}_{reason}",
+                              f"tape {tape.sequence} answering state {tape.answers_sequence}: {reason}")
 
     def publish_state(self, message: robot_state_t) -> None:
         """Send one state on the state_estimator channel."""

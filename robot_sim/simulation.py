@@ -7,6 +7,7 @@ returns what the robot publishes. Same scenario and seed give the same trajector
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 from dataclasses import dataclass
 
@@ -145,6 +146,8 @@ class Simulation:
         torque = leg_torques(leg_command, sensors.joint_angle_rad, sensors.joint_speed_rps, foot_leg, foot_vel,
                              jacobian).ravel()
         self._physics(torque)
+        if self.fall is not None:
+            state = dataclasses.replace(state, status=RobotStatus.FALLEN, fall_reason=self.fall)
         self.state = state
         return state
 

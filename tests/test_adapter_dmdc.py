@@ -102,6 +102,10 @@ def test_dmdc_recovers_a_known_system_exactly_from_noise_free_segments():
     assert np.max(np.abs(model.A - A)) < 1e-8
     assert np.max(np.abs(model.B - B)) < 1e-8
     assert model.metadata["rank"] == STATE_DIM + INPUT_DIM
+    states, offsets, ids = simulate_segments(A, B, num_segments=2, length=3, rng=rng)
+    # the last sample of each segment has no successor, so it is not a regressor
+    regressors = np.concatenate([states, offsets], axis=1)[[0, 1, 3, 4]]
+    assert np.allclose(fit_dmdc(snapshot_matrices(states, offsets, ids)).gram, regressors.T @ regressors)
 
 
 def test_dmdc_is_close_under_process_noise_and_ridge_shrinks():

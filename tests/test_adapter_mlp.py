@@ -9,7 +9,6 @@ from torch import nn
 
 from adapter.artifact_io import ArtifactFileError, write_artifact
 from adapter.mlp_finetune import FinetuneConfig, FinetunedSteadyStateEstimator
-from adapter.rls import RlsConfig
 from adapter.steady_state_mlp import (
     MLP_FILE_KIND,
     MLP_FORMAT_VERSION,
@@ -78,8 +77,8 @@ def test_numpy_path_matches_torch():
 def test_correction_finetuning_starts_at_the_pretrained_output_and_learns_an_offset():
     fast = MlpNumpy(random_model(seed=5))
     rng = np.random.default_rng(6)
-    fast_rls = RlsConfig(process_noise=0.0, measurement_noise=1e-2)
-    estimator = FinetunedSteadyStateEstimator(fast, FinetuneConfig(form="correction", rls=fast_rls))
+    quick = FinetuneConfig(form="correction", process_noise=0.0, measurement_noise=1e-2)
+    estimator = FinetunedSteadyStateEstimator(fast, quick)
     observation = rng.normal(0.5, 2.0, 77)
     first = estimator.estimate(observation)
     assert np.array_equal(first.velocity, fast.predict(observation))

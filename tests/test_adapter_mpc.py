@@ -77,8 +77,9 @@ def test_unconstrained_solutions_match_riccati_when_no_bound_is_active():
     assert np.allclose(rough.tape, expected, atol=1e-4) and not rough.refined
 
 
-def test_closed_loop_drives_the_unstable_system_to_zero_within_bounds():
-    mpc = make_mpc()
+@pytest.mark.parametrize("refine", [True, False])
+def test_closed_loop_drives_the_unstable_system_to_zero_within_bounds(refine):
+    mpc = make_mpc(refine_active_set=refine)
     state = np.array([1.0, -0.5, 0.5])
     applied = []
     for _ in range(80):
@@ -87,7 +88,7 @@ def test_closed_loop_drives_the_unstable_system_to_zero_within_bounds():
         applied.append(result.tape[0])
         state = UNSTABLE_A @ state + UNSTABLE_B @ result.tape[0]
     applied = np.array(applied)
-    assert np.all(np.abs(applied) <= BOUND + 1e-12)
+    assert np.all(np.abs(applied) <= BOUND)  # exactly, even when OSQP lands a hair outside
     assert np.any(np.isclose(np.abs(applied), BOUND, atol=1e-6))  # the limits were active early on
     assert np.linalg.norm(state) < 1e-4
 

@@ -1,0 +1,254 @@
+"""The robot process's loop driver: one simulation tick, one published state, paced by the clock mode.
+
+Each control tick: take the latest operator command, add the tape's delta_u (command mux), step
+the simulation, publish robot_state_t with utime = simulation time and sequence = tick index.
+Every ``adapter_period_s`` of robot time (a "lockstep point") the state is the one the adapter
+answers. Clock modes:
+
+- realtime: monotonic deadlines (``DeadlinePacer``); messages are handled while waiting in select.
+- fast: no waiting; queued messages are handled once per tick.
+- lockstep: at every lockstep point the loop waits, with a timeout, for the tape answering that
+  state (and, with ``sync_operator``, for an operator command stamped at or after it); on a timeout
+  it resends the state flagged RESENT, and after the resends it counts a miss and goes on with the
+  operator command alone. After ``max_consecutive_misses`` misses the adapter is taken as gone and
+  the loop runs free until a tape arrives again. Messages are only handled at lockstep points, so
+  a run with the same seed, adapter and timeline is deterministic.
+
+The loop owns the clock (wall time for pacing and the round-trip figures only); the simulation
+and the mux take robot time as an argument.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from robot_sim.command_mux import VALIDATION_FAILURES, CommandMux, CommandMuxConfig, CommandTape, TapeOutcome
+from robot_sim.lcm_bridge import (ClockMode, OperatorCommand, RobotLink, ground_truth_message, mark_resent,
+                                  state_flags, state_message)
+from robot_sim.pacing import DeadlinePacer
+from robot_sim.robot_loop_stats import LoopStats
+from robot_sim.simulation import RobotStatus, Simulation
+
+MICROSECONDS_PER_SECOND = 1_000_000
+
+
+@dataclass(frozen=True)
+class RobotLoopConfig:
+    """Timing of the robot process loop (section ``robot_process`` of a link profile)."""
+
+    adapter_period_s: float = 0.02  # the adapter answers one state per period: lockstep points
+    lockstep_timeout_s: float = 0.1  # wait for an answer before resending the state
+    lockstep_resends: int = 3  # resends of one state before counting a miss
+    max_consecutive_misses: int = 3  # then the adapter is taken as gone until a tape arrives
+    startup_wait_s: float = 30.0  # lockstep: how long the first state waits for the adapter
+    max_catch_up_ticks: int = 10  # realtime: deadlines given up beyond this lag
+    receive_buffer_bytes: int = 2_097_152  # LCM recv_buf_size when running faster than real time
+    report_every_s: float = 2.0  # robot time between progress lines (0: none)
+    command_mux: CommandMuxConfig = field(default_factory=CommandMuxConfig)
+
+
+class RobotLoop:
+    """Runs a simulation against LCM in one of the three clock modes."""
+
+    def __init__(self, sim: Simulation, link_factory: Callable[..., RobotLink], mode: ClockMode,
+                 config: RobotLoopConfig, ground_truth: bool = False, sync_operator: bool = False,
+                 stop_requested: Callable[[], bool] = lambda: False, log: Callable[[str], None] = print):
+        self.sim, self.mode, self.config = sim, mode, config
+        self.ground_truth, self.sync_operator = ground_truth, sync_operator
+        self._stop_requested, self._log = stop_requested, log
+        self.dt_us = round(sim.control_dt * MICROSECONDS_PER_SECOND)
+        self.ticks_per_answer = _whole_ticks(config.adapter_period_s, sim.control_dt)
+        self.mux = CommandMux(config.command_mux)
+        self.link = link_factory(on_operator=self._on_operator, on_tape=self._on_tape)
+        self.stats = LoopStats()
+        self._operator: OperatorCommand | None = None
+        self._estop = False
+        self._now_us = 0
+        self._latest_answer = -1
+        self._adapter_absent = False
+        self._operator_absent = False
+        self._published_at: dict[int, float] = {}
+
+    # ---- incoming -------------------------------------------------------------------------
+    def _on_operator(self, command: OperatorCommand) -> None:
+        """Latest operator command wins; an e-stop latches."""
+        self._operator = command
+        self._operator_absent = False
+        if command.estop and not self._estop:
+            self._estop = True
+            self._log("operator e-stop: commands zeroed, tapes ignored")
+
+    def _on_tape(self, tape: CommandTape) -> None:
+        """Offer a tape to the mux and note which state it answers."""
+        first_answer = tape.answers_sequence > self._latest_answer
+        if first_answer:
+            self._latest_answer = tape.answers_sequence
+            sent = self._published_at.pop(tape.answers_sequence, None)
+            if sent is not None:
+                self.stats.roundtrip_ms.append((time.perf_counter() - sent) * 1000.0)
+        if self._adapter_absent:
+            self._adapter_absent = False
+            self._log(f"adapter back at robot time {self._now_us / MICROSECONDS_PER_SECOND:.3f} s")
+        if self._estop:
+            return
+        outcome = self.mux.offer(tape, self._now_us)
+        if outcome in VALIDATION_FAILURES or outcome in (TapeOutcome.FROM_FUTURE, TapeOutcome.STALE):
+            self.link.record_rejected_tape(tape, outcome.value)
+
+    # ---- the loop -------------------------------------------------------------------------
+    def run(self, duration_s: float) -> LoopStats:
+        """Run ``duration_s`` of robot time (or until a fall or a stop request)."""
+        total_ticks = round(duration_s * MICROSECONDS_PER_SECOND / self.dt_us)
+        pacer = DeadlinePacer(self.sim.control_dt, self.config.max_catch_up_ticks)
+        overran = False
+        started = time.perf_counter()
+        pacer.start(time.monotonic())
+        for tick in range(total_ticks):
+            if self._stop_requested():
+                self.stats.stopped_early = True
+                break
+            message = self._tick(tick, overran)
+            if self.sim.fallen:
+                self.stats.fell = True
+                self.stats.fall_reason = str(self.sim.fall)
+                break
+            overran = self._after_tick(tick, message, pacer)
+        self.stats.wall_s = time.perf_counter() - started
+        self.stats.robot_time_s = self.stats.ticks * self.sim.control_dt
+        self.stats.pacing = pacer.stats
+        self.stats.finish(self.mux, self.link)
+        return self.stats
+
+    def _tick(self, tick: int, overran: bool):
+        """Command, simulate and publish one control tick; returns the published message."""
+        self._now_us = tick * self.dt_us
+        if self.mode is ClockMode.FAST:
+            self.link.handle(0.0)
+        operator = np.zeros(3) if (self._operator is None or self._estop) else self._operator.command
+        playback = self.mux.command(operator, self._now_us)
+        truth = self.sim.ground_truth() if self.ground_truth else None
+        state = self.sim.step(operator, playback.delta_u)
+        utime = round(state.time_s * MICROSECONDS_PER_SECOND)
+        if utime != self._now_us:
+            raise RuntimeError(f"simulation time {state.time_s} s does not match tick {tick} ({self._now_us} us)")
+        status = RobotStatus.FALLEN if self.sim.fallen else (RobotStatus.ESTOP if self._estop else None)
+        message = state_message(state, utime, tick, playback, self.mode, state_flags(playback, overrun=overran),
+                                status)
+        if tick % self.ticks_per_answer == 0:
+            self._published_at[tick] = time.perf_counter()
+        self.link.publish_state(message)
+        if truth is not None:
+            self.link.publish_ground_truth(ground_truth_message(truth, utime, tick, *_disturbance(self.sim)))
+        self.stats.count_tick(playback, state)
+        self._report(state, playback)
+        return message
+
+    def _after_tick(self, tick: int, message, pacer: DeadlinePacer) -> bool:
+        """Lockstep wait or real-time pacing after a published tick; returns whether it overran."""
+        if self.mode is ClockMode.LOCKSTEP and tick % self.ticks_per_answer == 0:
+            self._lockstep_wait(message, first=tick == 0)
+        if self.mode is not ClockMode.REALTIME:
+            return False
+        start_next_s, overran = pacer.finish_tick(time.monotonic())
+        self._wait_until(start_next_s)
+        return overran
+
+    def _wait_until(self, monotonic_s: float) -> None:
+        """Handle messages in select until ``monotonic_s`` (no busy loop); at least one poll."""
+        self.link.handle(0.0)
+        while not self._stop_requested():
+            remaining_s = monotonic_s - time.monotonic()
+            if remaining_s <= 0.0:
+                return
+            self.link.handle(remaining_s)
+
+    # ---- lockstep -------------------------------------------------------------------------
+    def _lockstep_wait(self, message, first: bool) -> None:
+        """Wait for the answer to ``message``; resend on timeouts; count a miss when none comes."""
+        stats, config = self.stats, self.config
+        sequence, utime = message.sequence, message.utime
+        stats.lockstep_points += 1
+        if self._adapter_absent:
+            self.link.handle(0.0)
+            stats.misses += 1
+            return
+        resends = math.ceil(config.startup_wait_s / config.lockstep_timeout_s) if first else config.lockstep_resends
+        waited = time.perf_counter()
+        for attempt in range(resends + 1):
+            if self._wait_for(lambda: self._ready(sequence, utime), config.lockstep_timeout_s):
+                break
+            if attempt < resends and not self._stop_requested():
+                self.link.publish_state(mark_resent(message))
+                stats.resends += 1
+        stats.lockstep_wait_s += time.perf_counter() - waited
+        self._score_answer(sequence, utime)
+
+    def _ready(self, sequence: int, utime: int) -> bool:
+        """Whether the answer (and, when synced, the operator) for this lockstep point is in."""
+        return self._latest_answer >= sequence and self._operator_synced(utime)
+
+    def _operator_synced(self, utime: int) -> bool:
+        """True unless operator sync is on and the operator has not caught up with ``utime``."""
+        if not self.sync_operator or self._operator_absent:
+            return True
+        return self._operator is not None and self._operator.utime >= utime
+
+    def _wait_for(self, condition: Callable[[], bool], timeout_s: float) -> bool:
+        """Handle messages until ``condition()`` or the timeout; returns the condition."""
+        deadline_s = time.monotonic() + timeout_s
+        while not condition():
+            remaining_s = deadline_s - time.monotonic()
+            if remaining_s <= 0.0 or self._stop_requested():
+                return condition()
+            self.link.handle(remaining_s)
+        return True
+
+    def _score_answer(self, sequence: int, utime: int) -> None:
+        """Count the lockstep point as answered or missed, and notice a peer that went away."""
+        stats = self.stats
+        if self._latest_answer >= sequence:
+            stats.answered += 1
+            stats.consecutive_misses = 0
+        else:
+            stats.misses += 1
+            stats.consecutive_misses += 1
+            if stats.consecutive_misses >= self.config.max_consecutive_misses:
+                self._adapter_absent = True
+                self._log(f"no adapter answer for {stats.consecutive_misses} lockstep points: running on the "
+                          f"operator command alone until a tape arrives")
+        if not self._operator_synced(utime):
+            stats.operator_late += 1
+            self._operator_absent = True
+            self._log("operator did not follow robot time: operator sync suspended until it sends again")
+
+    # ---- progress -------------------------------------------------------------------------
+    def _report(self, state, playback) -> None:
+        """A progress line every ``report_every_s`` of robot time."""
+        every_us = round(self.config.report_every_s * MICROSECONDS_PER_SECOND)
+        if every_us <= 0 or self._now_us % every_us:
+            return
+        velocity = state.estimate.velocity_body
+        tape = f"tape {playback.tape_sequence}" if playback.tape_playing else (
+            "tape expired" if playback.tape_expired else "no tape")
+        self._log(f"t={state.time_s:6.2f} s  u=[{', '.join(f'{v:+.2f}' for v in state.command_total)}]  "
+                  f"v_body=[{velocity[0]:+.2f}, {velocity[1]:+.2f}]  {tape}  status={state.status.name}")
+
+
+def _whole_ticks(period_s: float, control_dt_s: float) -> int:
+    """Control ticks in one adapter period, or ValueError naming both."""
+    ratio = period_s / control_dt_s
+    if ratio < 1 or abs(ratio - round(ratio)) > 1e-9:
+        raise ValueError(f"adapter period {period_s} s is not a whole number of control ticks of {control_dt_s} s")
+    return int(round(ratio))
+
+
+def _disturbance(sim: Simulation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """External trunk force and torque (world frame) and gravity, from the simulator, for ground truth."""
+    plant = sim.plant
+    wrench = plant.data.xfrc_applied[plant.trunk_id]
+    return wrench[:3].copy(), wrench[3:].copy(), plant.model.opt.gravity.copy()

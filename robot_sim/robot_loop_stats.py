@@ -1,0 +1,117 @@
+"""Counters of one robot process run and the summary it prints (a JSON line that tests parse)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from robot_sim.command_mux import CommandMux, MuxOutput, TapeOutcome
+from robot_sim.pacing import PacingStats
+from robot_sim.simulation import RobotState
+
+SUMMARY_JSON_PREFIX = "robot summary json: "
+MS_PER_S = 1000.0
+
+
+def percentile_ms(values: list[float], percent: float) -> float | None:
+    """Percentile of a list of milliseconds, None when empty."""
+    return float(np.percentile(values, percent)) if values else None
+
+
+@dataclass
+class LoopStats:
+    """What a robot run counted."""
+
+    ticks: int = 0
+    robot_time_s: float = 0.0
+    wall_s: float = 0.0
+    lockstep_points: int = 0
+    answered: int = 0
+    misses: int = 0
+    consecutive_misses: int = 0
+    resends: int = 0
+    operator_late: int = 0
+    lockstep_wait_s: float = 0.0
+    tape_ticks: int = 0
+    expired_ticks: int = 0
+    max_abs_delta_u: float = 0.0
+    fell: bool = False
+    fall_reason: str | None = None
+    stopped_early: bool = False
+    roundtrip_ms: list[float] = field(default_factory=list)
+    pacing: PacingStats = field(default_factory=PacingStats)
+    final_state: RobotState | None = None
+    tapes_accepted: int = 0
+    tape_rejections: dict[str, int] = field(default_factory=dict)
+    tape_expirations: int = 0
+    bad_messages: dict[str, dict[str, int]] = field(default_factory=dict)
+    received: dict[str, int] = field(default_factory=dict)
+
+    def count_tick(self, playback: MuxOutput, state: RobotState) -> None:
+        """Count one published tick."""
+        self.ticks += 1
+        self.tape_ticks += playback.tape_playing
+        self.expired_ticks += playback.tape_expired
+        self.max_abs_delta_u = max(self.max_abs_delta_u, float(np.max(np.abs(playback.delta_u))))
+        self.final_state = state
+
+    def finish(self, mux: CommandMux, link: Any) -> None:
+        """Copy the mux's and the link's counters at the end of the run."""
+        self.tapes_accepted = mux.outcomes[TapeOutcome.ACCEPTED]
+        self.tape_rejections = mux.rejection_counts()
+        self.tape_expirations = mux.expirations
+        self.bad_messages = link.bad_input.by_channel()
+        self.received = dict(link.received)
+
+    def as_dict(self, mode_name: str) -> dict[str, Any]:
+        """The summary as plain JSON-able values."""
+        final = self.final_state
+        return {
+            "mode": mode_name, "ticks": self.ticks, "robot_time_s": round(self.robot_time_s, 6),
+            "wall_s": round(self.wall_s, 3),
+            "realtime_factor": round(self.robot_time_s / self.wall_s, 3) if self.wall_s > 0 else None,
+            "overruns": self.pacing.overruns, "dropped_ticks": self.pacing.dropped_ticks,
+            "worst_lateness_ms": round(self.pacing.worst_lateness_s * MS_PER_S, 3),
+            "lockstep_points": self.lockstep_points, "answered": self.answered, "misses": self.misses,
+            "resends": self.resends, "operator_late": self.operator_late,
+            "lockstep_wait_s": round(self.lockstep_wait_s, 3),
+            "tapes_accepted": self.tapes_accepted, "tape_rejections": self.tape_rejections,
+            "tape_expirations": self.tape_expirations, "tape_ticks": self.tape_ticks,
+            "expired_ticks": self.expired_ticks, "max_abs_delta_u": self.max_abs_delta_u,
+            "roundtrip_count": len(self.roundtrip_ms),
+            "roundtrip_ms_p50": percentile_ms(self.roundtrip_ms, 50), "roundtrip_ms_p99": percentile_ms(self.roundtrip_ms, 99),
+            "bad_messages": self.bad_messages, "bad_total": sum(sum(k.values()) for k in self.bad_messages.values()),
+            "received": self.received, "fell": self.fell, "fall_reason": self.fall_reason,
+            "stopped_early": self.stopped_early,
+            "final_position": final.estimate.position.tolist() if final else None,
+            "final_velocity_body": final.estimate.velocity_body.tolist() if final else None,
+        }
+
+    def report(self, mode_name: str) -> str:
+        """Human summary lines followed by the JSON line."""
+        summary = self.as_dict(mode_name)
+        lines = [
+            f"robot summary: {summary['ticks']} ticks, {summary['robot_time_s']:.3f} s robot time in "
+            f"{summary['wall_s']:.2f} s wall ({summary['realtime_factor']}x), mode {mode_name}",
+            f"  overruns {summary['overruns']}, dropped ticks {summary['dropped_ticks']}, "
+            f"worst lateness {summary['worst_lateness_ms']} ms",
+            f"  lockstep points {summary['lockstep_points']}, answered {summary['answered']}, misses "
+            f"{summary['misses']}, resends {summary['resends']}, operator late {summary['operator_late']}",
+            f"  tapes accepted {summary['tapes_accepted']}, rejected {summary['tape_rejections']}, expirations "
+            f"{summary['tape_expirations']}; bad messages {summary['bad_total']} {summary['bad_messages']}",
+            f"  {'FELL: ' + str(summary['fall_reason']) if summary['fell'] else 'walked without falling'}",
+            SUMMARY_JSON_PREFIX + json.dumps(summary, sort_keys=True),
+        ]
+        return "\n".join(lines)
+
+
+def parse_summary(text: str) -> dict[str, Any] | None:
+    """The JSON summary in a robot process's output, or None."""
+    for line in reversed(text.splitlines()):
+        index = line.find(SUMMARY_JSON_PREFIX)
+        if index >= 0:
+            return json.loads(line[index + len(SUMMARY_JSON_PREFIX):])
+    return None

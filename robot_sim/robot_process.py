@@ -1,0 +1,120 @@
+"""The robot process: the simulated Mini Cheetah on LCM, as the real robot would be.
+
+    python -m robot_sim.robot_process --scenario config/scenarios/x.yaml --seed 0 --mode lockstep \
+        --duration 10 [--lcm-url URL] [--config PROFILE] [--ground-truth] [--sync-operator]
+
+Stands the robot up, then publishes robot_state_t on ``state_estimator`` every control tick
+(500 Hz of robot time) and listens to ``operator_command`` and ``adapter_tape``; ground truth goes
+on ``ground_truth`` only with ``--ground-truth``. Prints a summary (and a JSON line) at the end.
+Exit status: 0 walked, 1 fell, 2 start-up failure (multicast, config), 3 error during the run.
+SIGINT and SIGTERM end the run cleanly after the current tick.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import logging
+import signal
+import sys
+import traceback
+
+from robot_sim.lcm_bridge import ClockMode, RobotLink
+from robot_sim.robot_loop import RobotLoop, RobotLoopConfig
+from robot_sim.scenario import load_scenario
+from robot_sim.simulation import build_simulation
+from robot_sim.typed_config import ConfigError
+from tools.lcm_url import add_lcm_url_argument, multicast_self_test, resolve_lcm_url
+from tools.link_profile import load_profile, with_receive_buffer
+
+EXIT_WALKED, EXIT_FELL, EXIT_STARTUP_FAILED, EXIT_RUN_FAILED = 0, 1, 2, 3
+MODES = {"realtime": ClockMode.REALTIME, "fast": ClockMode.FAST, "lockstep": ClockMode.LOCKSTEP}
+PROFILE_SECTION = "robot_process"
+
+
+class StopFlag:
+    """Set by SIGINT/SIGTERM; the loop checks it between ticks."""
+
+    def __init__(self) -> None:
+        self.signal_name: str | None = None
+
+    def __call__(self) -> bool:
+        return self.signal_name is not None
+
+    def install(self) -> None:
+        """Route SIGINT and SIGTERM to this flag."""
+        for number in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(number, self._handle)
+
+    def _handle(self, number: int, _frame) -> None:
+        self.signal_name = signal.Signals(number).name
+
+
+def _say(text: str) -> None:
+    """One line of process output, flushed (the launcher shows it live)."""
+    print(text, flush=True)
+
+
+def run(*, scenario: str | None, seed: int, mode: str, duration_s: float, lcm_url: str | None,
+        profile: str | None = None, ground_truth: bool = False, sync_operator: bool = False) -> int:
+    """Build, self-test, stand up and run the robot; returns the exit status."""
+    try:
+        link_profile = load_profile(profile)
+        loop_config = link_profile.section(PROFILE_SECTION, RobotLoopConfig)
+        sim = build_simulation(load_scenario(scenario), seed)
+    except (ConfigError, OSError) as error:
+        _say(f"robot: configuration error: {error}")
+        return EXIT_STARTUP_FAILED
+    clock_mode = MODES[mode]
+    url = resolve_lcm_url(lcm_url, link_profile.lcm_url)
+    if clock_mode is not ClockMode.REALTIME:
+        url = with_receive_buffer(url, loop_config.receive_buffer_bytes)
+    ok, message = multicast_self_test(url)
+    if not ok:
+        _say(message)
+        return EXIT_STARTUP_FAILED
+    stop = StopFlag()
+    stop.install()
+    sim.reset()
+    _say(f"robot: stood up; {mode} mode, {duration_s:g} s, seed {seed}, LCM {url}")
+    loop = RobotLoop(sim, functools.partial(RobotLink, url), clock_mode, loop_config, ground_truth=ground_truth,
+                     sync_operator=sync_operator, stop_requested=stop, log=_say)
+    try:
+        stats = loop.run(duration_s)
+    except Exception:  # noqa: BLE001 - report any failure of the run with its traceback, then exit non-zero
+        _say("robot: error during the run:\n" + traceback.format_exc())
+        return EXIT_RUN_FAILED
+    finally:
+        loop.link.close()
+    if stop():
+        _say(f"robot: stopped by {stop.signal_name}")
+    _say(stats.report(mode))
+    return EXIT_FELL if stats.fell else EXIT_WALKED
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command-line options."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default=None, help="scenario YAML (default: the base configs)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--mode", choices=sorted(MODES), default="realtime")
+    parser.add_argument("--duration", type=float, default=10.0, help="robot time to run, s")
+    add_lcm_url_argument(parser)
+    parser.add_argument("--config", default=None, help="link profile YAML (e.g. config/real_robot.yaml)")
+    parser.add_argument("--ground-truth", action="store_true", help="also publish the ground_truth debug channel")
+    parser.add_argument("--sync-operator", action="store_true",
+                        help="lockstep: also wait for an operator command stamped with robot time")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Parse arguments and run the robot process."""
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="robot: %(message)s")
+    return run(scenario=args.scenario, seed=args.seed, mode=args.mode, duration_s=args.duration,
+               lcm_url=args.lcm_url, profile=args.config, ground_truth=args.ground_truth,
+               sync_operator=args.sync_operator)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
