@@ -58,6 +58,11 @@ class DisturbanceSchedule:
         """Forget which impulses have fired."""
         self._next_impulse = 0
 
+    @property
+    def active(self) -> bool:
+        """Whether anything can still happen: a gravity field or an impulse not yet fired."""
+        return self.config.gravity.enabled or self._next_impulse < len(self._impulses)
+
     def gravity(self, time_s: float) -> np.ndarray | None:
         """Gravity vector at time t, or None when the field is constant (not enabled)."""
         if not self.config.gravity.enabled:

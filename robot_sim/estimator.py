@@ -108,12 +108,16 @@ def rotation_to_rpy(R_wb: np.ndarray) -> np.ndarray:
 
 def _trust(phase: float, trust_window: float) -> float:
     """Contact trust of one foot: phase / window early in stance, (1 - phase) / window late, else 1."""
-    return min(max(min(phase, 1.0 - phase) / trust_window, 0.0), 1.0)
+    ramp = (phase if phase < 0.5 else 1.0 - phase) / trust_window
+    return 0.0 if ramp < 0.0 else ramp if ramp < 1.0 else 1.0
 
 
 def contact_trust(contact_phase: np.ndarray, trust_window: float) -> np.ndarray:
     """Per-foot contact trust in [0, 1] from stance progress (0 in swing, capped at 1)."""
-    return np.array([_trust(phase, trust_window) for phase in np.asarray(contact_phase, float).tolist()])
+    phase = np.asarray(contact_phase, dtype=float)
+    if not np.isfinite(phase).all():
+        raise ValueError(f"contact_phase contains NaN or inf: {phase.tolist()}")
+    return np.array([_trust(value, trust_window) for value in phase.tolist()])
 
 
 class _InputBuffer:
@@ -206,6 +210,7 @@ class LinearKFEstimator:
         self._X = np.zeros((4, BLOCK_STATES))
         self._X_blocks = self._X.reshape(2, 2, BLOCK_STATES)
         self._X_axes, self._body = self._X[:3], self._X[:3, : BLOCK_VELOCITY + 1]
+        self._feet_z = self._X[2, BLOCK_FEET]
         self._innovation = np.zeros((4, BLOCK_ROWS))  # x and y height rows and the pad row stay 0
         self._innovation_blocks = self._innovation.reshape(2, 2, BLOCK_ROWS)
         self._innovation_offsets = self._innovation[:3, ROW_OFFSETS]
@@ -331,7 +336,7 @@ class LinearKFEstimator:
         np.subtract(self._X_axes.dot(self._feet_minus_body_T), offsets, out=self._innovation_offsets)
         # Velocity rows y_i = v - trust_i (v + R (omega x p_rel,i + v_rel,i)), fused with the weights;
         # the weighted sum over feet is linear in p_rel and v_rel, so it is taken first.
-        (qx, qy, qz), (ux, uy, uz) = np.matmul(velocity_weights, feet_body.reshape(2, NUM_LEGS, 3)).tolist()
+        (qx, qy, qz), (ux, uy, uz) = np.dot(velocity_weights, feet_body.reshape(2, NUM_LEGS, 3)).tolist()
         wx, wy, wz = omega_body.tolist()
         leg = (wy * qz - wz * qy + ux, wz * qx - wx * qz + uy, wx * qy - wy * qx + uz)
         weight_sum = sum(velocity_weights)
@@ -342,7 +347,7 @@ class LinearKFEstimator:
         # Height rows (z only): y_i = (1 - trust_i) (p_z + (R p_rel,i)_z) against p_foot,z.
         self._innovation_heights[:] = [
             d * (body[2][0] + offset_z) - foot_z
-            for d, offset_z, foot_z in zip(distrust, offsets[2].tolist(), self._X[2, BLOCK_FEET].tolist())
+            for d, offset_z, foot_z in zip(distrust, offsets[2].tolist(), self._feet_z.tolist())
         ]
         # Correct: K = P C^T S^-1 = (S^-1 C P)^T, S by LU; x and y share the horizontal gain.
         gain_T = np.linalg.solve(self._S, self._CP)

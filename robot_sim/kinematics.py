@@ -37,20 +37,26 @@ def foot_position_and_jacobian(geometry: LegGeometry, q: np.ndarray) -> tuple[np
     """Foot positions (4, 3) in the leg frames and Jacobians (4, 3, 3) from joint angles q (4, 3)."""
     l1 = (geometry.abad_link_m + geometry.knee_y_offset_m) * SIDE_SIGN
     l2, l3 = geometry.thigh_m, geometry.shank_m
-    s1, c1 = np.sin(q[:, 0]), np.cos(q[:, 0])
-    s2, c2 = np.sin(q[:, 1]), np.cos(q[:, 1])
-    s23, c23 = np.sin(q[:, 1] + q[:, 2]), np.cos(q[:, 1] + q[:, 2])
-    reach = l3 * c23 + l2 * c2  # length of the leg projected into its sagittal plane
-    position = np.stack([l3 * s23 + l2 * s2, l1 * c1 + reach * s1, l1 * s1 - reach * c1], axis=1)
+    angles = q.copy()
+    angles[:, 2] += q[:, 1]  # columns: abad, hip, hip + knee
+    sines, cosines = np.sin(angles), np.cos(angles)
+    s1, s2, s23 = sines.T
+    c1, c2, c23 = cosines.T
+    reach = l3 * c23 + l2 * c2  # leg length projected into its sagittal plane
+    forward = l3 * s23 + l2 * s2
+    position = np.empty((q.shape[0], 3))
+    position[:, 0] = forward
+    position[:, 1] = l1 * c1 + reach * s1
+    position[:, 2] = l1 * s1 - reach * c1
     jacobian = np.empty((q.shape[0], 3, 3))
     jacobian[:, 0, 0] = 0.0
-    jacobian[:, 0, 1] = l3 * c23 + l2 * c2
+    jacobian[:, 0, 1] = reach
     jacobian[:, 0, 2] = l3 * c23
-    jacobian[:, 1, 0] = reach * c1 - l1 * s1
-    jacobian[:, 1, 1] = -(l3 * s23 + l2 * s2) * s1
+    jacobian[:, 1, 0] = -position[:, 2]
+    jacobian[:, 1, 1] = -forward * s1
     jacobian[:, 1, 2] = -l3 * s23 * s1
-    jacobian[:, 2, 0] = l1 * c1 + reach * s1
-    jacobian[:, 2, 1] = (l3 * s23 + l2 * s2) * c1
+    jacobian[:, 2, 0] = position[:, 1]
+    jacobian[:, 2, 1] = forward * c1
     jacobian[:, 2, 2] = l3 * s23 * c1
     return position, jacobian
 
@@ -75,8 +81,11 @@ def shank_angular_velocity(q: np.ndarray, qd: np.ndarray) -> np.ndarray:
     y axis rotated by the ab/ad angle about x.
     """
     sagittal_rate = qd[:, 1] + qd[:, 2]
-    c1, s1 = np.cos(q[:, 0]), np.sin(q[:, 0])
-    return np.stack([qd[:, 0], -sagittal_rate * c1, -sagittal_rate * s1], axis=1)
+    rate = np.empty_like(qd)
+    rate[:, 0] = qd[:, 0]
+    rate[:, 1] = -sagittal_rate * np.cos(q[:, 0])
+    rate[:, 2] = -sagittal_rate * np.sin(q[:, 0])
+    return rate
 
 
 def contact_point(foot_rel_body: np.ndarray, foot_vel_rel_body: np.ndarray, shank_rate: np.ndarray,
@@ -88,5 +97,11 @@ def contact_point(foot_rel_body: np.ndarray, foot_vel_rel_body: np.ndarray, shan
     r v / L (0.04 to 0.07 m/s at 1 m/s) from the leg-odometry velocity. ``down_body`` is world -z
     expressed in the body frame.
     """
-    offset = foot_radius_m * down_body
-    return foot_rel_body + offset, foot_vel_rel_body + np.cross(shank_rate, offset)
+    ox, oy, oz = (foot_radius_m * down_body).tolist()
+    wx, wy, wz = shank_rate.T
+    rolling = np.empty_like(shank_rate)  # shank_rate x offset, written out: np.cross is slow on small arrays
+    rolling[:, 0] = wy * oz - wz * oy
+    rolling[:, 1] = wz * ox - wx * oz
+    rolling[:, 2] = wx * oy - wy * ox
+    rolling += foot_vel_rel_body
+    return foot_rel_body + (ox, oy, oz), rolling

@@ -94,6 +94,8 @@ class Plant:
         self.joint_qpos = np.array([j.qposadr[0] for j in joints])
         self.joint_qvel = np.array([j.dofadr[0] for j in joints])
         self.actuator_ids = np.array([model.actuator(name).id for name in joint_names()])
+        self._joint_qvel_slice = _as_slice(self.joint_qvel)
+        self._actuator_slice = _as_slice(self.actuator_ids)
         root = model.joint("root")
         self.root_qpos, self.root_qvel = root.qposadr[0], root.dofadr[0]
         self.trunk_id = model.body("trunk").id
@@ -132,8 +134,8 @@ class Plant:
 
     def step(self, desired_torque_nm: np.ndarray) -> None:
         """One physics step with the motor model between desired (12,) and produced torque."""
-        speed = self.data.qvel[self.joint_qvel]
-        self.data.ctrl[self.actuator_ids] = self.motors.torque(desired_torque_nm, speed)
+        speed = self.data.qvel[self._joint_qvel_slice]
+        self.data.ctrl[self._actuator_slice] = self.motors.torque(desired_torque_nm, speed)
         mujoco.mj_step(self.model, self.data)
         if self._impulse_steps_left:
             self._impulse_steps_left -= 1
@@ -172,6 +174,13 @@ class Plant:
             float(d.time), d.qpos[self.root_qpos:self.root_qpos + 3].copy(), quat, R_wb, v_world,
             R_wb.T @ v_world, R_wb @ omega_body, omega_body, contacts, bool(trunk_contact),
         )
+
+
+def _as_slice(indices: np.ndarray) -> slice | np.ndarray:
+    """A slice when the indices are consecutive (cheaper to index with), else the indices."""
+    if np.array_equal(indices, np.arange(indices[0], indices[0] + len(indices))):
+        return slice(int(indices[0]), int(indices[0]) + len(indices))
+    return indices
 
 
 def _small_rotation(rotation_vector: np.ndarray) -> np.ndarray:

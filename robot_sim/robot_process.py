@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import functools
 import logging
-import signal
 import sys
 import traceback
 
@@ -26,28 +25,11 @@ from robot_sim.simulation import build_simulation
 from robot_sim.typed_config import ConfigError
 from tools.lcm_url import add_lcm_url_argument, multicast_self_test, resolve_lcm_url
 from tools.link_profile import load_profile, with_receive_buffer
+from tools.stop_flag import StopFlag
 
 EXIT_WALKED, EXIT_FELL, EXIT_STARTUP_FAILED, EXIT_RUN_FAILED = 0, 1, 2, 3
 MODES = {"realtime": ClockMode.REALTIME, "fast": ClockMode.FAST, "lockstep": ClockMode.LOCKSTEP}
 PROFILE_SECTION = "robot_process"
-
-
-class StopFlag:
-    """Set by SIGINT/SIGTERM; the loop checks it between ticks."""
-
-    def __init__(self) -> None:
-        self.signal_name: str | None = None
-
-    def __call__(self) -> bool:
-        return self.signal_name is not None
-
-    def install(self) -> None:
-        """Route SIGINT and SIGTERM to this flag."""
-        for number in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(number, self._handle)
-
-    def _handle(self, number: int, _frame) -> None:
-        self.signal_name = signal.Signals(number).name
 
 
 def _say(text: str) -> None:

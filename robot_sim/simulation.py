@@ -154,8 +154,9 @@ class Simulation:
     def _physics(self, torque: np.ndarray) -> None:
         """The physics steps of one control tick, with the disturbances due in them."""
         plant = self.plant
+        disturbed = self.locomotion_start_s is not None and self.disturbances.active
         for _ in range(self.physics_per_tick):
-            if self.locomotion_start_s is not None:
+            if disturbed:
                 t = plant.time - self.locomotion_start_s
                 gravity = self.disturbances.gravity(t)
                 if gravity is not None:

@@ -1,0 +1,113 @@
+"""Which robot states the adapter answers, and the recent-state history a policy sees.
+
+The adapter answers the first state of every adapter period of robot time (slot
+``utime // period``): at 500 Hz and 50 Hz that is every 10th state, the same states at which a
+lockstep robot waits. A state with the sequence already answered (a lockstep resend, or a
+duplicate) is a repeat: it gets the same tape again and must not advance any filter. A state
+numbered 0, or one whose time jumps back by more than ``restart_gap_us``, means the robot
+restarted; an older state otherwise is out of order and ignored. Pure logic, no clock.
+"""
+
+from __future__ import annotations
+
+import enum
+
+import numpy as np
+
+from adapter.lcm_bridge import RobotStateSample
+from adapter.policy import COMMAND_SIZE, NUM_LEGS, StateHistory
+
+MICROSECONDS_PER_SECOND = 1_000_000
+
+
+class Arrival(enum.Enum):
+    """What one received state means for the adapter loop."""
+
+    NEW_TICK = "new_tick"  # answer it: run the policy, publish a new tape
+    REPEAT = "repeat"  # answer it with the last tape again
+    RESTART = "restart"  # the robot started over: reset, then answer it as a new tick
+    INTERMEDIATE = "intermediate"  # between answered states: history only
+    OUT_OF_ORDER = "out_of_order"  # older than what was seen: ignore
+
+
+class AnswerSchedule:
+    """Classifies arriving states and counts sequence gaps."""
+
+    def __init__(self, period_us: int, restart_gap_us: int):
+        if period_us <= 0:
+            raise ValueError(f"adapter period must be positive, got {period_us} us")
+        self.period_us, self.restart_gap_us = period_us, restart_gap_us
+        self.sequence_gaps = 0
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the robot run (the gap counter is kept)."""
+        self._answered: RobotStateSample | None = None
+        self._last_sequence: int | None = None
+        self._last_utime = 0
+
+    def classify(self, sample: RobotStateSample) -> Arrival:
+        """Classify ``sample`` and update what has been seen."""
+        answered = self._answered
+        if answered is not None and (sample.sequence, sample.utime) == (answered.sequence, answered.utime):
+            return Arrival.REPEAT
+        if self._last_sequence is not None and self._restarted(sample):
+            self.reset()
+            self._see(sample)
+            self._answered = sample
+            return Arrival.RESTART
+        if self._last_sequence is not None and sample.sequence <= self._last_sequence:
+            return Arrival.OUT_OF_ORDER
+        self._see(sample)
+        if answered is None or sample.utime // self.period_us > answered.utime // self.period_us:
+            self._answered = sample
+            return Arrival.NEW_TICK
+        return Arrival.INTERMEDIATE
+
+    def _restarted(self, sample: RobotStateSample) -> bool:
+        """A first state of a run, or a jump back in time."""
+        went_back = sample.utime + self.restart_gap_us < self._last_utime
+        return went_back or (sample.sequence == 0 and self._last_sequence > 0)
+
+    def _see(self, sample: RobotStateSample) -> None:
+        """Note the newest state and count skipped sequence numbers."""
+        if self._last_sequence is not None and sample.sequence > self._last_sequence + 1:
+            self.sequence_gaps += sample.sequence - self._last_sequence - 1
+        self._last_sequence, self._last_utime = sample.sequence, sample.utime
+
+
+class HistoryBuffer:
+    """The last ``capacity`` states in ring arrays, turned into a ``StateHistory`` on demand."""
+
+    def __init__(self, capacity: int):
+        if capacity < 1:
+            raise ValueError(f"history capacity must be at least 1, got {capacity}")
+        self.capacity = capacity
+        self._time_s = np.zeros(capacity)
+        self._command_operator = np.zeros((capacity, COMMAND_SIZE))
+        self._command_total = np.zeros((capacity, COMMAND_SIZE))
+        self._contact_phase = np.zeros((capacity, NUM_LEGS))
+        self._velocity = np.zeros((capacity, COMMAND_SIZE))
+        self.clear()
+
+    def clear(self) -> None:
+        """Drop all states."""
+        self._count = 0
+        self._next = 0
+
+    def append(self, sample: RobotStateSample) -> None:
+        """Add the newest state (overwriting the oldest when full)."""
+        index = self._next
+        self._time_s[index] = sample.utime / MICROSECONDS_PER_SECOND
+        self._command_operator[index] = sample.command_operator
+        self._command_total[index] = sample.command_total
+        self._contact_phase[index] = sample.contact_phase
+        self._velocity[index] = sample.velocity
+        self._next = (index + 1) % self.capacity
+        self._count = min(self._count + 1, self.capacity)
+
+    def history(self) -> StateHistory:
+        """Copies of the kept states, oldest first."""
+        order = (np.arange(self._count) + self._next - self._count) % self.capacity
+        return StateHistory(self._time_s[order], self._command_operator[order], self._command_total[order],
+                            self._contact_phase[order], self._velocity[order])

@@ -1,0 +1,186 @@
+"""The adapter's LCM edge: the only adapter module that knows the wire types.
+
+Incoming: robot_state_t on ``state_estimator`` becomes ``RobotStateSample`` and velocity_command_t
+on ``operator_command`` becomes ``OperatorSample`` (plain values, handed to callbacks). The adapter
+never subscribes to ``ground_truth``. Outgoing: ``encode_tape`` and ``encode_status`` build the
+command_tape_t and adapter_status_t bytes that ``AdapterLink`` publishes. Bad packets are counted
+per channel and reason in ``AdapterLink.bad_input`` and logged rate-limited; they never raise.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import lcm
+import numpy as np
+
+from lcm_types import channels
+from lcm_types.cheetah_lcm import adapter_status_t, command_tape_t, robot_state_t, velocity_command_t
+from lcm_types.receiving import REJECTED, BadInputLog, handle_pending
+
+REPEATED_STATE_FLAG = adapter_status_t.FLAG_REPEATED_STATE
+MAX_TAPE_STEPS = command_tape_t.MAX_STEPS
+
+
+@dataclass(frozen=True)
+class RobotStateSample:
+    """One robot_state_t as plain values."""
+
+    utime: int  # robot clock, us
+    sequence: int
+    position: np.ndarray  # (3,) world, m
+    velocity_world: np.ndarray  # (3,) m/s
+    velocity_body: np.ndarray  # (3,) m/s
+    rpy: np.ndarray  # (3,) rad
+    omega_body: np.ndarray  # (3,) rad/s
+    omega_world: np.ndarray  # (3,) rad/s
+    contact_phase: np.ndarray  # (4,)
+    command_operator: np.ndarray  # (3,)
+    command_total: np.ndarray  # (3,)
+    status_ok: bool  # STATUS_OK: walking under the base controller
+    lockstep: bool  # the robot waits for this process's answers
+    resent: bool  # a lockstep resend of an earlier state
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """[omega_z world rad/s, v_x body m/s, v_y body m/s], the layout of commands."""
+        return np.array([self.omega_world[2], self.velocity_body[0], self.velocity_body[1]])
+
+
+@dataclass(frozen=True)
+class OperatorSample:
+    """One velocity_command_t as plain values."""
+
+    utime: int  # operator clock, us (robot clock for a timeline that follows the robot)
+    command: np.ndarray  # (3,)
+    adaptation_enable: bool
+    mlp_finetune: bool
+    dmdc_finetune: bool
+    estop: bool
+
+
+@dataclass(frozen=True)
+class StatusReport:
+    """Everything adapter_status_t carries besides its utime and sequence."""
+
+    answers_sequence: int
+    velocity_steady_state: np.ndarray
+    velocity_measured: np.ndarray
+    error: np.ndarray
+    solve_time_ms: float
+    tick_time_ms: float
+    mlp_gain_norm: float
+    dmdc_gain_norm: float
+    mode: int
+    flags: int
+    decode_errors: int
+    rejected_messages: int
+    sequence_gaps: int
+    deadline_overruns: int
+
+
+def _array(values) -> np.ndarray:
+    return np.array(values, dtype=float)
+
+
+def decode_state(message: robot_state_t) -> RobotStateSample:
+    """Plain values of a decoded robot_state_t."""
+    return RobotStateSample(
+        int(message.utime), int(message.sequence), _array(message.p), _array(message.vWorld),
+        _array(message.vBody), _array(message.rpy), _array(message.omegaBody), _array(message.omegaWorld),
+        _array(message.contact_phase), _array(message.command_operator), _array(message.command_total),
+        message.status == robot_state_t.STATUS_OK, message.clock_mode == robot_state_t.CLOCK_LOCKSTEP,
+        bool(message.flags & robot_state_t.FLAG_RESENT))
+
+
+def decode_operator(message: velocity_command_t) -> OperatorSample:
+    """Plain values of a decoded velocity_command_t."""
+    flags = message.flags
+    return OperatorSample(int(message.utime), _array(message.command),
+                          bool(flags & velocity_command_t.FLAG_ADAPTATION_ENABLE),
+                          bool(flags & velocity_command_t.FLAG_MLP_FINETUNE),
+                          bool(flags & velocity_command_t.FLAG_DMDC_FINETUNE), bool(flags & velocity_command_t.FLAG_ESTOP))
+
+
+def encode_tape(utime: int, sequence: int, answers: RobotStateSample, step_s: float, delta_u: np.ndarray,
+                source: int) -> bytes:
+    """command_tape_t bytes answering state ``answers``."""
+    delta_u = np.asarray(delta_u, dtype=float).reshape(-1, command_tape_t.COMMAND_SIZE)
+    if len(delta_u) > MAX_TAPE_STEPS:
+        raise ValueError(f"a tape holds at most {MAX_TAPE_STEPS} steps, got {len(delta_u)}")
+    message = command_tape_t()
+    message.utime, message.sequence = int(utime), int(sequence)
+    message.answers_sequence, message.answers_utime = answers.sequence, answers.utime
+    message.step_s, message.policy = float(step_s), int(source)
+    message.num_steps = len(delta_u)
+    message.delta_u = delta_u.tolist()
+    return message.encode()
+
+
+def encode_status(utime: int, sequence: int, report: StatusReport) -> bytes:
+    """adapter_status_t bytes of one adapter tick."""
+    message = adapter_status_t()
+    message.utime, message.sequence = int(utime), int(sequence)
+    message.answers_sequence = int(report.answers_sequence)
+    message.velocity_steady_state = _array(report.velocity_steady_state).tolist()
+    message.velocity_measured = _array(report.velocity_measured).tolist()
+    message.error = _array(report.error).tolist()
+    message.solve_time_ms, message.tick_time_ms = float(report.solve_time_ms), float(report.tick_time_ms)
+    message.mlp_gain_norm, message.dmdc_gain_norm = float(report.mlp_gain_norm), float(report.dmdc_gain_norm)
+    message.mode, message.flags = int(report.mode), int(report.flags)
+    message.decode_errors, message.rejected_messages = int(report.decode_errors), int(report.rejected_messages)
+    message.sequence_gaps, message.deadline_overruns = int(report.sequence_gaps), int(report.deadline_overruns)
+    return message.encode()
+
+
+class AdapterLink:
+    """The adapter process's LCM endpoint."""
+
+    def __init__(self, url: str, on_state: Callable[[RobotStateSample], None],
+                 on_operator: Callable[[OperatorSample], None], bad_input: BadInputLog | None = None):
+        self.lcm = lcm.LCM(url)
+        self.bad_input = bad_input or BadInputLog()
+        self._on_state, self._on_operator = on_state, on_operator
+        self.received = {channels.STATE_ESTIMATOR: 0, channels.OPERATOR_COMMAND: 0}
+        self._subscriptions = [
+            self.lcm.subscribe(channels.STATE_ESTIMATOR, self._handle_state),
+            self.lcm.subscribe(channels.OPERATOR_COMMAND, self._handle_operator),
+        ]
+
+    def _handle_state(self, channel: str, data: bytes) -> None:
+        """Decode a robot state or count it as bad."""
+        message = self.bad_input.decode(channel, robot_state_t, data)
+        if message is not None:
+            self.received[channel] += 1
+            self._on_state(decode_state(message))
+
+    def _handle_operator(self, channel: str, data: bytes) -> None:
+        """Decode an operator command or count it as bad."""
+        message = self.bad_input.decode(channel, velocity_command_t, data)
+        if message is not None:
+            self.received[channel] += 1
+            self._on_operator(decode_operator(message))
+
+    def record_rejected_state(self, sample: RobotStateSample, reason: str) -> None:
+        """Count a decoded state the adapter would not use (e.g. out of order)."""
+        self.bad_input.record(channels.STATE_ESTIMATOR, f"{REJECTED}_{reason}",
+                              f"state {sample.sequence} at {sample.utime} us: {reason}")
+
+    def publish_tape(self, data: bytes) -> None:
+        """Send encoded tape bytes on adapter_tape."""
+        self.lcm.publish(channels.ADAPTER_TAPE, data)
+
+    def publish_status(self, data: bytes) -> None:
+        """Send encoded status bytes on adapter_status."""
+        self.lcm.publish(channels.ADAPTER_STATUS, data)
+
+    def handle(self, timeout_s: float = 0.0) -> int:
+        """Run the handlers of queued messages, waiting up to ``timeout_s`` for the first."""
+        return handle_pending(self.lcm, timeout_s)
+
+    def close(self) -> None:
+        """Unsubscribe."""
+        for subscription in self._subscriptions:
+            self.lcm.unsubscribe(subscription)
+        self._subscriptions = []
