@@ -82,12 +82,16 @@ class AdapterLoop:
         """Serve until stopped (or ``duration_s`` of wall time)."""
         end = None if duration_s is None else time.monotonic() + duration_s
         while not self._stop_requested() and (end is None or time.monotonic() < end):
-            self.link.handle(IDLE_WAIT_S if not self._pending else 0.0)
-            while self._pending and not self._stop_requested():
-                self._process(*self._pending.popleft())
-            self._publish_waiting_if_idle()
+            self.serve_once(IDLE_WAIT_S)
         self.stats.finish(self.schedule, self.link)
         return self.stats
+
+    def serve_once(self, timeout_s: float) -> None:
+        """Handle queued messages (waiting up to ``timeout_s`` for one) and process every state received."""
+        self.link.handle(0.0 if self._pending else timeout_s)
+        while self._pending and not self._stop_requested():
+            self._process(*self._pending.popleft())
+        self._publish_waiting_if_idle()
 
     def _process(self, sample: RobotStateSample, received_s: float) -> None:
         """Handle one received state according to what it means."""

@@ -138,8 +138,9 @@ class AdapterLink:
     """The adapter process's LCM endpoint."""
 
     def __init__(self, url: str, on_state: Callable[[RobotStateSample], None],
-                 on_operator: Callable[[OperatorSample], None], bad_input: BadInputLog | None = None):
-        self.lcm = lcm.LCM(url)
+                 on_operator: Callable[[OperatorSample], None], bad_input: BadInputLog | None = None,
+                 lcm_handle: lcm.LCM | None = None):
+        self.lcm = lcm_handle if lcm_handle is not None else lcm.LCM(url)
         self.bad_input = bad_input or BadInputLog()
         self._on_state, self._on_operator = on_state, on_operator
         self.received = {channels.STATE_ESTIMATOR: 0, channels.OPERATOR_COMMAND: 0}

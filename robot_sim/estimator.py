@@ -18,16 +18,15 @@ from robot_sim.constants import GRAVITY_MPS2, NUM_LEGS
 GRAVITY_WORLD_MPS2 = np.array([0.0, 0.0, GRAVITY_MPS2])
 HORIZONTAL_DET_LIMIT_M4 = 1e-6  # det of the x-y body-position covariance above which it is shrunk
 HORIZONTAL_SHRINK_FACTOR = 10.0
-# One KF block per axis (see LinearKFEstimator): states and measurement rows inside a block.
-BLOCK_POSITION, BLOCK_VELOCITY, BLOCK_FEET = 0, 1, slice(2, 2 + NUM_LEGS)
+# The KF runs as one block per axis (see LinearKFEstimator): states and measurement rows of a block.
+POSITION, VELOCITY, FEET = 0, 1, slice(2, 2 + NUM_LEGS)
 BLOCK_STATES = 2 + NUM_LEGS
-ROW_OFFSETS, ROW_VELOCITY, ROW_HEIGHTS = slice(0, NUM_LEGS), NUM_LEGS, slice(NUM_LEGS + 1, 2 * NUM_LEGS + 1)
+OFFSET_ROWS, VELOCITY_ROW, HEIGHT_ROWS = slice(0, NUM_LEGS), NUM_LEGS, slice(NUM_LEGS + 1, 2 * NUM_LEGS + 1)
 BLOCK_ROWS = 2 * NUM_LEGS + 1
 HORIZONTAL, VERTICAL = 0, 1  # covariance blocks: x and y share one, z has its own
-COVARIANCE_SIZE = BLOCK_STATES * BLOCK_STATES
-NOISE_SCALES = NUM_LEGS + 1  # per-foot suspicion factors, fused velocity variance
-PRIOR_INPUTS = COVARIANCE_SIZE + NOISE_SCALES + 1  # [vec P, noise scales, 1]
-PRIOR_OUTPUTS = COVARIANCE_SIZE + BLOCK_ROWS * BLOCK_STATES + BLOCK_ROWS * BLOCK_ROWS  # P^-, C P^-, S
+COVARIANCE_SIZE, GAIN_INPUT_SIZE = BLOCK_STATES**2, BLOCK_ROWS * BLOCK_STATES
+PRIOR_INPUTS = COVARIANCE_SIZE + NUM_LEGS + 2  # vec P, 4 foot suspicion factors, fused velocity variance, 1
+PRIOR_OUTPUTS = COVARIANCE_SIZE + GAIN_INPUT_SIZE + BLOCK_ROWS**2  # vec P^-, vec C P^-, vec S
 
 
 @dataclass(frozen=True)
@@ -36,7 +35,7 @@ class EstimatorConfig:
 
     dt_s: float = 0.002  # s, estimator period (controller_dt)
     imu_process_noise_position: float = 0.02  # m^2/s; body-position variance per step is dt/20 x this
-    imu_process_noise_velocity: float = 0.02  # m/s^3; body-velocity variance per step is dt x 9.8/20 x this
+    imu_process_noise_velocity: float = 0.02  # m/s; body-velocity variance per step is dt x 9.8/20 x this
     foot_process_noise_position: float = 0.002  # m^2/s; foot-position variance per step is dt x this
     foot_sensor_noise_position: float = 0.001  # m^2, variance of the kinematic body-minus-foot offset
     foot_sensor_noise_velocity: float = 0.1  # (m/s)^2, variance of the kinematic body velocity
@@ -54,14 +53,14 @@ class EstimatorConfig:
 
 @dataclass(frozen=True)
 class OrientationEstimate:
-    """Orientation and IMU rates of one sample, initial yaw removed."""
+    """Orientation and IMU rates of one sample, initial yaw removed (fields as in StateEstimate)."""
 
-    R_wb: np.ndarray  # (3, 3) body-to-world rotation
-    rpy: np.ndarray  # (3,) rad, ZYX roll, pitch, yaw
-    quat_wxyz: np.ndarray  # (4,) body-to-world unit quaternion
-    omega_body: np.ndarray  # (3,) rad/s, body frame
-    omega_world: np.ndarray  # (3,) rad/s, world frame
-    accel_world: np.ndarray  # (3,) m/s^2, world frame, gravity removed
+    R_wb: np.ndarray
+    rpy: np.ndarray
+    quat_wxyz: np.ndarray
+    omega_body: np.ndarray
+    omega_world: np.ndarray
+    accel_world: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -126,9 +125,10 @@ class _InputBuffer:
     def __init__(self, shapes: dict[str, tuple[int, ...]]):
         self._names, self._shapes = tuple(shapes), tuple(shapes.values())
         bounds = np.cumsum([0] + [math.prod(shape) for shape in self._shapes]).tolist()
-        self.buffer = np.empty(bounds[-1])
-        self.offsets = dict(zip(self._names, bounds))
-        self.views = tuple(self.buffer[a:b].reshape(s) for a, b, s in zip(bounds, bounds[1:], self._shapes))
+        self._buffer = np.empty(bounds[-1])
+        self._starts = dict(zip(self._names, bounds))
+        spans = zip(bounds, bounds[1:], self._shapes)
+        self.views = tuple(self._buffer[start:stop].reshape(shape) for start, stop, shape in spans)
 
     def load(self, arrays: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
         """Copy ``arrays`` in and return float64 views of them; ValueError names a bad input."""
@@ -136,16 +136,15 @@ class _InputBuffer:
             if getattr(array, "shape", None) != shape and np.shape(array) != shape:
                 raise ValueError(f"{name} must have shape {shape}, got {np.shape(array)}")
             view[...] = array
-        if not math.isfinite(self.buffer.dot(self.buffer)):  # NaN or inf anywhere propagates
+        if not math.isfinite(self._buffer.dot(self._buffer)):  # any NaN or inf makes this non-finite
             for name, view in zip(self._names, self.views):
                 if not np.isfinite(view).all():
                     raise ValueError(f"{name} contains NaN or inf: {view.tolist()}")
         return self.views
 
-    def rows(self, first: str, count: int) -> np.ndarray:
-        """(count, 3) view of consecutive 3-vectors starting at input ``first``."""
-        start = self.offsets[first]
-        return self.buffer[start : start + 3 * count].reshape(count, 3)
+    def vectors(self, first: str, count: int) -> np.ndarray:
+        """(count, 3) view of the 3-vectors stored from input ``first`` on (it may span inputs)."""
+        return self._buffer[self._starts[first] : self._starts[first] + 3 * count].reshape(count, 3)
 
 
 class OrientationEstimator:
@@ -172,14 +171,50 @@ class OrientationEstimator:
         if self._initial_half_yaw is None:
             half_yaw = 0.5 * math.atan2(2.0 * (w * z + x * y), w * w + x * x - y * y - z * z)
             self._initial_half_yaw = (math.cos(half_yaw), math.sin(half_yaw))
-        c, s = self._initial_half_yaw
-        # q(yaw0)^-1 (x) q, with q(yaw0) = (c, 0, 0, s).
-        quat = [(c * w + s * z) / norm, (c * x + s * y) / norm, (c * y - s * x) / norm, (c * z - s * w) / norm]
+        c, s = self._initial_half_yaw  # q(yaw0) = (c, 0, 0, s); orientation = q(yaw0)^-1 (x) q
+        quat = [(c * w + s * z) / norm, (c * x + s * y) / norm, (c * y - s * x) / norm,
+                (c * z - s * w) / norm]
         rows = _rotation_rows(*quat)
         R_wb = np.array(rows)
         accel_world = R_wb.dot(accel)
         accel_world -= GRAVITY_WORLD_MPS2
         return R_wb, np.array(_rpy_of_rows(rows)), np.array(quat), gyro.copy(), R_wb.dot(gyro), accel_world
+
+
+def _measurement_matrices() -> np.ndarray:
+    """(2, 9, 6) C of the horizontal and vertical blocks: offsets p - p_foot, velocity, foot heights."""
+    C = np.zeros((2, BLOCK_ROWS, BLOCK_STATES))
+    C[:, OFFSET_ROWS, POSITION] = 1.0
+    C[:, OFFSET_ROWS, FEET] = -np.eye(NUM_LEGS)
+    C[:, VELOCITY_ROW, VELOCITY] = 1.0
+    C[VERTICAL, HEIGHT_ROWS, FEET] = np.eye(NUM_LEGS)  # the horizontal blocks have zero (padding) rows here
+    return C
+
+
+def _tabulate_prior_map(config: EstimatorConfig, C: np.ndarray, padding: float) -> np.ndarray:
+    """(2, PRIOR_INPUTS, PRIOR_OUTPUTS) matrix taking [vec P, noise scales, 1] to [P^-, C P^-, S].
+
+    P^- = A sym(P) A^T + Q and S = C P^- C^T + R, with Q and R diagonal and linear in the noise
+    scales, are linear in that input, so their values on the unit inputs are the matrix.
+    """
+    dt = config.dt_s
+    A = np.eye(BLOCK_STATES)
+    A[POSITION, VELOCITY] = dt
+    q_body = np.array([dt / 20.0 * config.imu_process_noise_position,
+                       dt * 9.8 / 20.0 * config.imu_process_noise_velocity])
+    table = np.empty((2, PRIOR_INPUTS, PRIOR_OUTPUTS))
+    for block in (HORIZONTAL, VERTICAL):
+        for index, unit in enumerate(np.eye(PRIOR_INPUTS)):
+            P = unit[:COVARIANCE_SIZE].reshape(BLOCK_STATES, BLOCK_STATES)
+            suspicion, fused_velocity_variance, one = unit[COVARIANCE_SIZE:-2], unit[-2], unit[-1]
+            q = np.r_[one * q_body, dt * config.foot_process_noise_position * suspicion]
+            heights = config.foot_height_sensor_noise * suspicion if block == VERTICAL else one * padding
+            r = np.r_[np.full(NUM_LEGS, config.foot_sensor_noise_position * one), fused_velocity_variance,
+                      np.broadcast_to(heights, NUM_LEGS)]
+            P_prior = A @ (0.5 * (P + P.T)) @ A.T + np.diag(q)
+            CP = C[block] @ P_prior
+            table[block, index] = np.r_[P_prior.ravel(), CP.ravel(), (CP @ C[block].T + np.diag(r)).ravel()]
+    return table
 
 
 class LinearKFEstimator:
@@ -192,103 +227,70 @@ class LinearKFEstimator:
     x and y share one covariance (same noise, same rows). The four velocity rows of an axis carry
     independent noise on the same state, so they are fused into one information-weighted row. The
     x/y blocks have no height rows; zero rows with zero innovation pad them to the z block's size.
+    The prior step (P^-, C P^-, S) is linear in [P, noise scales], so it is one tabulated product.
     """
 
     PADDING_VARIANCE = 1.0  # any positive value: padded rows have zero C and zero innovation
 
     def __init__(self, config: EstimatorConfig):
         self._config = config
-        self._A = np.eye(BLOCK_STATES)
-        self._A[BLOCK_POSITION, BLOCK_VELOCITY] = config.dt_s
-        self._C = np.zeros((2, BLOCK_ROWS, BLOCK_STATES))
-        self._C[:, ROW_OFFSETS, BLOCK_POSITION] = 1.0
-        self._C[:, ROW_OFFSETS, BLOCK_FEET] = -np.eye(NUM_LEGS)
-        self._C[:, ROW_VELOCITY, BLOCK_VELOCITY] = 1.0
-        self._C[VERTICAL, ROW_HEIGHTS, BLOCK_FEET] = np.eye(NUM_LEGS)
-        self._feet_minus_body_T = -self._C[VERTICAL, ROW_OFFSETS].T  # X @ this = p_foot - p_body
-        # State rows x, y, z and a zero pad row, so the two blocks batch as (2 blocks, 2 rows).
-        self._X = np.zeros((4, BLOCK_STATES))
-        self._X_blocks = self._X.reshape(2, 2, BLOCK_STATES)
-        self._X_axes, self._body = self._X[:3], self._X[:3, : BLOCK_VELOCITY + 1]
-        self._feet_z = self._X[2, BLOCK_FEET]
-        self._innovation = np.zeros((4, BLOCK_ROWS))  # x and y height rows and the pad row stay 0
+        self._X = np.zeros((4, BLOCK_STATES))  # rows x, y, z and a zero row: blocks batch as (2, 2)
+        self._X_blocks, self._X_axes = self._X.reshape(2, 2, BLOCK_STATES), self._X[:3]
+        self._body, self._feet_z = self._X[:3, : VELOCITY + 1], self._X[2, FEET]
+        self._innovation = np.zeros((4, BLOCK_ROWS))  # x, y height rows and the zero row stay 0
         self._innovation_blocks = self._innovation.reshape(2, 2, BLOCK_ROWS)
-        self._innovation_offsets = self._innovation[:3, ROW_OFFSETS]
-        self._innovation_velocity = self._innovation[:3, ROW_VELOCITY]
-        self._innovation_heights = self._innovation[2, ROW_HEIGHTS]
+        self._innovation_offsets = self._innovation[:3, OFFSET_ROWS]
+        self._innovation_velocity = self._innovation[:3, VELOCITY_ROW]
+        self._innovation_heights = self._innovation[2, HEIGHT_ROWS]
         self._correction = np.empty((2, 2, BLOCK_STATES))
-        # Input of the tabulated prior step: covariance blocks, this tick's noise scales, 1.
+        # Prior input [vec P, noise scales, 1] per block. P is stored unsymmetrised: the prior map
+        # reads its symmetric part, which is the facts' symmetrisation at no cost.
         self._prior_input = np.zeros((2, PRIOR_INPUTS))
         self._prior_input[:, -1] = 1.0
         self._P = self._prior_input[:, :COVARIANCE_SIZE].reshape(2, BLOCK_STATES, BLOCK_STATES)
-        self._P_diag = self._prior_input[:, : COVARIANCE_SIZE : BLOCK_STATES + 1]
         self._noise_scales = self._prior_input[:, COVARIANCE_SIZE:-1]
-        self._prior_map = self._tabulate_prior_map()
         self._prior_output = np.empty((2, PRIOR_OUTPUTS))
-        gain_rows = COVARIANCE_SIZE + BLOCK_ROWS * BLOCK_STATES
-        self._P_prior = self._prior_output[:, :COVARIANCE_SIZE].reshape(2, BLOCK_STATES, BLOCK_STATES)
-        self._CP = self._prior_output[:, COVARIANCE_SIZE:gain_rows].reshape(2, BLOCK_ROWS, BLOCK_STATES)
-        self._S = self._prior_output[:, gain_rows:].reshape(2, BLOCK_ROWS, BLOCK_ROWS)
+        P_prior, CP, S = np.split(self._prior_output, np.cumsum([COVARIANCE_SIZE, GAIN_INPUT_SIZE]), axis=1)
+        self._P_prior = P_prior.reshape(2, BLOCK_STATES, BLOCK_STATES)
+        self._CP, self._S = CP.reshape(2, BLOCK_ROWS, BLOCK_STATES), S.reshape(2, BLOCK_ROWS, BLOCK_ROWS)
         self._P_work = np.empty((2, BLOCK_STATES, BLOCK_STATES))
+        C = _measurement_matrices()
+        self._feet_minus_body = -C[VERTICAL, OFFSET_ROWS].T  # (6, 4): X @ this = p_foot - p_body
+        self._prior_map = _tabulate_prior_map(config, C, self.PADDING_VARIANCE)
         self._inputs = _InputBuffer({
             "R_wb": (3, 3), "omega_body": (3,), "accel_world": (3,), "foot_rel_body": (NUM_LEGS, 3),
             "foot_vel_rel_body": (NUM_LEGS, 3), "contact_phase": (NUM_LEGS,),
         })
-        self._feet_input = self._inputs.rows("foot_rel_body", 2 * NUM_LEGS)
+        self._feet_input = self._inputs.vectors("foot_rel_body", 2 * NUM_LEGS)  # foot p rows, then v rows
         self.reset(np.zeros(3))
-
-    def _tabulate_prior_map(self) -> np.ndarray:
-        """(2, PRIOR_INPUTS, PRIOR_OUTPUTS): [vec P, noise scales, 1] to [vec P^-, vec C P^-, vec S].
-
-        P^- = A P A^T + Q, C P^- and S = C P^- C^T + R are linear in that input (Q and R are
-        diagonal and linear in the noise scales), so evaluating them on each unit input gives the
-        matrix, and one product per tick does the prior step.
-        """
-        c, dt = self._config, self._config.dt_s
-        table = np.empty((2, PRIOR_INPUTS, PRIOR_OUTPUTS))
-        for block in (HORIZONTAL, VERTICAL):
-            for index, unit in enumerate(np.eye(PRIOR_INPUTS)):
-                P = unit[:COVARIANCE_SIZE].reshape(BLOCK_STATES, BLOCK_STATES)
-                suspicion, fused_velocity_variance, one = unit[COVARIANCE_SIZE:-2], unit[-2], unit[-1]
-                q_body = [dt / 20.0 * c.imu_process_noise_position, dt * 9.8 / 20.0 * c.imu_process_noise_velocity]
-                q = np.r_[one * np.array(q_body), dt * c.foot_process_noise_position * suspicion]
-                heights = c.foot_height_sensor_noise * suspicion if block == VERTICAL else one * self.PADDING_VARIANCE
-                r = np.r_[one * np.full(NUM_LEGS, c.foot_sensor_noise_position), fused_velocity_variance,
-                          np.broadcast_to(heights, NUM_LEGS)]
-                P_prior = self._A @ P @ self._A.T + np.diag(q)
-                CP = self._C[block] @ P_prior
-                table[block, index] = np.r_[P_prior.ravel(), CP.ravel(), (CP @ self._C[block].T + np.diag(r)).ravel()]
-        return table
 
     def reset(self, position: np.ndarray, velocity_world: np.ndarray | None = None,
               foot_positions_world: np.ndarray | None = None) -> None:
-        """Restart at ``position`` (m) and ``velocity_world`` (m/s, default 0) with P = P0 I.
+        """Restart at ``position`` (m), ``velocity_world`` (m/s, default 0) and P = P0 I.
 
         Feet (4, 3, m, world) default to the ground point directly below the body.
         """
-        X = self._X_axes
-        X[:, BLOCK_POSITION] = position
-        X[:, BLOCK_VELOCITY] = 0.0 if velocity_world is None else velocity_world
-        X[:, BLOCK_FEET] = [[position[0]], [position[1]], [0.0]]
+        self._X_axes[:, POSITION] = position
+        self._X_axes[:, VELOCITY] = 0.0 if velocity_world is None else velocity_world
+        self._X_axes[:, FEET] = [[position[0]], [position[1]], [0.0]]
         if foot_positions_world is not None:
-            X[:, BLOCK_FEET] = np.asarray(foot_positions_world, dtype=float).T
-        self._P[:] = 0.0
-        self._P_diag[:] = self._config.initial_covariance
+            self._X_axes[:, FEET] = np.asarray(foot_positions_world, dtype=float).T
+        self._P[:] = self._config.initial_covariance * np.eye(BLOCK_STATES)
 
     @property
     def position(self) -> np.ndarray:
         """(3,) m, body CoM in the world frame."""
-        return self._X_axes[:, BLOCK_POSITION].copy()
+        return self._X_axes[:, POSITION].copy()
 
     @property
     def velocity_world(self) -> np.ndarray:
         """(3,) m/s, body velocity in the world frame."""
-        return self._X_axes[:, BLOCK_VELOCITY].copy()
+        return self._X_axes[:, VELOCITY].copy()
 
     @property
     def foot_positions_world(self) -> np.ndarray:
         """(4, 3) m, foot positions in the world frame, leg order FR, FL, HR, HL."""
-        return self._X_axes[:, BLOCK_FEET].T.copy()
+        return self._X_axes[:, FEET].T.copy()
 
     @property
     def covariance(self) -> np.ndarray:
@@ -296,7 +298,7 @@ class LinearKFEstimator:
         full = np.zeros((6 + 3 * NUM_LEGS, 6 + 3 * NUM_LEGS))
         for axis, block in enumerate((HORIZONTAL, HORIZONTAL, VERTICAL)):
             index = [axis, 3 + axis] + [6 + 3 * leg + axis for leg in range(NUM_LEGS)]
-            full[np.ix_(index, index)] = self._P[block]
+            full[np.ix_(index, index)] = 0.5 * (self._P[block] + self._P[block].T)
         return full
 
     def update(self, R_wb: np.ndarray, omega_body: np.ndarray, accel_world: np.ndarray,
@@ -331,11 +333,11 @@ class LinearKFEstimator:
         ax, ay, az = accel_world.tolist()
         body = [[px + dt * vx, vx + dt * ax], [py + dt * vy, vy + dt * ay], [pz + dt * vz, vz + dt * az]]
         self._body[:] = body
-        # Innovations y - C x per axis, blended by trust against the predicted state.
-        offsets = R_wb.dot(feet_body[:NUM_LEGS].T)  # (3, 4): R p_rel, foot minus body in world axes
-        np.subtract(self._X_axes.dot(self._feet_minus_body_T), offsets, out=self._innovation_offsets)
-        # Velocity rows y_i = v - trust_i (v + R (omega x p_rel,i + v_rel,i)), fused with the weights;
-        # the weighted sum over feet is linear in p_rel and v_rel, so it is taken first.
+        # Innovations y - C x per axis. Offset rows: y_i = -R p_rel,i against p - p_foot,i.
+        offsets = R_wb.dot(feet_body[:NUM_LEGS].T)  # (3, 4), foot minus body in world axes
+        np.subtract(self._X_axes.dot(self._feet_minus_body), offsets, out=self._innovation_offsets)
+        # Velocity rows: y_i = v - trust_i (v + R (omega x p_rel,i + v_rel,i)) against v, fused with
+        # the weights; the weighted sum is linear in p_rel and v_rel, so it is taken first.
         (qx, qy, qz), (ux, uy, uz) = np.dot(velocity_weights, feet_body.reshape(2, NUM_LEGS, 3)).tolist()
         wx, wy, wz = omega_body.tolist()
         leg = (wy * qz - wz * qy + ux, wz * qx - wx * qz + uy, wx * qy - wy * qx + uz)
@@ -346,21 +348,19 @@ class LinearKFEstimator:
         ]
         # Height rows (z only): y_i = (1 - trust_i) (p_z + (R p_rel,i)_z) against p_foot,z.
         self._innovation_heights[:] = [
-            d * (body[2][0] + offset_z) - foot_z
+            d * (body[2][POSITION] + offset_z) - foot_z
             for d, offset_z, foot_z in zip(distrust, offsets[2].tolist(), self._feet_z.tolist())
         ]
         # Correct: K = P C^T S^-1 = (S^-1 C P)^T, S by LU; x and y share the horizontal gain.
         gain_T = np.linalg.solve(self._S, self._CP)
         self._X_blocks += np.matmul(self._innovation_blocks, gain_T, out=self._correction)
         np.matmul(gain_T.transpose(0, 2, 1), self._CP, out=self._P_work)
-        np.subtract(self._P_prior, self._P_work, out=self._P_work)
-        np.add(self._P_work, self._P_work.transpose(0, 2, 1), out=self._P)
-        self._P *= 0.5
+        np.subtract(self._P_prior, self._P_work, out=self._P)
         horizontal = self._P[HORIZONTAL]  # det(P[0:2, 0:2]) = P_xx P_yy, and P_xx = P_yy
-        if horizontal[0, 0] ** 2 > HORIZONTAL_DET_LIMIT_M4:
-            horizontal[0, 1:] = 0.0
-            horizontal[1:, 0] = 0.0
-            horizontal[0, 0] /= HORIZONTAL_SHRINK_FACTOR
+        if horizontal[POSITION, POSITION] ** 2 > HORIZONTAL_DET_LIMIT_M4:
+            horizontal[POSITION, POSITION + 1 :] = 0.0
+            horizontal[POSITION + 1 :, POSITION] = 0.0
+            horizontal[POSITION, POSITION] /= HORIZONTAL_SHRINK_FACTOR
 
 
 class StateEstimator:
@@ -373,7 +373,7 @@ class StateEstimator:
             "imu_quat": (4,), "gyro": (3,), "accel": (3,), "foot_rel_body": (NUM_LEGS, 3),
             "foot_vel_rel_body": (NUM_LEGS, 3), "contact_phase": (NUM_LEGS,),
         })
-        self._feet_input = self._inputs.rows("foot_rel_body", 2 * NUM_LEGS)
+        self._feet_input = self._inputs.vectors("foot_rel_body", 2 * NUM_LEGS)
 
     def reset(self, position: np.ndarray) -> None:
         """Restart both estimators; the KF starts at ``position`` (m, world) at rest."""
@@ -388,6 +388,6 @@ class StateEstimator:
         R_wb, rpy, quat, omega_body, omega_world, accel_world = self.orientation._step(quat, gyro, accel)
         self.kf._step(R_wb, omega_body, accel_world, self._feet_input, contact_phase)
         state = self.kf._X_axes.T.copy()  # rows p_body, v_body, feet
-        velocity = state[BLOCK_VELOCITY]
-        return StateEstimate(state[BLOCK_POSITION], velocity, velocity.dot(R_wb), rpy, omega_body, omega_world,
-                             quat, R_wb, accel_world, state[BLOCK_FEET])
+        velocity = state[VELOCITY]
+        return StateEstimate(state[POSITION], velocity, velocity.dot(R_wb), rpy, omega_body, omega_world,
+                             quat, R_wb, accel_world, state[FEET])

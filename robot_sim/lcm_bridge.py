@@ -139,8 +139,9 @@ class RobotLink:
     """The robot process's LCM endpoint: publishes state, receives operator commands and tapes."""
 
     def __init__(self, url: str, on_operator: Callable[[OperatorCommand], None],
-                 on_tape: Callable[[CommandTape], None], bad_input: BadInputLog | None = None):
-        self.lcm = lcm.LCM(url)
+                 on_tape: Callable[[CommandTape], None], bad_input: BadInputLog | None = None,
+                 lcm_handle: lcm.LCM | None = None):
+        self.lcm = lcm_handle if lcm_handle is not None else lcm.LCM(url)
         self.bad_input = bad_input or BadInputLog()
         self._on_operator, self._on_tape = on_operator, on_tape
         self.received = {channels.OPERATOR_COMMAND: 0, channels.ADAPTER_TAPE: 0}

@@ -88,6 +88,7 @@ class LoopStats:
             "stopped_early": self.stopped_early,
             "final_position": final.estimate.position.tolist() if final else None,
             "final_velocity_body": final.estimate.velocity_body.tolist() if final else None,
+            "final_command_operator": final.command_operator.tolist() if final else None,
         }
 
     def report(self, mode_name: str) -> str:

@@ -47,6 +47,9 @@ def run(*, scenario: str | None, seed: int, mode: str, duration_s: float, lcm_ur
     except (ConfigError, OSError) as error:
         _say(f"robot: configuration error: {error}")
         return EXIT_STARTUP_FAILED
+    except Exception:  # noqa: BLE001 - a simulation that cannot be built is a start-up failure, with its traceback
+        _say("robot: could not build the simulation:\n" + traceback.format_exc())
+        return EXIT_STARTUP_FAILED
     clock_mode = MODES[mode]
     url = resolve_lcm_url(lcm_url, link_profile.lcm_url)
     if clock_mode is not ClockMode.REALTIME:

@@ -20,7 +20,9 @@ from robot_sim.estimator import (
 from robot_sim.typed_config import from_mapping
 
 DT_S = 0.002
-STAND_FEET_BODY = np.array([[0.19, -0.11, -0.29], [0.19, 0.11, -0.29], [-0.19, -0.11, -0.29], [-0.19, 0.11, -0.29]])
+# Foot positions relative to the body CoM (m, body frame) near the stand pose, leg order FR, FL, HR, HL.
+STAND_FEET_BODY = np.array([[0.19, -0.11, -0.29], [0.19, 0.11, -0.29],
+                            [-0.19, -0.11, -0.29], [-0.19, 0.11, -0.29]])
 
 
 def rotation_from_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
@@ -59,14 +61,20 @@ def test_rotation_to_rpy_round_trip():
         np.testing.assert_allclose(quat_to_rotation(quat_from_rpy(*rpy)), R, atol=1e-12)
 
 
+def at_rest(roll: float, pitch: float, yaw: float) -> tuple[np.ndarray, np.ndarray]:
+    """IMU quaternion and accelerometer specific force (+g up, body frame) of a body at rest."""
+    return quat_from_rpy(roll, pitch, yaw), rotation_from_rpy(roll, pitch, yaw).T @ [0.0, 0.0, GRAVITY_MPS2]
+
+
 def test_orientation_removes_initial_yaw_and_gravity():
     estimator = OrientationEstimator()
-    upright_force = lambda R: R.T @ np.array([0.0, 0.0, GRAVITY_MPS2])  # accelerometer at rest
-    first = estimator.update(quat_from_rpy(0.1, -0.2, 0.7), np.zeros(3), upright_force(rotation_from_rpy(0.1, -0.2, 0.7)))
+    quat, force = at_rest(0.1, -0.2, 0.7)
+    first = estimator.update(quat, np.zeros(3), force)
     np.testing.assert_allclose(first.rpy, [0.1, -0.2, 0.0], atol=1e-12)
     np.testing.assert_allclose(first.accel_world, np.zeros(3), atol=1e-12)
     gyro = np.array([0.3, -0.1, 0.2])
-    second = estimator.update(quat_from_rpy(0.1, -0.2, 0.9), gyro, upright_force(rotation_from_rpy(0.1, -0.2, 0.9)))
+    quat, force = at_rest(0.1, -0.2, 0.9)
+    second = estimator.update(quat, gyro, force)
     np.testing.assert_allclose(second.rpy, [0.1, -0.2, 0.2], atol=1e-12)
     np.testing.assert_allclose(second.R_wb, rotation_from_rpy(0.1, -0.2, 0.2), atol=1e-12)
     np.testing.assert_allclose(second.omega_world, second.R_wb @ gyro, atol=1e-12)
@@ -75,33 +83,33 @@ def test_orientation_removes_initial_yaw_and_gravity():
     np.testing.assert_allclose(estimator.update(quat_from_rpy(0, 0, 0.9), gyro, np.zeros(3)).rpy, 0.0, atol=1e-12)
 
 
-def stance_inputs(R_wb, body_position, body_velocity, feet_world, rng, noise=1.0):
-    """Exact leg-kinematics measurements of feet fixed on the ground (omega = 0), plus small noise."""
-    foot_rel = (feet_world - body_position) @ R_wb + noise * rng.normal(0.0, 1e-3, (NUM_LEGS, 3))
-    foot_vel = np.tile(-R_wb.T @ body_velocity, (NUM_LEGS, 1)) + noise * rng.normal(0.0, 1e-2, (NUM_LEGS, 3))
-    return foot_rel, foot_vel
+def stance_inputs(R_wb, omega_body, body_position, body_velocity, feet_world, rng, noise=1.0):
+    """Exact leg kinematics of feet fixed on the ground, plus small noise: p_rel and its rate."""
+    foot_rel = (feet_world - body_position) @ R_wb
+    foot_vel = -np.cross(omega_body, foot_rel) - R_wb.T @ body_velocity
+    return (foot_rel + noise * rng.normal(0.0, 1e-3, (NUM_LEGS, 3)),
+            foot_vel + noise * rng.normal(0.0, 1e-2, (NUM_LEGS, 3)))
 
 
 def test_kf_velocity_converges_to_truth_on_constant_velocity_walk():
     rng = np.random.default_rng(2)
-    roll, pitch, yaw = 0.05, -0.03, 0.4
-    R_true = rotation_from_rpy(roll, pitch, yaw)
-    v_true = np.array([0.5, 0.1, 0.0])
-    p0 = np.array([0.0, 0.0, 0.29])
-    feet_world = p0 + STAND_FEET_BODY @ R_true.T
+    roll, pitch, yaw0, yaw_rate = 0.05, -0.03, 0.4, 0.3
+    v_true, p0 = np.array([0.5, 0.1, 0.0]), np.array([0.0, 0.0, 0.29])
+    feet_world = p0 + STAND_FEET_BODY @ rotation_from_rpy(roll, pitch, yaw0).T
     feet_world[:, 2] = 0.0
     estimator = StateEstimator(EstimatorConfig(dt_s=DT_S))
     estimator.reset(p0)
-    specific_force = R_true.T @ np.array([0.0, 0.0, GRAVITY_MPS2])
     for tick in range(1000):
-        p_true = p0 + v_true * (tick + 1) * DT_S
-        foot_rel, foot_vel = stance_inputs(R_true, p_true, v_true, feet_world, rng)
-        estimate = estimator.update(quat_from_rpy(roll, pitch, yaw), rng.normal(0, 0.005, 3),
-                                    specific_force + rng.normal(0, 0.05, 3), foot_rel, foot_vel, np.full(4, 0.5))
+        t = (tick + 1) * DT_S
+        R_true = rotation_from_rpy(roll, pitch, yaw0 + yaw_rate * t)
+        omega_body = R_true.T @ np.array([0.0, 0.0, yaw_rate])
+        quat, specific_force = at_rest(roll, pitch, yaw0 + yaw_rate * t)  # constant velocity: no acceleration
+        foot_rel, foot_vel = stance_inputs(R_true, omega_body, p0 + v_true * t, v_true, feet_world, rng)
+        gyro, accel = omega_body + rng.normal(0, 0.005, 3), specific_force + rng.normal(0, 0.05, 3)
+        estimate = estimator.update(quat, gyro, accel, foot_rel, foot_vel, np.full(NUM_LEGS, 0.5))
     # The estimator's world frame has the initial yaw removed.
-    v_expected = rotation_from_rpy(0, 0, -yaw) @ v_true
-    np.testing.assert_allclose(estimate.velocity_world, v_expected, atol=0.02)
-    np.testing.assert_allclose(estimate.velocity_body, R_true.T @ v_true, atol=0.02)
+    np.testing.assert_allclose(estimate.velocity_world, rotation_from_rpy(0, 0, -yaw0) @ v_true, atol=0.01)
+    np.testing.assert_allclose(estimate.velocity_body, R_true.T @ v_true, atol=0.01)
     assert abs(estimate.position[2] - p0[2]) < 0.01
 
 
@@ -112,10 +120,11 @@ def run_with_corrupted_foot(phase_of_corrupted_foot: float) -> np.ndarray:
         rng = np.random.default_rng(3)
         kf = LinearKFEstimator(EstimatorConfig(dt_s=DT_S))
         p = np.array([0.0, 0.0, 0.29])
-        kf.reset(p, foot_positions_world=np.c_[STAND_FEET_BODY[:, :2], np.zeros(4)])
+        feet_world = np.c_[STAND_FEET_BODY[:, :2], np.zeros(NUM_LEGS)]
+        kf.reset(p, foot_positions_world=feet_world)
         phase = np.array([phase_of_corrupted_foot, 0.5, 0.5, 0.5])
         for _ in range(200):
-            foot_rel, foot_vel = stance_inputs(np.eye(3), p, np.zeros(3), np.c_[STAND_FEET_BODY[:, :2], np.zeros(4)], rng)
+            foot_rel, foot_vel = stance_inputs(np.eye(3), np.zeros(3), p, np.zeros(3), feet_world, rng)
             if corrupt:
                 foot_rel[0] += [0.05, -0.05, 0.05]
                 foot_vel[0] += [2.0, -2.0, 1.0]
@@ -140,6 +149,16 @@ def test_non_finite_input_raises_naming_it(bad_index, bad_value):
     inputs[bad_index].flat[-1] = bad_value
     with pytest.raises(ValueError, match=names[bad_index]):
         StateEstimator(EstimatorConfig()).update(*inputs)
+
+
+def test_component_updates_name_their_bad_input():
+    with pytest.raises(ValueError, match="gyro"):
+        OrientationEstimator().update(np.array([1.0, 0, 0, 0]), np.array([0.0, np.nan, 0.0]), np.zeros(3))
+    with pytest.raises(ValueError, match="zero norm"):
+        OrientationEstimator().update(np.zeros(4), np.zeros(3), np.zeros(3))
+    with pytest.raises(ValueError, match="omega_body"):
+        LinearKFEstimator(EstimatorConfig()).update(np.eye(3), np.array([np.inf, 0, 0]), np.zeros(3),
+                                                    STAND_FEET_BODY, np.zeros((4, 3)), np.full(4, 0.5))
 
 
 def test_wrong_shape_raises():

@@ -122,10 +122,9 @@ def python_module(module: str, *args: str) -> list[str]:
 def wait_for_line(child: Child, text: str, timeout_s: float) -> bool:
     """Poll the child's output until a line containing ``text`` appears (or it exits, or the timeout)."""
     deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
+    while True:
         if text in child.output:
             return True
-        if child.returncode is not None:
+        if child.returncode is not None or time.monotonic() >= deadline:
             return text in child.output
         time.sleep(0.05)
-    return False

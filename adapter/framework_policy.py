@@ -1,0 +1,181 @@
+"""The paper's adaptation framework as an adapter policy (Algorithm 1, lines 3 and 4).
+
+Each 50 Hz tick: the MLP estimates the steady-state velocity v_ss from the operator command and
+contact-phase history (100 Hz, 100 ms); the error e = v_ss - v enters the delay embedding z; the
+DMDc model is finetuned on the transition (z_{t-1}, du_{t-1}) -> z_t (eqs. 3-5), the MLP's last
+layer on the measured velocity (eq. 6); the DMDc-MPC returns the du tape for the next H_mpc steps.
+
+Three policies share this class: `mlp` (estimate only, zero tape), `mpc` (pretrained models) and
+`mpc+finetune`. With `follow_switches` the operator's switches turn the MPC and each finetuning on
+and off during a run (the paper's Figure 4 run). Safety: a NaN or infinity anywhere, or an error
+beyond `max_error`, gives a zero tape, freezes learning and is reported; the filters bound their
+covariance; tapes are clipped to the MPC's box limits.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from adapter.delay_embedding import DelayEmbedding
+from adapter.dmdc import load_dmdc, rls_initial_covariance, split_stacked_weights
+from adapter.dmdc_mpc import MpcConfig, MpcStatus, build_dmdc_mpc
+from adapter.mlp_finetune import FinetuneConfig, FinetunedSteadyStateEstimator
+from adapter.mlp_windows import HistoryWindow
+from adapter.policy import (COMMAND_SIZE, AdapterMode, Observation, PolicyOutput, PolicyStatus, StatusFlag,
+                            TapeSource)
+from adapter.rls import RecursiveLeastSquares, RlsConfig
+from adapter.steady_state_mlp import MlpNumpy, load_mlp
+from robot_sim.typed_config import from_mapping
+
+MODELS_DIR = pathlib.Path(__file__).resolve().parent / "models"
+ROBOT_RATE_HZ = 500.0
+MLP_RATE_HZ = 100.0
+DEFAULT_DELAYS = 10  # N_e when no DMDc model is loaded (estimate-only policy)
+
+
+@dataclass(frozen=True)
+class FrameworkConfig:
+    """Models, switches and filter settings of the adaptation framework."""
+
+    mlp_model: str = str(MODELS_DIR / "mlp_h10.npz")
+    dmdc_model: str = str(MODELS_DIR / "dmdc.npz")
+    use_mpc: bool = True  # send the DMDc-MPC tape (False: zero tape, estimate only)
+    mlp_finetune: bool = False  # eq. 6 updates of the MLP's last layer
+    dmdc_finetune: bool = False  # eqs. 3-5 updates of A, B
+    follow_switches: bool = False  # the operator's switches decide the three above during a run
+    max_error: float = 3.0  # |e| component beyond which the state is not trusted: zero tape, learning frozen
+    mpc: MpcConfig = field(default_factory=MpcConfig)
+    mlp_filter: FinetuneConfig = field(default_factory=FinetuneConfig)
+    dmdc_filter: RlsConfig = field(default_factory=RlsConfig)  # paper: R1 = 1e-3 I, R2 = 1e5
+    dmdc_covariance_scale: float = 1.0  # P0 = scale Z Z^T (paper)
+
+
+class FrameworkPolicy:
+    """MLP steady-state estimate, DMDc error model, DMDc-MPC and recursive finetuning."""
+
+    def __init__(self, config: FrameworkConfig):
+        self.config = config
+        network, meta = load_mlp(config.mlp_model)
+        self.history_steps = network.config.history_steps
+        self.mlp = FinetunedSteadyStateEstimator(MlpNumpy(network), config.mlp_filter)
+        self.needs_dmdc = config.use_mpc or config.dmdc_finetune or config.follow_switches
+        self.dmdc_model = load_dmdc(config.dmdc_model) if self.needs_dmdc else None
+        n_delays = self._check_dmdc() if self.needs_dmdc else DEFAULT_DELAYS
+        self.embedding = DelayEmbedding(n_delays, COMMAND_SIZE)
+        self.window = HistoryWindow(self.history_steps)
+        self.stride = int(round(ROBOT_RATE_HZ / MLP_RATE_HZ))
+        self.reset()
+
+    def _check_dmdc(self) -> int:
+        """Build the DMDc filter and MPC; return the number of delays of the model's embedding."""
+        n, m = self.dmdc_model.state_dim, self.dmdc_model.input_dim
+        if m != COMMAND_SIZE or n % COMMAND_SIZE:
+            raise ValueError(f"{self.config.dmdc_model}: DMDc sizes n={n}, m={m} do not fit [wz, vx, vy] "
+                             "errors; refit it with python -m tools.fit_dmdc")
+        self.dmdc_filter = RecursiveLeastSquares(
+            self.dmdc_model.stacked_weights(),
+            rls_initial_covariance(self.dmdc_model, "gram", self.config.dmdc_covariance_scale),
+            self.config.dmdc_filter)
+        self.mpc = build_dmdc_mpc(self.dmdc_model, self.config.mpc)
+        return n // COMMAND_SIZE
+
+    def reset(self) -> None:
+        """Forget the run: histories, filters back to the shipped models."""
+        self.mlp.filter.reset()
+        if self.needs_dmdc:
+            self.dmdc_filter.reset()
+            self.mpc.set_model(self.dmdc_model.A, self.dmdc_model.B)
+        self.embedding.reset()
+        self.previous_z: np.ndarray | None = None
+        self.frozen_reason = ""
+
+    # ---- one tick --------------------------------------------------------------------------
+    def act(self, observation: Observation) -> PolicyOutput:
+        """The tape answering one observation."""
+        use_mpc, mlp_on, dmdc_on = self._switches(observation)
+        history = observation.history
+        needed = self.history_steps * self.stride + 1
+        if len(history) < needed or not observation.robot_ok:
+            return self._hold(AdapterMode.WARMING_UP if observation.robot_ok else AdapterMode.SAFETY_HOLD)
+        rows = np.arange(len(history) - needed, len(history), self.stride)
+        commands, contacts = history.command_operator[rows], history.contact_phase[rows]
+        velocity = observation.velocity
+        if not (np.all(np.isfinite(commands)) and np.all(np.isfinite(contacts)) and np.all(np.isfinite(velocity))):
+            return self._freeze("non-finite robot state", StatusFlag.NAN_SEEN)
+        estimate = self.mlp.estimate(np.concatenate([commands.ravel(), contacts.ravel()]))
+        error = estimate.velocity - velocity
+        if not np.all(np.isfinite(error)) or np.max(np.abs(error)) > self.config.max_error:
+            return self._freeze(f"error {error.round(2).tolist()} beyond {self.config.max_error}",
+                                StatusFlag.NAN_SEEN if not np.all(np.isfinite(error)) else StatusFlag.LEARNING_FROZEN)
+        applied = (history.command_total - history.command_operator)[-self.stride * 2:].mean(axis=0)
+        z = self.embedding.push(error)
+        flags = StatusFlag.LEARNING_FROZEN if self.frozen_reason else StatusFlag.NONE
+        if mlp_on and not self.frozen_reason:
+            self.mlp.update(estimate, velocity)
+            flags |= StatusFlag.MLP_FINETUNE_ON
+        if dmdc_on and self.embedding.ready and self.previous_z is not None and not self.frozen_reason:
+            if self.dmdc_filter.update(np.concatenate([self.previous_z, applied]), z):
+                self.mpc.set_model(*split_stacked_weights(self.dmdc_filter.weights, self.dmdc_model.state_dim))
+            flags |= StatusFlag.DMDC_FINETUNE_ON
+        self.previous_z = z if self.embedding.ready else None
+        tape, source, solve_ms = np.zeros((self.config.mpc.horizon_steps, COMMAND_SIZE)), TapeSource.ZERO, 0.0
+        if use_mpc and self.embedding.ready:
+            result = self.mpc.solve(z)
+            solve_ms = result.solve_time_s * 1e3
+            if result.status == MpcStatus.SOLVED:
+                tape, source = result.tape, TapeSource.DMDC_MPC
+            else:
+                flags |= StatusFlag.SOLVER_FAILED
+        mode = AdapterMode.ADAPTING if source == TapeSource.DMDC_MPC else AdapterMode.ESTIMATING
+        dmdc_gain = self.dmdc_filter.last_gain_norm if self.needs_dmdc else 0.0
+        status = PolicyStatus(mode, flags, estimate.velocity, error, solve_ms, self.mlp.filter.last_gain_norm,
+                              dmdc_gain)
+        return PolicyOutput(tape, status, source)
+
+    def _switches(self, observation: Observation) -> tuple[bool, bool, bool]:
+        """Whether the MPC and each finetuning run this tick."""
+        if self.config.follow_switches:
+            s = observation.switches
+            return s.adaptation_enable, s.mlp_finetune, s.dmdc_finetune
+        return self.config.use_mpc, self.config.mlp_finetune, self.config.dmdc_finetune
+
+    def _hold(self, mode: AdapterMode) -> PolicyOutput:
+        """A zero tape while histories fill or the robot is not walking."""
+        self.previous_z = None
+        return PolicyOutput(np.zeros((self.config.mpc.horizon_steps, COMMAND_SIZE)), PolicyStatus(mode=mode))
+
+    def _freeze(self, reason: str, flag: StatusFlag) -> PolicyOutput:
+        """Zero tape, learning frozen for the rest of the run, and say why."""
+        self.frozen_reason = reason
+        self.previous_z = None
+        self.embedding.reset()
+        status = PolicyStatus(mode=AdapterMode.SAFETY_HOLD, flags=flag | StatusFlag.LEARNING_FROZEN)
+        return PolicyOutput(np.zeros((self.config.mpc.horizon_steps, COMMAND_SIZE)), status)
+
+
+def _build(raw: Mapping[str, Any], **defaults: Any) -> FrameworkPolicy:
+    """A framework policy from a config mapping over the given defaults."""
+    base = from_mapping(FrameworkConfig, dict(raw), source="adapter policy config")
+    overrides = {key: value for key, value in defaults.items() if key not in raw}
+    return FrameworkPolicy(dataclasses.replace(base, **overrides))
+
+
+def build_mlp(raw: Mapping[str, Any]) -> FrameworkPolicy:
+    """`mlp`: steady-state estimate and error only; zero tapes."""
+    return _build(raw, use_mpc=False)
+
+
+def build_mpc(raw: Mapping[str, Any]) -> FrameworkPolicy:
+    """`mpc`: DMDc-MPC on the shipped models, no finetuning."""
+    return _build(raw, use_mpc=True)
+
+
+def build_mpc_finetune(raw: Mapping[str, Any]) -> FrameworkPolicy:
+    """`mpc+finetune`: DMDc-MPC with both models finetuned online."""
+    return _build(raw, use_mpc=True, mlp_finetune=True, dmdc_finetune=True)

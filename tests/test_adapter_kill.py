@@ -1,0 +1,63 @@
+"""Killing the adapter mid-run leaves the robot walking on the operator command (the tape expires);
+a restarted adapter resumes adaptation without restarting the robot. Real-time mode, as on hardware."""
+
+from __future__ import annotations
+
+import time
+
+from lcm_process_support import (SHORT_TIMELINE, StateWatcher, adapter_argv, private_url, process_group,
+                                 require_multicast, robot_argv, timeline_argv)
+from lcm_types.cheetah_lcm import robot_state_t
+from robot_sim.robot_loop_stats import parse_summary
+from tools.operator_timeline import load_timeline
+
+DURATION_S = 6.0
+KILL_AT_S = 1.5  # robot time at which the adapter is killed
+RESTART_AT_S = 2.5  # robot time at which a new adapter is started
+TAPE_LENGTH_S = 0.2  # passthrough: 10 steps of 20 ms
+WALL_TIMEOUT_S = 90.0
+SPEED_TOLERANCE_MPS = 0.25
+
+
+def _wait_for_robot_time(watcher: StateWatcher, t_s: float, deadline: float) -> None:
+    while watcher.latest_time_s < t_s and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert watcher.latest_time_s >= t_s, "robot states stopped arriving"
+
+
+def _playing(flags: int) -> bool:
+    return bool(flags & robot_state_t.FLAG_TAPE_PLAYING)
+
+
+def test_robot_survives_adapter_kill_and_resumes_with_a_new_adapter() -> None:
+    url = private_url()
+    require_multicast(url)
+    watcher = StateWatcher(url)
+    deadline = time.monotonic() + WALL_TIMEOUT_S
+    try:
+        with process_group() as group:
+            first = group.start("adapter", adapter_argv(url))
+            group.start("operator", timeline_argv(url))
+            robot = group.start("robot", robot_argv(url, "realtime", DURATION_S))
+            _wait_for_robot_time(watcher, KILL_AT_S, deadline)
+            first.process.kill()
+            killed_at_s = watcher.latest_time_s
+            _wait_for_robot_time(watcher, RESTART_AT_S, deadline)
+            group.start("adapter_again", adapter_argv(url))
+            code = robot.wait(max(1.0, deadline - time.monotonic()))
+    finally:
+        watcher.close()
+    summary = parse_summary(robot.output)
+    assert code == 0 and summary is not None and not summary["fell"], robot.output[-3000:]
+    states = watcher.states
+    before = [s for s in states if 0.5 < s.utime * 1e-6 < KILL_AT_S - 0.1]
+    gap = [s for s in states if killed_at_s + TAPE_LENGTH_S + 0.1 < s.utime * 1e-6 < RESTART_AT_S]
+    after = [s for s in states if s.utime * 1e-6 > RESTART_AT_S]
+    assert before and all(_playing(s.flags) for s in before[-20:])
+    assert gap and not any(_playing(s.flags) for s in gap)
+    assert all(s.flags & robot_state_t.FLAG_TAPE_EXPIRED and s.command_total == s.command_operator for s in gap)
+    timeline = load_timeline(SHORT_TIMELINE)
+    commanded = timeline.at(gap[-1].utime * 1e-6)[0][1]
+    assert abs(gap[-1].velocity_body_x - commanded) < SPEED_TOLERANCE_MPS  # walking on u alone
+    assert any(_playing(s.flags) for s in after), "tapes were not played again after the restart"
+    assert summary["tape_expirations"] >= 1 and summary["ticks"] == round(DURATION_S / 0.002)

@@ -1,0 +1,121 @@
+"""Launch robot, adapter and operator timeline together, show their output, stop them together.
+
+    python -m tools.launch --timeline config/timelines/forward_1ms.yaml --mode lockstep --duration 10 \
+        [--policy passthrough] [--scenario FILE] [--seed 0] [--lcm-url URL] [--config PROFILE] [--ground-truth]
+
+Each part runs as its own process (``robot_sim.robot_process``, ``adapter.adapter_process``,
+``tools.operator_timeline``) and its output is shown prefixed with its name. The run ends when
+the robot has run ``--duration`` seconds of robot time (or fell, or a part failed); then the
+others are stopped with SIGINT, then SIGTERM, then SIGKILL, each with a bounded wait. Ctrl-C stops
+everything the same way. In lockstep mode robot and adapter wait for the timeline's commands
+(``--sync-operator``), so the whole run is deterministic for a seed.
+Exit status: 0 when every part succeeded, 1 when any failed (the robot fell, a part crashed or
+could not start), 130 after Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import pathlib
+import sys
+import time
+
+from tools.lcm_url import add_lcm_url_argument, multicast_self_test, resolve_lcm_url
+from tools.link_profile import load_profile
+from tools.process_group import ProcessGroup, python_module
+from tools.stop_flag import StopFlag
+
+REPO_ROOT = pathlib.Path(__file__).resolve().parent.parent
+POLL_S = 0.1
+# One thread per numerical library in each part: three processes share the cores already.
+SINGLE_THREAD_ENVIRONMENT = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
+
+
+def part_commands(*, timeline: str, mode: str, duration_s: float, lcm_url: str, policy: str,
+                  policy_config: str | None, scenario: str | None, seed: int, profile: str | None,
+                  ground_truth: bool, adapter: bool) -> dict[str, list[str]]:
+    """argv of each part, in start order."""
+    common = ["--lcm-url", lcm_url] + (["--config", profile] if profile else [])
+    sync = ["--sync-operator"] if mode == "lockstep" else []
+    commands = {}
+    if adapter:
+        commands["adapter"] = python_module("adapter.adapter_process", "--policy", policy, *common, *sync,
+                                            *(["--policy-config", policy_config] if policy_config else []))
+    commands["operator"] = python_module("tools.operator_timeline", "--timeline", timeline, *common)
+    commands["robot"] = python_module("robot_sim.robot_process", "--mode", mode, "--duration", str(duration_s),
+                                      "--seed", str(seed), *common, *sync,
+                                      *(["--scenario", scenario] if scenario else []),
+                                      *(["--ground-truth"] if ground_truth else []))
+    return commands
+
+
+def _first_failure(group: ProcessGroup) -> str | None:
+    """Name of a part that exited with an error while the robot still runs, if any."""
+    for name, child in group.children.items():
+        code = child.returncode
+        if name != "robot" and code is not None and code != 0:
+            return name
+    return None
+
+
+def run(*, timeout_s: float | None = None, echo=sys.stdout, **parts) -> int:
+    """Start the parts, wait for the robot, stop the rest; returns the exit status."""
+    ok, message = multicast_self_test(parts["lcm_url"])
+    if not ok:
+        print(message, file=echo, flush=True)
+        return EXIT_FAILED
+    stop = StopFlag()
+    stop.install()
+    deadline = None if timeout_s is None else time.monotonic() + timeout_s
+    environment = {**SINGLE_THREAD_ENVIRONMENT, **os.environ}
+    with ProcessGroup(cwd=REPO_ROOT, env=environment, echo=echo) as group:
+        for name, argv in part_commands(**parts).items():
+            group.start(name, argv)
+        robot = group.children["robot"]
+        failed = None
+        while robot.returncode is None and not stop() and failed is None:
+            if deadline is not None and time.monotonic() > deadline:
+                failed = f"timeout after {timeout_s:g} s"
+                break
+            failed = _first_failure(group)
+            time.sleep(POLL_S)
+        codes = group.stop_all()
+    for name, code in codes.items():
+        print(f"[launch] {name} exited with status {code}", file=echo, flush=True)
+    if stop():
+        print(f"[launch] stopped by {stop.signal_name}", file=echo, flush=True)
+        return EXIT_INTERRUPTED
+    if failed is not None:
+        print(f"[launch] failed: {failed}", file=echo, flush=True)
+        return EXIT_FAILED
+    return EXIT_OK if all(code == 0 for code in codes.values()) else EXIT_FAILED
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Parse arguments and launch."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--timeline", default=str(REPO_ROOT / "config" / "timelines" / "forward_1ms.yaml"))
+    parser.add_argument("--mode", choices=("realtime", "fast", "lockstep"), default="lockstep")
+    parser.add_argument("--duration", type=float, default=10.0, help="robot time to run, s")
+    parser.add_argument("--policy", default="passthrough")
+    parser.add_argument("--policy-config", default=None)
+    parser.add_argument("--scenario", default=None)
+    parser.add_argument("--seed", type=int, default=0)
+    add_lcm_url_argument(parser)
+    parser.add_argument("--config", default=None, help="link profile YAML passed to every part")
+    parser.add_argument("--ground-truth", action="store_true")
+    parser.add_argument("--no-adapter", action="store_true", help="robot and timeline only")
+    parser.add_argument("--timeout", type=float, default=None, help="give up after this many wall seconds")
+    args = parser.parse_args(argv)
+    if args.no_adapter and args.mode == "lockstep":
+        parser.error("lockstep needs the adapter; use --mode fast or realtime with --no-adapter")
+    url = resolve_lcm_url(args.lcm_url, load_profile(args.config).lcm_url)
+    return run(timeout_s=args.timeout, timeline=args.timeline, mode=args.mode, duration_s=args.duration,
+               lcm_url=url, policy=args.policy, policy_config=args.policy_config, scenario=args.scenario,
+               seed=args.seed, profile=args.config, ground_truth=args.ground_truth, adapter=not args.no_adapter)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
