@@ -121,7 +121,8 @@ class FrameworkPolicy:
             flags |= StatusFlag.MLP_FINETUNE_ON
         if dmdc_on and self.embedding.ready and self.previous_z is not None and not self.frozen_reason:
             if self.dmdc_filter.update(np.concatenate([self.previous_z, applied]), z):
-                self.mpc.set_model(*split_stacked_weights(self.dmdc_filter.weights, self.dmdc_model.state_dim))
+                a_t, b_t = split_stacked_weights(self.dmdc_filter.weights, self.dmdc_model.state_dim)
+                self.mpc.set_model(a_t.T, b_t.T)
             flags |= StatusFlag.DMDC_FINETUNE_ON
         self.previous_z = z if self.embedding.ready else None
         tape, source, solve_ms = np.zeros((self.config.mpc.horizon_steps, COMMAND_SIZE)), TapeSource.ZERO, 0.0

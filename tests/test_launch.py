@@ -1,4 +1,5 @@
-"""The launcher as a console tool: two short lockstep launches give the same final state; Ctrl-C stops all."""
+"""The launcher as a console tool: two short lockstep launches give the same final state; the spy sees every
+channel of a live launch; Ctrl-C stops all parts."""
 
 from __future__ import annotations
 
@@ -6,10 +7,12 @@ import signal
 import subprocess
 
 from lcm_process_support import REPO_ROOT, SHORT_TIMELINE, TEST_ENVIRONMENT, private_url, require_multicast
+from lcm_types.channels import ALL_CHANNELS
 from robot_sim.robot_loop_stats import parse_summary
 from tools.process_group import Child, python_module, wait_for_line
 
 DURATION_S = 1.5
+SPY_DURATION_S = 2.0
 WALL_TIMEOUT_S = 90.0
 
 
@@ -37,13 +40,24 @@ def test_lockstep_launches_are_deterministic() -> None:
     assert first["final_velocity_body"] == second["final_velocity_body"]
 
 
-def test_ctrl_c_stops_every_part() -> None:
+def _spy_rates(url: str) -> dict[str, tuple[str, float]]:
+    """Run the terminal spy for a moment; channel -> (type, rate Hz) from its final table."""
+    result = subprocess.run(python_module("tools.spy", "--lcm-url", url, "--duration", str(SPY_DURATION_S),
+                                          "--refresh", "60"), cwd=REPO_ROOT, env=TEST_ENVIRONMENT,
+                            capture_output=True, text=True, timeout=WALL_TIMEOUT_S)
+    assert result.returncode == 0, result.stderr
+    rows = [line.split() for line in result.stdout.split("final,", 1)[1].splitlines()]
+    return {row[0]: (row[1], float(row[3])) for row in rows if row and row[0] in ALL_CHANNELS}
+
+
+def test_spy_sees_every_channel_of_a_live_launch_and_ctrl_c_stops_every_part() -> None:
     url = private_url()
     require_multicast(url)
-    launcher = Child("launch", launch_argv(url, "--mode", "realtime", "--duration", "60"), cwd=REPO_ROOT,
-                     env=TEST_ENVIRONMENT)
+    launcher = Child("launch", launch_argv(url, "--mode", "realtime", "--duration", "60", "--ground-truth"),
+                     cwd=REPO_ROOT, env=TEST_ENVIRONMENT)
     try:
-        assert wait_for_line(launcher, "[robot] robot: stood up", WALL_TIMEOUT_S), launcher.output
+        assert wait_for_line(launcher, "[robot] t=  0.00 s", WALL_TIMEOUT_S), launcher.output
+        rates = _spy_rates(url)
         launcher.process.send_signal(signal.SIGINT)
         code = launcher.wait(30.0)
     finally:
@@ -52,3 +66,6 @@ def test_ctrl_c_stops_every_part() -> None:
     for part in ("robot", "adapter", "operator"):
         assert f"[launch] {part} exited with status 0" in launcher.output
     assert "[robot] robot: stopped by SIGINT" in launcher.output
+    assert set(rates) == set(ALL_CHANNELS), rates
+    assert all(rate > 0.0 for _, rate in rates.values()), rates
+    assert rates["state_estimator"][0] == "robot_state_t" and rates["adapter_tape"][0] == "command_tape_t"

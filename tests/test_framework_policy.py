@@ -1,0 +1,118 @@
+"""The adaptation framework as an adapter policy: switches, safety, model files (synthetic models)."""
+
+import numpy as np
+import pytest
+import torch
+
+from adapter.artifact_io import ArtifactFileError
+from adapter.dmdc import DmdcModel, save_dmdc
+from adapter.framework_policy import FrameworkConfig, FrameworkPolicy
+from adapter.policy import AdapterMode, Observation, OperatorSwitches, StateHistory, StatusFlag, make_policy
+from adapter.steady_state_mlp import MlpConfig, SteadyStateMlp, save_mlp
+
+HISTORY = 100  # states at 500 Hz
+
+
+@pytest.fixture(scope="module")
+def models(tmp_path_factory):
+    """A small trained-looking MLP and a stable DMDc model on disk."""
+    folder = tmp_path_factory.mktemp("models")
+    torch.manual_seed(0)
+    network = SteadyStateMlp(MlpConfig())
+    rng = np.random.default_rng(0)
+    network.set_normalisation(rng.normal(size=(200, 77)), rng.normal(size=(200, 3)))
+    save_mlp(folder / "mlp.npz", network)
+    n, m = 30, 3
+    a = np.zeros((n, n)); a[:3, :3] = 0.9 * np.eye(3); a[3:, :-3] = np.eye(n - 3)
+    b = np.zeros((n, m)); b[:3] = -0.3 * np.eye(3)
+    save_dmdc(folder / "dmdc.npz", DmdcModel(a, b, np.eye(n + m)))
+    return folder
+
+
+def _observation(t: float, velocity, switches=OperatorSwitches(), ok=True) -> Observation:
+    command = np.array([0.0, 1.0, 0.0])
+    times = t - np.arange(HISTORY)[::-1] * 0.002
+    phases = (times[:, None] / 0.26 + np.array([0.25, 0.75, 0.75, 0.25])) % 1.0
+    history = StateHistory(times, np.tile(command, (HISTORY, 1)), np.tile(command, (HISTORY, 1)), phases,
+                           np.tile(velocity, (HISTORY, 1)))
+    return Observation(t, int(t * 500), command, command, phases[-1], np.asarray(velocity, float), np.zeros(3),
+                       switches, ok, history)
+
+
+def _policy(models, **options) -> FrameworkPolicy:
+    return FrameworkPolicy(FrameworkConfig(mlp_model=str(models / "mlp.npz"), dmdc_model=str(models / "dmdc.npz"),
+                                           **options))
+
+
+def test_registry_builds_the_three_framework_policies(models):
+    paths = {"mlp_model": str(models / "mlp.npz"), "dmdc_model": str(models / "dmdc.npz")}
+    assert make_policy("mlp", paths).config.use_mpc is False
+    assert make_policy("mpc", paths).config.dmdc_finetune is False
+    both = make_policy("mpc+finetune", paths).config
+    assert both.mlp_finetune and both.dmdc_finetune and both.use_mpc
+
+
+def test_mpc_policy_sends_a_tape_against_the_error(models):
+    policy = _policy(models)
+    for k in range(12):
+        output = policy.act(_observation(1.0 + 0.02 * k, [0.0, 0.5, 0.0]))
+    assert output.status.mode == AdapterMode.ADAPTING
+    assert output.tape.shape == (10, 3)
+    assert np.all(np.abs(output.tape) <= 0.5 + 1e-9)
+    assert np.any(output.tape != 0.0)
+
+
+def test_estimate_only_policy_sends_zero_tapes(models):
+    policy = FrameworkPolicy(FrameworkConfig(mlp_model=str(models / "mlp.npz"), use_mpc=False))
+    output = policy.act(_observation(1.0, [0.0, 0.5, 0.0]))
+    assert np.all(output.tape == 0.0) and output.status.mode == AdapterMode.ESTIMATING
+    assert np.any(output.status.velocity_steady_state != 0.0)
+
+
+def test_nan_state_zeroes_the_tape_and_freezes_learning(models):
+    policy = _policy(models, mlp_finetune=True, dmdc_finetune=True)
+    for k in range(12):
+        policy.act(_observation(1.0 + 0.02 * k, [0.0, 0.9, 0.0]))
+    bad = policy.act(_observation(1.3, [0.0, np.nan, 0.0]))
+    assert np.all(bad.tape == 0.0)
+    assert bad.status.flags & StatusFlag.NAN_SEEN and bad.status.flags & StatusFlag.LEARNING_FROZEN
+    weights = policy.dmdc_filter.weights.copy()
+    later = policy.act(_observation(1.32, [0.0, 0.9, 0.0]))
+    assert later.status.flags & StatusFlag.LEARNING_FROZEN
+    for k in range(12):
+        policy.act(_observation(1.34 + 0.02 * k, [0.0, 0.9, 0.0]))
+    assert np.array_equal(policy.dmdc_filter.weights, weights)
+
+
+def test_switches_turn_finetuning_and_mpc_on_during_a_run(models):
+    policy = _policy(models, follow_switches=True)
+    off = OperatorSwitches()
+    for k in range(12):
+        output = policy.act(_observation(1.0 + 0.02 * k, [0.0, 0.8, 0.0], off))
+    assert np.all(output.tape == 0.0) and output.status.mlp_gain_norm == 0.0
+    on = OperatorSwitches(adaptation_enable=True, mlp_finetune=True, dmdc_finetune=True)
+    for k in range(12):
+        output = policy.act(_observation(1.3 + 0.02 * k, [0.0, 0.8, 0.0], on))
+    assert output.status.mlp_gain_norm > 0.0 and output.status.dmdc_gain_norm > 0.0
+    assert output.status.flags & StatusFlag.MLP_FINETUNE_ON and output.status.flags & StatusFlag.DMDC_FINETUNE_ON
+    assert np.any(output.tape != 0.0)
+
+
+def test_robot_not_walking_holds(models):
+    output = _policy(models).act(_observation(1.0, [0.0, 0.5, 0.0], ok=False))
+    assert output.status.mode == AdapterMode.SAFETY_HOLD and np.all(output.tape == 0.0)
+
+
+def test_missing_or_wrong_model_file_fails_at_start_up_naming_the_file(models, tmp_path):
+    with pytest.raises(ArtifactFileError, match="absent.npz"):
+        FrameworkPolicy(FrameworkConfig(mlp_model=str(tmp_path / "absent.npz"), use_mpc=False))
+    save_dmdc(tmp_path / "small.npz", DmdcModel(np.eye(4), np.ones((4, 2)), np.eye(6)))
+    with pytest.raises(ValueError, match="small.npz.*refit"):
+        FrameworkPolicy(FrameworkConfig(mlp_model=str(models / "mlp.npz"), dmdc_model=str(tmp_path / "small.npz")))
+    with pytest.raises(ArtifactFileError, match="mlp.npz"):  # an MLP file given as the DMDc model
+        FrameworkPolicy(FrameworkConfig(mlp_model=str(models / "mlp.npz"), dmdc_model=str(models / "mlp.npz")))
+
+
+def test_unknown_policy_config_key_is_an_error(models):
+    with pytest.raises(ValueError, match="unknown key 'mlp_modle'"):
+        make_policy("mpc", {"mlp_modle": "x"})
