@@ -50,7 +50,8 @@ class FrameworkConfig:
     dmdc_finetune: bool = False  # eqs. 3-5 updates of A, B
     follow_switches: bool = False  # the operator's switches decide the three above during a run
     max_error: float = 3.0  # |e| component beyond which the state is not trusted: zero tape, learning frozen
-    mpc: MpcConfig = field(default_factory=MpcConfig)
+    # |du| bounds inside the robot's tape limits (robot_sim.command_mux: 1.0, 0.6, 0.4), which reject more
+    mpc: MpcConfig = field(default_factory=lambda: MpcConfig(max_offset=(0.5, 0.5, 0.4)))
     mlp_filter: FinetuneConfig = field(default_factory=FinetuneConfig)
     dmdc_filter: RlsConfig = field(default_factory=RlsConfig)  # paper: R1 = 1e-3 I, R2 = 1e5
     dmdc_covariance_scale: float = 1.0  # P0 = scale Z Z^T (paper)

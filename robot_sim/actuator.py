@@ -27,15 +27,20 @@ class MotorModel:
         self.resistance = config.motor_resistance_ohm
         self.voltage = config.battery_voltage_v
         self.motor_limit = config.motor_torque_limit_nm
+        self._torque_per_volt = TORQUE_CONSTANT_FACTOR * self.kt / self.resistance
+        self._back_emf_per_speed = self.gear * self.kt * BACK_EMF_FACTOR  # V per joint rad/s
+        # The motor clamp scaled by the gear, then the joint clamp, is one clamp at the tighter limit.
+        self._output_limit = np.minimum(self.gear * self.motor_limit, self.joint_limit)
+        self._negative_output_limit = -self._output_limit
 
     def torque(self, desired_nm: np.ndarray, joint_speed_rps: np.ndarray) -> np.ndarray:
         """Produced joint torques (12,) for desired torques and joint speeds (12,)."""
-        torque_per_volt = TORQUE_CONSTANT_FACTOR * self.kt / self.resistance
-        back_emf = joint_speed_rps * (self.gear * self.kt * BACK_EMF_FACTOR)
+        torque_per_volt = self._torque_per_volt
+        back_emf = joint_speed_rps * self._back_emf_per_speed
         # current i = tau_m / (1.5 kt) asks for voltage i R + bemf, limited by the battery
         voltage = desired_nm / self.gear / torque_per_volt + back_emf
         np.minimum(np.maximum(voltage, -self.voltage, out=voltage), self.voltage, out=voltage)
         produced = torque_per_volt * (voltage - back_emf)
-        np.minimum(np.maximum(produced, -self.motor_limit, out=produced), self.motor_limit, out=produced)
         produced *= self.gear
-        return np.minimum(np.maximum(produced, -self.joint_limit, out=produced), self.joint_limit, out=produced)
+        np.maximum(produced, self._negative_output_limit, out=produced)
+        return np.minimum(produced, self._output_limit, out=produced)

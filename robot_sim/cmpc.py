@@ -53,9 +53,14 @@ class MpcProblem:
     contacts: np.ndarray  # (horizon, 4) bool
 
 
-def _skew(v: np.ndarray) -> np.ndarray:
-    """Cross-product matrix of a 3-vector."""
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+def _skew_columns(vectors: np.ndarray) -> np.ndarray:
+    """(3, 3n) cross-product matrices of n 3-vectors, side by side."""
+    rows = [[], [], []]
+    for x, y, z in vectors.tolist():
+        rows[0] += [0.0, -z, y]
+        rows[1] += [z, 0.0, -x]
+        rows[2] += [-y, x, 0.0]
+    return np.array(rows)
 
 
 def _yaw_rotation(yaw: float) -> np.ndarray:
@@ -90,6 +95,7 @@ class ConvexMpc:
         self.horizon = config.horizon
         self._inertia_inv = np.diag(1.0 / np.array(config.inertia_body_kgm2))
         self._a_mask, self._b_mask = _a_pattern(), _b_pattern()
+        self._a_constant, self._b_constant = self._constant_model_parts()
         self._build_structure()
         self.last_solution: np.ndarray | None = None
         self.failures = 0
@@ -163,22 +169,27 @@ class ConvexMpc:
     # ---- per solve -------------------------------------------------------------------------
     def discrete_model(self, foot_offsets_world: np.ndarray, yaw: float) -> tuple[np.ndarray, np.ndarray]:
         """Exact discrete (A, B) of the lumped model over one MPC step."""
-        dt, m = self.dt, self.config.mass_kg
+        dt = self.dt
         r_yaw = _yaw_rotation(yaw)
         inertia_world_inv = r_yaw @ self._inertia_inv @ r_yaw.T
-        a = np.eye(STATE_DIM)
+        a = self._a_constant.copy()
         a[RPY, OMEGA] = dt * r_yaw.T
+        b = self._b_constant.copy()  # force to linear momentum: the same for every yaw and foot
+        angular = inertia_world_inv @ _skew_columns(foot_offsets_world)  # (3, 12), per leg I^-1 [r]x
+        b[OMEGA] = dt * angular
+        b[RPY] = 0.5 * dt * dt * r_yaw.T @ angular
+        return a, b
+
+    def _constant_model_parts(self) -> tuple[np.ndarray, np.ndarray]:
+        """The entries of the discrete (A, B) that depend on neither the yaw nor the feet."""
+        dt, m = self.dt, self.config.mass_kg
+        a = np.eye(STATE_DIM)
         a[POS, VEL] = dt * np.eye(3)
         a[5, GRAV] = 0.5 * dt * dt
         a[11, GRAV] = dt
         b = np.zeros((STATE_DIM, INPUT_DIM))
-        for leg in range(NUM_LEGS):
-            cols = slice(3 * leg, 3 * leg + 3)
-            angular = inertia_world_inv @ _skew(foot_offsets_world[leg])
-            b[OMEGA, cols] = dt * angular
-            b[RPY, cols] = 0.5 * dt * dt * r_yaw.T @ angular
-            b[VEL, cols] = dt / m * np.eye(3)
-            b[POS, cols] = 0.5 * dt * dt / m * np.eye(3)
+        b[VEL] = np.tile(dt / m * np.eye(3), NUM_LEGS)
+        b[POS] = np.tile(0.5 * dt * dt / m * np.eye(3), NUM_LEGS)
         return a, b
 
     def solve(self, problem: MpcProblem) -> np.ndarray:

@@ -34,7 +34,23 @@ class OffsetDurationGait:
         self.durations = np.array(config.durations, dtype=float) / config.segments
         self._offset_segments = np.array(config.offsets)
         self._duration_segments = np.array(config.durations)
+        self._tabulate()
         self.tick = 0
+
+    def _tabulate(self) -> None:
+        """Per-tick (period_ticks, 4) tables of the schedule, read-only, so each query is one row lookup."""
+        phase = (np.arange(self.period_ticks) / self.period_ticks)[:, None]
+        stance = (phase - self.offsets) % 1.0
+        in_stance = stance < self.durations
+        swing = (phase - self.offsets - self.durations) % 1.0
+        swing_duration = 1.0 - self.durations
+        mid_swing = self.offsets + self.durations + 0.5 * (1.0 - self.durations)
+        self._in_stance = in_stance
+        self._stance_progress = np.where(in_stance, stance / self.durations, 0.0)
+        self._swing_progress = np.where(swing < swing_duration, swing / np.maximum(swing_duration, 1e-9), 0.0)
+        self._contact_phase = (phase - mid_swing) % 1.0
+        for table in (self._in_stance, self._stance_progress, self._swing_progress, self._contact_phase):
+            table.flags.writeable = False
 
     @property
     def period_ticks(self) -> int:
@@ -55,26 +71,20 @@ class OffsetDurationGait:
         return self.tick / self.period_ticks
 
     def stance_progress(self) -> np.ndarray:
-        """(4,) progress through stance in [0, 1]; 0 for legs in swing."""
-        progress = (self.phase - self.offsets) % 1.0
-        in_stance = progress < self.durations
-        return np.where(in_stance, progress / self.durations, 0.0)
+        """(4,) progress through stance in [0, 1]; 0 for legs in swing (read-only)."""
+        return self._stance_progress[self.tick]
 
     def swing_progress(self) -> np.ndarray:
-        """(4,) progress through swing in [0, 1]; 0 for legs in stance."""
-        progress = (self.phase - self.offsets - self.durations) % 1.0
-        swing_duration = 1.0 - self.durations
-        in_swing = progress < swing_duration
-        return np.where(in_swing, progress / np.maximum(swing_duration, 1e-9), 0.0)
+        """(4,) progress through swing in [0, 1]; 0 for legs in stance (read-only)."""
+        return self._swing_progress[self.tick]
 
     def in_stance(self) -> np.ndarray:
-        """(4,) bool, scheduled stance."""
-        return ((self.phase - self.offsets) % 1.0) < self.durations
+        """(4,) bool, scheduled stance (read-only)."""
+        return self._in_stance[self.tick]
 
     def contact_phase(self) -> np.ndarray:
-        """(4,) the paper's contact phase: 0 at mid-swing, 0.5 at mid-stance, rising linearly, period 1."""
-        mid_swing = self.offsets + self.durations + 0.5 * (1.0 - self.durations)
-        return (self.phase - mid_swing) % 1.0
+        """(4,) the paper's contact phase: 0 at mid-swing, 0.5 at mid-stance, rising linearly, period 1 (read-only)."""
+        return self._contact_phase[self.tick]
 
     def stance_time_s(self, control_dt_s: float) -> np.ndarray:
         """(4,) stance durations in seconds."""

@@ -8,11 +8,14 @@ towards +x (Mini Cheetah convention).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from robot_sim.constants import FRONT_SIGN, NUM_LEGS, SIDE_SIGN
+
+_SIDE_SIGNS = SIDE_SIGN.tolist()
 
 
 @dataclass(frozen=True)
@@ -35,30 +38,21 @@ class LegGeometry:
 
 def foot_position_and_jacobian(geometry: LegGeometry, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Foot positions (4, 3) in the leg frames and Jacobians (4, 3, 3) from joint angles q (4, 3)."""
-    l1 = (geometry.abad_link_m + geometry.knee_y_offset_m) * SIDE_SIGN
+    lateral = geometry.abad_link_m + geometry.knee_y_offset_m
     l2, l3 = geometry.thigh_m, geometry.shank_m
     angles = q.copy()
     angles[:, 2] += q[:, 1]  # columns: abad, hip, hip + knee
-    sines, cosines = np.sin(angles), np.cos(angles)
-    s1, s2, s23 = sines.T
-    c1, c2, c23 = cosines.T
-    reach = l3 * c23 + l2 * c2  # leg length projected into its sagittal plane
-    forward = l3 * s23 + l2 * s2
-    position = np.empty((q.shape[0], 3))
-    position[:, 0] = forward
-    position[:, 1] = l1 * c1 + reach * s1
-    position[:, 2] = l1 * s1 - reach * c1
-    jacobian = np.empty((q.shape[0], 3, 3))
-    jacobian[:, 0, 0] = 0.0
-    jacobian[:, 0, 1] = reach
-    jacobian[:, 0, 2] = l3 * c23
-    jacobian[:, 1, 0] = -position[:, 2]
-    jacobian[:, 1, 1] = -forward * s1
-    jacobian[:, 1, 2] = -l3 * s23 * s1
-    jacobian[:, 2, 0] = position[:, 1]
-    jacobian[:, 2, 1] = forward * c1
-    jacobian[:, 2, 2] = l3 * s23 * c1
-    return position, jacobian
+    positions, jacobians = [], []
+    # Plain float math per leg: a dozen numpy calls on (4,) columns cost more than the arithmetic.
+    for side, (s1, s2, s23), (c1, c2, c23) in zip(_SIDE_SIGNS, np.sin(angles).tolist(), np.cos(angles).tolist()):
+        l1 = lateral * side
+        reach = l3 * c23 + l2 * c2  # leg length projected into its sagittal plane
+        forward = l3 * s23 + l2 * s2
+        y = l1 * c1 + reach * s1
+        z = l1 * s1 - reach * c1
+        positions.append([forward, y, z])
+        jacobians.append([[0.0, reach, l3 * c23], [-z, -forward * s1, -l3 * s23 * s1], [y, forward * c1, l3 * s23 * c1]])
+    return np.array(positions), np.array(jacobians)
 
 
 def inverse_kinematics(geometry: LegGeometry, position: np.ndarray) -> np.ndarray:
@@ -80,12 +74,11 @@ def shank_angular_velocity(q: np.ndarray, qd: np.ndarray) -> np.ndarray:
     Ab/ad turns about body +x; hip and knee turn about -y of the ab/ad frame, which is the body
     y axis rotated by the ab/ad angle about x.
     """
-    sagittal_rate = qd[:, 1] + qd[:, 2]
-    rate = np.empty_like(qd)
-    rate[:, 0] = qd[:, 0]
-    rate[:, 1] = -sagittal_rate * np.cos(q[:, 0])
-    rate[:, 2] = -sagittal_rate * np.sin(q[:, 0])
-    return rate
+    rates = []
+    for (abad, _, _), (abad_rate, hip_rate, knee_rate) in zip(q.tolist(), qd.tolist()):
+        sagittal_rate = hip_rate + knee_rate
+        rates.append([abad_rate, -sagittal_rate * math.cos(abad), -sagittal_rate * math.sin(abad)])
+    return np.array(rates)
 
 
 def contact_point(foot_rel_body: np.ndarray, foot_vel_rel_body: np.ndarray, shank_rate: np.ndarray,
@@ -97,11 +90,9 @@ def contact_point(foot_rel_body: np.ndarray, foot_vel_rel_body: np.ndarray, shan
     r v / L (0.04 to 0.07 m/s at 1 m/s) from the leg-odometry velocity. ``down_body`` is world -z
     expressed in the body frame.
     """
-    ox, oy, oz = (foot_radius_m * down_body).tolist()
-    wx, wy, wz = shank_rate.T
-    rolling = np.empty_like(shank_rate)  # shank_rate x offset, written out: np.cross is slow on small arrays
-    rolling[:, 0] = wy * oz - wz * oy
-    rolling[:, 1] = wz * ox - wx * oz
-    rolling[:, 2] = wx * oy - wy * ox
-    rolling += foot_vel_rel_body
-    return foot_rel_body + (ox, oy, oz), rolling
+    ox, oy, oz = (foot_radius_m * np.asarray(down_body)).tolist()
+    velocities = [  # foot velocity + shank_rate x offset, written out: np.cross is slow on small arrays
+        [(wy * oz - wz * oy) + vx, (wz * ox - wx * oz) + vy, (wx * oy - wy * ox) + vz]
+        for (wx, wy, wz), (vx, vy, vz) in zip(np.asarray(shank_rate).tolist(), np.asarray(foot_vel_rel_body).tolist())
+    ]
+    return foot_rel_body + (ox, oy, oz), np.array(velocities)

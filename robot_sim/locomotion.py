@@ -16,7 +16,20 @@ from robot_sim.constants import GRAVITY_MPS2, NUM_LEGS
 from robot_sim.gait import GaitConfig, OffsetDurationGait
 from robot_sim.kinematics import LegGeometry
 from robot_sim.leg_control import LegCommand
-from robot_sim.swing import FootholdConfig, FootholdPlanner, swing_reference
+from robot_sim.swing import FootholdConfig, FootholdPlanner, SwingShape, swing_path, swing_shape
+
+
+@dataclass(frozen=True, slots=True)
+class _TickSchedule:
+    """Everything of one gait tick that depends only on the gait schedule (read-only arrays)."""
+
+    stance: np.ndarray  # (4,) bool
+    stance_column: np.ndarray  # (4, 1) bool, for choosing rows
+    swing_remaining_s: np.ndarray  # (4,) swing time left; a full swing for stance legs
+    swing_shape: SwingShape
+    kp_cartesian: np.ndarray  # (4, 3)
+    kd_cartesian: np.ndarray  # (4, 3)
+    kd_joint: np.ndarray  # (4, 3)
 
 
 @dataclass(frozen=True)
@@ -52,7 +65,27 @@ class ConvexMpcLocomotion:
         self._swing_kp = np.array(config.swing_kp_npm)
         self._swing_kd = np.array(config.swing_kd_nspm)
         self._stance_kd = np.array(config.stance_kd_nspm)
+        self._schedule = []  # indexed by gait tick: one walk through the cycle (reset() restarts the clock)
+        for _ in range(self.gait.period_ticks):
+            self._schedule.append(self._tick_schedule())
+            self.gait.advance()
         self.reset()
+
+    def _tick_schedule(self) -> _TickSchedule:
+        """The gait-only quantities of the gait clock's current tick, computed once at construction."""
+        stance, swing_progress = self.gait.in_stance(), self.gait.swing_progress()
+        column = stance[:, None]
+        tables = (
+            np.where(stance, self.swing_time, (1.0 - swing_progress) * self.swing_time),
+            np.where(column, 0.0, self._swing_kp),
+            np.where(column, self._stance_kd, self._swing_kd),
+            np.where(column, self.config.stance_joint_kd_nmsprad, 0.0),
+        )
+        for table in tables:
+            table.flags.writeable = False
+        remaining, kp_cartesian, kd_cartesian, kd_joint = tables
+        return _TickSchedule(stance, column, remaining, swing_shape(swing_progress), kp_cartesian,
+                             kd_cartesian, kd_joint)
 
     def reset(self, position: np.ndarray | None = None, yaw: float = 0.0) -> None:
         """Start a new run from the given estimated position and yaw."""
@@ -68,10 +101,13 @@ class ConvexMpcLocomotion:
 
     def step(self, estimate, foot_rel_body: np.ndarray, command: np.ndarray) -> LegCommand:
         """Leg command for this tick from the state estimate, foot positions and [wz, vx, vy]."""
-        yaw_rate = float(command[0])
-        self.v_des += self.config.command_filter_gain * (np.asarray(command[1:3]) - self.v_des)
-        R_wb = estimate.R_wb
-        v_des_world = R_wb @ np.array([self.v_des[0], self.v_des[1], 0.0])
+        yaw_rate, vx_command, vy_command = np.asarray(command, dtype=float)[:3].tolist()
+        gain = self.config.command_filter_gain
+        vx_des, vy_des = self.v_des.tolist()
+        vx_des += gain * (vx_command - vx_des)
+        vy_des += gain * (vy_command - vy_des)
+        self.v_des[:] = vx_des, vy_des
+        v_des_world = estimate.R_wb @ np.array([vx_des, vy_des, 0.0])
         self.position_des += self.dt * v_des_world[:2]
         self._update_attitude_integral(estimate)
         if self.tick % self.config.mpc.iterations_between_mpc == 0:
@@ -84,12 +120,14 @@ class ConvexMpcLocomotion:
     def _update_attitude_integral(self, estimate) -> None:
         """Integral pitch/roll compensation, scaled by speed as on the Mini Cheetah."""
         limit = self.config.attitude_integral_limit
-        roll, pitch = estimate.rpy[0], estimate.rpy[1]
-        if abs(self.v_des[0]) > 0.2:
-            self.attitude_integral[1] += self.dt * (0.0 - pitch) / self.v_des[0]
-        if abs(self.v_des[1]) > 0.1:
-            self.attitude_integral[0] += self.dt * (0.0 - roll) / self.v_des[1]
-        np.clip(self.attitude_integral, -limit, limit, out=self.attitude_integral)
+        roll, pitch, _ = estimate.rpy.tolist()
+        vx_des, vy_des = self.v_des.tolist()
+        roll_integral, pitch_integral = self.attitude_integral.tolist()
+        if abs(vx_des) > 0.2:
+            pitch_integral += self.dt * (0.0 - pitch) / vx_des
+        if abs(vy_des) > 0.1:
+            roll_integral += self.dt * (0.0 - roll) / vy_des
+        self.attitude_integral[:] = min(max(roll_integral, -limit), limit), min(max(pitch_integral, -limit), limit)
 
     def _solve_mpc(self, estimate, foot_rel_body: np.ndarray, yaw_rate: float, v_des_world: np.ndarray) -> None:
         """Build the reference over the horizon and solve for the stance forces."""
@@ -116,22 +154,22 @@ class ConvexMpcLocomotion:
     def _leg_command(self, estimate, foot_rel_body: np.ndarray, yaw_rate: float) -> LegCommand:
         """Stance legs push with the MPC forces; swing legs follow their swing paths."""
         R_wb, position, velocity = estimate.R_wb, estimate.position, estimate.velocity_world
-        stance = self.gait.in_stance()
-        swing_progress = self.gait.swing_progress()
-        lift_off = ~stance & self.was_stance
+        schedule = self._schedule[self.gait.tick]
+        stance = schedule.stance
+        lift_off = self.was_stance & ~stance
         if lift_off.any():
             foot_world = position + foot_rel_body @ R_wb.T
             self.swing_start[lift_off] = foot_world[lift_off]
         self.was_stance = stance
-        remaining = np.where(stance, self.swing_time, (1.0 - swing_progress) * self.swing_time)
-        self.footholds = self.planner.plan(position, velocity, R_wb, self.v_des, yaw_rate, remaining)
-        p_world, v_world = swing_reference(self.swing_start, self.footholds, swing_progress, self.swing_time,
-                                           self.config.footholds.swing_height_m)
-        command, column = self.command, stance[:, None]
+        self.footholds = self.planner.plan(position, velocity, R_wb, self.v_des, yaw_rate,
+                                           schedule.swing_remaining_s)
+        p_world, v_world = swing_path(self.swing_start, self.footholds, schedule.swing_shape, self.swing_time,
+                                      self.config.footholds.swing_height_m)
+        command, column = self.command, schedule.stance_column
         command.p_des = (p_world - position) @ R_wb - self.hip_positions
         command.v_des = np.where(column, -velocity @ R_wb, (v_world - velocity) @ R_wb)
-        command.kp_cartesian = np.where(column, 0.0, self._swing_kp)
-        command.kd_cartesian = np.where(column, self._stance_kd, self._swing_kd)
+        command.kp_cartesian = schedule.kp_cartesian
+        command.kd_cartesian = schedule.kd_cartesian
         command.force_ff = np.where(column, -(self.forces_world @ R_wb), 0.0)
-        command.kd_joint = np.where(column, self.config.stance_joint_kd_nmsprad, 0.0)
+        command.kd_joint = schedule.kd_joint
         return command

@@ -104,6 +104,10 @@ class Plant:
         self.sensor_adr = {
             name: model.sensor(name).adr[0] for name in ("imu_quat", "imu_gyro", "imu_accel")
         }
+        adr = self.sensor_adr
+        self._quat_slice = slice(adr["imu_quat"], adr["imu_quat"] + 4)
+        self._gyro_slice = slice(adr["imu_gyro"], adr["imu_gyro"] + 3)
+        self._accel_slice = slice(adr["imu_accel"], adr["imu_accel"] + 3)
 
     @property
     def time(self) -> float:
@@ -144,11 +148,11 @@ class Plant:
 
     def read_sensors(self) -> SensorReadings:
         """IMU and encoder readings with the configured noise."""
-        cfg, sd, adr = self.imu_config, self.data.sensordata, self.sensor_adr
+        cfg, sd = self.imu_config, self.data.sensordata
         noise = self.rng.uniform(-1.0, 1.0, 9) * self._noise_bounds
-        quat = _quat_multiply(sd[adr["imu_quat"]:adr["imu_quat"] + 4], _small_rotation(noise[0:3]))
-        gyro = sd[adr["imu_gyro"]:adr["imu_gyro"] + 3] + noise[3:6]
-        accel = sd[adr["imu_accel"]:adr["imu_accel"] + 3] + noise[6:9]
+        quat = _quat_multiply(sd[self._quat_slice], _small_rotation(noise[0:3]))
+        gyro = sd[self._gyro_slice] + noise[3:6]
+        accel = sd[self._accel_slice] + noise[6:9]
         q = self.data.qpos[self.joint_qpos].reshape(NUM_LEGS, 3)
         qd = self.data.qvel[self.joint_qvel].reshape(NUM_LEGS, 3)
         if cfg.encoder_angle_noise_rad:

@@ -24,6 +24,10 @@ from robot_sim.scenario import ScenarioConfig
 from robot_sim.standup import StandUp, fall_reason
 
 STAND_UP_CONTACT_PHASE = 0.5  # all feet fully trusted while standing
+_STAND_UP_PHASES = np.full(NUM_LEGS, STAND_UP_CONTACT_PHASE)
+_NO_DELTA = np.zeros(3)
+for _constant in (_STAND_UP_PHASES, _NO_DELTA):
+    _constant.flags.writeable = False
 
 
 class RobotStatus(enum.IntEnum):
@@ -112,7 +116,7 @@ class Simulation:
     def step(self, command: np.ndarray, delta_u: np.ndarray | None = None) -> RobotState:
         """Advance one control tick with operator command [wz, vx, vy] and an optional adapter delta."""
         command = np.asarray(command, dtype=float)
-        delta = np.zeros(3) if delta_u is None else np.asarray(delta_u, dtype=float)
+        delta = _NO_DELTA if delta_u is None else np.asarray(delta_u, dtype=float)
         if self.fall is not None:
             return self.state
         return self._tick(command, delta, standing_up=False)
@@ -125,15 +129,14 @@ class Simulation:
     def _tick(self, command: np.ndarray, delta: np.ndarray, standing_up: bool) -> RobotState:
         """Sense, estimate, control, and step the physics for one control period."""
         sensors = self.plant.read_sensors()
-        foot_leg, jacobian = foot_position_and_jacobian(self.geometry, sensors.joint_angle_rad)
-        foot_vel = np.matmul(jacobian, sensors.joint_speed_rps[:, :, None])[:, :, 0]
+        q, qd = sensors.joint_angle_rad, sensors.joint_speed_rps
+        foot_leg, jacobian = foot_position_and_jacobian(self.geometry, q)
+        foot_vel = np.matmul(jacobian, qd[:, :, None])[:, :, 0]
         foot_rel_body = self.hip_positions + foot_leg
-        gait = self.locomotion.gait
-        phase = np.full(NUM_LEGS, STAND_UP_CONTACT_PHASE) if standing_up else gait.stance_progress()
+        phase = _STAND_UP_PHASES if standing_up else self.locomotion.gait.stance_progress()
         down_body = -quat_to_rotation(sensors.imu_quat_wxyz)[2]  # world -z in the body frame
-        contact_rel, contact_vel = contact_point(
-            foot_rel_body, foot_vel, shank_angular_velocity(sensors.joint_angle_rad, sensors.joint_speed_rps),
-            down_body, self.foot_radius)
+        contact_rel, contact_vel = contact_point(foot_rel_body, foot_vel, shank_angular_velocity(q, qd), down_body,
+                                                 self.foot_radius)
         estimate = self.estimator.update(sensors.imu_quat_wxyz, sensors.gyro_rps, sensors.accel_mps2,
                                          contact_rel, contact_vel, phase)
         total = command + delta
@@ -143,8 +146,7 @@ class Simulation:
         else:
             state = self._publish(estimate, command, total, RobotStatus.OK, phase)
             leg_command = self.locomotion.step(estimate, foot_rel_body, total)
-        torque = leg_torques(leg_command, sensors.joint_angle_rad, sensors.joint_speed_rps, foot_leg, foot_vel,
-                             jacobian).ravel()
+        torque = leg_torques(leg_command, q, qd, foot_leg, foot_vel, jacobian).ravel()
         self._physics(torque)
         if self.fall is not None:
             state = dataclasses.replace(state, status=RobotStatus.FALLEN, fall_reason=self.fall)
@@ -175,7 +177,7 @@ class Simulation:
         position = data.qpos[plant.root_qpos:plant.root_qpos + 3]
         R_wb = data.xmat[plant.trunk_id].reshape(3, 3)
         ncon = data.ncon
-        trunk_on_ground = bool(ncon) and bool(np.any(data.contact.geom[:ncon] == plant.trunk_geom))
+        trunk_on_ground = bool(ncon) and bool((data.contact.geom[:ncon] == plant.trunk_geom).any())
         reason = fall_reason(self.scenario.fall, position, R_wb, trunk_on_ground)
         if reason is not None and self.fall is None:
             self.fall = reason
@@ -186,8 +188,9 @@ class Simulation:
         gait = self.locomotion.gait
         if self.fall is not None:
             status = RobotStatus.FALLEN
+        # total is a fresh array of this tick; command may be the caller's, so it is copied.
         return RobotState(self.time_s, estimate, gait.contact_phase(), gait.stance_progress() if stance is None
-                          else stance, command.copy(), total.copy(), status, self.fall)
+                          else stance, command.copy(), total, status, self.fall)
 
     @property
     def fallen(self) -> bool:

@@ -42,22 +42,21 @@ class FootholdPlanner:
         self.nominal[:, 1] += SIDE_SIGN * config.lateral_offset_m
         self.interleave = np.zeros_like(self.nominal)
         self.interleave[:, 1] = np.array(config.interleave_y) * config.interleave_gain
+        self._turn_rate, self._turn_matrix = math.nan, np.eye(3)
 
     def plan(self, position: np.ndarray, velocity_world: np.ndarray, R_wb: np.ndarray, v_des_body: np.ndarray,
              yaw_rate_des: float, swing_remaining_s: np.ndarray) -> np.ndarray:
         """(4, 3) world-frame footholds."""
         cfg = self.config
         vx_des, vy_des = float(v_des_body[0]), float(v_des_body[1])
-        angle = yaw_rate_des * self.stance_time / 2  # turn the pattern with the body during stance
-        c, s = math.cos(angle), math.sin(angle)
-        turn = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])  # transposed rotation about z
-        body = (self.nominal + abs(vx_des) * self.interleave) @ turn
-        body += np.outer(swing_remaining_s, (vx_des, vy_des, 0.0))
+        body = (self.nominal + abs(vx_des) * self.interleave) @ self._turn(yaw_rate_des)
+        body += swing_remaining_s[:, None] * (vx_des, vy_des, 0.0)  # np.outer, without its overhead
         footholds = body @ R_wb.T
         footholds += position
-        vx_des_world = R_wb[0, 0] * vx_des + R_wb[0, 1] * vy_des
-        vy_des_world = R_wb[1, 0] * vx_des + R_wb[1, 1] * vy_des
-        vx, vy = float(velocity_world[0]), float(velocity_world[1])
+        (r00, r01, _), (r10, r11, _), _ = R_wb.tolist()
+        vx_des_world = r00 * vx_des + r01 * vy_des
+        vy_des_world = r10 * vx_des + r11 * vy_des
+        vx, vy, _ = velocity_world.tolist()
         centrifugal = 0.5 * float(position[2]) / GRAVITY_MPS2
         gain, limit = cfg.velocity_feedback_gain_s, cfg.max_offset_m
         dx = vx * 0.5 * self.stance_time + gain * (vx - vx_des_world) + centrifugal * vy * yaw_rate_des
@@ -67,21 +66,53 @@ class FootholdPlanner:
         footholds[:, 2] = cfg.foothold_height_m
         return footholds
 
+    def _turn(self, yaw_rate_des: float) -> np.ndarray:
+        """Transposed rotation about z that turns the pattern with the body during stance; cached per rate."""
+        if yaw_rate_des != self._turn_rate:
+            angle = yaw_rate_des * self.stance_time / 2
+            c, s = math.cos(angle), math.sin(angle)
+            self._turn_matrix = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+            self._turn_rate = yaw_rate_des
+        return self._turn_matrix
+
+
+@dataclass(frozen=True, slots=True)
+class SwingShape:
+    """The parts of a swing path that depend only on swing progress, per leg, so they can be tabulated."""
+
+    blend: tuple[float, ...]  # smooth step of progress, for x and y
+    blend_rate: tuple[float, ...]  # its derivative
+    rising: tuple[bool, ...]  # first half of swing (z goes up to the apex)
+    blend_z: tuple[float, ...]  # smooth step of the half-swing progress, for z
+    blend_z_rate: tuple[float, ...]  # its derivative
+
+
+def swing_shape(progress: np.ndarray) -> SwingShape:
+    """Swing shape at swing progress (4,) in [0, 1]."""
+    s = np.clip(progress, 0.0, 1.0)
+    b, db, _ = smooth_step(s)
+    rising = s < 0.5
+    bz, dbz, _ = smooth_step(np.where(rising, 2 * s, 2 * s - 1))
+    return SwingShape(*(tuple(values.tolist()) for values in (b, db, rising, bz, dbz)))
+
 
 def swing_reference(start: np.ndarray, end: np.ndarray, progress: np.ndarray, swing_time_s: float,
                     height_m: float) -> tuple[np.ndarray, np.ndarray]:
     """World position and velocity (4, 3) of each swing foot at swing progress in [0, 1]."""
-    s = np.clip(progress, 0.0, 1.0)[:, None]
-    b, db, _ = smooth_step(s)
-    delta = end - start
-    position = start + b * delta
-    velocity = db * delta / swing_time_s
-    rising = s[:, 0] < 0.5
-    half = np.where(rising, 2 * s[:, 0], 2 * s[:, 0] - 1)
-    bz, dbz, _ = smooth_step(half)
-    z_apex = start[:, 2] + height_m
-    z_from = np.where(rising, start[:, 2], z_apex)
-    z_to = np.where(rising, z_apex, end[:, 2])
-    position[:, 2] = z_from + bz * (z_to - z_from)
-    velocity[:, 2] = dbz * (z_to - z_from) * (2 / swing_time_s)
-    return position, velocity
+    return swing_path(start, end, swing_shape(progress), swing_time_s, height_m)
+
+
+def swing_path(start: np.ndarray, end: np.ndarray, shape: SwingShape, swing_time_s: float,
+               height_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """World position and velocity (4, 3) of each swing foot from start to end with a given shape."""
+    positions, velocities = [], []
+    legs = zip(start.tolist(), end.tolist(), shape.blend, shape.blend_rate, shape.rising, shape.blend_z,
+               shape.blend_z_rate)
+    for (x0, y0, z0), (x1, y1, z1), b, db, rising, bz, dbz in legs:  # plain floats: 4 legs of 3 axes
+        dx, dy = x1 - x0, y1 - y0
+        z_apex = z0 + height_m
+        z_from, z_to = (z0, z_apex) if rising else (z_apex, z1)
+        z_rise = z_to - z_from
+        positions.append([x0 + b * dx, y0 + b * dy, z_from + bz * z_rise])
+        velocities.append([db * dx / swing_time_s, db * dy / swing_time_s, dbz * z_rise * (2 / swing_time_s)])
+    return np.array(positions), np.array(velocities)

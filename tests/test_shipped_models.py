@@ -1,0 +1,48 @@
+"""The shipped models: present, loadable, described by their manifest, and useful in closed loop."""
+
+import json
+import pathlib
+
+import numpy as np
+import pytest
+
+from adapter.dmdc import load_dmdc
+from adapter.policy import make_policy
+from adapter.steady_state_mlp import load_mlp
+from robot_sim.scenario import load_scenario
+from robot_sim.simulation import build_simulation
+from tools.closed_loop import constant_command, run_closed_loop
+
+MODELS = pathlib.Path(__file__).resolve().parent.parent / "adapter" / "models"
+KICK_TIME_S = 2.0
+WINDOW_S = 2.0
+REQUIRED_REDUCTION = 0.2  # the framework must cut the mean post-kick lateral error by at least 20 %
+
+
+def test_shipped_files_load_and_the_manifest_describes_them():
+    manifest = json.loads((MODELS / "manifest.json").read_text())
+    network, meta = load_mlp(MODELS / manifest["mlp"]["file"])
+    model = load_dmdc(MODELS / manifest["dmdc"]["file"])
+    assert network.config.history_steps == 10 and model.A.shape == (30, 30) and model.B.shape == (30, 3)
+    assert manifest["mlp"]["episodes"] >= 1000 and "seed" in manifest["dmdc"]
+    assert np.max(np.abs(np.linalg.eigvals(model.A))) < 1.0  # a stable error model
+    assert (MODELS / "mlp_h10.npz").stat().st_size < 200_000 and (MODELS / "dmdc.npz").stat().st_size < 200_000
+
+
+def _post_kick_error(policy_name: str) -> float:
+    overrides = {"disturbances": {"impulses": [{"time_s": KICK_TIME_S, "impulse_ns": [0.0, 4.5, 0.0]}]}}
+    sim = build_simulation(load_scenario(overrides=overrides), seed=0)
+    sim.reset()
+    record, fell = run_closed_loop(sim, make_policy(policy_name), constant_command([0.0, 1.0, 0.0]),
+                                   KICK_TIME_S + WINDOW_S)
+    assert not fell
+    arrays = record.arrays()
+    window = arrays["time_s"] >= KICK_TIME_S
+    return float(np.mean(np.abs(arrays["true_vy"][window])))
+
+
+def test_mpc_policy_reduces_the_error_after_a_lateral_impulse():
+    """Forward trot at 1 m/s, 4.5 N s sideways: DMDc-MPC on the shipped models against the base controller."""
+    without = _post_kick_error("passthrough")
+    with_framework = _post_kick_error("mpc")
+    assert with_framework < (1.0 - REQUIRED_REDUCTION) * without, (without, with_framework)
