@@ -26,16 +26,21 @@ from tools.datasets import load_dataset
 
 
 def windows(path: str, history_steps: int, episodes: int | None = None):
-    """Observation rows, targets and episode ids of the first ``episodes`` episodes of a dataset file."""
+    """Observation rows, targets and episode ids from the first ``episodes`` attempted episodes of a file.
+
+    Counting attempted episodes (falls were discarded at collection) follows the paper: "1,000
+    episodes" is what was run, not what was kept.
+    """
     dataset = load_dataset(path)
     arrays, meta = dataset.arrays, dataset.meta
-    keep = slice(0, episodes)
+    if episodes is not None and meta["episodes_attempted"] < episodes:
+        raise SystemExit(f"{path} holds {meta['episodes_attempted']} attempted episodes, {episodes} were asked "
+                         "for; collect more with tools.collect_steady_state --grow")
+    keep = np.ones(arrays["episode_index"].shape, dtype=bool) if episodes is None \
+        else arrays["episode_index"] < episodes
     rows = episode_windows(arrays["command"][keep], arrays["contact_phase"][keep], arrays["velocity"][keep],
                            arrays["time_s"], history_steps, float(meta["transient_s"]))
-    used = arrays["command"][keep].shape[0]
-    if episodes is not None and used < episodes:
-        raise SystemExit(f"{path} holds {used} episodes, {episodes} were asked for; collect more with --grow")
-    return rows, meta, used
+    return rows, meta, int(keep.sum())
 
 
 def run(data: str, out: str | None = None, history_steps: int = 10, episodes: int | None = None,
