@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 
-.PHONY: setup test test-all bench demo walk-check clean
+.PHONY: setup test bench demo watch walk-check models experiments tables clean
 
 setup: $(STAMP)
 
@@ -15,8 +15,13 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-## The main job: stand the robot up, walk a scripted command sequence, print tracking, write plot + render.
+## The main job: robot and adapter (DMDc-MPC) as two LCM processes, lockstep, with the Figure 6 impulses.
 demo: setup
+	$(PY) -m tools.launch --timeline config/timelines/forward_1ms.yaml --mode lockstep --duration 12 \
+		--policy mpc --scenario config/scenarios/impulses_fig6.yaml
+
+## In-process scripted walk with tracking summary, plot and offscreen render.
+watch: setup
 	$(PY) -m tools.watch --plot out/watch.png --render out/watch_render.png
 
 ## The default test run (unit, contract and short closed-loop tests; a few minutes on 2 cores).
@@ -29,6 +34,16 @@ bench: setup
 
 walk-check: setup
 	$(PY) -m tools.walk_check --episodes 100 --seed 0
+
+## Regenerate the shipped models (collection, MLP training, DMDc fit, manifest).
+models: setup
+	$(PY) -m tools.build_models
+
+experiments: setup
+	$(PY) -m tools.experiments all
+
+tables: setup
+	$(PY) -m tools.paper_tables
 
 clean:
 	rm -rf $(VENV) build out .pytest_cache

@@ -38,6 +38,9 @@ def _row(data: str, test: str, history: int, episodes: int, iterations: int, see
           f" (paper {paper})", flush=True)
     return {"ours": metrics["heldout_max_episode_mae"], "paper": paper,
             "ours_internal_split": metrics["max_test_episode_mae"], "parameters": metrics["parameters"],
+            "ours_p95_episode": metrics["heldout_p95_episode_mae"],
+            "ours_mean_episode": metrics["heldout_mean_episode_mae"],
+            "worst_episode_command": metrics["heldout_worst_command"],
             "train_episodes": metrics["episodes"]}
 
 

@@ -63,8 +63,12 @@ def run(data: str, out: str | None = None, history_steps: int = 10, episodes: in
     if test_data:
         (test_obs, test_targets, test_ids), _, test_used = windows(test_data, history_steps)
         report = episode_mae_report(result.model, test_obs.astype(np.float32), test_targets, test_ids)
+        per_episode = report.episode_mae.mean(axis=1)
+        worst = int(np.argmax(per_episode))
         summary.update(heldout_max_episode_mae=report.max_episode_mae, heldout_episodes=test_used,
-                       heldout_mean_episode_mae=float(report.episode_mae.mean()))
+                       heldout_mean_episode_mae=float(per_episode.mean()),
+                       heldout_p95_episode_mae=float(np.percentile(per_episode, 95)),
+                       heldout_worst_command=load_dataset(test_data).arrays["episode_command"][worst].tolist())
     if out:
         save_mlp(out, result.model, {
             "made_by": "python -m tools.train_steady_state", "data": data, "data_seed": meta["seed"],
