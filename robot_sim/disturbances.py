@@ -7,6 +7,7 @@ robot has stood up and starts trotting).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
@@ -16,10 +17,15 @@ from robot_sim.payload import WaterBoxConfig
 
 @dataclass(frozen=True)
 class ImpulseEvent:
-    """An impulse J (N s, world frame) applied over one physics step through the trunk CoM."""
+    """An impulse J (N s) applied over one physics step through the trunk CoM.
+
+    ``frame: heading`` gives J in the robot's heading frame at the moment it fires (x forward,
+    y left, z up), so a "lateral kick" stays lateral while the robot turns; ``world`` is fixed.
+    """
 
     time_s: float
     impulse_ns: tuple[float, float, float]
+    frame: Literal["world", "heading"] = "world"
 
 
 @dataclass(frozen=True)
@@ -69,12 +75,16 @@ class DisturbanceSchedule:
             return None
         return self._base + self._amplitude * np.sin(2 * np.pi * time_s / self.config.gravity.period_s)
 
-    def impulse_due(self, time_s: float) -> np.ndarray | None:
-        """The impulse to apply during the physics step starting at t, if one is due."""
+    def impulse_due(self, time_s: float, yaw_rad: float = 0.0) -> np.ndarray | None:
+        """The world-frame impulse to apply during the physics step starting at t, if one is due."""
         if self._next_impulse >= len(self._impulses):
             return None
         event = self._impulses[self._next_impulse]
         if time_s + 0.5 * self.dt < event.time_s:
             return None
         self._next_impulse += 1
-        return np.array(event.impulse_ns, dtype=float)
+        impulse = np.array(event.impulse_ns, dtype=float)
+        if event.frame == "heading":
+            c, s = np.cos(yaw_rad), np.sin(yaw_rad)
+            impulse[:2] = (c * impulse[0] - s * impulse[1], s * impulse[0] + c * impulse[1])
+        return impulse

@@ -127,6 +127,11 @@ class Plant:
         self.data.qpos[self.joint_qpos] = q.ravel()
         mujoco.mj_forward(self.model, self.data)
 
+    def true_yaw(self) -> float:
+        """Heading of the trunk (rad), for disturbances defined in the robot's heading frame."""
+        R = self.data.xmat[self.trunk_id]
+        return math.atan2(R[3], R[0])
+
     def set_gravity(self, gravity_mps2: np.ndarray) -> None:
         """Set the world gravity vector for the next steps."""
         self.model.opt.gravity[:] = gravity_mps2

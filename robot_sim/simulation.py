@@ -163,7 +163,7 @@ class Simulation:
                 gravity = self.disturbances.gravity(t)
                 if gravity is not None:
                     plant.set_gravity(gravity)
-                impulse = self.disturbances.impulse_due(t)
+                impulse = self.disturbances.impulse_due(t, plant.true_yaw())
                 if impulse is not None:
                     plant.apply_impulse(impulse)
             plant.step(torque)

@@ -37,10 +37,11 @@ OPERATING_POINTS = {
 
 
 def _impulses(axis: str) -> list[dict]:
-    """The paper's kicks: +J at 5 and 10 s, -J at 15 and 20 s, along x or y."""
+    """The paper's kicks: +J at 5 and 10 s, -J at 15 and 20 s, along the robot's x or y."""
     direction = np.array([1.0, 0.0, 0.0]) if axis == "vx" else np.array([0.0, 1.0, 0.0])
     signs = (1.0, 1.0, -1.0, -1.0)
-    return [{"time_s": t, "impulse_ns": (s * KICK_NS * direction).tolist()} for t, s in zip(KICK_TIMES_S, signs)]
+    return [{"time_s": t, "impulse_ns": (s * KICK_NS * direction).tolist(), "frame": "heading"}
+            for t, s in zip(KICK_TIMES_S, signs)]
 
 
 def _run(policy_name: str, scenario_overrides: dict, schedule, duration_s: float, seed: int = 0,
@@ -77,7 +78,7 @@ def impulse(seed: int = 0, policy: str = "mpc") -> dict:
             curves[(name, label)] = (arrays["time_s"], np.abs(arrays[f"true_{axis}"] - arrays[f"u_{axis}"]))
         row["reduction_of_mean_error"] = 1.0 - row["with"]["mean_avg"] / row["without"]["mean_avg"]
         results[name] = {"command": command, "axis": axis, **row}
-    _plot_grid(curves, list(OPERATING_POINTS), "Tracking error along the impulse (m/s)",
+    _plot_grid(curves, list(OPERATING_POINTS), "error along the kick (m/s)",
                "Impulse rejection: without (top) and with (bottom) adaptation", RESULTS / "impulse.png")
     return results
 
@@ -133,7 +134,7 @@ def water(seed: int = 0, policy: str = "mpc") -> dict:
             curves[(name, label)] = (arrays["time_s"], error)
         row["reduction_of_mean_error"] = 1.0 - row["with"]["mean"] / row["without"]["mean"]
         results[name] = row
-    _plot_grid(curves, ["standing", "forward_0.8"], "|v_y - u_y|, 0.5 s average (m/s)",
+    _plot_grid(curves, ["standing", "forward_0.8"], "|v_y - u_y|, 0.5 s mean (m/s)",
                "Box of water: without (top) and with (bottom) adaptation", RESULTS / "water.png")
     return results
 
