@@ -13,9 +13,11 @@ Wall-clock time is read here only to measure tick time and period jitter and to 
 from __future__ import annotations
 
 import collections
+import contextlib
 import dataclasses
 import time
 from collections.abc import Callable
+from typing import ContextManager
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,8 +52,10 @@ class AdapterLoop:
 
     def __init__(self, policy: Policy, link_factory: Callable[..., AdapterLink], config: AdapterLoopConfig,
                  sync_operator: bool = False, stop_requested: Callable[[], bool] = lambda: False,
-                 log: Callable[[str], None] = print):
+                 log: Callable[[str], None] = print,
+                 shield: Callable[[], ContextManager[None]] = contextlib.nullcontext):
         self.policy, self.config, self.sync_operator = policy, config, sync_operator
+        self._shield = shield  # wraps each policy call (signals held back while native solvers run)
         self._stop_requested, self._log = stop_requested, log
         self.schedule = AnswerSchedule(round(config.period_s * MICROSECONDS_PER_SECOND),
                                        round(config.restart_gap_s * MICROSECONDS_PER_SECOND))
@@ -118,7 +122,9 @@ class AdapterLoop:
         """Run the policy on ``sample`` and publish its tape and the status."""
         if self.sync_operator and sample.lockstep:
             self._wait_for_operator(sample.utime)
-        output = self._checked(self.policy.act(self._observation(sample)))
+        observation = self._observation(sample)
+        with self._shield():
+            output = self._checked(self.policy.act(observation))
         self._tape_sequence += 1
         tape = encode_tape(time.time_ns() // 1000, self._tape_sequence, sample, self.config.period_s, output.tape,
                            int(output.source))

@@ -19,13 +19,10 @@ import traceback
 
 import yaml
 
-from adapter.adapter_loop import AdapterLoop, AdapterLoopConfig
-from adapter.lcm_bridge import AdapterLink
-from adapter.policy import make_policy, policy_names
 from robot_sim.typed_config import ConfigError
 from tools.lcm_url import add_lcm_url_argument, multicast_self_test, resolve_lcm_url
 from tools.link_profile import load_profile, with_receive_buffer
-from tools.stop_flag import StopFlag
+from tools.stop_flag import StopFlag, limit_native_threads
 
 EXIT_OK, EXIT_STARTUP_FAILED, EXIT_RUN_FAILED = 0, 2, 3
 PROFILE_SECTION = "adapter_process"
@@ -50,6 +47,11 @@ def _policy_config(path: str | None) -> dict:
 def run(*, policy: str, lcm_url: str | None, policy_config: str | None = None, profile: str | None = None,
         sync_operator: bool = False, duration_s: float | None = None) -> int:
     """Build, self-test and serve; returns the exit status."""
+    # numpy and the policies are imported here, after main() limited the native threads.
+    from adapter.adapter_loop import AdapterLoop, AdapterLoopConfig
+    from adapter.lcm_bridge import AdapterLink
+    from adapter.policy import make_policy
+
     try:
         link_profile = load_profile(profile)
         config = link_profile.section(PROFILE_SECTION, AdapterLoopConfig)
@@ -65,7 +67,7 @@ def run(*, policy: str, lcm_url: str | None, policy_config: str | None = None, p
     stop = StopFlag()
     stop.install()
     loop = AdapterLoop(chosen, functools.partial(AdapterLink, url), config, sync_operator=sync_operator,
-                       stop_requested=stop, log=_say)
+                       stop_requested=stop, log=_say, shield=stop.deferred)
     _say(f"adapter: policy {policy}, LCM {url}; waiting for robot states")
     try:
         stats = loop.run(duration_s)
@@ -83,7 +85,8 @@ def run(*, policy: str, lcm_url: str | None, policy_config: str | None = None, p
 def build_parser() -> argparse.ArgumentParser:
     """The command-line options."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--policy", default="passthrough", help=f"one of: {', '.join(policy_names())}")
+    parser.add_argument("--policy", default="passthrough",
+                        help="registered policy name (adapter.policy.policy_names()), e.g. passthrough")
     parser.add_argument("--policy-config", default=None, help="YAML mapping of the policy's options")
     add_lcm_url_argument(parser)
     parser.add_argument("--config", default=None, help="link profile YAML (e.g. config/real_robot.yaml)")
@@ -96,6 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Parse arguments and run the adapter process."""
     args = build_parser().parse_args(argv)
+    limit_native_threads()
     logging.basicConfig(level=logging.INFO, format="adapter: %(message)s")
     return run(policy=args.policy, lcm_url=args.lcm_url, policy_config=args.policy_config, profile=args.config,
                sync_operator=args.sync_operator, duration_s=args.duration)

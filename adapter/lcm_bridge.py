@@ -100,7 +100,8 @@ def decode_operator(message: velocity_command_t) -> OperatorSample:
     return OperatorSample(int(message.utime), _array(message.command),
                           bool(flags & velocity_command_t.FLAG_ADAPTATION_ENABLE),
                           bool(flags & velocity_command_t.FLAG_MLP_FINETUNE),
-                          bool(flags & velocity_command_t.FLAG_DMDC_FINETUNE), bool(flags & velocity_command_t.FLAG_ESTOP))
+                          bool(flags & velocity_command_t.FLAG_DMDC_FINETUNE),
+                          bool(flags & velocity_command_t.FLAG_ESTOP))
 
 
 def encode_tape(utime: int, sequence: int, answers: RobotStateSample, step_s: float, delta_u: np.ndarray,

@@ -10,9 +10,10 @@ answers. Clock modes:
 - lockstep: at every lockstep point the loop waits, with a timeout, for the tape answering that
   state (and, with ``sync_operator``, for an operator command stamped at or after it); on a timeout
   it resends the state flagged RESENT, and after the resends it counts a miss and goes on with the
-  operator command alone. After ``max_consecutive_misses`` misses the adapter is taken as gone and
-  the loop runs free until a tape arrives again. Messages are only handled at lockstep points, so
-  a run with the same seed, adapter and timeline is deterministic.
+  operator command alone (the last tape plays out first). After ``max_consecutive_misses`` misses
+  the adapter is taken as gone and the loop runs free until a tape arrives again. Messages are
+  only handled at lockstep points, so a run with the same seed, adapter and timeline is
+  deterministic. The wait polls for ``lockstep_poll_s`` before it sleeps in select.
 
 The loop owns the clock (wall time for pacing and the round-trip figures only); the simulation
 and the mux take robot time as an argument.
@@ -20,9 +21,12 @@ and the mux take robot time as an argument.
 
 from __future__ import annotations
 
+import collections
+import contextlib
 import math
 import time
 from collections.abc import Callable
+from typing import ContextManager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -31,10 +35,11 @@ from robot_sim.command_mux import VALIDATION_FAILURES, CommandMux, CommandMuxCon
 from robot_sim.lcm_bridge import (ClockMode, OperatorCommand, RobotLink, ground_truth_message, mark_resent,
                                   state_flags, state_message)
 from robot_sim.pacing import DeadlinePacer
-from robot_sim.robot_loop_stats import LoopStats
+from robot_sim.robot_loop_stats import LoopStats, progress_line
 from robot_sim.simulation import RobotStatus, Simulation
 
 MICROSECONDS_PER_SECOND = 1_000_000
+ROUNDTRIP_PENDING_LIMIT = 50  # lockstep-point states remembered for the round-trip figure
 
 
 @dataclass(frozen=True)
@@ -43,6 +48,10 @@ class RobotLoopConfig:
 
     adapter_period_s: float = 0.02  # the adapter answers one state per period: lockstep points
     lockstep_timeout_s: float = 0.1  # wait for an answer before resending the state
+    # Lockstep only: poll without blocking this long before sleeping in select. Sleeping for every
+    # answer costs this VM more than the poll (two-process lockstep 1.9x -> 2.5x real time when
+    # the host is idle, no gain when it is loaded); 0 always sleeps.
+    lockstep_poll_s: float = 0.001
     lockstep_resends: int = 3  # resends of one state before counting a miss
     max_consecutive_misses: int = 3  # then the adapter is taken as gone until a tape arrives
     startup_wait_s: float = 30.0  # lockstep: how long the first state waits for the adapter
@@ -57,8 +66,10 @@ class RobotLoop:
 
     def __init__(self, sim: Simulation, link_factory: Callable[..., RobotLink], mode: ClockMode,
                  config: RobotLoopConfig, ground_truth: bool = False, sync_operator: bool = False,
-                 stop_requested: Callable[[], bool] = lambda: False, log: Callable[[str], None] = print):
+                 stop_requested: Callable[[], bool] = lambda: False, log: Callable[[str], None] = print,
+                 shield: Callable[[], ContextManager[None]] = contextlib.nullcontext):
         self.sim, self.mode, self.config = sim, mode, config
+        self._shield = shield  # wraps each simulation step (signals held back while native solvers run)
         self.ground_truth, self.sync_operator = ground_truth, sync_operator
         self._stop_requested, self._log = stop_requested, log
         self.dt_us = round(sim.control_dt * MICROSECONDS_PER_SECOND)
@@ -72,7 +83,7 @@ class RobotLoop:
         self._latest_answer = -1
         self._adapter_absent = False
         self._operator_absent = False
-        self._published_at: dict[int, float] = {}
+        self._published_at: collections.OrderedDict[int, float] = collections.OrderedDict()
 
     # ---- incoming -------------------------------------------------------------------------
     def _on_operator(self, command: OperatorCommand) -> None:
@@ -132,7 +143,8 @@ class RobotLoop:
         operator = np.zeros(3) if (self._operator is None or self._estop) else self._operator.command
         playback = self.mux.command(operator, self._now_us)
         truth = self.sim.ground_truth() if self.ground_truth else None
-        state = self.sim.step(operator, playback.delta_u)
+        with self._shield():
+            state = self.sim.step(operator, playback.delta_u)
         utime = round(state.time_s * MICROSECONDS_PER_SECOND)
         if utime != self._now_us:
             raise RuntimeError(f"simulation time {state.time_s} s does not match tick {tick} ({self._now_us} us)")
@@ -141,11 +153,15 @@ class RobotLoop:
                                 status)
         if tick % self.ticks_per_answer == 0:
             self._published_at[tick] = time.perf_counter()
+            if len(self._published_at) > ROUNDTRIP_PENDING_LIMIT:
+                self._published_at.popitem(last=False)
         self.link.publish_state(message)
         if truth is not None:
             self.link.publish_ground_truth(ground_truth_message(truth, utime, tick, *_disturbance(self.sim)))
         self.stats.count_tick(playback, state)
-        self._report(state, playback)
+        every_us = round(self.config.report_every_s * MICROSECONDS_PER_SECOND)
+        if every_us > 0 and self._now_us % every_us == 0:
+            self._log(progress_line(state, playback))
         return message
 
     def _after_tick(self, tick: int, message, pacer: DeadlinePacer) -> bool:
@@ -184,8 +200,11 @@ class RobotLoop:
                 break
             if attempt < resends and not self._stop_requested():
                 self.link.publish_state(mark_resent(message))
-                stats.resends += 1
-        stats.lockstep_wait_s += time.perf_counter() - waited
+                stats.resends += 0 if first else 1
+        if first:
+            stats.startup_wait_s = time.perf_counter() - waited
+        else:
+            stats.lockstep_wait_s += time.perf_counter() - waited
         self._score_answer(sequence, utime)
 
     def _ready(self, sequence: int, utime: int) -> bool:
@@ -200,12 +219,13 @@ class RobotLoop:
 
     def _wait_for(self, condition: Callable[[], bool], timeout_s: float) -> bool:
         """Handle messages until ``condition()`` or the timeout; returns the condition."""
-        deadline_s = time.monotonic() + timeout_s
+        start_s = time.monotonic()
+        deadline_s, poll_until_s = start_s + timeout_s, start_s + self.config.lockstep_poll_s
         while not condition():
-            remaining_s = deadline_s - time.monotonic()
-            if remaining_s <= 0.0 or self._stop_requested():
+            now_s = time.monotonic()
+            if now_s >= deadline_s or self._stop_requested():
                 return condition()
-            self.link.handle(remaining_s)
+            self.link.handle(0.0 if now_s < poll_until_s else deadline_s - now_s)
         return True
 
     def _score_answer(self, sequence: int, utime: int) -> None:
@@ -225,18 +245,6 @@ class RobotLoop:
             stats.operator_late += 1
             self._operator_absent = True
             self._log("operator did not follow robot time: operator sync suspended until it sends again")
-
-    # ---- progress -------------------------------------------------------------------------
-    def _report(self, state, playback) -> None:
-        """A progress line every ``report_every_s`` of robot time."""
-        every_us = round(self.config.report_every_s * MICROSECONDS_PER_SECOND)
-        if every_us <= 0 or self._now_us % every_us:
-            return
-        velocity = state.estimate.velocity_body
-        tape = f"tape {playback.tape_sequence}" if playback.tape_playing else (
-            "tape expired" if playback.tape_expired else "no tape")
-        self._log(f"t={state.time_s:6.2f} s  u=[{', '.join(f'{v:+.2f}' for v in state.command_total)}]  "
-                  f"v_body=[{velocity[0]:+.2f}, {velocity[1]:+.2f}]  {tape}  status={state.status.name}")
 
 
 def _whole_ticks(period_s: float, control_dt_s: float) -> int:

@@ -34,7 +34,8 @@ class LoopStats:
     consecutive_misses: int = 0
     resends: int = 0
     operator_late: int = 0
-    lockstep_wait_s: float = 0.0
+    lockstep_wait_s: float = 0.0  # wall time waiting for answers, after the first
+    startup_wait_s: float = 0.0  # wall time the first lockstep state waited for the adapter
     tape_ticks: int = 0
     expired_ticks: int = 0
     max_abs_delta_u: float = 0.0
@@ -77,12 +78,13 @@ class LoopStats:
             "worst_lateness_ms": round(self.pacing.worst_lateness_s * MS_PER_S, 3),
             "lockstep_points": self.lockstep_points, "answered": self.answered, "misses": self.misses,
             "resends": self.resends, "operator_late": self.operator_late,
-            "lockstep_wait_s": round(self.lockstep_wait_s, 3),
+            "lockstep_wait_s": round(self.lockstep_wait_s, 3), "startup_wait_s": round(self.startup_wait_s, 3),
             "tapes_accepted": self.tapes_accepted, "tape_rejections": self.tape_rejections,
             "tape_expirations": self.tape_expirations, "tape_ticks": self.tape_ticks,
             "expired_ticks": self.expired_ticks, "max_abs_delta_u": self.max_abs_delta_u,
             "roundtrip_count": len(self.roundtrip_ms),
-            "roundtrip_ms_p50": percentile_ms(self.roundtrip_ms, 50), "roundtrip_ms_p99": percentile_ms(self.roundtrip_ms, 99),
+            "roundtrip_ms_p50": percentile_ms(self.roundtrip_ms, 50),
+            "roundtrip_ms_p99": percentile_ms(self.roundtrip_ms, 99),
             "bad_messages": self.bad_messages, "bad_total": sum(sum(k.values()) for k in self.bad_messages.values()),
             "received": self.received, "fell": self.fell, "fall_reason": self.fall_reason,
             "stopped_early": self.stopped_early,
@@ -107,6 +109,16 @@ class LoopStats:
             SUMMARY_JSON_PREFIX + json.dumps(summary, sort_keys=True),
         ]
         return "\n".join(lines)
+
+
+def progress_line(state: RobotState, playback: MuxOutput) -> str:
+    """One line on the robot's progress: time, executed command, body velocity, tape, status."""
+    velocity = state.estimate.velocity_body
+    tape = f"tape {playback.tape_sequence}" if playback.tape_playing else (
+        "tape expired" if playback.tape_expired else "no tape")
+    command = ", ".join(f"{value:+.2f}" for value in state.command_total)
+    return (f"t={state.time_s:6.2f} s  u=[{command}]  v_body=[{velocity[0]:+.2f}, {velocity[1]:+.2f}]  {tape}  "
+            f"status={state.status.name}")
 
 
 def parse_summary(text: str) -> dict[str, Any] | None:

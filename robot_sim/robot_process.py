@@ -18,17 +18,13 @@ import logging
 import sys
 import traceback
 
-from robot_sim.lcm_bridge import ClockMode, RobotLink
-from robot_sim.robot_loop import RobotLoop, RobotLoopConfig
-from robot_sim.scenario import load_scenario
-from robot_sim.simulation import build_simulation
 from robot_sim.typed_config import ConfigError
 from tools.lcm_url import add_lcm_url_argument, multicast_self_test, resolve_lcm_url
 from tools.link_profile import load_profile, with_receive_buffer
-from tools.stop_flag import StopFlag
+from tools.stop_flag import StopFlag, limit_native_threads
 
 EXIT_WALKED, EXIT_FELL, EXIT_STARTUP_FAILED, EXIT_RUN_FAILED = 0, 1, 2, 3
-MODES = {"realtime": ClockMode.REALTIME, "fast": ClockMode.FAST, "lockstep": ClockMode.LOCKSTEP}
+MODES = ("realtime", "fast", "lockstep")  # names of lcm_bridge.ClockMode members, lower case
 PROFILE_SECTION = "robot_process"
 
 
@@ -40,6 +36,12 @@ def _say(text: str) -> None:
 def run(*, scenario: str | None, seed: int, mode: str, duration_s: float, lcm_url: str | None,
         profile: str | None = None, ground_truth: bool = False, sync_operator: bool = False) -> int:
     """Build, self-test, stand up and run the robot; returns the exit status."""
+    # numpy and the simulation are imported here, after main() limited the native threads.
+    from robot_sim.lcm_bridge import ClockMode, RobotLink
+    from robot_sim.robot_loop import RobotLoop, RobotLoopConfig
+    from robot_sim.scenario import load_scenario
+    from robot_sim.simulation import build_simulation
+
     try:
         link_profile = load_profile(profile)
         loop_config = link_profile.section(PROFILE_SECTION, RobotLoopConfig)
@@ -50,7 +52,7 @@ def run(*, scenario: str | None, seed: int, mode: str, duration_s: float, lcm_ur
     except Exception:  # noqa: BLE001 - a simulation that cannot be built is a start-up failure, with its traceback
         _say("robot: could not build the simulation:\n" + traceback.format_exc())
         return EXIT_STARTUP_FAILED
-    clock_mode = MODES[mode]
+    clock_mode = ClockMode[mode.upper()]
     url = resolve_lcm_url(lcm_url, link_profile.lcm_url)
     if clock_mode is not ClockMode.REALTIME:
         url = with_receive_buffer(url, loop_config.receive_buffer_bytes)
@@ -63,7 +65,7 @@ def run(*, scenario: str | None, seed: int, mode: str, duration_s: float, lcm_ur
     sim.reset()
     _say(f"robot: stood up; {mode} mode, {duration_s:g} s, seed {seed}, LCM {url}")
     loop = RobotLoop(sim, functools.partial(RobotLink, url), clock_mode, loop_config, ground_truth=ground_truth,
-                     sync_operator=sync_operator, stop_requested=stop, log=_say)
+                     sync_operator=sync_operator, stop_requested=stop, log=_say, shield=stop.deferred)
     try:
         stats = loop.run(duration_s)
     except Exception:  # noqa: BLE001 - report any failure of the run with its traceback, then exit non-zero
@@ -82,7 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default=None, help="scenario YAML (default: the base configs)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--mode", choices=sorted(MODES), default="realtime")
+    parser.add_argument("--mode", choices=MODES, default="realtime")
     parser.add_argument("--duration", type=float, default=10.0, help="robot time to run, s")
     add_lcm_url_argument(parser)
     parser.add_argument("--config", default=None, help="link profile YAML (e.g. config/real_robot.yaml)")
@@ -95,6 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Parse arguments and run the robot process."""
     args = build_parser().parse_args(argv)
+    limit_native_threads()
     logging.basicConfig(level=logging.INFO, format="robot: %(message)s")
     return run(scenario=args.scenario, seed=args.seed, mode=args.mode, duration_s=args.duration,
                lcm_url=args.lcm_url, profile=args.config, ground_truth=args.ground_truth,

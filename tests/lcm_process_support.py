@@ -20,11 +20,12 @@ from lcm_types.cheetah_lcm import robot_state_t
 from lcm_types.receiving import handle_pending
 from tools.lcm_url import multicast_self_test
 from tools.process_group import ProcessGroup, python_module
+from tools.stop_flag import SINGLE_THREAD_ENVIRONMENT
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parent.parent
 MULTICAST_GROUP = "239.255.76.67"
 SHORT_TIMELINE = str(REPO_ROOT / "config" / "timelines" / "short_walk.yaml")
-TEST_ENVIRONMENT = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+TEST_ENVIRONMENT = {**os.environ, **SINGLE_THREAD_ENVIRONMENT}
 
 
 def private_url() -> str:

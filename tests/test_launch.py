@@ -26,7 +26,8 @@ def _launch_once(url: str) -> dict:
     assert result.returncode == 0, result.stdout[-3000:]
     for part in ("robot", "adapter", "operator"):
         assert f"[launch] {part} exited with status 0" in result.stdout
-    robot_lines = "\n".join(line[len("[robot] "):] for line in result.stdout.splitlines() if line.startswith("[robot] "))
+    prefix = "[robot] "
+    robot_lines = "\n".join(line[len(prefix):] for line in result.stdout.splitlines() if line.startswith(prefix))
     summary = parse_summary(robot_lines)
     assert summary["misses"] == 0 and summary["answered"] == summary["lockstep_points"] == 75
     return summary

@@ -87,7 +87,8 @@ def test_robot_counts_bad_input_per_channel_and_kind(memq: lcm.LCM) -> None:
 def test_adapter_counts_bad_input_and_ignores_ground_truth(memq: lcm.LCM) -> None:
     received = []
     adapter = AdapterLink("memq://", on_state=received.append, on_operator=received.append, lcm_handle=memq)
-    for channel, expected in [(channels.STATE_ESTIMATOR, robot_state_t), (channels.OPERATOR_COMMAND, velocity_command_t)]:
+    listened = [(channels.STATE_ESTIMATOR, robot_state_t), (channels.OPERATOR_COMMAND, velocity_command_t)]
+    for channel, expected in listened:
         for data, _ in _bad_packets(expected, adapter_status_t()):
             memq.publish(channel, data)
     memq.publish(channels.GROUND_TRUTH, b"not even looked at")

@@ -21,7 +21,8 @@ WALL_TIMEOUT_S = 30.0
 
 def test_lookup_and_flags(tmp_path: pathlib.Path) -> None:
     path = tmp_path / "timeline.yaml"
-    path.write_text("- {t: 0.5, command: [0, 0.5, 0]}\n- {t: 2, command: [0.2, 1, 0], flags: [adaptation_enable, mlp_finetune]}\n")
+    path.write_text("- {t: 0.5, command: [0, 0.5, 0]}\n"
+                    "- {t: 2, command: [0.2, 1, 0], flags: [adaptation_enable, mlp_finetune]}\n")
     timeline = load_timeline(path)
     assert timeline.at(0.0)[0].tolist() == [0.0, 0.0, 0.0]
     assert timeline.at(0.5)[0].tolist() == [0.0, 0.5, 0.0] and timeline.at(0.5)[1] == 0

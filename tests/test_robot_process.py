@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pathlib
 import signal
 import subprocess
 
@@ -40,3 +41,15 @@ def test_sigint_stops_a_realtime_run_cleanly() -> None:
     summary = parse_summary(robot.output)
     assert code == 0 and "stopped by SIGINT" in robot.output, robot.output[-2000:]
     assert summary["stopped_early"] and 0 < summary["ticks"] < 30_000
+
+
+def test_a_fall_ends_the_run_with_status_one(tmp_path: pathlib.Path) -> None:
+    url = private_url()
+    require_multicast(url)
+    scenario = tmp_path / "kick.yaml"
+    scenario.write_text("disturbances:\n  impulses:\n    - {time_s: 0.5, impulse_ns: [0.0, 40.0, 0.0]}\n")
+    result = subprocess.run(robot_argv(url, "fast", 3.0, "--scenario", str(scenario)), cwd=REPO_ROOT,
+                            env=TEST_ENVIRONMENT, capture_output=True, text=True, timeout=WALL_TIMEOUT_S)
+    summary = parse_summary(result.stdout)
+    assert result.returncode == 1 and "FELL" in result.stdout, result.stdout[-2000:] + result.stderr[-2000:]
+    assert summary["fell"] and summary["ticks"] < 1500

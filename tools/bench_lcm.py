@@ -7,7 +7,8 @@
   received by the robot (real-time mode, robot and adapter processes, passthrough policy);
 - ``adapter_period_jitter_ms_p99``: |interval between the adapter's tapes - 20 ms|, same run;
 - ``lockstep_realtime_factor``: robot time / wall time of a lockstep run (full controller);
-plus a few counters that say whether the runs were healthy. With ``repeats`` > 1 each figure is
+plus ``lcm_pingpong_ms_p50``, the round trip of a bare message to an echoing process (what LCM
+itself costs here), and a few counters that say whether the runs were healthy. With ``repeats`` > 1 each figure is
 the median over the repeats. The VM this runs on stalls at random, so the medians are the
 figures to quote; p99 values measure the host as much as the code.
 """
@@ -21,18 +22,29 @@ import pathlib
 import random
 import statistics
 import sys
+import time
 from typing import Any
+
+import lcm
 
 from adapter.adapter_stats import parse_summary as parse_adapter_summary
 from robot_sim.robot_loop_stats import parse_summary as parse_robot_summary
+from lcm_types.receiving import handle_pending
 from tools.lcm_url import multicast_self_test
 from tools.process_group import ProcessGroup, python_module, wait_for_line
+from tools.stop_flag import SINGLE_THREAD_ENVIRONMENT
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parent.parent
 TIMELINE = str(REPO_ROOT / "config" / "timelines" / "forward_1ms.yaml")
 STARTUP_TIMEOUT_S = 60.0
 WALL_TIMEOUT_FACTOR = 10.0  # a run may take this many times its robot time (plus start-up) before giving up
-ENVIRONMENT = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+PING_CHANNEL, PONG_CHANNEL = "BENCH_PING", "BENCH_PONG"
+PING_BYTES = 330  # the size of a robot_state_t
+PING_COUNT = 400
+PING_SPACING_S = 0.002
+PING_TIMEOUT_S = 0.1
+ECHO_LIFETIME_S = 60.0  # the echo child stops by itself if nobody stops it
+ENVIRONMENT = {**os.environ, **SINGLE_THREAD_ENVIRONMENT}
 
 
 class BenchError(RuntimeError):
@@ -62,6 +74,39 @@ def _two_process_run(mode: str, duration_s: float, seed: int) -> tuple[dict[str,
     return robot_summary, adapter_summary
 
 
+def _echo(url: str, duration_s: float) -> int:
+    """Echo every PING_CHANNEL message on PONG_CHANNEL for ``duration_s`` (the ping-pong child)."""
+    handle = lcm.LCM(url)
+    handle.subscribe(PING_CHANNEL, lambda _channel, data: handle.publish(PONG_CHANNEL, data))
+    end = time.monotonic() + duration_s
+    while time.monotonic() < end:
+        handle_pending(handle, 0.1)
+    return 0
+
+
+def lcm_pingpong_ms(count: int = PING_COUNT) -> list[float]:
+    """Round trips of a bare 330-byte LCM message to an echoing child process, ms (the floor of the stack's)."""
+    url = _private_url()
+    handle = lcm.LCM(url)
+    pongs: list[float] = []
+    handle.subscribe(PONG_CHANNEL, lambda _channel, _data: pongs.append(time.perf_counter()))
+    payload = bytes(PING_BYTES)
+    round_trips: list[float] = []
+    with ProcessGroup(cwd=REPO_ROOT, env=ENVIRONMENT) as group:
+        echo = group.start("echo", python_module("tools.bench_lcm", "--echo", url))
+        if not wait_for_line(echo, "echoing", STARTUP_TIMEOUT_S):
+            raise BenchError(f"echo child did not start:\n{echo.output[-2000:]}")
+        for _ in range(count):
+            pongs.clear()
+            sent = time.perf_counter()
+            handle.publish(PING_CHANNEL, payload)
+            handle_pending(handle, PING_TIMEOUT_S)
+            if pongs:
+                round_trips.append((pongs[0] - sent) * 1000.0)
+            time.sleep(PING_SPACING_S)
+    return round_trips
+
+
 def _median(values: list[float | None]) -> float | None:
     """Median of the values that are not None."""
     present = [v for v in values if v is not None]
@@ -73,9 +118,11 @@ def run(realtime_s: float = 8.0, lockstep_s: float = 10.0, repeats: int = 1, see
     ok, message = multicast_self_test(_private_url())
     if not ok:
         raise BenchError(message)
+    pingpong = [statistics.median(lcm_pingpong_ms()) for _ in range(repeats)]
     realtime = [_two_process_run("realtime", realtime_s, seed) for _ in range(repeats)]
     lockstep = [_two_process_run("lockstep", lockstep_s, seed) for _ in range(repeats)]
     return {
+        "lcm_pingpong_ms_p50": _median(pingpong),
         "lcm_roundtrip_ms_p50": _median([robot["roundtrip_ms_p50"] for robot, _ in realtime]),
         "lcm_roundtrip_ms_p99": _median([robot["roundtrip_ms_p99"] for robot, _ in realtime]),
         "adapter_period_jitter_ms_p99": _median([adapter["period_jitter_ms_p99"] for _, adapter in realtime]),
@@ -95,7 +142,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--lockstep-s", type=float, default=10.0, help="robot time of the lockstep run, s")
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--echo", metavar="URL", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.echo:
+        print("echoing", flush=True)
+        return _echo(args.echo, ECHO_LIFETIME_S)
     try:
         results = run(args.realtime_s, args.lockstep_s, args.repeats, args.seed)
     except BenchError as error:

@@ -24,12 +24,10 @@ import time
 from tools.lcm_url import add_lcm_url_argument, multicast_self_test, resolve_lcm_url
 from tools.link_profile import load_profile
 from tools.process_group import ProcessGroup, python_module
-from tools.stop_flag import StopFlag
+from tools.stop_flag import SINGLE_THREAD_ENVIRONMENT, StopFlag
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parent.parent
 POLL_S = 0.1
-# One thread per numerical library in each part: three processes share the cores already.
-SINGLE_THREAD_ENVIRONMENT = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 
 
@@ -69,7 +67,7 @@ def run(*, timeout_s: float | None = None, echo=sys.stdout, **parts) -> int:
     stop = StopFlag()
     stop.install()
     deadline = None if timeout_s is None else time.monotonic() + timeout_s
-    environment = {**SINGLE_THREAD_ENVIRONMENT, **os.environ}
+    environment = {**SINGLE_THREAD_ENVIRONMENT, **os.environ}  # three processes share the cores already
     with ProcessGroup(cwd=REPO_ROOT, env=environment, echo=echo) as group:
         for name, argv in part_commands(**parts).items():
             group.start(name, argv)

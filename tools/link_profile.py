@@ -22,6 +22,7 @@ from robot_sim.typed_config import ConfigError, from_mapping
 T = TypeVar("T")
 PROFILE_KEYS = frozenset({"description", "lcm_url", "robot_process", "adapter_process"})
 RECEIVE_BUFFER_KEY = "recv_buf_size"
+DEFAULT_RECEIVE_BUFFER_BYTES = 2_097_152  # for peers that may run faster than real time (host rmem_max: 4 MiB)
 
 
 @dataclass(frozen=True)

@@ -29,12 +29,11 @@ from lcm_types import channels
 from lcm_types.cheetah_lcm import robot_state_t, velocity_command_t
 from lcm_types.receiving import BadInputLog, handle_pending
 from tools.lcm_url import add_lcm_url_argument, multicast_self_test, resolve_lcm_url
-from tools.link_profile import load_profile, with_receive_buffer
+from tools.link_profile import DEFAULT_RECEIVE_BUFFER_BYTES, load_profile, with_receive_buffer
 from tools.stop_flag import StopFlag
 
 KEEPALIVE_S = 0.1  # wall time between commands when no new robot state arrives
 PERIOD_US = 20_000  # one command per this much robot time (the adapter period)
-RECEIVE_BUFFER_BYTES = 2_097_152  # the robot may publish faster than real time
 FLAG_BITS = {
     "adaptation_enable": velocity_command_t.FLAG_ADAPTATION_ENABLE,
     "mlp_finetune": velocity_command_t.FLAG_MLP_FINETUNE,
@@ -148,7 +147,7 @@ def run(*, timeline: str, lcm_url: str, duration_s: float | None = None) -> int:
     except (OSError, yaml.YAMLError, TimelineError) as error:
         print(f"operator: {error}", flush=True)
         return 2
-    lcm_url = with_receive_buffer(lcm_url, RECEIVE_BUFFER_BYTES)
+    lcm_url = with_receive_buffer(lcm_url, DEFAULT_RECEIVE_BUFFER_BYTES)  # the robot may run faster than real time
     ok, message = multicast_self_test(lcm_url)
     if not ok:
         print(message, flush=True)
