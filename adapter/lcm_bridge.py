@@ -17,7 +17,7 @@ import numpy as np
 
 from lcm_types import channels
 from lcm_types.cheetah_lcm import adapter_status_t, command_tape_t, robot_state_t, velocity_command_t
-from lcm_types.receiving import REJECTED, BadInputLog, handle_pending
+from lcm_types.receiving import REJECTED, BadInputLog, DecodingSubscriptions, handle_pending
 
 REPEATED_STATE_FLAG = adapter_status_t.FLAG_REPEATED_STATE
 MAX_TAPE_STEPS = command_tape_t.MAX_STEPS
@@ -143,26 +143,10 @@ class AdapterLink:
                  lcm_handle: lcm.LCM | None = None):
         self.lcm = lcm_handle if lcm_handle is not None else lcm.LCM(url)
         self.bad_input = bad_input or BadInputLog()
-        self._on_state, self._on_operator = on_state, on_operator
-        self.received = {channels.STATE_ESTIMATOR: 0, channels.OPERATOR_COMMAND: 0}
-        self._subscriptions = [
-            self.lcm.subscribe(channels.STATE_ESTIMATOR, self._handle_state),
-            self.lcm.subscribe(channels.OPERATOR_COMMAND, self._handle_operator),
-        ]
-
-    def _handle_state(self, channel: str, data: bytes) -> None:
-        """Decode a robot state or count it as bad."""
-        message = self.bad_input.decode(channel, robot_state_t, data)
-        if message is not None:
-            self.received[channel] += 1
-            self._on_state(decode_state(message))
-
-    def _handle_operator(self, channel: str, data: bytes) -> None:
-        """Decode an operator command or count it as bad."""
-        message = self.bad_input.decode(channel, velocity_command_t, data)
-        if message is not None:
-            self.received[channel] += 1
-            self._on_operator(decode_operator(message))
+        self._subscriptions = DecodingSubscriptions(self.lcm, self.bad_input)
+        self._subscriptions.subscribe(channels.STATE_ESTIMATOR, robot_state_t, decode_state, on_state)
+        self._subscriptions.subscribe(channels.OPERATOR_COMMAND, velocity_command_t, decode_operator, on_operator)
+        self.received = self._subscriptions.received
 
     def record_rejected_state(self, sample: RobotStateSample, reason: str) -> None:
         """Count a decoded state the adapter would not use (e.g. out of order)."""
@@ -183,6 +167,4 @@ class AdapterLink:
 
     def close(self) -> None:
         """Unsubscribe."""
-        for subscription in self._subscriptions:
-            self.lcm.unsubscribe(subscription)
-        self._subscriptions = []
+        self._subscriptions.close()

@@ -132,3 +132,36 @@ def handle_pending(lcm_handle: lcm.LCM, timeout_s: float = 0.0) -> int:
         handled += 1
         wait_s = 0.0
     return handled
+
+
+class DecodingSubscriptions:
+    """LCM subscriptions that decode each message to a plain value, count it, and hand it on.
+
+    The one receive path of both edge modules: a bad packet goes to ``bad_input`` and is dropped,
+    a good one is converted by ``convert`` and passed to ``callback``; ``received`` counts the good
+    ones per channel.
+    """
+
+    def __init__(self, lcm_handle: lcm.LCM, bad_input: BadInputLog):
+        self.lcm, self.bad_input = lcm_handle, bad_input
+        self.received: dict[str, int] = {}
+        self._subscriptions: list[Any] = []
+
+    def subscribe(self, channel: str, message_type: type, convert: Callable[[Any], Any],
+                  callback: Callable[[Any], None]) -> None:
+        """Decode ``channel`` as ``message_type``, convert, and call ``callback`` with the value."""
+        self.received[channel] = 0
+
+        def handle(received_channel: str, data: bytes) -> None:
+            message = self.bad_input.decode(received_channel, message_type, data)
+            if message is not None:
+                self.received[received_channel] += 1
+                callback(convert(message))
+
+        self._subscriptions.append(self.lcm.subscribe(channel, handle))
+
+    def close(self) -> None:
+        """Unsubscribe everything."""
+        for subscription in self._subscriptions:
+            self.lcm.unsubscribe(subscription)
+        self._subscriptions = []

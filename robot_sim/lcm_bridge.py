@@ -18,7 +18,7 @@ import numpy as np
 
 from lcm_types import channels
 from lcm_types.cheetah_lcm import command_tape_t, ground_truth_t, robot_state_t, velocity_command_t
-from lcm_types.receiving import REJECTED, BadInputLog, handle_pending
+from lcm_types.receiving import REJECTED, BadInputLog, DecodingSubscriptions, handle_pending
 from robot_sim.command_mux import CommandTape, MuxOutput
 from robot_sim.plant import GroundTruth
 from robot_sim.simulation import RobotState, RobotStatus
@@ -143,26 +143,10 @@ class RobotLink:
                  lcm_handle: lcm.LCM | None = None):
         self.lcm = lcm_handle if lcm_handle is not None else lcm.LCM(url)
         self.bad_input = bad_input or BadInputLog()
-        self._on_operator, self._on_tape = on_operator, on_tape
-        self.received = {channels.OPERATOR_COMMAND: 0, channels.ADAPTER_TAPE: 0}
-        self._subscriptions = [
-            self.lcm.subscribe(channels.OPERATOR_COMMAND, self._handle_operator),
-            self.lcm.subscribe(channels.ADAPTER_TAPE, self._handle_tape),
-        ]
-
-    def _handle_operator(self, channel: str, data: bytes) -> None:
-        """Decode an operator command or count it as bad."""
-        message = self.bad_input.decode(channel, velocity_command_t, data)
-        if message is not None:
-            self.received[channel] += 1
-            self._on_operator(decode_operator(message))
-
-    def _handle_tape(self, channel: str, data: bytes) -> None:
-        """Decode a tape or count it as bad."""
-        message = self.bad_input.decode(channel, command_tape_t, data)
-        if message is not None:
-            self.received[channel] += 1
-            self._on_tape(decode_tape(message))
+        self._subscriptions = DecodingSubscriptions(self.lcm, self.bad_input)
+        self._subscriptions.subscribe(channels.OPERATOR_COMMAND, velocity_command_t, decode_operator, on_operator)
+        self._subscriptions.subscribe(channels.ADAPTER_TAPE, command_tape_t, decode_tape, on_tape)
+        self.received = self._subscriptions.received
 
     def record_rejected_tape(self, tape: CommandTape, reason: str) -> None:
         """Count a decoded tape that the command mux would not play."""
@@ -182,7 +166,5 @@ class RobotLink:
         return handle_pending(self.lcm, timeout_s)
 
     def close(self) -> None:
-        """Unsubscribe (the LCM object closes when collected)."""
-        for subscription in self._subscriptions:
-            self.lcm.unsubscribe(subscription)
-        self._subscriptions = []
+        """Unsubscribe."""
+        self._subscriptions.close()

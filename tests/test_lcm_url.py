@@ -6,6 +6,8 @@ import pathlib
 import subprocess
 import sys
 
+import yaml
+
 from tools import lcm_url
 
 REPO_ROOT = pathlib.Path(lcm_url.__file__).resolve().parent.parent
@@ -24,7 +26,8 @@ def test_resolution_order() -> None:
 def test_default_url_stays_on_this_host() -> None:
     assert lcm_url.url_ttl(lcm_url.DEFAULT_LCM_URL) == 0
     assert lcm_url.url_ttl("udpm://239.255.76.67:7667") == 0  # LCM's own default TTL
-    assert lcm_url.url_ttl("udpm://239.255.76.67:7667?ttl=1") == 1
+    real_robot = yaml.safe_load((REPO_ROOT / "config" / "real_robot.yaml").read_text())["lcm_url"]
+    assert lcm_url.url_ttl(real_robot) == 1  # parsed only: the one profile allowed off this host
     assert lcm_url.url_ttl("memq://") is None
 
 
