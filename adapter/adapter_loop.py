@@ -39,7 +39,7 @@ class AdapterLoopConfig:
     """Timing of the adapter process (section ``adapter_process`` of a link profile)."""
 
     period_s: float = 0.02  # one tape per this much robot time; also each tape step's length
-    history_s: float = 0.2  # robot time of recent states kept for the observation
+    history_s: float = 0.4  # robot time of recent states kept for the observation (MLP histories up to H = 39)
     robot_rate_hz: float = 500.0  # state rate, to size the history
     restart_gap_s: float = 1.0  # a jump back in robot time larger than this is a robot restart
     operator_sync_timeout_s: float = 0.05  # longest wait for the operator at one tick

@@ -37,6 +37,8 @@ MODELS_DIR = pathlib.Path(__file__).resolve().parent / "models"
 ROBOT_RATE_HZ = 500.0
 MLP_RATE_HZ = 100.0
 DEFAULT_DELAYS = 10  # N_e when no DMDc model is loaded (estimate-only policy)
+ADAPTER_PERIOD_S = 0.02  # one tick per 20 ms of robot time
+TIME_TOLERANCE_S = 1e-4  # robot time stamps closer than this are the same instant
 
 
 @dataclass(frozen=True)
@@ -71,6 +73,7 @@ class FrameworkPolicy:
         self.embedding = DelayEmbedding(n_delays, COMMAND_SIZE)
         self.window = HistoryWindow(self.history_steps)
         self.stride = int(round(ROBOT_RATE_HZ / MLP_RATE_HZ))
+        self.period_states = int(round(ROBOT_RATE_HZ * ADAPTER_PERIOD_S))
         self.reset()
 
     def _check_dmdc(self) -> int:
@@ -94,6 +97,7 @@ class FrameworkPolicy:
             self.mpc.set_model(self.dmdc_model.A, self.dmdc_model.B)
         self.embedding.reset()
         self.previous_z: np.ndarray | None = None
+        self.previous_time_s: float | None = None
         self.frozen_reason = ""
 
     # ---- one tick --------------------------------------------------------------------------
@@ -101,10 +105,12 @@ class FrameworkPolicy:
         """The tape answering one observation."""
         use_mpc, mlp_on, dmdc_on = self._switches(observation)
         history = observation.history
-        needed = self.history_steps * self.stride + 1
-        if len(history) < needed or not observation.robot_ok:
-            return self._hold(AdapterMode.WARMING_UP if observation.robot_ok else AdapterMode.SAFETY_HOLD)
-        rows = np.arange(len(history) - needed, len(history), self.stride)
+        if not observation.robot_ok:
+            return self._hold(AdapterMode.SAFETY_HOLD)
+        rows = self._mlp_rows(history.time_s, observation.time_s)
+        if rows is None:
+            return self._hold(AdapterMode.WARMING_UP)
+        self._check_period(observation.time_s)
         commands, contacts = history.command_operator[rows], history.contact_phase[rows]
         velocity = observation.velocity
         if not (np.all(np.isfinite(commands)) and np.all(np.isfinite(contacts)) and np.all(np.isfinite(velocity))):
@@ -114,7 +120,10 @@ class FrameworkPolicy:
         if not np.all(np.isfinite(error)) or np.max(np.abs(error)) > self.config.max_error:
             return self._freeze(f"error {error.round(2).tolist()} beyond {self.config.max_error}",
                                 StatusFlag.NAN_SEEN if not np.all(np.isfinite(error)) else StatusFlag.LEARNING_FROZEN)
-        applied = (history.command_total - history.command_operator)[-self.stride * 2:].mean(axis=0)
+        # du that drove z_{t-1} -> z_t: the commands executed over the last adapter period; the state
+        # at t already carries the command for [t, t + dt), so the window ends one state earlier.
+        executed = history.command_total - history.command_operator
+        applied = executed[-self.period_states - 1:-1].mean(axis=0)
         z = self.embedding.push(error)
         flags = StatusFlag.LEARNING_FROZEN if self.frozen_reason else StatusFlag.NONE
         if mlp_on and not self.frozen_reason:
@@ -147,9 +156,28 @@ class FrameworkPolicy:
             return s.adaptation_enable, s.mlp_finetune, s.dmdc_finetune
         return self.config.use_mpc, self.config.mlp_finetune, self.config.dmdc_finetune
 
+    def _mlp_rows(self, times: np.ndarray, now_s: float) -> np.ndarray | None:
+        """History rows at the MLP's 100 Hz sample times ending now, or None while any is missing."""
+        wanted = now_s - np.arange(self.history_steps, -1, -1) / MLP_RATE_HZ
+        rows = np.searchsorted(times, wanted - TIME_TOLERANCE_S)
+        if rows[0] < 0 or rows[-1] >= len(times) or np.any(np.abs(times[np.minimum(rows, len(times) - 1)]
+                                                                   - wanted) > TIME_TOLERANCE_S):
+            return None
+        return rows
+
+    def _check_period(self, now_s: float) -> None:
+        """Forget the last transition when this tick does not follow it by one adapter period."""
+        previous, self.previous_time_s = self.previous_time_s, now_s
+        if previous is None or abs(now_s - previous - ADAPTER_PERIOD_S) > TIME_TOLERANCE_S:
+            self.previous_z = None
+            if previous is not None:
+                self.embedding.reset()  # z would span a gap in time
+
     def _hold(self, mode: AdapterMode) -> PolicyOutput:
         """A zero tape while histories fill or the robot is not walking."""
         self.previous_z = None
+        self.previous_time_s = None
+        self.embedding.reset()
         return PolicyOutput(np.zeros((self.config.mpc.horizon_steps, COMMAND_SIZE)), PolicyStatus(mode=mode))
 
     def _freeze(self, reason: str, flag: StatusFlag) -> PolicyOutput:

@@ -2,7 +2,8 @@
 
 Step k of a tape applies during [answers_utime + k * step_s, answers_utime + (k + 1) * step_s)
 on the robot clock (the robot's own utime in microseconds), so the robot needs nothing of the
-adapter's clock. The latest accepted tape keeps playing while the next one is late; once the
+adapter's clock. The tick stamped answers_utime has already run when the answer arrives, so step 0
+plays for one control tick less than step_s: the one-tick latency of any answer to a state. The latest accepted tape keeps playing while the next one is late; once the
 robot clock passes its last step the tape expires and the robot runs on u alone. Tapes with
 non-finite values, |delta_u| beyond the configured limit, too many steps, a bad step length or a
 start in the robot's future are rejected and counted. Pure logic: no LCM, no wall clock.

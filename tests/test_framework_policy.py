@@ -1,5 +1,7 @@
 """The adaptation framework as an adapter policy: switches, safety, model files (synthetic models)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -116,3 +118,27 @@ def test_missing_or_wrong_model_file_fails_at_start_up_naming_the_file(models, t
 def test_unknown_policy_config_key_is_an_error(models):
     with pytest.raises(ValueError, match="unknown key 'mlp_modle'"):
         make_policy("mpc", {"mlp_modle": "x"})
+
+
+def test_a_skipped_adapter_period_is_not_learned_as_one_transition(models):
+    """A state lost in real-time mode must not give the DMDc filter a 40 ms step labelled 20 ms."""
+    policy = _policy(models, dmdc_finetune=True)
+    for k in range(12):
+        policy.act(_observation(1.0 + 0.02 * k, [0.0, 0.8, 0.0]))
+    updates = policy.dmdc_filter.num_updates
+    assert updates > 0
+    policy.act(_observation(1.0 + 0.02 * 13, [0.0, 0.8, 0.0]))  # tick 12 never arrived
+    assert policy.dmdc_filter.num_updates == updates
+    assert not policy.embedding.ready  # the delay embedding restarts after the gap
+
+
+def test_mlp_window_is_taken_by_time_stamp(models):
+    policy = FrameworkPolicy(FrameworkConfig(mlp_model=str(models / "mlp.npz"), use_mpc=False))
+    full = _observation(1.0, [0.0, 0.5, 0.0])
+    keep = np.ones(HISTORY, dtype=bool)
+    keep[-26] = False  # drop the state 50 ms back: one of the MLP's 100 Hz samples
+    gappy = StateHistory(*(np.asarray(field)[keep] for field in (full.history.time_s, full.history.command_operator,
+                                                                full.history.command_total,
+                                                                full.history.contact_phase, full.history.velocity)))
+    output = policy.act(dataclasses.replace(full, history=gappy))
+    assert output.status.mode == AdapterMode.WARMING_UP

@@ -21,7 +21,7 @@ from robot_sim.simulation import RobotStatus, Simulation
 
 ADAPTER_PERIOD_TICKS = 10  # 20 ms of 2 ms control ticks: 50 Hz
 ADAPTER_PERIOD_S = 0.02
-HISTORY_STATES = 100  # 0.2 s at 500 Hz, as the adapter process keeps
+HISTORY_STATES = 200  # 0.4 s at 500 Hz, as the adapter process keeps (MLP histories up to H = 39)
 MICROSECONDS = 1_000_000
 
 CommandSchedule = Callable[[float], tuple[np.ndarray, OperatorSwitches]]
