@@ -1,4 +1,4 @@
-"""State estimator of the Mini Cheetah: IMU orientation pass-through and an 18-state linear KF.
+"""State estimator of the Mini Cheetah: IMU orientation (robot_sim/orientation.py) and an 18-state linear KF.
 
 Written from section 3 of the shared Mini Cheetah facts (Cheetah-Software's
 `VectorNavOrientationEstimator` and `LinearKFPositionVelocityEstimator`). Frames: `R_wb` maps body
@@ -8,14 +8,14 @@ Quaternions are (w, x, y, z); roll, pitch, yaw are ZYX Euler angles.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from robot_sim.constants import GRAVITY_MPS2, NUM_LEGS
+from robot_sim.checked_inputs import InputBuffer
+from robot_sim.constants import NUM_LEGS
+from robot_sim.orientation import OrientationEstimator
 
-GRAVITY_WORLD_MPS2 = np.array([0.0, 0.0, GRAVITY_MPS2])
 HORIZONTAL_DET_LIMIT_M4 = 1e-6  # det of the x-y body-position covariance above which it is shrunk
 HORIZONTAL_SHRINK_FACTOR = 10.0
 # The KF runs as one block per axis (see LinearKFEstimator): states and measurement rows of a block.
@@ -52,18 +52,6 @@ class EstimatorConfig:
 
 
 @dataclass(frozen=True)
-class OrientationEstimate:
-    """Orientation and IMU rates of one sample, initial yaw removed (fields as in StateEstimate)."""
-
-    R_wb: np.ndarray
-    rpy: np.ndarray
-    quat_wxyz: np.ndarray
-    omega_body: np.ndarray
-    omega_world: np.ndarray
-    accel_world: np.ndarray
-
-
-@dataclass(frozen=True)
 class StateEstimate:
     """Body state at one estimator tick; each vector is in the frame its name gives."""
 
@@ -79,32 +67,6 @@ class StateEstimate:
     foot_positions_world: np.ndarray  # (4, 3) m, KF foot states in leg order
 
 
-def _rotation_rows(w: float, x: float, y: float, z: float) -> list[list[float]]:
-    """Rows of the body-to-world rotation of a (not necessarily unit) quaternion."""
-    s = 2.0 / (w * w + x * x + y * y + z * z)
-    return [
-        [1.0 - s * (y * y + z * z), s * (x * y - w * z), s * (x * z + w * y)],
-        [s * (x * y + w * z), 1.0 - s * (x * x + z * z), s * (y * z - w * x)],
-        [s * (x * z - w * y), s * (y * z + w * x), 1.0 - s * (x * x + y * y)],
-    ]
-
-
-def _rpy_of_rows(rows: list[list[float]]) -> list[float]:
-    """ZYX roll, pitch, yaw of rotation rows R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    (r00, _, _), (r10, _, _), (r20, r21, r22) = rows
-    return [math.atan2(r21, r22), math.asin(max(-1.0, min(1.0, -r20))), math.atan2(r10, r00)]
-
-
-def quat_to_rotation(quat_wxyz: np.ndarray) -> np.ndarray:
-    """Body-to-world rotation matrix of a (not necessarily unit) quaternion (w, x, y, z)."""
-    return np.array(_rotation_rows(*np.asarray(quat_wxyz, dtype=float).tolist()))
-
-
-def rotation_to_rpy(R_wb: np.ndarray) -> np.ndarray:
-    """ZYX Euler angles (roll, pitch, yaw) in rad of R_wb = Rz(yaw) Ry(pitch) Rx(roll)."""
-    return np.array(_rpy_of_rows(np.asarray(R_wb, dtype=float).tolist()))
-
-
 def _trust(phase: float, trust_window: float) -> float:
     """Contact trust of one foot: phase / window early in stance, (1 - phase) / window late, else 1."""
     ramp = (phase if phase < 0.5 else 1.0 - phase) / trust_window
@@ -117,68 +79,6 @@ def contact_trust(contact_phase: np.ndarray, trust_window: float) -> np.ndarray:
     if not np.isfinite(phase).all():
         raise ValueError(f"contact_phase contains NaN or inf: {phase.tolist()}")
     return np.array([_trust(value, trust_window) for value in phase.tolist()])
-
-
-class _InputBuffer:
-    """Copies fixed-shape named inputs into one preallocated array and rejects NaN/inf cheaply."""
-
-    def __init__(self, shapes: dict[str, tuple[int, ...]]):
-        self._names, self._shapes = tuple(shapes), tuple(shapes.values())
-        bounds = np.cumsum([0] + [math.prod(shape) for shape in self._shapes]).tolist()
-        self._buffer = np.empty(bounds[-1])
-        self._starts = dict(zip(self._names, bounds))
-        spans = zip(bounds, bounds[1:], self._shapes)
-        self.views = tuple(self._buffer[start:stop].reshape(shape) for start, stop, shape in spans)
-
-    def load(self, arrays: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
-        """Copy ``arrays`` in and return float64 views of them; ValueError names a bad input."""
-        for name, array, shape, view in zip(self._names, arrays, self._shapes, self.views):
-            if getattr(array, "shape", None) != shape and np.shape(array) != shape:
-                raise ValueError(f"{name} must have shape {shape}, got {np.shape(array)}")
-            view[...] = array
-        if not math.isfinite(self._buffer.dot(self._buffer)):  # any NaN or inf makes this non-finite
-            for name, view in zip(self._names, self.views):
-                if not np.isfinite(view).all():
-                    raise ValueError(f"{name} contains NaN or inf: {view.tolist()}")
-        return self.views
-
-    def vectors(self, first: str, count: int) -> np.ndarray:
-        """(count, 3) view of the 3-vectors stored from input ``first`` on (it may span inputs)."""
-        return self._buffer[self._starts[first] : self._starts[first] + 3 * count].reshape(count, 3)
-
-
-class OrientationEstimator:
-    """IMU pass-through as on the Mini Cheetah: no filtering; the first sample's yaw is removed."""
-
-    def __init__(self) -> None:
-        self._inputs = _InputBuffer({"quat_wxyz": (4,), "gyro": (3,), "accel": (3,)})
-        self._initial_half_yaw: tuple[float, float] | None = None  # cos, sin of yaw0 / 2
-
-    def reset(self) -> None:
-        """Forget the initial yaw; the next sample defines heading zero again."""
-        self._initial_half_yaw = None
-
-    def update(self, quat_wxyz: np.ndarray, gyro: np.ndarray, accel: np.ndarray) -> OrientationEstimate:
-        """Orientation from the IMU quaternion, gyro (rad/s, body) and specific force (m/s^2, body)."""
-        return OrientationEstimate(*self._step(*self._inputs.load((quat_wxyz, gyro, accel))))
-
-    def _step(self, quat_wxyz: np.ndarray, gyro: np.ndarray, accel: np.ndarray) -> tuple[np.ndarray, ...]:
-        """OrientationEstimate fields from inputs already checked for shape and finiteness."""
-        w, x, y, z = quat_wxyz.tolist()
-        norm = math.sqrt(w * w + x * x + y * y + z * z)
-        if norm == 0.0:
-            raise ValueError("quat_wxyz has zero norm")
-        if self._initial_half_yaw is None:
-            half_yaw = 0.5 * math.atan2(2.0 * (w * z + x * y), w * w + x * x - y * y - z * z)
-            self._initial_half_yaw = (math.cos(half_yaw), math.sin(half_yaw))
-        c, s = self._initial_half_yaw  # q(yaw0) = (c, 0, 0, s); orientation = q(yaw0)^-1 (x) q
-        quat = [(c * w + s * z) / norm, (c * x + s * y) / norm, (c * y - s * x) / norm,
-                (c * z - s * w) / norm]
-        rows = _rotation_rows(*quat)
-        R_wb = np.array(rows)
-        accel_world = R_wb.dot(accel)
-        accel_world -= GRAVITY_WORLD_MPS2
-        return R_wb, np.array(_rpy_of_rows(rows)), np.array(quat), gyro.copy(), R_wb.dot(gyro), accel_world
 
 
 def _measurement_matrices() -> np.ndarray:
@@ -257,7 +157,7 @@ class LinearKFEstimator:
         C = _measurement_matrices()
         self._feet_minus_body = -C[VERTICAL, OFFSET_ROWS].T  # (6, 4): X @ this = p_foot - p_body
         self._prior_map = _tabulate_prior_map(config, C, self.PADDING_VARIANCE)
-        self._inputs = _InputBuffer({
+        self._inputs = InputBuffer({
             "R_wb": (3, 3), "omega_body": (3,), "accel_world": (3,), "foot_rel_body": (NUM_LEGS, 3),
             "foot_vel_rel_body": (NUM_LEGS, 3), "contact_phase": (NUM_LEGS,),
         })
@@ -369,7 +269,7 @@ class StateEstimator:
     def __init__(self, config: EstimatorConfig):
         self.orientation = OrientationEstimator()
         self.kf = LinearKFEstimator(config)
-        self._inputs = _InputBuffer({
+        self._inputs = InputBuffer({
             "imu_quat": (4,), "gyro": (3,), "accel": (3,), "foot_rel_body": (NUM_LEGS, 3),
             "foot_vel_rel_body": (NUM_LEGS, 3), "contact_phase": (NUM_LEGS,),
         })
@@ -385,7 +285,7 @@ class StateEstimator:
         """Estimate from one IMU sample (wxyz, rad/s, m/s^2 specific force) and the leg kinematics."""
         arrays = (imu_quat, gyro, accel, foot_rel_body, foot_vel_rel_body, contact_phase)
         quat, gyro, accel, *_, contact_phase = self._inputs.load(arrays)
-        R_wb, rpy, quat, omega_body, omega_world, accel_world = self.orientation._step(quat, gyro, accel)
+        R_wb, rpy, quat, omega_body, omega_world, accel_world = self.orientation.step_checked(quat, gyro, accel)
         self.kf._step(R_wb, omega_body, accel_world, self._feet_input, contact_phase)
         state = self.kf._X_axes.T.copy()  # rows p_body, v_body, feet
         velocity = state[VELOCITY]

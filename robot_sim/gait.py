@@ -10,8 +10,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robot_sim.constants import NUM_LEGS
-
 
 @dataclass(frozen=True)
 class GaitConfig:

@@ -15,10 +15,11 @@ import numpy as np
 
 from robot_sim.constants import NUM_LEGS
 from robot_sim.disturbances import DisturbanceSchedule
-from robot_sim.estimator import StateEstimate, StateEstimator, quat_to_rotation
+from robot_sim.estimator import StateEstimate, StateEstimator
 from robot_sim.kinematics import contact_point, foot_position_and_jacobian, shank_angular_velocity
 from robot_sim.leg_control import leg_torques
 from robot_sim.locomotion import ConvexMpcLocomotion
+from robot_sim.orientation import quat_to_rotation
 from robot_sim.plant import GroundTruth, Plant
 from robot_sim.scenario import ScenarioConfig
 from robot_sim.standup import StandUp, fall_reason

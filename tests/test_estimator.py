@@ -8,15 +8,8 @@ import numpy as np
 import pytest
 
 from robot_sim.constants import GRAVITY_MPS2, NUM_LEGS
-from robot_sim.estimator import (
-    EstimatorConfig,
-    LinearKFEstimator,
-    OrientationEstimator,
-    StateEstimator,
-    contact_trust,
-    quat_to_rotation,
-    rotation_to_rpy,
-)
+from robot_sim.estimator import EstimatorConfig, LinearKFEstimator, StateEstimator, contact_trust
+from robot_sim.orientation import OrientationEstimator, quat_to_rotation, rotation_to_rpy
 from robot_sim.typed_config import from_mapping
 
 DT_S = 0.002
