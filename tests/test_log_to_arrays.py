@@ -50,7 +50,8 @@ def test_event_log_converts_to_npz_and_csv(tmp_path: pathlib.Path) -> None:
     log_path, npz_path = tmp_path / "run.lcmlog", tmp_path / "run.npz"
     _write_log(log_path)
     result = subprocess.run(
-        [sys.executable, "-m", "tools.log_to_arrays", str(log_path), "--out", str(npz_path), "--csv-dir", str(tmp_path)],
+        [sys.executable, "-m", "tools.log_to_arrays", str(log_path), "--out", str(npz_path), "--csv-dir", str(tmp_path),
+         "--plot", str(tmp_path / "run.png")],
         cwd=gen_lcm_types.REPO_ROOT, capture_output=True, text=True, timeout=60,
     )
     assert result.returncode == 0, result.stderr
@@ -66,6 +67,7 @@ def test_event_log_converts_to_npz_and_csv(tmp_path: pathlib.Path) -> None:
     assert not any(key.startswith("someone_elses_channel") for key in arrays.files)
     header = (tmp_path / "state_estimator.csv").read_text().splitlines()[0].split(",")
     assert "command_total_1" in header and "quat_3" in header
+    assert (tmp_path / "run.png").stat().st_size > 10_000
 
 
 def test_lcm_logger_recording_converts(tmp_path: pathlib.Path) -> None:

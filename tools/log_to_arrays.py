@@ -150,9 +150,61 @@ def convert(
     return logs
 
 
-def run(*, log_path: pathlib.Path, npz_path: pathlib.Path, csv_dir: pathlib.Path | None, channels: list[str] | None) -> int:
-    """Convert one log and print one line per channel."""
+COMPONENT_LABELS = ("yaw rate (rad/s)", "v_x (m/s)", "v_y (m/s)")
+
+
+def _velocity_components(arrays: dict[str, np.ndarray], prefix: str) -> np.ndarray | None:
+    """Estimated [wz world, vx body, vy body] of the state channel, or None without states."""
+    if f"{prefix}.vBody" not in arrays:
+        return None
+    return np.column_stack([arrays[f"{prefix}.omegaWorld"][:, 2], arrays[f"{prefix}.vBody"][:, :2]])
+
+
+def _answered_time(arrays: dict[str, np.ndarray], channel: str) -> np.ndarray:
+    """Robot time of the state each adapter message answers (its own utime is the laptop's clock)."""
+    sequences, times = arrays["state_estimator.sequence"], arrays["state_estimator.time_s"]
+    order = np.argsort(sequences)
+    index = np.clip(np.searchsorted(sequences[order], arrays[f"{channel}.answers_sequence"]), 0, len(order) - 1)
+    return times[order][index]
+
+
+def plot_run(arrays: dict[str, np.ndarray], path: pathlib.Path) -> None:
+    """Command (operator and executed), state estimate, adapter estimate and tape, per component."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    state, tape, status = "state_estimator", "adapter_tape", "adapter_status"
+    figure, axes = plt.subplots(3, 1, figsize=(10, 7), sharex=True)
+    velocity = _velocity_components(arrays, state)
+    for index, ax in enumerate(axes):
+        if velocity is not None:
+            t = arrays[f"{state}.time_s"]
+            ax.plot(t, velocity[:, index], lw=0.8, color="tab:orange", label="estimate")
+            ax.plot(t, arrays[f"{state}.command_operator"][:, index], "k--", lw=1.2, label="operator command")
+            ax.plot(t, arrays[f"{state}.command_total"][:, index], lw=0.8, color="tab:blue", label="executed command")
+        if f"{status}.velocity_steady_state" in arrays and velocity is not None:
+            ax.plot(_answered_time(arrays, status), arrays[f"{status}.velocity_steady_state"][:, index], lw=0.8,
+                    color="tab:green", label="MLP steady state")
+        if f"{tape}.delta_u_first" in arrays:
+            ax.plot(arrays[f"{tape}.answers_utime"] / US_PER_S, arrays[f"{tape}.delta_u_first"][:, index], lw=0.8,
+                    color="tab:red", label="tape, first step")
+        ax.set_ylabel(COMPONENT_LABELS[index])
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="upper right", fontsize=8, ncol=2)
+    axes[-1].set_xlabel("robot time (s)")
+    figure.tight_layout()
+    figure.savefig(path, dpi=100)
+
+
+def run(*, log_path: pathlib.Path, npz_path: pathlib.Path, csv_dir: pathlib.Path | None, channels: list[str] | None,
+        plot_path: pathlib.Path | None = None) -> int:
+    """Convert one log, print one line per channel, and plot it when asked."""
     logs = convert(log_path, npz_path, csv_dir, set(channels) if channels else None)
+    if plot_path is not None:
+        with np.load(npz_path) as stored:
+            plot_run(dict(stored), plot_path)
+        print(f"wrote {plot_path}")
     for channel, channel_log in sorted(logs.items()):
         type_name = channel_log.message_type.__name__ if channel_log.message_type else "unknown type"
         print(f"{channel}: {len(channel_log.messages)} x {type_name}, {channel_log.bad_messages} skipped")
@@ -167,6 +219,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=pathlib.Path, default=None, help="NPZ path (default: LOG.npz)")
     parser.add_argument("--csv-dir", type=pathlib.Path, default=None, help="also write CHANNEL.csv files here")
     parser.add_argument("--channel", action="append", default=None, help="only this channel (repeatable)")
+    parser.add_argument("--plot", type=pathlib.Path, default=None, help="PNG of command, estimate and tape")
     args = parser.parse_args(argv)
     if not args.log.is_file():
         parser.error(f"{args.log}: no such log file")
@@ -175,6 +228,7 @@ def main(argv: list[str] | None = None) -> int:
         npz_path=args.out or args.log.with_name(args.log.name + ".npz"),
         csv_dir=args.csv_dir,
         channels=args.channel,
+        plot_path=args.plot,
     )
 
 
