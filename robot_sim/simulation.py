@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -118,6 +119,9 @@ class Simulation:
         """Advance one control tick with operator command [wz, vx, vy] and an optional adapter delta."""
         command = np.asarray(command, dtype=float)
         delta = _NO_DELTA if delta_u is None else np.asarray(delta_u, dtype=float)
+        if command.shape != (3,) or delta.shape != (3,) or not math.isfinite(float(command.sum() + delta.sum())):
+            raise ValueError(f"command and delta_u must be 3 finite numbers [wz rad/s, vx m/s, vy m/s], got "
+                             f"{command.tolist()} and {delta.tolist()}; the robot keeps its last state")
         if self.fall is not None:
             return self.state
         return self._tick(command, delta, standing_up=False)

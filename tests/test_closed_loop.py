@@ -106,3 +106,17 @@ def test_control_period_must_be_a_whole_number_of_physics_steps():
     scenario = load_scenario(overrides={"control_dt_s": 0.0025, "estimator": {"dt_s": 0.0025}})
     with pytest.raises(ValueError, match="whole number of physics steps"):
         build_simulation(scenario, seed=0)
+
+
+def test_a_non_finite_or_malformed_command_is_refused_and_the_run_continues():
+    sim = build_simulation(load_scenario(), seed=0)
+    sim.reset()
+    sim.step(FORWARD_1MPS)
+    before = sim.plant.data.qpos.copy()
+    with pytest.raises(ValueError, match="3 finite numbers"):
+        sim.step([0.0, float("nan"), 0.0])
+    with pytest.raises(ValueError, match="3 finite numbers"):
+        sim.step(FORWARD_1MPS, delta_u=[0.0, 0.1])
+    assert np.array_equal(sim.plant.data.qpos, before)  # nothing was stepped
+    sim.step(FORWARD_1MPS)
+    assert not sim.fallen
