@@ -21,7 +21,7 @@ from typing import Literal
 import numpy as np
 
 from adapter.artifact_io import ArtifactFileError, read_artifact, require_array, write_artifact
-from adapter.delay_embedding import Snapshots, snapshot_matrices
+from adapter.delay_embedding import Snapshots
 
 DMDC_FILE_KIND = "cheetah_adapt.dmdc_model"
 DMDC_FORMAT_VERSION = 1
@@ -118,15 +118,6 @@ def one_step_residuals(model: DmdcModel, snapshots: Snapshots) -> np.ndarray:
     return snapshots.next_states.T - model.predict(states, offsets)
 
 
-def rollout(model: DmdcModel, initial_state: np.ndarray, command_offsets: np.ndarray) -> np.ndarray:
-    """Open-loop prediction ``z_0 .. z_T`` from ``z_0`` and (T, m) offsets, shape (T+1, n)."""
-    trajectory = np.empty((command_offsets.shape[0] + 1, model.state_dim))
-    trajectory[0] = initial_state
-    for step, offset in enumerate(command_offsets):
-        trajectory[step + 1] = model.A @ trajectory[step] + model.B @ offset
-    return trajectory
-
-
 def multi_step_errors(
     model: DmdcModel, states: np.ndarray, command_offsets: np.ndarray, segment_id: np.ndarray, horizon: int
 ) -> np.ndarray:
@@ -140,13 +131,6 @@ def multi_step_errors(
         predicted = model.predict(predicted, command_offsets[starts + ahead])
         errors[:, ahead] = predicted - states[starts + ahead + 1]
     return errors
-
-
-def fit_from_records(
-    states: np.ndarray, command_offsets: np.ndarray, segment_id: np.ndarray, ridge: float = 0.0
-) -> DmdcModel:
-    """Convenience: snapshot matrices from per-tick records, then ``fit_dmdc``."""
-    return fit_dmdc(snapshot_matrices(states, command_offsets, segment_id), ridge=ridge)
 
 
 def save_dmdc(path: str | pathlib.Path, model: DmdcModel) -> pathlib.Path:

@@ -96,12 +96,6 @@ def swing_shape(progress: np.ndarray) -> SwingShape:
     return SwingShape(*(tuple(values.tolist()) for values in (b, db, rising, bz, dbz)))
 
 
-def swing_reference(start: np.ndarray, end: np.ndarray, progress: np.ndarray, swing_time_s: float,
-                    height_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """World position and velocity (4, 3) of each swing foot at swing progress in [0, 1]."""
-    return swing_path(start, end, swing_shape(progress), swing_time_s, height_m)
-
-
 def swing_path(start: np.ndarray, end: np.ndarray, shape: SwingShape, swing_time_s: float,
                height_m: float) -> tuple[np.ndarray, np.ndarray]:
     """World position and velocity (4, 3) of each swing foot from start to end with a given shape."""
