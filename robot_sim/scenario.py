@@ -11,15 +11,13 @@ import pathlib
 from dataclasses import dataclass, field
 from typing import Any
 
-import yaml
-
 from robot_sim.disturbances import DisturbanceConfig
 from robot_sim.estimator import EstimatorConfig
 from robot_sim.locomotion import LocomotionConfig
 from robot_sim.plant import ImuConfig
 from robot_sim.robot_config import RobotConfig
 from robot_sim.standup import FallConfig, StandUpConfig
-from robot_sim.typed_config import ConfigError, from_mapping
+from robot_sim.typed_config import from_mapping, read_yaml_mapping
 
 CONFIG_DIR = pathlib.Path(__file__).resolve().parent.parent / "config"
 BASE_FILES = {"robot": "robot.yaml", "estimator": "estimator.yaml", "locomotion": "controller.yaml"}
@@ -39,19 +37,6 @@ class ScenarioConfig:
     disturbances: DisturbanceConfig = field(default_factory=DisturbanceConfig)
 
 
-def _read(path: pathlib.Path) -> dict[str, Any]:
-    """A YAML mapping from a file, or a ConfigError naming the file."""
-    if not path.is_file():
-        raise ConfigError(f"{path}: config file not found")
-    try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError as error:
-        raise ConfigError(f"{path}: not valid YAML: {error}") from error
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: must contain a mapping of keys, got {type(data).__name__}")
-    return data
-
-
 def _merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
     """Nested dict update: override's leaves win."""
     merged = dict(base)
@@ -68,11 +53,11 @@ def load_scenario(path: str | pathlib.Path | None = None, config_dir: pathlib.Pa
     """Base config files merged with an optional scenario file and in-code overrides."""
     raw: dict[str, Any] = {}
     for section, name in BASE_FILES.items():
-        data = _read(config_dir / name)
+        data = read_yaml_mapping(config_dir / name)
         from_mapping(type(getattr(ScenarioConfig(), section)), data, source=str(config_dir / name))
         raw[section] = data
     if path is not None:
-        scenario = _read(pathlib.Path(path))
+        scenario = read_yaml_mapping(pathlib.Path(path))
         from_mapping(ScenarioConfig, _merge(raw, scenario), source=str(path))
         raw = _merge(raw, scenario)
     if overrides:

@@ -23,14 +23,21 @@ class ConfigError(ValueError):
 
 def load_yaml(cls: type[T], path: str | pathlib.Path) -> T:
     """Load ``path`` into dataclass ``cls``; raise ConfigError naming the key and file on mismatch."""
+    return from_mapping(cls, read_yaml_mapping(path), source=str(path))
+
+
+def read_yaml_mapping(path: str | pathlib.Path, kind: str = "config file") -> dict[str, Any]:
+    """The top-level mapping of a YAML file, or ConfigError naming the file and what is wrong."""
     path = pathlib.Path(path)
     if not path.is_file():
-        raise ConfigError(f"{path}: config file not found")
+        raise ConfigError(f"{path}: {kind} not found")
     try:
-        raw = yaml.safe_load(path.read_text()) or {}
+        data = yaml.safe_load(path.read_text()) or {}
     except yaml.YAMLError as error:
         raise ConfigError(f"{path}: not valid YAML: {error}") from error
-    return from_mapping(cls, raw, source=str(path))
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: a {kind} must hold a mapping of keys, got {type(data).__name__}")
+    return data
 
 
 def from_mapping(cls: type[T], raw: Any, source: str = "<mapping>", prefix: str = "") -> T:

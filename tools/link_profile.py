@@ -15,9 +15,7 @@ import urllib.parse
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
-import yaml
-
-from robot_sim.typed_config import ConfigError, from_mapping
+from robot_sim.typed_config import ConfigError, from_mapping, read_yaml_mapping
 
 T = TypeVar("T")
 PROFILE_KEYS = frozenset({"description", "lcm_url", "robot_process", "adapter_process"})
@@ -42,15 +40,7 @@ def load_profile(path: str | pathlib.Path | None) -> LinkProfile:
     """Read a profile file; None gives the defaults."""
     if path is None:
         return LinkProfile()
-    path = pathlib.Path(path)
-    if not path.is_file():
-        raise ConfigError(f"{path}: profile file not found")
-    try:
-        raw = yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError as error:
-        raise ConfigError(f"{path}: not valid YAML: {error}") from error
-    if not isinstance(raw, dict):
-        raise ConfigError(f"{path}: a profile must be a mapping, got {type(raw).__name__}")
+    raw = read_yaml_mapping(path, kind="profile file")
     unknown = sorted(set(raw) - PROFILE_KEYS)
     if unknown:
         raise ConfigError(f"{path}: unknown key '{unknown[0]}'; valid keys are: {', '.join(sorted(PROFILE_KEYS))}")
