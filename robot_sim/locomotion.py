@@ -16,6 +16,7 @@ from robot_sim.constants import GRAVITY_MPS2, NUM_LEGS
 from robot_sim.gait import GaitConfig, OffsetDurationGait
 from robot_sim.kinematics import LegGeometry
 from robot_sim.leg_control import LegCommand
+from robot_sim.legs_kernel import leg_command_torques
 from robot_sim.swing import FootholdConfig, FootholdPlanner, SwingShape, swing_path, swing_shape
 
 
@@ -30,6 +31,7 @@ class _TickSchedule:
     kp_cartesian: np.ndarray  # (4, 3)
     kd_cartesian: np.ndarray  # (4, 3)
     kd_joint: np.ndarray  # (4, 3)
+    shape_table: np.ndarray  # (5, 4) the swing shape's rows, for the compiled leg side
 
 
 @dataclass(frozen=True)
@@ -61,6 +63,9 @@ class ConvexMpcLocomotion:
         self.stance_time = float(self.gait.stance_time_s(control_dt_s)[0])
         self.swing_time = float(self.gait.swing_time_s(control_dt_s)[0])
         self.planner = FootholdPlanner(config.footholds, self.hip_positions, self.stance_time)
+        footholds = config.footholds
+        self._foothold_params = np.array([self.stance_time, footholds.velocity_feedback_gain_s, footholds.max_offset_m,
+                                          footholds.foothold_height_m, footholds.swing_height_m, self.swing_time])
         self.command = LegCommand.zeros()
         self._swing_kp = np.array(config.swing_kp_npm)
         self._swing_kd = np.array(config.swing_kd_nspm)
@@ -84,8 +89,11 @@ class ConvexMpcLocomotion:
         for table in tables:
             table.flags.writeable = False
         remaining, kp_cartesian, kd_cartesian, kd_joint = tables
-        return _TickSchedule(stance, column, remaining, swing_shape(swing_progress), kp_cartesian,
-                             kd_cartesian, kd_joint)
+        shape = swing_shape(swing_progress)
+        shape_table = np.array([shape.blend, shape.blend_rate, shape.rising, shape.blend_z, shape.blend_z_rate],
+                               dtype=float)
+        shape_table.flags.writeable = False
+        return _TickSchedule(stance, column, remaining, shape, kp_cartesian, kd_cartesian, kd_joint, shape_table)
 
     def reset(self, position: np.ndarray | None = None, yaw: float = 0.0) -> None:
         """Start a new run from the given estimated position and yaw."""
@@ -101,6 +109,34 @@ class ConvexMpcLocomotion:
 
     def step(self, estimate, foot_rel_body: np.ndarray, command: np.ndarray) -> LegCommand:
         """Leg command for this tick from the state estimate, foot positions and [wz, vx, vy]."""
+        yaw_rate = self._references(estimate, foot_rel_body, command)
+        leg_command = self._leg_command(estimate, foot_rel_body, yaw_rate)
+        self.gait.advance()
+        self.tick += 1
+        return leg_command
+
+    def step_compiled(self, estimate, legs: np.ndarray, command: np.ndarray, joint_speed: np.ndarray,
+                      torque: np.ndarray) -> None:
+        """`step` followed by `leg_torques`, with the leg side in compiled code: desired torques into torque (12,).
+
+        legs (4, 18) is the leg-kinematics output of `estimator_kernel.leg_kinematics`.
+        """
+        yaw_rate = self._references(estimate, legs[:, 6:9], command)
+        schedule = self._schedule[self.gait.tick]
+        cmd, v_des = self.command, self.v_des
+        leg_command_torques(
+            estimate.position, estimate.velocity_world, estimate.R_wb, v_des[0], v_des[1], yaw_rate,
+            self.planner._turn(yaw_rate), self.planner.nominal, self.planner.interleave, schedule.swing_remaining_s,
+            schedule.stance, self.was_stance, schedule.shape_table, self._foothold_params, self.hip_positions,
+            self.forces_world, schedule.kp_cartesian, schedule.kd_cartesian, schedule.kd_joint, legs, joint_speed,
+            self.swing_start, self.footholds, cmd.p_des, cmd.v_des, cmd.force_ff, torque)
+        self.was_stance = schedule.stance
+        cmd.kp_cartesian, cmd.kd_cartesian, cmd.kd_joint = schedule.kp_cartesian, schedule.kd_cartesian, schedule.kd_joint
+        self.gait.advance()
+        self.tick += 1
+
+    def _references(self, estimate, foot_rel_body: np.ndarray, command: np.ndarray) -> float:
+        """Filter the command, move the position reference, solve the MPC when due; return the yaw rate."""
         yaw_rate, vx_command, vy_command = np.asarray(command, dtype=float)[:3].tolist()
         gain = self.config.command_filter_gain
         vx_des, vy_des = self.v_des.tolist()
@@ -112,10 +148,7 @@ class ConvexMpcLocomotion:
         self._update_attitude_integral(estimate)
         if self.tick % self.config.mpc.iterations_between_mpc == 0:
             self._solve_mpc(estimate, foot_rel_body, yaw_rate, v_des_world)
-        leg_command = self._leg_command(estimate, foot_rel_body, yaw_rate)
-        self.gait.advance()
-        self.tick += 1
-        return leg_command
+        return yaw_rate
 
     def _update_attitude_integral(self, estimate) -> None:
         """Integral pitch/roll compensation, scaled by speed as on the Mini Cheetah."""

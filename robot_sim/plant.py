@@ -16,6 +16,7 @@ import numpy as np
 from robot_sim.actuator import MotorModel
 from robot_sim.constants import NUM_LEGS, foot_name, joint_names
 from robot_sim.kinematics import inverse_kinematics
+from robot_sim.legs_kernel import motor_torque
 from robot_sim.model import STAND_UP_START_HEIGHT_M, build_mjcf
 from robot_sim.payload import WaterBoxConfig
 from robot_sim.robot_config import RobotConfig
@@ -84,6 +85,7 @@ class Plant:
         self.motors = MotorModel(robot.actuator)
         self.dt = self.model.opt.timestep
         self._lookup_ids()
+        self._cache_views()
         self._impulse_steps_left = 0
         self._noise_bounds = np.repeat([imu.orientation_noise_rad, imu.gyro_noise_rps, imu.accel_noise_mps2], 3)
 
@@ -108,6 +110,51 @@ class Plant:
         self._quat_slice = slice(adr["imu_quat"], adr["imu_quat"] + 4)
         self._gyro_slice = slice(adr["imu_gyro"], adr["imu_gyro"] + 3)
         self._accel_slice = slice(adr["imu_accel"], adr["imu_accel"] + 3)
+
+    def _cache_views(self) -> None:
+        """Views into MjData kept for the compiled path (MjData's buffers never move)."""
+        data, model = self.data, self.model
+        self.joint_speed_view = data.qvel[self._joint_qvel_slice]
+        self._joint_qpos_slice = _as_slice(self.joint_qpos)
+        self.joint_angle_view = data.qpos[self._joint_qpos_slice]
+        self._ctrl_view = data.ctrl[self._actuator_slice]
+        self.sensordata_view = data.sensordata
+        self.imu_addresses = np.array([self.sensor_adr[name] for name in ("imu_quat", "imu_gyro", "imu_accel")])
+        self.trunk_position_view = data.qpos[self.root_qpos:self.root_qpos + 3]
+        self.trunk_rotation_view = data.xmat[self.trunk_id].reshape(3, 3)
+        self._trunk_geom_z = data.geom_xpos[self.trunk_geom, 2:3]
+        # The trunk collides with the ground plane (z = 0) only: no contact is possible while its
+        # bounding sphere, grown by the contact margins, stays above the plane.
+        ground = model.geom("ground").id
+        self._trunk_clearance_m = float(model.geom_rbound[self.trunk_geom] + model.geom_margin[self.trunk_geom]
+                                        + model.geom_margin[ground])
+        motors = self.motors
+        self._motor_arrays = (motors.gear, motors._back_emf_per_speed, motors._torque_per_volt, motors.voltage,
+                              motors._output_limit)
+        self._produced = np.empty(len(self.actuator_ids))
+
+    def step_compiled(self, desired_torque_nm: np.ndarray) -> None:
+        """`step` with the motor model in compiled code (same arithmetic)."""
+        gear, back_emf, per_volt, voltage, limit = self._motor_arrays
+        motor_torque(desired_torque_nm, self.joint_speed_view, gear, back_emf, per_volt, voltage, limit, self._produced)
+        self._ctrl_view[:] = self._produced
+        mujoco.mj_step(self.model, self.data)
+        if self._impulse_steps_left:
+            self._count_down_impulse()
+
+    def _count_down_impulse(self) -> None:
+        """One physics step of an applied impulse has passed; remove its force after the last."""
+        self._impulse_steps_left -= 1
+        if not self._impulse_steps_left:
+            self.data.xfrc_applied[self.trunk_id, :3] = 0.0
+
+    def trunk_on_ground(self) -> bool:
+        """Whether the trunk touches the ground now (contacts are scanned only when it can)."""
+        if self._trunk_geom_z[0] > self._trunk_clearance_m:
+            return False
+        d = self.data
+        ncon = d.ncon
+        return bool(ncon) and bool((d.contact.geom[:ncon] == self.trunk_geom).any())
 
     @property
     def time(self) -> float:
@@ -147,9 +194,7 @@ class Plant:
         self.data.ctrl[self._actuator_slice] = self.motors.torque(desired_torque_nm, speed)
         mujoco.mj_step(self.model, self.data)
         if self._impulse_steps_left:
-            self._impulse_steps_left -= 1
-            if not self._impulse_steps_left:
-                self.data.xfrc_applied[self.trunk_id, :3] = 0.0
+            self._count_down_impulse()
 
     def read_sensors(self) -> SensorReadings:
         """IMU and encoder readings with the configured noise."""
@@ -165,6 +210,18 @@ class Plant:
         if cfg.encoder_speed_noise_rps:
             qd = qd + self.rng.normal(0.0, cfg.encoder_speed_noise_rps, qd.shape)
         return SensorReadings(quat, gyro, accel, q, qd)
+
+    def encoders(self) -> tuple[np.ndarray, np.ndarray]:
+        """Joint angles and speeds (12,) with the configured encoder noise; views of MjData when noiseless."""
+        cfg = self.imu_config
+        q, qd = self.joint_angle_view, self.joint_speed_view
+        if not isinstance(self._joint_qvel_slice, slice) or not isinstance(self._joint_qpos_slice, slice):
+            q, qd = self.data.qpos[self.joint_qpos], self.data.qvel[self.joint_qvel]
+        if cfg.encoder_angle_noise_rad:
+            q = q + self.rng.normal(0.0, cfg.encoder_angle_noise_rad, q.shape)
+        if cfg.encoder_speed_noise_rps:
+            qd = qd + self.rng.normal(0.0, cfg.encoder_speed_noise_rps, qd.shape)
+        return q, qd
 
     def ground_truth(self) -> GroundTruth:
         """True trunk state and contacts, for tests, plots and the debug channel only."""

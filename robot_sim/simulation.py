@@ -17,6 +17,7 @@ import numpy as np
 from robot_sim.constants import NUM_LEGS
 from robot_sim.disturbances import DisturbanceSchedule
 from robot_sim.estimator import StateEstimate, StateEstimator
+from robot_sim.estimator_kernel import CompiledEstimator
 from robot_sim.kinematics import contact_point, foot_position_and_jacobian, shank_angular_velocity
 from robot_sim.leg_control import leg_torques
 from robot_sim.locomotion import ConvexMpcLocomotion
@@ -25,6 +26,7 @@ from robot_sim.plant import GroundTruth, Plant
 from robot_sim.scenario import ScenarioConfig
 from robot_sim.standup import StandUp, fall_reason
 
+BACKENDS = ("compiled", "reference")  # compiled kernels, or the numpy oracle they are tested against
 STAND_UP_CONTACT_PHASE = 0.5  # all feet fully trusted while standing
 _STAND_UP_PHASES = np.full(NUM_LEGS, STAND_UP_CONTACT_PHASE)
 _NO_DELTA = np.zeros(3)
@@ -66,9 +68,12 @@ def _check_rate(period_s: float, physics_dt_s: float, name: str) -> int:
 class Simulation:
     """One simulated Mini Cheetah with its on-board software."""
 
-    def __init__(self, scenario: ScenarioConfig, seed: int):
+    def __init__(self, scenario: ScenarioConfig, seed: int, backend: str = "compiled"):
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         self.scenario = scenario
         self.seed = seed
+        self.backend = backend
         robot = scenario.robot
         self.control_dt = scenario.control_dt_s
         self.physics_per_tick = _check_rate(self.control_dt, robot.physics_dt_s, "control")
@@ -86,6 +91,10 @@ class Simulation:
         self.locomotion = ConvexMpcLocomotion(scenario.locomotion, robot.geometry, self.control_dt)
         self.stand_up = StandUp(scenario.stand_up, robot.geometry, self.control_dt)
         self.disturbances = DisturbanceSchedule(scenario.disturbances, robot.physics_dt_s)
+        self.compiled = CompiledEstimator(self.estimator.kf, robot.geometry, self.hip_positions, self.foot_radius)
+        self._torque = np.zeros(3 * NUM_LEGS)
+        self._tick = self._tick_compiled if backend == "compiled" else self._tick_reference
+        self._plant_step = self.plant.step_compiled if backend == "compiled" else self.plant.step
         self.state: RobotState | None = None
 
     # ---- episode ---------------------------------------------------------------------------
@@ -96,6 +105,7 @@ class Simulation:
         self.plant.reset_folded()
         truth = self.plant.ground_truth()
         self.estimator.reset(truth.position_m * np.array([0.0, 0.0, 1.0]))
+        self.compiled.reset()
         self.stand_up.reset(None)
         self.disturbances.reset()
         self.locomotion_start_s = None
@@ -131,8 +141,8 @@ class Simulation:
         return self.plant.ground_truth()
 
     # ---- one control tick ------------------------------------------------------------------
-    def _tick(self, command: np.ndarray, delta: np.ndarray, standing_up: bool) -> RobotState:
-        """Sense, estimate, control, and step the physics for one control period."""
+    def _tick_reference(self, command: np.ndarray, delta: np.ndarray, standing_up: bool) -> RobotState:
+        """Sense, estimate, control, and step the physics for one control period (numpy reference)."""
         sensors = self.plant.read_sensors()
         q, qd = sensors.joint_angle_rad, sensors.joint_speed_rps
         foot_leg, jacobian = foot_position_and_jacobian(self.geometry, q)
@@ -158,6 +168,32 @@ class Simulation:
         self.state = state
         return state
 
+    def _tick_compiled(self, command: np.ndarray, delta: np.ndarray, standing_up: bool) -> RobotState:
+        """`_tick_reference` with the estimator tick and the leg side in compiled code (same arithmetic)."""
+        noise = self.rng.uniform(-1.0, 1.0, 9)
+        q, qd = self.plant.encoders()
+        phase = _STAND_UP_PHASES if standing_up else self.locomotion.gait.stance_progress()
+        compiled = self.compiled
+        estimate = compiled.update(self.plant.sensordata_view, self.plant.imu_addresses, noise, self.plant._noise_bounds,
+                                   q, qd, phase)
+        total = command + delta
+        if standing_up:
+            legs = compiled.legs
+            foot_leg, foot_vel, jacobian = legs[:, 0:3], legs[:, 3:6], legs[:, 9:18].reshape(NUM_LEGS, 3, 3)
+            leg_command = self.stand_up.step(foot_leg.copy())
+            state = self._publish(estimate, command, total, RobotStatus.STANDING_UP, phase)
+            torque = leg_torques(leg_command, q.reshape(NUM_LEGS, 3), qd.reshape(NUM_LEGS, 3), foot_leg, foot_vel,
+                                 jacobian).ravel()
+        else:
+            state = self._publish(estimate, command, total, RobotStatus.OK, phase)
+            torque = self._torque
+            self.locomotion.step_compiled(estimate, compiled.legs, total, qd, torque)
+        self._physics(torque)
+        if self.fall is not None:
+            state = dataclasses.replace(state, status=RobotStatus.FALLEN, fall_reason=self.fall)
+        self.state = state
+        return state
+
     def _physics(self, torque: np.ndarray) -> None:
         """The physics steps of one control tick, with the disturbances due in them."""
         plant = self.plant
@@ -171,19 +207,15 @@ class Simulation:
                 impulse = self.disturbances.impulse_due(t, plant.true_yaw())
                 if impulse is not None:
                     plant.apply_impulse(impulse)
-            plant.step(torque)
+            self._plant_step(torque)
         if self.locomotion_start_s is not None:
             self._check_fall()
 
     def _check_fall(self) -> None:
         """Stop the episode when the trunk state says the robot has fallen."""
         plant = self.plant
-        data = plant.data
-        position = data.qpos[plant.root_qpos:plant.root_qpos + 3]
-        R_wb = data.xmat[plant.trunk_id].reshape(3, 3)
-        ncon = data.ncon
-        trunk_on_ground = bool(ncon) and bool((data.contact.geom[:ncon] == plant.trunk_geom).any())
-        reason = fall_reason(self.scenario.fall, position, R_wb, trunk_on_ground)
+        reason = fall_reason(self.scenario.fall, plant.trunk_position_view, plant.trunk_rotation_view,
+                             plant.trunk_on_ground())
         if reason is not None and self.fall is None:
             self.fall = reason
 
@@ -203,6 +235,6 @@ class Simulation:
         return self.fall is not None
 
 
-def build_simulation(scenario: ScenarioConfig | None = None, seed: int = 0) -> Simulation:
-    """A simulation from a scenario (defaults if None) and a seed."""
-    return Simulation(scenario or ScenarioConfig(), seed)
+def build_simulation(scenario: ScenarioConfig | None = None, seed: int = 0, backend: str = "compiled") -> Simulation:
+    """A simulation from a scenario (defaults if None) and a seed; backend "reference" is the numpy oracle."""
+    return Simulation(scenario or ScenarioConfig(), seed, backend)
