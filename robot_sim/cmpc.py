@@ -15,7 +15,7 @@ import numpy as np
 import osqp
 from scipy import sparse
 
-from robot_sim.constants import NUM_LEGS
+from robot_sim.constants import GRAVITY_MPS2, NUM_LEGS
 
 STATE_DIM = 13
 INPUT_DIM = 3 * NUM_LEGS
@@ -86,6 +86,49 @@ def _b_pattern() -> np.ndarray:
     return mask
 
 
+class LumpedModel:
+    """The exact discrete model of the lumped single rigid body over one MPC step."""
+
+    def __init__(self, config: ConvexMpcConfig, dt_s: float):
+        self.dt, self._mass_kg = dt_s, config.mass_kg
+        self._inertia_inv = np.diag(1.0 / np.array(config.inertia_body_kgm2))
+        self._a_constant, self._b_constant = self._constant_parts()
+
+    def discrete(self, foot_offsets_world: np.ndarray, yaw: float) -> tuple[np.ndarray, np.ndarray]:
+        """Exact discrete (A, B) for these foot offsets (world frame, foot minus CoM) and yaw."""
+        dt = self.dt
+        r_yaw = _yaw_rotation(yaw)
+        inertia_world_inv = r_yaw @ self._inertia_inv @ r_yaw.T
+        a = self._a_constant.copy()
+        a[RPY, OMEGA] = dt * r_yaw.T
+        b = self._b_constant.copy()  # force to linear momentum: the same for every yaw and foot
+        angular = inertia_world_inv @ _skew_columns(foot_offsets_world)  # (3, 12), per leg I^-1 [r]x
+        b[OMEGA] = dt * angular
+        b[RPY] = 0.5 * dt * dt * r_yaw.T @ angular
+        return a, b
+
+    def _constant_parts(self) -> tuple[np.ndarray, np.ndarray]:
+        """The entries of the discrete (A, B) that depend on neither the yaw nor the feet."""
+        dt, m = self.dt, self._mass_kg
+        a = np.eye(STATE_DIM)
+        a[POS, VEL] = dt * np.eye(3)
+        a[5, GRAV] = 0.5 * dt * dt
+        a[11, GRAV] = dt
+        b = np.zeros((STATE_DIM, INPUT_DIM))
+        b[VEL] = np.tile(dt / m * np.eye(3), NUM_LEGS)
+        b[POS] = np.tile(0.5 * dt * dt / m * np.eye(3), NUM_LEGS)
+        return a, b
+
+
+def fallback_forces(contacts_now: np.ndarray, mass_kg: float) -> np.ndarray:
+    """Weight shared equally by the feet in contact now, used when a solver fails."""
+    contact = contacts_now.astype(float)
+    forces = np.zeros((NUM_LEGS, 3))
+    if contact.sum() > 0:
+        forces[:, 2] = contact * mass_kg * GRAVITY_MPS2 / contact.sum()
+    return forces
+
+
 class ConvexMpc:
     """The convex MPC QP, built once and updated in place every solve."""
 
@@ -93,9 +136,8 @@ class ConvexMpc:
         self.config = config
         self.dt = config.iterations_between_mpc * control_dt_s
         self.horizon = config.horizon
-        self._inertia_inv = np.diag(1.0 / np.array(config.inertia_body_kgm2))
+        self._model = LumpedModel(config, self.dt)
         self._a_mask, self._b_mask = _a_pattern(), _b_pattern()
-        self._a_constant, self._b_constant = self._constant_model_parts()
         self._build_structure()
         self.last_solution: np.ndarray | None = None
         self.failures = 0
@@ -169,28 +211,7 @@ class ConvexMpc:
     # ---- per solve -------------------------------------------------------------------------
     def discrete_model(self, foot_offsets_world: np.ndarray, yaw: float) -> tuple[np.ndarray, np.ndarray]:
         """Exact discrete (A, B) of the lumped model over one MPC step."""
-        dt = self.dt
-        r_yaw = _yaw_rotation(yaw)
-        inertia_world_inv = r_yaw @ self._inertia_inv @ r_yaw.T
-        a = self._a_constant.copy()
-        a[RPY, OMEGA] = dt * r_yaw.T
-        b = self._b_constant.copy()  # force to linear momentum: the same for every yaw and foot
-        angular = inertia_world_inv @ _skew_columns(foot_offsets_world)  # (3, 12), per leg I^-1 [r]x
-        b[OMEGA] = dt * angular
-        b[RPY] = 0.5 * dt * dt * r_yaw.T @ angular
-        return a, b
-
-    def _constant_model_parts(self) -> tuple[np.ndarray, np.ndarray]:
-        """The entries of the discrete (A, B) that depend on neither the yaw nor the feet."""
-        dt, m = self.dt, self.config.mass_kg
-        a = np.eye(STATE_DIM)
-        a[POS, VEL] = dt * np.eye(3)
-        a[5, GRAV] = 0.5 * dt * dt
-        a[11, GRAV] = dt
-        b = np.zeros((STATE_DIM, INPUT_DIM))
-        b[VEL] = np.tile(dt / m * np.eye(3), NUM_LEGS)
-        b[POS] = np.tile(0.5 * dt * dt / m * np.eye(3), NUM_LEGS)
-        return a, b
+        return self._model.discrete(foot_offsets_world, yaw)
 
     def solve(self, problem: MpcProblem) -> np.ndarray:
         """Solve one problem; return the first step's foot forces (4, 3), world frame, on the ground."""
@@ -213,8 +234,4 @@ class ConvexMpc:
 
     def _fallback_forces(self, problem: MpcProblem) -> np.ndarray:
         """Weight shared equally by the feet in contact, used when the solver fails."""
-        contact = problem.contacts[0].astype(float)
-        forces = np.zeros((NUM_LEGS, 3))
-        if contact.sum() > 0:
-            forces[:, 2] = contact * self.config.mass_kg * 9.81 / contact.sum()
-        return forces
+        return fallback_forces(problem.contacts[0], self.config.mass_kg)
