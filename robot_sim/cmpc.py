@@ -40,6 +40,7 @@ class ConvexMpcConfig:
     max_normal_force_n: float = 120.0
     solver_eps: float = 2e-6  # OSQP abs. and rel. tolerance: forces within 0.5 N of a tight solve (tests/test_cmpc.py)
     solver_max_iter: int = 4000
+    solver: str = "daqp"  # QP solver of CondensedConvexMpc (cmpc_solvers.SOLVERS); ConvexMpc is always sparse OSQP
 
 
 @dataclass(frozen=True)

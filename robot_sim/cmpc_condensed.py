@@ -1,0 +1,89 @@
+"""Convex MPC (Di Carlo et al., IROS 2018) in condensed form, as Cheetah-Software solves it.
+
+The states are eliminated, X = A_qp x0 + B_qp U with A_qp = [A; A^2; ...] and the block-Toeplitz
+B_qp[i, j] = A^(i-j) B (i >= j), and only the forces of feet in contact at each step stay
+variables, each with its five friction-pyramid rows. This is the optimum of the sparse problem of
+`ConvexMpc` (there the swing feet are held at zero by fz <= 0) over 3 variables per stance foot
+instead of 25 per step. The model is the same closed form (`cmpc.LumpedModel`); B_qp is gathered
+from [B, AB, A^2 B, ...] through an index map built once, so each solve is a few numpy calls and one
+dense QP.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from robot_sim.cmpc import INPUT_DIM, STATE_DIM, ConvexMpcConfig, LumpedModel, MpcProblem, fallback_forces
+from robot_sim.cmpc_solvers import FORCE_DIM, make_solver
+from robot_sim.constants import NUM_LEGS
+
+
+def matrix_powers(a: np.ndarray, count: int) -> np.ndarray:
+    """(count + 1, n, n) stack A^0, A^1, ..., A^count."""
+    powers = np.empty((count + 1, *a.shape))
+    powers[0] = np.eye(len(a))
+    for k in range(count):
+        powers[k + 1] = powers[k] @ a
+    return powers
+
+
+def toeplitz_index(horizon: int) -> np.ndarray:
+    """(horizon*13, horizon*12) flat indices of B_qp into the stack [B, AB, ..., A^(h-1) B, 0]."""
+    rows, cols = np.indices((horizon * STATE_DIM, horizon * INPUT_DIM))
+    step_row, state = np.divmod(rows, STATE_DIM)
+    step_col, force = np.divmod(cols, INPUT_DIM)
+    lag = np.where(step_row >= step_col, step_row - step_col, horizon)  # lag h is the zero block
+    return (lag * STATE_DIM + state) * INPUT_DIM + force
+
+
+class CondensedConvexMpc:
+    """The condensed convex MPC: a dense QP over the stance-foot forces, rebuilt every solve."""
+
+    def __init__(self, config: ConvexMpcConfig, control_dt_s: float):
+        self.config = config
+        self.dt = config.iterations_between_mpc * control_dt_s
+        self.horizon = config.horizon
+        self._model = LumpedModel(config, self.dt)
+        self._solver = make_solver(config.solver, config.friction_coefficient, config.max_normal_force_n,
+                                   self.horizon * NUM_LEGS, config.solver_eps, config.solver_max_iter)
+        state_weights = np.tile([*config.state_weights, 0.0], self.horizon)
+        self._weighted_rows = np.flatnonzero(state_weights)  # rows of zero weight do not enter the cost
+        self._state_weights = state_weights[self._weighted_rows]
+        self._index = toeplitz_index(self.horizon)[self._weighted_rows]
+        self._blocks = np.zeros((self.horizon + 1, STATE_DIM, INPUT_DIM))  # the last block stays zero
+        self.last_solution: np.ndarray | None = None  # stance forces of the whole horizon, step-major
+        self.failures = 0
+
+    def discrete_model(self, foot_offsets_world: np.ndarray, yaw: float) -> tuple[np.ndarray, np.ndarray]:
+        """Exact discrete (A, B) of the lumped model over one MPC step."""
+        return self._model.discrete(foot_offsets_world, yaw)
+
+    def condensed_qp(self, problem: MpcProblem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Hessian, gradient and force columns (into the horizon's 12 h inputs) of the condensed QP."""
+        a, b = self.discrete_model(problem.foot_offsets_world, problem.yaw)
+        powers = matrix_powers(a, self.horizon)
+        self._blocks[:self.horizon] = powers[:self.horizon] @ b
+        columns = np.flatnonzero(np.repeat(problem.contacts.reshape(-1), FORCE_DIM))
+        prediction = self._blocks.reshape(-1)[self._index[:, columns]]  # B_qp, stance columns only
+        free_response = (powers[1:] @ problem.x0).reshape(-1)[self._weighted_rows]  # A_qp x0
+        reference = np.concatenate([problem.reference, np.zeros((self.horizon, 1))], axis=1).reshape(-1)
+        weighted = self._state_weights[:, None] * prediction
+        hessian = 2.0 * (prediction.T @ weighted)
+        hessian.flat[::len(columns) + 1] += 2.0 * self.config.force_weight  # the diagonal
+        gradient = 2.0 * weighted.T @ (free_response - reference[self._weighted_rows])
+        return hessian, gradient, columns
+
+    def solve(self, problem: MpcProblem) -> np.ndarray:
+        """Solve one problem; return the first step's foot forces (4, 3), world frame, on the ground."""
+        hessian, gradient, columns = self.condensed_qp(problem)
+        forces = np.zeros(INPUT_DIM)
+        if columns.size == 0:
+            return forces.reshape(NUM_LEGS, FORCE_DIM)
+        solution = self._solver.solve(hessian, gradient, columns.size // FORCE_DIM, problem.contacts.tobytes())
+        if solution is None or not np.all(np.isfinite(solution)):
+            self.failures += 1
+            return fallback_forces(problem.contacts[0], self.config.mass_kg)
+        self.last_solution = solution
+        first_step = columns < INPUT_DIM
+        forces[columns[first_step]] = solution[first_step]
+        return forces.reshape(NUM_LEGS, FORCE_DIM)
