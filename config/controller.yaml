@@ -30,3 +30,4 @@ mpc:
   max_normal_force_n: 120.0
   solver_eps: 2.0e-06
   solver_max_iter: 4000
+  solver: daqp  # QP solver of the condensed convex MPC (daqp, quadprog or osqp)

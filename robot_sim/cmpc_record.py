@@ -2,6 +2,8 @@
 
 The simulation keeps its own sparse `ConvexMpc`; a wrapper around its `solve` copies each problem
 before passing it on, so a recording is deterministic for a seed and can be replayed into any solver.
+The reference answer is the sparse QP of `ConvexMpc` solved tight (OSQP at 1e-10, fresh workspace per
+problem): another formulation and another algorithm than the dense active-set solvers it checks.
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ import dataclasses
 
 import numpy as np
 
-from robot_sim.cmpc import MpcProblem
+from robot_sim.cmpc import ConvexMpc, ConvexMpcConfig, MpcProblem
 from robot_sim.scenario import load_scenario
 from robot_sim.simulation import build_simulation
 
@@ -23,6 +25,8 @@ RECORDING_COMMANDS = {
 }
 PROBLEMS_PER_COMMAND = 150
 RECORDING_SEED = 0
+TIGHT_EPS = 1e-10  # OSQP abs. and rel. tolerance of the reference solve
+TIGHT_MAX_ITER = 200_000
 
 
 class _RecordingMpc:
@@ -53,3 +57,21 @@ def record_problems(command: tuple[float, float, float], count: int, seed: int =
 def record_all(per_command: int = PROBLEMS_PER_COMMAND, seed: int = RECORDING_SEED) -> dict[str, list[MpcProblem]]:
     """Problems of every recording command, by command name."""
     return {name: record_problems(command, per_command, seed) for name, command in RECORDING_COMMANDS.items()}
+
+
+def recording_control_dt_s() -> float:
+    """Control period of the recorded runs (the scenario's), which sets the MPC step."""
+    return load_scenario().control_dt_s
+
+
+def tight_reference_forces(problems: list[MpcProblem], control_dt_s: float,
+                           config: ConvexMpcConfig | None = None) -> np.ndarray:
+    """(n, 4, 3) first-step forces of each problem from a tight sparse solve, no warm start."""
+    tight = dataclasses.replace(config or ConvexMpcConfig(), solver_eps=TIGHT_EPS, solver_max_iter=TIGHT_MAX_ITER)
+    forces = []
+    for number, problem in enumerate(problems):
+        reference = ConvexMpc(tight, control_dt_s)
+        forces.append(reference.solve(problem))
+        if reference.failures:
+            raise RuntimeError(f"the tight reference solve failed on problem {number}")
+    return np.array(forces)
