@@ -4,9 +4,10 @@ The states are eliminated, X = A_qp x0 + B_qp U with A_qp = [A; A^2; ...] and th
 B_qp[i, j] = A^(i-j) B (i >= j), and only the forces of feet in contact at each step stay
 variables, each with its five friction-pyramid rows. This is the optimum of the sparse problem of
 `ConvexMpc` (there the swing feet are held at zero by fz <= 0) over 3 variables per stance foot
-instead of 25 per step. The model is the same closed form (`cmpc.LumpedModel`); B_qp is gathered
-from [B, AB, A^2 B, ...] through an index map built once, so each solve is a few numpy calls and one
-dense QP.
+instead of 25 per step. The model is the same closed form (`cmpc.LumpedModel`); A^d B and A^d x0
+come in closed form from N = A - I, N^3 = 0, B_qp is gathered from [B, AB, A^2 B, ...] through an
+index map built once, and state rows of zero weight are left out of the cost, so each solve is a
+few numpy calls and one dense QP.
 """
 
 from __future__ import annotations
@@ -18,13 +19,22 @@ from robot_sim.cmpc_solvers import FORCE_DIM, make_solver
 from robot_sim.constants import NUM_LEGS
 
 
-def matrix_powers(a: np.ndarray, count: int) -> np.ndarray:
-    """(count + 1, n, n) stack A^0, A^1, ..., A^count."""
-    powers = np.empty((count + 1, *a.shape))
-    powers[0] = np.eye(len(a))
-    for k in range(count):
-        powers[k + 1] = powers[k] @ a
-    return powers
+def power_coefficients(horizon: int) -> tuple[np.ndarray, np.ndarray]:
+    """(horizon + 1,) d and d (d - 1) / 2 for d = 0 ... horizon: A^d = I + d N + d (d - 1) / 2 N^2."""
+    steps = np.arange(horizon + 1.0)
+    return steps, 0.5 * steps * (steps - 1.0)
+
+
+def powers_times(a: np.ndarray, matrix: np.ndarray, steps: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """Stack A^d M for the given d, from A = I + N with N^3 = 0.
+
+    The lumped model has A_c^3 = 0 (cmpc.py), so N = A - I = dt A_c + dt^2 A_c^2 / 2 has N^3 = 0;
+    `steps` and `pairs` are d and d (d - 1) / 2 from `power_coefficients`.
+    """
+    n_matrix = a @ matrix - matrix
+    n2_matrix = a @ n_matrix - n_matrix
+    shape = (-1,) + (1,) * matrix.ndim
+    return matrix + steps.reshape(shape) * n_matrix + pairs.reshape(shape) * n2_matrix
 
 
 def toeplitz_index(horizon: int) -> np.ndarray:
@@ -51,6 +61,7 @@ class CondensedConvexMpc:
         self._state_weights = state_weights[self._weighted_rows]
         self._index = toeplitz_index(self.horizon)[self._weighted_rows]
         self._blocks = np.zeros((self.horizon + 1, STATE_DIM, INPUT_DIM))  # the last block stays zero
+        self._steps, self._pairs = power_coefficients(self.horizon)
         self.last_solution: np.ndarray | None = None  # stance forces of the whole horizon, step-major
         self.failures = 0
 
@@ -61,12 +72,13 @@ class CondensedConvexMpc:
     def condensed_qp(self, problem: MpcProblem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Hessian, gradient and force columns (into the horizon's 12 h inputs) of the condensed QP."""
         a, b = self.discrete_model(problem.foot_offsets_world, problem.yaw)
-        powers = matrix_powers(a, self.horizon)
-        self._blocks[:self.horizon] = powers[:self.horizon] @ b
+        h, steps, pairs = self.horizon, self._steps, self._pairs
+        self._blocks[:h] = powers_times(a, b, steps[:h], pairs[:h])  # B, AB, ..., A^(h-1) B
         columns = np.flatnonzero(np.repeat(problem.contacts.reshape(-1), FORCE_DIM))
         prediction = self._blocks.reshape(-1)[self._index[:, columns]]  # B_qp, stance columns only
-        free_response = (powers[1:] @ problem.x0).reshape(-1)[self._weighted_rows]  # A_qp x0
-        reference = np.concatenate([problem.reference, np.zeros((self.horizon, 1))], axis=1).reshape(-1)
+        free_response = powers_times(a, problem.x0, steps[1:], pairs[1:])  # A_qp x0: A x0, ..., A^h x0
+        free_response = free_response.reshape(-1)[self._weighted_rows]
+        reference = np.concatenate([problem.reference, np.zeros((h, 1))], axis=1).reshape(-1)
         weighted = self._state_weights[:, None] * prediction
         hessian = 2.0 * (prediction.T @ weighted)
         hessian.flat[::len(columns) + 1] += 2.0 * self.config.force_weight  # the diagonal

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from robot_sim.cmpc import ConvexMpcConfig, MpcProblem
-from robot_sim.cmpc_condensed import CondensedConvexMpc, matrix_powers
+from robot_sim.cmpc_condensed import CondensedConvexMpc, power_coefficients, powers_times
 from robot_sim.cmpc_record import record_all, recording_control_dt_s, tight_reference_forces
 from robot_sim.cmpc_solvers import SOLVERS, DaqpSolver
 
@@ -83,11 +83,13 @@ def test_condensed_cost_is_the_sparse_cost_of_the_rolled_out_states(recorded):
     assert quadratic == pytest.approx(rollout_cost(inputs) - rollout_cost(np.zeros_like(inputs)), rel=1e-9)
 
 
-def test_matrix_powers_match_repeated_products():
-    a, _ = CondensedConvexMpc(ConvexMpcConfig(), 0.002).discrete_model(HIPS, 0.4)
-    powers = matrix_powers(a, 10)
-    for exponent, power in enumerate(powers):
-        assert np.allclose(power, np.linalg.matrix_power(a, exponent), atol=1e-14)
+def test_closed_form_powers_of_the_model_match_repeated_products():
+    a, b = CondensedConvexMpc(ConvexMpcConfig(), 0.002).discrete_model(HIPS, 0.4)
+    steps, pairs = power_coefficients(10)
+    for matrix in (b, np.arange(13.0)):
+        stacked = powers_times(a, matrix, steps, pairs)
+        for exponent, product in enumerate(stacked):
+            assert np.allclose(product, np.linalg.matrix_power(a, exponent) @ matrix, rtol=1e-12, atol=1e-14)
 
 
 def test_no_foot_in_contact_gives_zero_forces_without_a_failure():
@@ -112,3 +114,13 @@ def test_solver_failure_falls_back_to_sharing_the_weight(recorded):
 def test_unknown_solver_name_is_a_clear_error():
     with pytest.raises(ValueError, match=r"unknown convex MPC solver 'qpoases'.*daqp.*osqp.*quadprog"):
         CondensedConvexMpc(dataclasses.replace(ConvexMpcConfig(), solver="qpoases"), 0.002)
+
+
+def test_bench_section_reports_every_solver_briefly():
+    from tools import bench_cmpc
+
+    results = bench_cmpc.run(per_command=3)
+    assert results["cmpc_recorded_problems"] == 12
+    for name in ("sparse_osqp", "condensed_osqp", "condensed_daqp"):
+        assert {f"cmpc_compare_{name}_{figure}" for figure in ("ms_p50", "ms_p99", "force_error_max_n")} <= set(results)
+    assert results["cmpc_force_error_max_n"] < FORCE_AGREEMENT_N
