@@ -31,3 +31,4 @@ mpc:
   solver_eps: 2.0e-06
   solver_max_iter: 4000
   solver: daqp  # QP solver of the condensed convex MPC (daqp, quadprog or osqp)
+  formulation: condensed  # condensed (stance forces only, dense QP) or sparse (states and inputs, OSQP: the reference)

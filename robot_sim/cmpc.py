@@ -41,6 +41,7 @@ class ConvexMpcConfig:
     solver_eps: float = 2e-6  # OSQP abs. and rel. tolerance: forces within 0.5 N of a tight solve (tests/test_cmpc.py)
     solver_max_iter: int = 4000
     solver: str = "daqp"  # QP solver of CondensedConvexMpc (cmpc_solvers.SOLVERS); ConvexMpc is always sparse OSQP
+    formulation: str = "condensed"  # "condensed" (CondensedConvexMpc) or "sparse" (ConvexMpc, the reference)
 
 
 @dataclass(frozen=True)

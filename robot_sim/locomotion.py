@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from robot_sim.cmpc import ConvexMpc, ConvexMpcConfig, MpcProblem
+from robot_sim.cmpc_condensed import CondensedConvexMpc
 from robot_sim.constants import GRAVITY_MPS2, NUM_LEGS
 from robot_sim.gait import GaitConfig, OffsetDurationGait
 from robot_sim.kinematics import LegGeometry
@@ -51,6 +52,16 @@ class LocomotionConfig:
     mpc: ConvexMpcConfig = field(default_factory=ConvexMpcConfig)
 
 
+MPC_FORMULATIONS = {"condensed": CondensedConvexMpc, "sparse": ConvexMpc}
+
+
+def build_convex_mpc(config: ConvexMpcConfig, control_dt_s: float) -> ConvexMpc | CondensedConvexMpc:
+    """The convex MPC of the configured formulation, or ValueError naming the choices."""
+    if config.formulation not in MPC_FORMULATIONS:
+        raise ValueError(f"mpc formulation must be one of {sorted(MPC_FORMULATIONS)}, got {config.formulation!r}")
+    return MPC_FORMULATIONS[config.formulation](config, control_dt_s)
+
+
 class ConvexMpcLocomotion:
     """Trotting controller: one `step` per control tick gives the leg command."""
 
@@ -59,7 +70,7 @@ class ConvexMpcLocomotion:
         self.dt = control_dt_s
         self.hip_positions = geometry.hip_positions()
         self.gait = OffsetDurationGait(config.gait, config.mpc.iterations_between_mpc)
-        self.mpc = ConvexMpc(config.mpc, control_dt_s)
+        self.mpc = build_convex_mpc(config.mpc, control_dt_s)
         self.stance_time = float(self.gait.stance_time_s(control_dt_s)[0])
         self.swing_time = float(self.gait.swing_time_s(control_dt_s)[0])
         self.planner = FootholdPlanner(config.footholds, self.hip_positions, self.stance_time)

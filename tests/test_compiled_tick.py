@@ -19,9 +19,12 @@ COMMAND = np.array([0.3, 1.0, 0.1])  # turning trot with a lateral part: every t
 ONE_SECOND_TICKS = 500
 
 
+SPARSE_MPC = {"locomotion": {"mpc": {"formulation": "sparse"}}}  # the same MPC on both sides
+
+
 def _pair(overrides: dict | None = None):
-    """A reference and a compiled simulation of the same scenario and seed, both stood up."""
-    scenario = load_scenario(overrides=overrides)
+    """A reference and a compiled simulation of the same scenario, seed and MPC, both stood up."""
+    scenario = load_scenario(overrides={**SPARSE_MPC, **(overrides or {})})
     sims = [build_simulation(scenario, seed=3, backend=backend) for backend in ("reference", "compiled")]
     for sim in sims:
         sim.reset()
