@@ -55,10 +55,21 @@ class RunRecord:
         return {name: data[:, i] for i, name in enumerate(COLUMNS)}
 
 
+@dataclass(frozen=True)
+class ConstantCommand:
+    """A schedule that holds one command (picklable, so it can be sent to a worker process)."""
+
+    command: np.ndarray
+    switches: OperatorSwitches = OperatorSwitches()
+
+    def __call__(self, t: float) -> tuple[np.ndarray, OperatorSwitches]:
+        """The command and switches at any time."""
+        return self.command, self.switches
+
+
 def constant_command(command, switches: OperatorSwitches = OperatorSwitches()) -> CommandSchedule:
     """A schedule that holds one command."""
-    value = np.asarray(command, dtype=float)
-    return lambda t: (value, switches)
+    return ConstantCommand(np.asarray(command, dtype=float), switches)
 
 
 def run_closed_loop(sim: Simulation, policy: Policy, schedule: CommandSchedule, duration_s: float,

@@ -14,7 +14,6 @@ import numpy as np
 
 DATASET_FORMAT_VERSION = 1
 META_KEY = "meta_json"
-BAR_WIDTH = 30
 
 
 @dataclass(frozen=True)
@@ -75,11 +74,3 @@ def load_dataset(path: str | pathlib.Path) -> Dataset:
         arrays = {key: data[key] for key in data.files if key != META_KEY}
     return Dataset(arrays, meta)
 
-
-def progress_line(done: int, total: int, failures: int, elapsed_s: float) -> str:
-    """A one-line text progress bar, to be printed with a carriage return."""
-    filled = int(BAR_WIDTH * done / max(total, 1))
-    rate = done / elapsed_s * 60.0 if elapsed_s > 0 else 0.0
-    eta = (total - done) / (rate / 60.0) if rate > 0 else float("inf")
-    return (f"\r[{'#' * filled}{'.' * (BAR_WIDTH - filled)}] {done}/{total} episodes, {failures} falls, "
-            f"{rate:.1f}/min, ETA {eta:.0f} s ")

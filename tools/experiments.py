@@ -7,7 +7,8 @@
 
 Each writes `results/<name>.json` and `results/<name>.png`. The policies are the adapter's own
 (`passthrough`, `mpc`, `mpc+finetune`) with the shipped models; the robot runs through the same
-command mux as the robot process.
+command mux as the robot process. An experiment's runs are independent and run in worker
+processes, or on a Ray cluster with `--ray ADDRESS` (`--ray local` starts one here).
 """
 
 from __future__ import annotations
@@ -16,13 +17,15 @@ import argparse
 import json
 import pathlib
 import sys
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from adapter.policy import OperatorSwitches, make_policy
 from robot_sim.scenario import load_scenario
 from robot_sim.simulation import build_simulation
-from tools.closed_loop import ADAPTER_PERIOD_S, run_closed_loop
+from tools import parallel
+from tools.closed_loop import ADAPTER_PERIOD_S, CommandSchedule, constant_command, run_closed_loop
 
 RESULTS = pathlib.Path("results")
 KICK_TIMES_S = (5.0, 10.0, 15.0, 20.0)
@@ -44,13 +47,53 @@ def _impulses(axis: str) -> list[dict]:
             for t, s in zip(KICK_TIMES_S, signs)]
 
 
-def _run(policy_name: str, scenario_overrides: dict, schedule, duration_s: float, seed: int = 0,
-         scenario_path: str | None = None, policy_config: dict | None = None) -> tuple[dict, bool]:
-    """One in-process run; returns the 50 Hz arrays and whether the robot fell."""
-    sim = build_simulation(load_scenario(scenario_path, overrides=scenario_overrides), seed)
+@dataclass(frozen=True)
+class ExperimentRun:
+    """One in-process closed-loop run; everything in it is picklable, so it can run in a worker."""
+
+    policy_name: str
+    schedule: CommandSchedule
+    duration_s: float
+    seed: int = 0
+    scenario_path: str | None = None
+    scenario_overrides: dict = field(default_factory=dict)
+    policy_config: dict | None = None
+
+
+@dataclass(frozen=True)
+class GravitySchedule:
+    """Figure 4: 1 m/s forward; MLP finetuning from 10 s, DMDc-MPC with DMDc finetuning from 20 s."""
+
+    def __call__(self, t: float) -> tuple[np.ndarray, OperatorSwitches]:
+        """The command and switches at time t."""
+        return np.array([0.0, 1.0, 0.0]), OperatorSwitches(adaptation_enable=t >= 20.0, mlp_finetune=t >= 10.0,
+                                                           dmdc_finetune=t >= 20.0)
+
+
+@dataclass(frozen=True)
+class LateralPulses:
+    """Figure 7: a forward command with a 0.5 s lateral pulse at each kick time."""
+
+    forward_mps: float
+    pulse: tuple[float, float, float] = (0.0, 0.0, 0.4)
+
+    def __call__(self, t: float) -> tuple[np.ndarray, OperatorSwitches]:
+        """The command and switches at time t."""
+        in_pulse = any(k <= t < k + 0.5 for k in KICK_TIMES_S)
+        return np.array([0.0, self.forward_mps, 0.0]) + (np.array(self.pulse) if in_pulse else 0.0), OperatorSwitches()
+
+
+def run_experiment(run: ExperimentRun) -> tuple[dict, bool]:
+    """One run; returns the 50 Hz arrays and whether the robot fell."""
+    sim = build_simulation(load_scenario(run.scenario_path, overrides=run.scenario_overrides), run.seed)
     sim.reset()
-    record, fell = run_closed_loop(sim, make_policy(policy_name, policy_config), schedule, duration_s)
+    record, fell = run_closed_loop(sim, make_policy(run.policy_name, run.policy_config), run.schedule, run.duration_s)
     return record.arrays(), fell
+
+
+def run_experiment_batch(runs: list[ExperimentRun]) -> list[tuple[dict, bool]]:
+    """The runs of one worker task, one result per run (the seam for a batched multi-robot simulation)."""
+    return [run_experiment(run) for run in runs]
 
 
 def kick_response(arrays: dict, axis: str) -> dict:
@@ -65,15 +108,26 @@ def kick_response(arrays: dict, axis: str) -> dict:
     return {"peak": peaks, "mean": means, "peak_avg": float(np.mean(peaks)), "mean_avg": float(np.mean(means))}
 
 
-def impulse(seed: int = 0, policy: str = "mpc") -> dict:
+WITHOUT_AND_WITH = ("without", "with")
+
+
+def _policy_for(label: str, policy: str) -> str:
+    """The base controller alone for "without", the given policy for "with"."""
+    return "passthrough" if label == "without" else policy
+
+
+def impulse(seed: int = 0, policy: str = "mpc", workers: int | None = None, ray_address: str | None = None) -> dict:
     """Figure 6: tracking error along the kick, base controller alone vs with the framework."""
+    cases = [(name, label) for name in OPERATING_POINTS for label in WITHOUT_AND_WITH]
+    runs = [ExperimentRun(_policy_for(label, policy), constant_command(OPERATING_POINTS[name][0]), 24.0, seed,
+                          scenario_overrides={"disturbances": {"impulses": _impulses(OPERATING_POINTS[name][1])}})
+            for name, label in cases]
+    outputs = dict(zip(cases, parallel.run_jobs(run_experiment_batch, runs, workers, ray_address)))
     results, curves = {}, {}
     for name, (command, axis) in OPERATING_POINTS.items():
-        schedule = lambda t, c=np.array(command): (c, OperatorSwitches())  # noqa: E731
-        overrides = {"disturbances": {"impulses": _impulses(axis)}}
         row = {}
-        for label, policy_name in (("without", "passthrough"), ("with", policy)):
-            arrays, fell = _run(policy_name, overrides, schedule, 24.0, seed)
+        for label in WITHOUT_AND_WITH:
+            arrays, fell = outputs[(name, label)]
             row[label] = {"fell": fell, **kick_response(arrays, axis)}
             curves[(name, label)] = (arrays["time_s"], np.abs(arrays[f"true_{axis}"] - arrays[f"u_{axis}"]))
         row["reduction_of_mean_error"] = 1.0 - row["with"]["mean_avg"] / row["without"]["mean_avg"]
@@ -83,16 +137,11 @@ def impulse(seed: int = 0, policy: str = "mpc") -> dict:
     return results
 
 
-def gravity(seed: int = 0) -> dict:
+def gravity(seed: int = 0, workers: int | None = None, ray_address: str | None = None) -> dict:
     """Figure 4: g_y = 1.5 sin(2 pi t / 3); MLP finetuning from 10 s, DMDc-MPC with DMDc updates from 20 s."""
-    command = np.array([0.0, 1.0, 0.0])
-
-    def schedule(t: float):
-        return command, OperatorSwitches(adaptation_enable=t >= 20.0, mlp_finetune=t >= 10.0,
-                                         dmdc_finetune=t >= 20.0)
-
-    arrays, fell = _run("mpc+finetune", {}, schedule, 40.0, seed, "config/scenarios/gravity_fig4.yaml",
-                        {"follow_switches": True})
+    run = ExperimentRun("mpc+finetune", GravitySchedule(), 40.0, seed, "config/scenarios/gravity_fig4.yaml",
+                        policy_config={"follow_switches": True})
+    [(arrays, fell)] = parallel.run_jobs(run_experiment_batch, [run], workers, ray_address)
     t = arrays["time_s"]
 
     def rms(name, start, stop):
@@ -115,18 +164,20 @@ def gravity(seed: int = 0) -> dict:
     return result
 
 
-def water(seed: int = 0, policy: str = "mpc") -> dict:
-    """Figure 7: box of water; sudden lateral command pulses at rest and at 0.8 m/s forward."""
-    pulse = (0.0, 0.0, 0.4)
-    results, curves = {}, {}
-    for name, forward in (("standing", 0.0), ("forward_0.8", 0.8)):
-        def schedule(t, forward=forward):
-            in_pulse = any(k <= t < k + 0.5 for k in KICK_TIMES_S)
-            return np.array([0.0, forward, 0.0]) + (np.array(pulse) if in_pulse else 0.0), OperatorSwitches()
+WATER_CONDITIONS = {"standing": 0.0, "forward_0.8": 0.8}  # forward command, m/s
 
+
+def water(seed: int = 0, policy: str = "mpc", workers: int | None = None, ray_address: str | None = None) -> dict:
+    """Figure 7: box of water; sudden lateral command pulses at rest and at 0.8 m/s forward."""
+    cases = [(name, label) for name in WATER_CONDITIONS for label in WITHOUT_AND_WITH]
+    runs = [ExperimentRun(_policy_for(label, policy), LateralPulses(WATER_CONDITIONS[name]),
+                          24.0, seed, "config/scenarios/water_box.yaml") for name, label in cases]
+    outputs = dict(zip(cases, parallel.run_jobs(run_experiment_batch, runs, workers, ray_address)))
+    results, curves = {}, {}
+    for name in WATER_CONDITIONS:
         row = {}
-        for label, policy_name in (("without", "passthrough"), ("with", policy)):
-            arrays, fell = _run(policy_name, {}, schedule, 24.0, seed, "config/scenarios/water_box.yaml")
+        for label in WITHOUT_AND_WITH:
+            arrays, fell = outputs[(name, label)]
             error = _moving_average(np.abs(arrays["true_vy"] - arrays["u_vy"]), 0.5)
             settled = np.array([error[(arrays["time_s"] >= k + 0.5) & (arrays["time_s"] < k + 3.0)].mean()
                                 for k in KICK_TIMES_S])
@@ -203,13 +254,15 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("experiment", choices=[*EXPERIMENTS, "all"])
     parser.add_argument("--seed", type=int, default=0)
+    parallel.add_arguments(parser, chunk_size=False)
     args = parser.parse_args(argv)
     names = list(EXPERIMENTS) if args.experiment == "all" else [args.experiment]
-    for name in names:
-        result = EXPERIMENTS[name](seed=args.seed)
-        RESULTS.mkdir(exist_ok=True)
-        (RESULTS / f"{name}.json").write_text(json.dumps(result, indent=2) + "\n")
-        print(name, json.dumps(result))
+    with parallel.ray_connection(args.ray, args.workers):  # one Ray connection for all the experiments
+        for name in names:
+            result = EXPERIMENTS[name](seed=args.seed, workers=args.workers, ray_address=args.ray)
+            RESULTS.mkdir(exist_ok=True)
+            (RESULTS / f"{name}.json").write_text(json.dumps(result, indent=2) + "\n")
+            print(name, json.dumps(result))
     return 0
 
 

@@ -8,15 +8,14 @@ du_t = lambda^(steps since the kick) a, a and lambda uniform, lambda < 1. The ki
 `kick_period_s` within an interval (the paper "periodically kicks" the input), piecewise constant
 over the 20 ms adapter period. The trained MLP gives e = v_ss - v at 50 Hz; z stacks N_e = 10
 errors; A and B minimise |z_{t+1} - A z_t - B du_t| (eq. 2) over all intervals without crossing
-their boundaries. Each base command runs in its own worker process.
+their boundaries. The base commands run in worker processes, or on a Ray cluster with `--ray ADDRESS`
+(`--ray local` starts one here), each seeded from (seed, index), so the fit is the same either way.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing
-import os
 import pathlib
 import sys
 
@@ -27,6 +26,7 @@ from adapter.dmdc import fit_dmdc, multi_step_errors, one_step_residuals, save_d
 from adapter.framework_policy import FrameworkConfig, FrameworkPolicy
 from robot_sim.scenario import load_scenario
 from robot_sim.simulation import build_simulation
+from tools import parallel
 from tools.closed_loop import ADAPTER_PERIOD_S, constant_command, run_closed_loop
 
 BASE_COMMANDS = (  # [wz rad/s, vx m/s, vy m/s], covering the training distribution's bulk
@@ -61,7 +61,7 @@ class KickSchedule:
 
 
 def run_interval(job: tuple[int, tuple, str, int, float]) -> dict:
-    """One base command's interval in a worker: the 50 Hz errors and perturbations."""
+    """One base command's interval: the 50 Hz errors and perturbations."""
     index, command, mlp_path, seed, interval_s = job
     sequence = np.random.SeedSequence([seed, index])
     sim = build_simulation(load_scenario(), int(sequence.generate_state(1)[0]))
@@ -75,11 +75,16 @@ def run_interval(job: tuple[int, tuple, str, int, float]) -> dict:
             "delta_u": np.column_stack([arrays["du_wz"], arrays["du_vx"], arrays["du_vy"]])}
 
 
-def collect(mlp_path: str, seed: int, interval_s: float = INTERVAL_S, workers: int | None = None) -> list[dict]:
-    """All eight intervals, in parallel."""
+def run_interval_batch(jobs: list[tuple[int, tuple, str, int, float]]) -> list[dict]:
+    """The intervals of one worker task, one result per job (the seam for a batched multi-robot simulation)."""
+    return [run_interval(job) for job in jobs]
+
+
+def collect(mlp_path: str, seed: int, interval_s: float = INTERVAL_S, workers: int | None = None,
+            ray_address: str | None = None, chunk_size: int | None = None) -> list[dict]:
+    """All eight intervals, in parallel, in base-command order."""
     jobs = [(i, command, mlp_path, seed, interval_s) for i, command in enumerate(BASE_COMMANDS)]
-    with multiprocessing.get_context("spawn").Pool(workers or os.cpu_count() or 1) as pool:
-        segments = sorted(pool.map(run_interval, jobs), key=lambda s: s["index"])
+    segments = parallel.run_jobs(run_interval_batch, jobs, workers, ray_address, chunk_size)
     fell = [s["index"] for s in segments if s["fell"]]
     if fell:
         raise SystemExit(f"the robot fell during DMDc intervals {fell}; lower KICK_AMPLITUDE")
@@ -135,9 +140,10 @@ def plot_figure3(plot: dict, path: str) -> None:
 
 
 def run(mlp: str, out: str, seed: int = 0, interval_s: float = INTERVAL_S, workers: int | None = None,
-        plot: str | None = "results/figure3_dmdc.png", metrics_out: str | None = "results/dmdc_fit.json") -> dict:
+        plot: str | None = "results/figure3_dmdc.png", metrics_out: str | None = "results/dmdc_fit.json",
+        ray_address: str | None = None, chunk_size: int | None = None) -> dict:
     """Collect, fit, save; return the metrics."""
-    segments = collect(mlp, seed, interval_s, workers)
+    segments = collect(mlp, seed, interval_s, workers, ray_address, chunk_size)
     model, metrics, plot_data = fit(segments)
     meta = {"made_by": "python -m tools.fit_dmdc", "mlp": mlp, "seed": seed, "interval_s": interval_s,
             "kick_period_s": KICK_PERIOD_S, "kick_amplitude": KICK_AMPLITUDE, "kick_decay": KICK_DECAY,
@@ -160,11 +166,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="adapter/models/dmdc.npz")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--interval", type=float, default=INTERVAL_S, help="seconds per base command")
-    parser.add_argument("--workers", type=int, default=None)
+    parallel.add_arguments(parser)
     parser.add_argument("--plot", default="results/figure3_dmdc.png")
     parser.add_argument("--metrics", default="results/dmdc_fit.json")
     args = parser.parse_args(argv)
-    run(args.mlp, args.out, args.seed, args.interval, args.workers, args.plot, args.metrics)
+    run(args.mlp, args.out, args.seed, args.interval, args.workers, args.plot, args.metrics, args.ray, args.chunk_size)
     return 0
 
 

@@ -4,15 +4,14 @@
 
 prints one line per episode and, last, a JSON summary with `episodes`, `falls`, `vx_mae`, `vy_mae`,
 `wz_mae`: mean absolute error of the true velocity against the command from 2 s to 10 s, averaged
-over the episodes that did not fall.
+over the episodes that did not fall. Episodes run in chunks in worker processes, or on a Ray cluster
+with `--ray ADDRESS` (`--ray local` starts one here); the summary is the same either way.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing
-import os
 import sys
 import time
 
@@ -20,13 +19,14 @@ import numpy as np
 
 from robot_sim.episodes import CommandDistribution, run_episode
 from robot_sim.scenario import load_scenario
+from tools import parallel
 
 SETTLE_S = 2.0  # transient dropped before measuring tracking
 RECORD_EVERY = 5  # ticks: 100 Hz is plenty for a mean error
 
 
-def _episode(job: tuple[str | None, int, list[float], float]) -> dict:
-    """One episode in a worker process; returns its summary."""
+def run_check_episode(job: tuple[str | None, int, list[float], float]) -> dict:
+    """One episode; returns its summary."""
     scenario_path, seed, command, duration = job
     record = run_episode(load_scenario(scenario_path), seed, np.array(command), duration, RECORD_EVERY)
     summary = {"seed": seed, "command": command, "fall": record.fall_reason}
@@ -37,22 +37,28 @@ def _episode(job: tuple[str | None, int, list[float], float]) -> dict:
     return summary
 
 
+def run_episode_batch(jobs: list[tuple[str | None, int, list[float], float]]) -> list[dict]:
+    """The episodes of one worker task, one summary per job (the seam for a batched multi-robot simulation)."""
+    return [run_check_episode(job) for job in jobs]
+
+
+def _print_episode(index: int, result: dict) -> None:
+    """One line per finished episode (in the order they finish)."""
+    wz, vx, vy = result["command"]
+    status = f"FALL ({result['fall']})" if result["fall"] else f"vx_mae {result['vx_mae']:.3f}"
+    print(f"episode {index + 1:4d} cmd wz={wz:+.2f} vx={vx:+.2f} vy={vy:+.2f}: {status}", flush=True)
+
+
 def run(episodes: int, seed: int, duration_s: float = 10.0, scenario: str | None = None,
-        workers: int | None = None, quiet: bool = False) -> dict:
+        workers: int | None = None, quiet: bool = False, ray_address: str | None = None,
+        chunk_size: int | None = None) -> dict:
     """Run the check and return the summary dictionary."""
     rng = np.random.default_rng(seed)
     distribution = CommandDistribution()
     jobs = [(scenario, seed * 100_000 + i, distribution.sample(rng).tolist(), duration_s) for i in range(episodes)]
-    workers = workers or os.cpu_count() or 1
     start = time.perf_counter()
-    with multiprocessing.get_context("spawn").Pool(workers) as pool:
-        results = []
-        for result in pool.imap(_episode, jobs):
-            results.append(result)
-            if not quiet:
-                wz, vx, vy = result["command"]
-                status = f"FALL ({result['fall']})" if result["fall"] else f"vx_mae {result['vx_mae']:.3f}"
-                print(f"episode {len(results):4d} cmd wz={wz:+.2f} vx={vx:+.2f} vy={vy:+.2f}: {status}", flush=True)
+    results = parallel.run_jobs(run_episode_batch, jobs, workers, ray_address, chunk_size,
+                                on_result=None if quiet else _print_episode)
     walked = [r for r in results if r["fall"] is None]
     summary = {
         "episodes": episodes,
@@ -76,11 +82,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--duration", type=float, default=10.0, help="seconds per episode")
     parser.add_argument("--scenario", default=None, help="scenario YAML (default: base configs)")
-    parser.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
-    parser.add_argument("--quiet", action="store_true")
+    parallel.add_arguments(parser)
+    parser.add_argument("--quiet", action="store_true", help="only the JSON summary")
     args = parser.parse_args(argv)
     summary = run(episodes=args.episodes, seed=args.seed, duration_s=args.duration, scenario=args.scenario,
-                  workers=args.workers, quiet=args.quiet)
+                  workers=args.workers, quiet=args.quiet, ray_address=args.ray, chunk_size=args.chunk_size)
     print(json.dumps(summary))
     return 0
 

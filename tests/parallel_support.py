@@ -1,0 +1,22 @@
+"""Trivial batch functions for the executor tests: importable by worker processes, and light to import."""
+
+import os
+
+BAD_JOB = 3
+
+
+def square_batch(jobs: list[int]) -> list[tuple[int, int]]:
+    """Each job's square, with the id of the process that computed it."""
+    return [(job * job, os.getpid()) for job in jobs]
+
+
+def failing_batch(jobs: list[int]) -> list[int]:
+    """Raises on BAD_JOB, otherwise echoes the jobs."""
+    if BAD_JOB in jobs:
+        raise ValueError(f"job {BAD_JOB} is bad")
+    return jobs
+
+
+def short_batch(jobs: list[int]) -> list[int]:
+    """A broken batch function: one result too few."""
+    return jobs[:-1]
