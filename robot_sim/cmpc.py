@@ -210,6 +210,12 @@ class ConvexMpc:
             adaptive_rho=True, check_termination=10,
         )
 
+    def reset(self) -> None:
+        """Forget the warm start and the adaptive step size: the next solve is as in a new instance."""
+        self._build_structure()
+        self.last_solution = None
+        self.failures = 0
+
     # ---- per solve -------------------------------------------------------------------------
     def discrete_model(self, foot_offsets_world: np.ndarray, yaw: float) -> tuple[np.ndarray, np.ndarray]:
         """Exact discrete (A, B) of the lumped model over one MPC step."""

@@ -54,14 +54,19 @@ class CondensedConvexMpc:
         self.dt = config.iterations_between_mpc * control_dt_s
         self.horizon = config.horizon
         self._model = LumpedModel(config, self.dt)
-        self._solver = make_solver(config.solver, config.friction_coefficient, config.max_normal_force_n,
-                                   self.horizon * NUM_LEGS, config.solver_eps, config.solver_max_iter)
+        self.reset()
         state_weights = np.tile([*config.state_weights, 0.0], self.horizon)
         self._weighted_rows = np.flatnonzero(state_weights)  # rows of zero weight do not enter the cost
         self._state_weights = state_weights[self._weighted_rows]
         self._index = toeplitz_index(self.horizon)[self._weighted_rows]
         self._blocks = np.zeros((self.horizon + 1, STATE_DIM, INPUT_DIM))  # the last block stays zero
         self._steps, self._pairs = power_coefficients(self.horizon)
+
+    def reset(self) -> None:
+        """A fresh solver (no workspace or warm start kept): the next solve is as in a new instance."""
+        config = self.config
+        self._solver = make_solver(config.solver, config.friction_coefficient, config.max_normal_force_n,
+                                   self.horizon * NUM_LEGS, config.solver_eps, config.solver_max_iter)
         self.last_solution: np.ndarray | None = None  # stance forces of the whole horizon, step-major
         self.failures = 0
 

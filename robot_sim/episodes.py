@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from robot_sim.scenario import ScenarioConfig
-from robot_sim.simulation import build_simulation
+from robot_sim.batch import SimulationCache
 
 
 @dataclass(frozen=True)
@@ -42,10 +42,12 @@ class EpisodeRecord:
 
 
 def run_episode(scenario: ScenarioConfig, seed: int, command: np.ndarray, duration_s: float,
-                record_every: int = 1) -> EpisodeRecord:
-    """Stand up, then hold one command for ``duration_s``; record every ``record_every`` control ticks."""
-    sim = build_simulation(scenario, seed)
-    state = sim.reset()
+                record_every: int = 1, simulations: SimulationCache | None = None) -> EpisodeRecord:
+    """Stand up, then hold one command for ``duration_s``; record every ``record_every`` control ticks.
+
+    ``simulations`` lets a worker reuse its simulations across episodes (same trajectories).
+    """
+    sim, state = (simulations or SimulationCache()).start(scenario, seed)
     ticks = int(round(duration_s / sim.control_dt))
     rows = []
     command = np.asarray(command, dtype=float)

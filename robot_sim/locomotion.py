@@ -109,6 +109,7 @@ class ConvexMpcLocomotion:
     def reset(self, position: np.ndarray | None = None, yaw: float = 0.0) -> None:
         """Start a new run from the given estimated position and yaw."""
         self.gait.reset()
+        self.mpc.reset()
         self.v_des = np.zeros(2)
         self.position_des = np.zeros(2) if position is None else np.array(position[:2], dtype=float)
         self.forces_world = np.zeros((NUM_LEGS, 3))

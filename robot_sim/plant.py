@@ -84,6 +84,7 @@ class Plant:
         self.data = mujoco.MjData(self.model)
         self.motors = MotorModel(robot.actuator)
         self.dt = self.model.opt.timestep
+        self._initial_gravity = self.model.opt.gravity.copy()
         self._lookup_ids()
         self._cache_views()
         self._impulse_steps_left = 0
@@ -162,8 +163,10 @@ class Plant:
         return float(self.data.time)
 
     def reset_folded(self) -> None:
-        """Put the robot at rest on the ground: trunk low, legs folded under the hips."""
+        """Put the robot at rest on the ground, trunk low, legs folded under the hips; gravity as built."""
         mujoco.mj_resetData(self.model, self.data)
+        self.model.opt.gravity[:] = self._initial_gravity  # a gravity disturbance may have changed it
+        self._impulse_steps_left = 0
         g = self.config.geometry
         foot_z = -(STAND_UP_START_HEIGHT_M - self.config.foot_radius_m)
         lateral = (g.abad_link_m + g.knee_y_offset_m) * np.array([-1.0, 1.0, -1.0, 1.0])

@@ -98,8 +98,14 @@ class Simulation:
         self.state: RobotState | None = None
 
     # ---- episode ---------------------------------------------------------------------------
-    def reset(self) -> RobotState:
-        """Robot at rest on the ground, stood up; returns the state at locomotion time 0."""
+    def reset(self, seed: int | None = None) -> RobotState:
+        """Robot at rest on the ground, stood up; returns the state at locomotion time 0.
+
+        With ``seed`` the simulation is re-seeded, so one instance runs episode after episode exactly
+        as new instances built with those seeds would (tests/test_batch.py).
+        """
+        if seed is not None:
+            self.seed = seed
         self.rng = np.random.default_rng(self.seed)
         self.plant.rng = self.rng
         self.plant.reset_folded()

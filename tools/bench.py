@@ -22,6 +22,9 @@ from robot_sim.simulation import build_simulation
 
 SIM_SECONDS = 10.0
 WARMUP_TICKS = 250
+INTERLEAVE_TICKS = 250  # 0.5 s of robot time per block when old and new path alternate
+COMMAND = np.array([0.3, 1.0, 0.1])  # turning trot with a lateral part
+SPARSE_MPC = {"locomotion": {"mpc": {"formulation": "sparse"}}}
 OPTIONAL_SECTIONS = ("tools.bench_lcm", "tools.bench_adapter", "tools.bench_cmpc")
 
 
@@ -45,14 +48,13 @@ def bench_simulation(sim_seconds: float = SIM_SECONDS) -> dict:
     sim.reset()
     timer = _TimedMpc(sim.locomotion.mpc)
     sim.locomotion.mpc.solve = timer
-    command = np.array([0.3, 1.0, 0.1])
     for _ in range(WARMUP_TICKS):
-        sim.step(command)
+        sim.step(COMMAND)
     timer.times_ms.clear()
     ticks = int(sim_seconds / sim.control_dt)
     start = time.perf_counter()
     for _ in range(ticks):
-        sim.step(command)
+        sim.step(COMMAND)
     wall = time.perf_counter() - start
     solves = np.array(timer.times_ms)
     return {
@@ -65,9 +67,37 @@ def bench_simulation(sim_seconds: float = SIM_SECONDS) -> dict:
     }
 
 
+def bench_against_reference(sim_seconds: float = SIM_SECONDS) -> dict:
+    """The new path (compiled tick, condensed MPC) against the old one (numpy tick, sparse MPC), interleaved.
+
+    Both run the same seed and command; blocks of ticks alternate between them so machine noise
+    hits both alike. The ratio of their total times is `sim_speedup_vs_reference`.
+    """
+    reference = build_simulation(load_scenario(overrides=SPARSE_MPC), seed=0, backend="reference")
+    compiled = build_simulation(load_scenario(), seed=0, backend="compiled")
+    walls = {"reference": 0.0, "compiled": 0.0}
+    for sim in (reference, compiled):
+        sim.reset()
+    ticks = int(sim_seconds / compiled.control_dt)
+    for _ in range(ticks // INTERLEAVE_TICKS):
+        for name, sim in (("reference", reference), ("compiled", compiled)):
+            start = time.perf_counter()
+            for _ in range(INTERLEAVE_TICKS):
+                sim.step(COMMAND)
+            walls[name] += time.perf_counter() - start
+    robot_time = ticks // INTERLEAVE_TICKS * INTERLEAVE_TICKS * compiled.control_dt
+    return {
+        "sim_speedup_vs_reference": round(walls["reference"] / walls["compiled"], 2),
+        "sim_reference_realtime_factor": round(robot_time / walls["reference"], 2),
+        "sim_compiled_realtime_factor_interleaved": round(robot_time / walls["compiled"], 2),
+        "sim_reference_fell": bool(reference.fallen),
+    }
+
+
 def run(out: str | None = None, sections: tuple[str, ...] = OPTIONAL_SECTIONS) -> dict:
     """Run every section, print each figure, and write the merged JSON if ``out`` is given."""
     results = bench_simulation()
+    results.update(bench_against_reference())
     for name in sections:
         try:
             module = importlib.import_module(name)

@@ -1,7 +1,7 @@
 """Benchmarks of the offline pipeline and the adapter tick (sections of `make bench`).
 
 `collect_episodes_per_min`: steady-state data collection on every core (10 s episodes, stand-up
-included), from a short collection of two episodes per core. `adapter_tick_ms_p50/p99`: one call of
+included), from a collection of 25 episodes per core, workers' start-up included. `adapter_tick_ms_p50/p99`: one call of
 the `mpc+finetune` policy (MLP, both filters, MPC) with the shipped models, timed inside an
 in-process closed-loop run at 1 m/s, so the observations are real.
 """
@@ -20,7 +20,7 @@ from robot_sim.simulation import build_simulation
 from tools import collect_steady_state
 from tools.closed_loop import constant_command, run_closed_loop
 
-EPISODES_PER_CORE = 2
+EPISODES_PER_CORE = 25  # enough that the workers' start-up (imports, kernel cache) is a small part
 TICK_RUN_S = 10.0
 
 

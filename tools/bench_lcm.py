@@ -30,6 +30,7 @@ import lcm
 from adapter.adapter_stats import parse_summary as parse_adapter_summary
 from robot_sim.robot_loop_stats import parse_summary as parse_robot_summary
 from lcm_types.receiving import handle_pending
+from robot_sim.pacing import DeadlinePacer
 from tools.lcm_url import multicast_self_test
 from tools.process_group import ProcessGroup, python_module, wait_for_line
 from tools.stop_flag import SINGLE_THREAD_ENVIRONMENT
@@ -45,6 +46,8 @@ PING_SPACING_S = 0.002
 PING_TIMEOUT_S = 0.1
 ECHO_LIFETIME_S = 60.0  # the echo child stops by itself if nobody stops it
 ENVIRONMENT = {**os.environ, **SINGLE_THREAD_ENVIRONMENT}
+CONTROL_PERIOD_S = 0.002  # the robot's 500 Hz tick
+FLOOR_MAX_CATCH_UP_TICKS = 10  # as RobotLoopConfig.max_catch_up_ticks
 
 
 class BenchError(RuntimeError):
@@ -107,19 +110,37 @@ def lcm_pingpong_ms(count: int = PING_COUNT) -> list[float]:
     return round_trips
 
 
+def empty_tick_overruns_per_s(duration_s: float, period_s: float = CONTROL_PERIOD_S) -> float:
+    """Overruns per second of the robot's pacer around an empty tick: the host's own floor.
+
+    The same `DeadlinePacer` and the same wait (select on an LCM handle until the next deadline)
+    as the robot loop in real-time mode, with nothing to compute.
+    """
+    handle = lcm.LCM(_private_url())
+    pacer = DeadlinePacer(period_s, FLOOR_MAX_CATCH_UP_TICKS)
+    pacer.start(time.monotonic())
+    for _ in range(round(duration_s / period_s)):
+        start_next_s, _ = pacer.finish_tick(time.monotonic())
+        handle_pending(handle, 0.0)
+        while (remaining_s := start_next_s - time.monotonic()) > 0.0:
+            handle_pending(handle, remaining_s)
+    return pacer.stats.overruns / duration_s
+
+
 def _median(values: list[float | None]) -> float | None:
     """Median of the values that are not None."""
     present = [v for v in values if v is not None]
     return round(statistics.median(present), 4) if present else None
 
 
-def run(realtime_s: float = 8.0, lockstep_s: float = 10.0, repeats: int = 1, seed: int = 0) -> dict[str, Any]:
+def run(realtime_s: float = 60.0, lockstep_s: float = 10.0, repeats: int = 1, seed: int = 0) -> dict[str, Any]:
     """Measure the LCM figures (medians over ``repeats`` runs of each kind)."""
     ok, message = multicast_self_test(_private_url())
     if not ok:
         raise BenchError(message)
     pingpong = [statistics.median(lcm_pingpong_ms()) for _ in range(repeats)]
     realtime = [_two_process_run("realtime", realtime_s, seed) for _ in range(repeats)]
+    floor = [empty_tick_overruns_per_s(realtime_s) for _ in range(repeats)]
     lockstep = [_two_process_run("lockstep", lockstep_s, seed) for _ in range(repeats)]
     return {
         "lcm_pingpong_ms_p50": _median(pingpong),
@@ -129,6 +150,8 @@ def run(realtime_s: float = 8.0, lockstep_s: float = 10.0, repeats: int = 1, see
         "adapter_period_jitter_ms_p50": _median([adapter["period_jitter_ms_p50"] for _, adapter in realtime]),
         "adapter_tick_ms_p50": _median([adapter["tick_ms_p50"] for _, adapter in realtime]),
         "realtime_overruns_per_s": _median([robot["overruns"] / robot["robot_time_s"] for robot, _ in realtime]),
+        "realtime_overruns_per_s_floor": _median(floor),
+        "realtime_run_s": realtime_s,
         "lockstep_realtime_factor": _median([robot["realtime_factor"] for robot, _ in lockstep]),
         "lockstep_misses": sum(robot["misses"] for robot, _ in lockstep),
         "lockstep_resends": sum(robot["resends"] for robot, _ in lockstep),
@@ -138,7 +161,7 @@ def run(realtime_s: float = 8.0, lockstep_s: float = 10.0, repeats: int = 1, see
 def main(argv: list[str] | None = None) -> int:
     """Parse arguments, run the benchmarks and print them as JSON."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--realtime-s", type=float, default=8.0, help="robot time of the real-time run, s")
+    parser.add_argument("--realtime-s", type=float, default=60.0, help="robot time of the real-time run, s")
     parser.add_argument("--lockstep-s", type=float, default=10.0, help="robot time of the lockstep run, s")
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--seed", type=int, default=0)

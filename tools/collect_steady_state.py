@@ -25,7 +25,7 @@ from tqdm import tqdm
 from robot_sim.episodes import CommandDistribution
 from robot_sim.recording import SignalLog, ticks_per_sample
 from robot_sim.scenario import load_scenario
-from robot_sim.simulation import build_simulation
+from robot_sim.batch import SimulationCache
 from tools import parallel
 from tools.datasets import load_dataset, provenance, save_dataset
 
@@ -43,12 +43,11 @@ def episode_seeds(seed: int, index: int) -> tuple[np.ndarray, int]:
     return command, sim_seed
 
 
-def run_episode(job: tuple[str | None, int, int, float]) -> dict | None:
-    """One episode: its arrays, or None after a fall."""
+def run_episode(job: tuple[str | None, int, int, float], simulations: SimulationCache | None = None) -> dict | None:
+    """One episode: its arrays, or None after a fall (on a simulation of ``simulations`` when given)."""
     scenario_path, seed, index, duration = job
     command, sim_seed = episode_seeds(seed, index)
-    sim = build_simulation(load_scenario(scenario_path), sim_seed)
-    sim.reset()
+    sim, _ = (simulations or SimulationCache()).start(load_scenario(scenario_path), sim_seed)
     every = ticks_per_sample(sim.control_dt, SAMPLE_HZ)
     log = SignalLog.empty()
     for tick in range(int(round(duration / sim.control_dt))):
@@ -62,8 +61,9 @@ def run_episode(job: tuple[str | None, int, int, float]) -> dict | None:
 
 
 def run_episode_batch(jobs: list[tuple[str | None, int, int, float]]) -> list[dict | None]:
-    """The episodes of one worker task, one result per job (the seam for a batched multi-robot simulation)."""
-    return [run_episode(job) for job in jobs]
+    """The episodes of one worker task, one result per job, on one reused simulation per scenario."""
+    simulations = SimulationCache()
+    return [run_episode(job, simulations) for job in jobs]
 
 
 class _Progress:

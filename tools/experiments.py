@@ -23,7 +23,7 @@ import numpy as np
 
 from adapter.policy import OperatorSwitches, make_policy
 from robot_sim.scenario import load_scenario
-from robot_sim.simulation import build_simulation
+from robot_sim.batch import SimulationCache
 from tools import parallel
 from tools.closed_loop import ADAPTER_PERIOD_S, CommandSchedule, constant_command, run_closed_loop
 
@@ -83,17 +83,18 @@ class LateralPulses:
         return np.array([0.0, self.forward_mps, 0.0]) + (np.array(self.pulse) if in_pulse else 0.0), OperatorSwitches()
 
 
-def run_experiment(run: ExperimentRun) -> tuple[dict, bool]:
+def run_experiment(run: ExperimentRun, simulations: SimulationCache | None = None) -> tuple[dict, bool]:
     """One run; returns the 50 Hz arrays and whether the robot fell."""
-    sim = build_simulation(load_scenario(run.scenario_path, overrides=run.scenario_overrides), run.seed)
-    sim.reset()
+    scenario = load_scenario(run.scenario_path, overrides=run.scenario_overrides)
+    sim, _ = (simulations or SimulationCache()).start(scenario, run.seed)
     record, fell = run_closed_loop(sim, make_policy(run.policy_name, run.policy_config), run.schedule, run.duration_s)
     return record.arrays(), fell
 
 
 def run_experiment_batch(runs: list[ExperimentRun]) -> list[tuple[dict, bool]]:
-    """The runs of one worker task, one result per run (the seam for a batched multi-robot simulation)."""
-    return [run_experiment(run) for run in runs]
+    """The runs of one worker task, one result per run, on one reused simulation per scenario."""
+    simulations = SimulationCache()
+    return [run_experiment(run, simulations) for run in runs]
 
 
 def kick_response(arrays: dict, axis: str) -> dict:

@@ -25,7 +25,7 @@ from adapter.delay_embedding import embed_segments, snapshot_matrices
 from adapter.dmdc import fit_dmdc, multi_step_errors, one_step_residuals, save_dmdc
 from adapter.framework_policy import FrameworkConfig, FrameworkPolicy
 from robot_sim.scenario import load_scenario
-from robot_sim.simulation import build_simulation
+from robot_sim.batch import SimulationCache
 from tools import parallel
 from tools.closed_loop import ADAPTER_PERIOD_S, constant_command, run_closed_loop
 
@@ -60,12 +60,11 @@ class KickSchedule:
         return self.amplitudes[index] * self.decays[index] ** steps
 
 
-def run_interval(job: tuple[int, tuple, str, int, float]) -> dict:
+def run_interval(job: tuple[int, tuple, str, int, float], simulations: SimulationCache | None = None) -> dict:
     """One base command's interval: the 50 Hz errors and perturbations."""
     index, command, mlp_path, seed, interval_s = job
     sequence = np.random.SeedSequence([seed, index])
-    sim = build_simulation(load_scenario(), int(sequence.generate_state(1)[0]))
-    sim.reset()
+    sim, _ = (simulations or SimulationCache()).start(load_scenario(), int(sequence.generate_state(1)[0]))
     policy = FrameworkPolicy(FrameworkConfig(mlp_model=mlp_path, use_mpc=False))
     kicks = KickSchedule(np.random.default_rng(sequence), SETTLE_S, KICK_PERIOD_S, interval_s)
     record, fell = run_closed_loop(sim, policy, constant_command(command), interval_s, extra_delta=kicks)
@@ -76,8 +75,9 @@ def run_interval(job: tuple[int, tuple, str, int, float]) -> dict:
 
 
 def run_interval_batch(jobs: list[tuple[int, tuple, str, int, float]]) -> list[dict]:
-    """The intervals of one worker task, one result per job (the seam for a batched multi-robot simulation)."""
-    return [run_interval(job) for job in jobs]
+    """The intervals of one worker task, one result per job, on one reused simulation."""
+    simulations = SimulationCache()
+    return [run_interval(job, simulations) for job in jobs]
 
 
 def collect(mlp_path: str, seed: int, interval_s: float = INTERVAL_S, workers: int | None = None,

@@ -17,6 +17,7 @@ import time
 
 import numpy as np
 
+from robot_sim.batch import SimulationCache
 from robot_sim.episodes import CommandDistribution, run_episode
 from robot_sim.scenario import load_scenario
 from tools import parallel
@@ -25,10 +26,11 @@ SETTLE_S = 2.0  # transient dropped before measuring tracking
 RECORD_EVERY = 5  # ticks: 100 Hz is plenty for a mean error
 
 
-def run_check_episode(job: tuple[str | None, int, list[float], float]) -> dict:
-    """One episode; returns its summary."""
+def run_check_episode(job: tuple[str | None, int, list[float], float],
+                      simulations: SimulationCache | None = None) -> dict:
+    """One episode (on a simulation of ``simulations`` when given); returns its summary."""
     scenario_path, seed, command, duration = job
-    record = run_episode(load_scenario(scenario_path), seed, np.array(command), duration, RECORD_EVERY)
+    record = run_episode(load_scenario(scenario_path), seed, np.array(command), duration, RECORD_EVERY, simulations)
     summary = {"seed": seed, "command": command, "fall": record.fall_reason}
     if record.fall_reason is None:
         keep = record.time_s >= SETTLE_S
@@ -38,8 +40,9 @@ def run_check_episode(job: tuple[str | None, int, list[float], float]) -> dict:
 
 
 def run_episode_batch(jobs: list[tuple[str | None, int, list[float], float]]) -> list[dict]:
-    """The episodes of one worker task, one summary per job (the seam for a batched multi-robot simulation)."""
-    return [run_check_episode(job) for job in jobs]
+    """The episodes of one worker task, one summary per job, on one reused simulation per scenario."""
+    simulations = SimulationCache()
+    return [run_check_episode(job, simulations) for job in jobs]
 
 
 def _print_episode(index: int, result: dict) -> None:

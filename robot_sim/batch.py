@@ -1,0 +1,30 @@
+"""Many episodes per worker process: one simulation per scenario, re-seeded for each episode.
+
+Building a simulation compiles its MJCF, tabulates the gait and sets the MPC up; a worker that
+runs a chunk of episodes builds each scenario once and re-seeds it (`Simulation.reset(seed)`),
+which gives exactly the trajectory of a new instance with that seed (tests/test_batch.py).
+"""
+
+from __future__ import annotations
+
+from robot_sim.scenario import ScenarioConfig
+from robot_sim.simulation import RobotState, Simulation, build_simulation
+
+
+class SimulationCache:
+    """The simulations of one worker task, one per scenario, reused episode after episode."""
+
+    def __init__(self, backend: str = "compiled"):
+        self.backend = backend
+        self._simulations: list[tuple[ScenarioConfig, Simulation]] = []
+        self.built = 0
+
+    def start(self, scenario: ScenarioConfig, seed: int) -> tuple[Simulation, RobotState]:
+        """A simulation of ``scenario`` reset with ``seed``, and its state at locomotion time 0."""
+        for known, simulation in self._simulations:
+            if known == scenario:
+                return simulation, simulation.reset(seed)
+        simulation = build_simulation(scenario, seed, self.backend)
+        self._simulations.append((scenario, simulation))
+        self.built += 1
+        return simulation, simulation.reset()
