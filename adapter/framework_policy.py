@@ -8,8 +8,9 @@ layer on the measured velocity (eq. 6); the DMDc-MPC returns the du tape for the
 Three policies share this class: `mlp` (estimate only, zero tape), `mpc` (pretrained models) and
 `mpc+finetune`. With `follow_switches` the operator's switches turn the MPC and each finetuning on
 and off during a run (the paper's Figure 4 run). Safety: a NaN or infinity anywhere, or an error
-beyond `max_error`, gives a zero tape, freezes learning and is reported; the filters bound their
-covariance; tapes are clipped to the MPC's box limits.
+beyond `max_error`, gives a zero tape, freezes learning and is reported (`adapter.safety`); the
+filters bound their covariance; tapes are clipped to the MPC's box limits; and the do-no-harm guard
+(`adapter.harm_guard`) fades the tape to zero and freezes learning while the tape is hurting.
 """
 
 from __future__ import annotations
@@ -25,11 +26,13 @@ import numpy as np
 from adapter.delay_embedding import DelayEmbedding
 from adapter.dmdc import load_dmdc, rls_initial_covariance, split_stacked_weights
 from adapter.dmdc_mpc import MpcConfig, MpcStatus, build_dmdc_mpc
+from adapter.harm_guard import GuardDecision, GuardReason, HarmGuard, HarmGuardConfig
 from adapter.mlp_finetune import FinetuneConfig, FinetunedSteadyStateEstimator
 from adapter.mlp_windows import HistoryWindow
 from adapter.policy import (COMMAND_SIZE, AdapterMode, Observation, PolicyOutput, PolicyStatus, StatusFlag,
                             TapeSource)
 from adapter.rls import RecursiveLeastSquares, RlsConfig
+from adapter.safety import AdapterSafety, SafetyFault
 from adapter.steady_state_mlp import MlpNumpy, load_mlp
 from robot_sim.typed_config import from_mapping
 
@@ -39,6 +42,9 @@ MLP_RATE_HZ = 100.0
 DEFAULT_DELAYS = 10  # N_e when no DMDc model is loaded (estimate-only policy)
 ADAPTER_PERIOD_S = 0.02  # one tick per 20 ms of robot time
 TIME_TOLERANCE_S = 1e-4  # robot time stamps closer than this are the same instant
+GUARD_FLAGS = {GuardReason.SETTLING: StatusFlag.GUARD_SETTLING, GuardReason.CHATTER: StatusFlag.GUARD_CHATTER,
+               GuardReason.ERROR_GROWTH: StatusFlag.GUARD_ERROR_GROWTH, GuardReason.ATTITUDE: StatusFlag.GUARD_ATTITUDE,
+               GuardReason.SLIP: StatusFlag.GUARD_SLIP}
 
 
 @dataclass(frozen=True)
@@ -57,6 +63,7 @@ class FrameworkConfig:
     mlp_filter: FinetuneConfig = field(default_factory=FinetuneConfig)
     dmdc_filter: RlsConfig = field(default_factory=RlsConfig)  # paper: R1 = 1e-3 I, R2 = 1e5
     dmdc_covariance_scale: float = 1.0  # P0 = scale Z Z^T (paper)
+    harm_guard: HarmGuardConfig = field(default_factory=HarmGuardConfig)  # do-no-harm guard on the tape
 
 
 class FrameworkPolicy:
@@ -74,6 +81,8 @@ class FrameworkPolicy:
         self.window = HistoryWindow(self.history_steps)
         self.stride = int(round(ROBOT_RATE_HZ / MLP_RATE_HZ))
         self.period_states = int(round(ROBOT_RATE_HZ * ADAPTER_PERIOD_S))
+        self.safety = AdapterSafety({"error": config.max_error})
+        self.guard = HarmGuard(config.harm_guard, np.asarray(config.mpc.max_offset), config.mpc.step_s)
         self.reset()
 
     def _check_dmdc(self) -> int:
@@ -96,6 +105,7 @@ class FrameworkPolicy:
             self.dmdc_filter.reset()
             self.mpc.set_model(self.dmdc_model.A, self.dmdc_model.B)
         self.embedding.reset()
+        self.guard.reset()
         self.previous_z: np.ndarray | None = None
         self.previous_time_s: float | None = None
         self.frozen_reason = ""
@@ -113,41 +123,71 @@ class FrameworkPolicy:
         self._check_period(observation.time_s)
         commands, contacts = history.command_operator[rows], history.contact_phase[rows]
         velocity = observation.velocity
-        if not (np.all(np.isfinite(commands)) and np.all(np.isfinite(contacts)) and np.all(np.isfinite(velocity))):
-            return self._freeze("non-finite robot state", StatusFlag.NAN_SEEN)
+        fault = self.safety.check({"operator command": commands, "contact phase": contacts, "velocity": velocity})
+        if fault is not None:
+            return self._freeze(fault)
         estimate = self.mlp.estimate(np.concatenate([commands.ravel(), contacts.ravel()]))
         error = estimate.velocity - velocity
-        if not np.all(np.isfinite(error)) or np.max(np.abs(error)) > self.config.max_error:
-            return self._freeze(f"error {error.round(2).tolist()} beyond {self.config.max_error}",
-                                StatusFlag.NAN_SEEN if not np.all(np.isfinite(error)) else StatusFlag.LEARNING_FROZEN)
-        # du that drove z_{t-1} -> z_t: the commands executed over the last adapter period; the state
-        # at t already carries the command for [t, t + dt), so the window ends one state earlier.
-        executed = history.command_total - history.command_operator
-        applied = executed[-self.period_states - 1:-1].mean(axis=0)
-        z = self.embedding.push(error)
-        flags = StatusFlag.LEARNING_FROZEN if self.frozen_reason else StatusFlag.NONE
-        if mlp_on and not self.frozen_reason:
-            self.mlp.update(estimate, velocity)
-            flags |= StatusFlag.MLP_FINETUNE_ON
-        if dmdc_on and self.embedding.ready and self.previous_z is not None and not self.frozen_reason:
-            if self.dmdc_filter.update(np.concatenate([self.previous_z, applied]), z):
-                a_t, b_t = split_stacked_weights(self.dmdc_filter.weights, self.dmdc_model.state_dim)
-                self.mpc.set_model(a_t.T, b_t.T)
-            flags |= StatusFlag.DMDC_FINETUNE_ON
-        self.previous_z = z if self.embedding.ready else None
+        fault = self.safety.check({"error": error})
+        if fault is not None:
+            return self._freeze(fault)
+        flags = self._learn(observation, estimate, error, mlp_on, dmdc_on, learning=not (use_mpc and not self.guard.engaged))
         tape, source, solve_ms = np.zeros((self.config.mpc.horizon_steps, COMMAND_SIZE)), TapeSource.ZERO, 0.0
+        reason = self.frozen_reason
         if use_mpc and self.embedding.ready:
-            result = self.mpc.solve(z)
+            result = self.mpc.solve(self.previous_z)
             solve_ms = result.solve_time_s * 1e3
             if result.status == MpcStatus.SOLVED:
                 tape, source = result.tape, TapeSource.DMDC_MPC
             else:
                 flags |= StatusFlag.SOLVER_FAILED
+        if self.needs_dmdc:  # the guard watches even while the MPC is switched off
+            decision = self.guard.update(observation.time_s, tape, error, observation.rpy, history.velocity)
+            if use_mpc:
+                tape, source, flags = self._apply_guard(decision, tape, source, flags)
+                reason = decision.text or reason
         mode = AdapterMode.ADAPTING if source == TapeSource.DMDC_MPC else AdapterMode.ESTIMATING
+        if use_mpc and not self.guard.engaged and source == TapeSource.ZERO:
+            mode = AdapterMode.SAFETY_HOLD
         dmdc_gain = self.dmdc_filter.last_gain_norm if self.needs_dmdc else 0.0
         status = PolicyStatus(mode, flags, estimate.velocity, error, solve_ms, self.mlp.filter.last_gain_norm,
-                              dmdc_gain)
+                              dmdc_gain, reason)
         return PolicyOutput(tape, status, source)
+
+    def _learn(self, observation: Observation, estimate, error: np.ndarray, mlp_on: bool, dmdc_on: bool,
+               learning: bool) -> StatusFlag:
+        """Push the error into the embedding and run the finetuning that is on; return its flags."""
+        history = observation.history
+        # du that drove z_{t-1} -> z_t: the commands executed over the last adapter period; the state
+        # at t already carries the command for [t, t + dt), so the window ends one state earlier.
+        executed = history.command_total - history.command_operator
+        applied = executed[-self.period_states - 1:-1].mean(axis=0)
+        z = self.embedding.push(error)
+        learning = learning and not self.frozen_reason
+        flags = StatusFlag.NONE if learning else StatusFlag.LEARNING_FROZEN
+        if mlp_on and learning:
+            self.mlp.update(estimate, observation.velocity)
+            flags |= StatusFlag.MLP_FINETUNE_ON
+        if dmdc_on and self.embedding.ready and self.previous_z is not None and learning:
+            if self.dmdc_filter.update(np.concatenate([self.previous_z, applied]), z):
+                a_t, b_t = split_stacked_weights(self.dmdc_filter.weights, self.dmdc_model.state_dim)
+                self.mpc.set_model(a_t.T, b_t.T)
+            flags |= StatusFlag.DMDC_FINETUNE_ON
+        self.previous_z = z if self.embedding.ready else None
+        return flags
+
+    def _apply_guard(self, decision: GuardDecision, tape: np.ndarray, source: TapeSource,
+                     flags: StatusFlag) -> tuple[np.ndarray, TapeSource, StatusFlag]:
+        """The tape scaled by the guard's gains, and the guard's flags."""
+        for reason, flag in GUARD_FLAGS.items():
+            if reason in decision.reasons:
+                flags |= flag
+        if not decision.engaged:
+            flags |= StatusFlag.GUARD_DISENGAGED | StatusFlag.LEARNING_FROZEN
+        tape = tape * decision.gains[:, None]
+        if not np.any(tape):
+            return np.zeros_like(tape), TapeSource.ZERO, flags
+        return tape, source, flags
 
     def _switches(self, observation: Observation) -> tuple[bool, bool, bool]:
         """Whether the MPC and each finetuning run this tick."""
@@ -180,12 +220,13 @@ class FrameworkPolicy:
         self.embedding.reset()
         return PolicyOutput(np.zeros((self.config.mpc.horizon_steps, COMMAND_SIZE)), PolicyStatus(mode=mode))
 
-    def _freeze(self, reason: str, flag: StatusFlag) -> PolicyOutput:
+    def _freeze(self, fault: SafetyFault) -> PolicyOutput:
         """Zero tape, learning frozen for the rest of the run, and say why."""
-        self.frozen_reason = reason
+        self.frozen_reason = fault.reason
         self.previous_z = None
         self.embedding.reset()
-        status = PolicyStatus(mode=AdapterMode.SAFETY_HOLD, flags=flag | StatusFlag.LEARNING_FROZEN)
+        status = PolicyStatus(mode=AdapterMode.SAFETY_HOLD, flags=fault.flag | StatusFlag.LEARNING_FROZEN,
+                              reason=fault.reason)
         return PolicyOutput(np.zeros((self.config.mpc.horizon_steps, COMMAND_SIZE)), status)
 
 

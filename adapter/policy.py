@@ -42,6 +42,13 @@ class StatusFlag(enum.IntFlag):
     LEARNING_FROZEN = 4
     NAN_SEEN = 8
     SOLVER_FAILED = 16
+    # 32 is REPEATED_STATE, set by the adapter loop
+    GUARD_DISENGAGED = 64  # do-no-harm guard: tape faded or fading to zero, learning frozen
+    GUARD_SETTLING = 128  # ... waiting out its hold time before (re-)engaging
+    GUARD_CHATTER = 256  # ... tripped by a saturated tape flipping sign
+    GUARD_ERROR_GROWTH = 512  # ... tripped by the error growing while du acts
+    GUARD_ATTITUDE = 1024  # ... tripped by roll or pitch beyond its limit
+    GUARD_SLIP = 2048  # ... tripped by leg odometry accelerating faster than the body can
 
 
 class TapeSource(enum.IntEnum):
@@ -103,6 +110,7 @@ class PolicyStatus:
     solve_time_ms: float = 0.0  # time the policy measured for its solver, if it measured one
     mlp_gain_norm: float = 0.0
     dmdc_gain_norm: float = 0.0
+    reason: str = ""  # why tapes are held or faded, for logs (the flags carry it on the wire)
 
 
 @dataclass(frozen=True)

@@ -9,10 +9,12 @@ import torch
 from adapter.artifact_io import ArtifactFileError
 from adapter.dmdc import DmdcModel, save_dmdc
 from adapter.framework_policy import FrameworkConfig, FrameworkPolicy
+from adapter.harm_guard import HarmGuardConfig
 from adapter.policy import AdapterMode, Observation, OperatorSwitches, StateHistory, StatusFlag, make_policy
 from adapter.steady_state_mlp import MlpConfig, SteadyStateMlp, save_mlp
 
 HISTORY = 100  # states at 500 Hz
+NO_GUARD = HarmGuardConfig(enabled=False)  # tests of the MPC and learning mechanics
 
 
 @pytest.fixture(scope="module")
@@ -42,6 +44,7 @@ def _observation(t: float, velocity, switches=OperatorSwitches(), ok=True) -> Ob
 
 
 def _policy(models, **options) -> FrameworkPolicy:
+    options.setdefault("harm_guard", NO_GUARD)
     return FrameworkPolicy(FrameworkConfig(mlp_model=str(models / "mlp.npz"), dmdc_model=str(models / "dmdc.npz"),
                                            **options))
 
@@ -142,3 +145,33 @@ def test_mlp_window_is_taken_by_time_stamp(models):
                                                                 full.history.contact_phase, full.history.velocity)))
     output = policy.act(dataclasses.replace(full, history=gappy))
     assert output.status.mode == AdapterMode.WARMING_UP
+
+
+def test_harm_guard_is_on_by_default_and_holds_zero_tapes_while_settling(models):
+    policy = _policy(models, dmdc_finetune=True, harm_guard=HarmGuardConfig(hold_s=1.0))
+    weights = policy.dmdc_filter.weights.copy()
+    for k in range(30):
+        output = policy.act(_observation(1.0 + 0.02 * k, [0.0, 0.5, 0.0]))
+    assert np.all(output.tape == 0.0) and output.status.mode == AdapterMode.SAFETY_HOLD
+    assert output.status.flags & StatusFlag.GUARD_SETTLING and output.status.flags & StatusFlag.GUARD_DISENGAGED
+    assert output.status.flags & StatusFlag.LEARNING_FROZEN and output.status.reason == "harm guard: settling"
+    assert np.array_equal(policy.dmdc_filter.weights, weights)
+    assert FrameworkConfig().harm_guard.enabled
+
+
+def test_harm_guard_fades_the_tape_in_then_learning_runs(models):
+    policy = _policy(models, dmdc_finetune=True, harm_guard=HarmGuardConfig(hold_s=0.2, fade_in_s=0.2))
+    outputs = [policy.act(_observation(1.0 + 0.02 * k, [0.0, 0.5, 0.0])) for k in range(40)]
+    peaks = [np.max(np.abs(o.tape[0])) for o in outputs]
+    engaged = [k for k, o in enumerate(outputs) if o.status.mode == AdapterMode.ADAPTING]
+    assert engaged and outputs[-1].status.flags & StatusFlag.DMDC_FINETUNE_ON
+    assert not outputs[-1].status.flags & StatusFlag.LEARNING_FROZEN
+    first = engaged[0]
+    assert 0.0 < peaks[first] < peaks[first + 5]  # ramped, not stepped
+
+
+def test_error_beyond_the_limit_reports_its_reason(models):
+    policy = _policy(models, max_error=0.1)
+    output = policy.act(_observation(1.0, [0.0, 5.0, 0.0]))
+    assert output.status.mode == AdapterMode.SAFETY_HOLD and np.all(output.tape == 0.0)
+    assert output.status.reason.startswith("error") and output.status.flags & StatusFlag.LEARNING_FROZEN

@@ -48,11 +48,23 @@ class adapter_status_t(object):
     """ a non-finite value appeared in an input or estimate this tick """
     FLAG_REPEATED_STATE = 32
     """ DMDc-MPC solve failed this tick; zero tape sent """
+    FLAG_GUARD_DISENGAGED = 64
+    """ this tick answered a repeated state with the same tape """
+    FLAG_GUARD_SETTLING = 128
+    """ do-no-harm guard: tape faded (or fading) to zero, learning frozen """
+    FLAG_GUARD_CHATTER = 256
+    """ guard waiting out its hold time before (re-)engaging """
+    FLAG_GUARD_ERROR_GROWTH = 512
+    """ guard tripped: tape saturated and flipping sign """
+    FLAG_GUARD_ATTITUDE = 1024
+    """ guard tripped: error growing while the tape acts hard """
+    FLAG_GUARD_SLIP = 2048
+    """ guard tripped: roll or pitch beyond its limit """
 
     def __init__(self):
         self.utime = 0
         """
-        this tick answered a repeated state with the same tape
+        guard tripped: leg-odometry acceleration implies slipping feet
         LCM Type: int64_t
         """
 

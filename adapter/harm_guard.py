@@ -1,0 +1,189 @@
+"""Do-no-harm guard: fades the DMDc-MPC tape to zero when the adaptation is hurting the robot.
+
+The guard sees only what the adapter sees (the MPC's proposed tape, the error, the estimated
+attitude and the leg-odometry velocity history) and never ground truth. Each adapter tick it
+checks four signs of harm over a short window:
+
+- CHATTER: a component of the proposed du_0 near its box bound reverses sign repeatedly within
+  the window (the MPC answering a measurement it cannot trust with bang-bang tapes; after a kick
+  on good ground the tape answers with one sign and decays);
+- ERROR_GROWTH: the error energy grows while |du| is large (the tape is not reducing the error);
+- ATTITUDE: roll or pitch (from the IMU orientation filter, not leg odometry) beyond a limit;
+- SLIP: the leg-odometry velocity changes faster than a trotting body can accelerate for a
+  sustained time (median over a window, so a single kick does not count), i.e. feet slipping.
+
+On any of them the gain on the tape ramps to zero over `fade_out_s`; the guard re-engages only
+after every sign has been clear for `hold_s` (and no slip seen for `slip_hold_s`: on slippery
+ground the odometry, hence the error, cannot be trusted), ramping the gain back up over `fade_in_s`. It
+starts disengaged (SETTLING), so the start-up transient passes before the first tape. While
+disengaged, learning is frozen. The MPC keeps solving in the shadow, so chattering is still seen.
+"""
+
+from __future__ import annotations
+
+import collections
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+
+ROBOT_RATE_HZ = 500.0  # rate of the velocity history, Hz
+
+
+class GuardReason(enum.IntFlag):
+    """Why the guard is disengaged (several may hold at once)."""
+
+    NONE = 0
+    SETTLING = 1  # start of a run: not yet clear for hold_s
+    CHATTER = 2
+    ERROR_GROWTH = 4
+    ATTITUDE = 8
+    SLIP = 16
+
+
+@dataclass(frozen=True)
+class HarmGuardConfig:
+    """Thresholds, windows and ramps of the do-no-harm guard."""
+
+    enabled: bool = True  # False: gain 1 always, nothing frozen
+    window_s: float = 0.4  # s, window of the tape and error checks
+    large_offset_level: float = 0.5  # |du| / bound above which du counts as acting hard
+    max_reversals: int = 2  # sign reversals of a hard-acting du_0 component within the window that trip
+    error_growth_ratio: float = 3.0  # newest half-window error energy over oldest half
+    min_error_energy: float = 0.05  # (m/s)^2, newest half-window mean |e|^2 below which growth is ignored
+    max_attitude_rad: float = 0.21  # |roll| or |pitch| beyond this trips (12 deg)
+    clear_attitude_rad: float = 0.14  # |roll| and |pitch| below this count as clear (8 deg)
+    slip_window_s: float = 0.2  # s, window of the leg-odometry acceleration median
+    max_slip_acceleration: float = 5.0  # m/s^2, median |dv/dt| of horizontal leg odometry
+    hold_s: float = 1.0  # s, every sign clear for this long before (re-)engaging
+    slip_hold_s: float = 30.0  # s, no slip for this long before (re-)engaging: odometry, hence e, not trusted
+    fade_out_s: float = 0.2  # s, gain 1 -> 0
+    fade_in_s: float = 0.5  # s, gain 0 -> 1
+
+    def __post_init__(self) -> None:
+        for name in ("window_s", "slip_window_s", "fade_out_s", "fade_in_s"):
+            if getattr(self, name) <= 0.0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.hold_s < 0.0:
+            raise ValueError(f"hold_s must not be negative, got {self.hold_s}")
+
+
+@dataclass(frozen=True)
+class GuardDecision:
+    """The guard's answer for one tick."""
+
+    gains: np.ndarray  # (H,) gain on each tape step, in [0, 1]
+    engaged: bool  # True: learning may run
+    reasons: GuardReason  # signs seen now, or SETTLING while waiting out the hold
+    text: str  # human-readable reason, empty when engaged and clear
+
+
+class HarmGuard:
+    """Gain on the MPC tape from signs of harm, with a fade and a hold before re-engaging."""
+
+    def __init__(self, config: HarmGuardConfig, bounds: np.ndarray, step_s: float):
+        self.config = config
+        self.bounds = np.asarray(bounds, dtype=float)
+        self.step_s = step_s
+        self.window_ticks = max(2, int(round(config.window_s / step_s)))
+        self.reset()
+
+    def reset(self) -> None:
+        """Start of a run: disengaged, settling."""
+        self.offsets: collections.deque = collections.deque(maxlen=self.window_ticks)
+        self.energies: collections.deque = collections.deque(maxlen=self.window_ticks)
+        self.gain = 0.0 if self.config.enabled else 1.0
+        self.engaged = not self.config.enabled
+        self.clear_since_s: float | None = None
+        self.last_slip_s: float | None = None
+        self.latched = GuardReason.NONE  # signs of the last trip, reported until re-engaged
+
+    def update(self, time_s: float, tape: np.ndarray, error: np.ndarray, rpy: np.ndarray,
+               velocity_history: np.ndarray) -> GuardDecision:
+        """Check the signs of harm on this tick and return the gains for the proposed ``tape``."""
+        if not self.config.enabled:
+            return GuardDecision(np.ones(len(tape)), True, GuardReason.NONE, "")
+        self.offsets.append(np.asarray(tape[0], dtype=float) / self.bounds)
+        self.energies.append(float(np.dot(error, error)))
+        reasons = self._signs(rpy, velocity_history)
+        attitude_clear = np.max(np.abs(rpy[:2])) < self.config.clear_attitude_rad
+        if reasons or not attitude_clear:
+            self.clear_since_s = None
+        elif self.clear_since_s is None:
+            self.clear_since_s = time_s
+        if GuardReason.SLIP in reasons:
+            self.last_slip_s = time_s
+        if reasons:
+            self.engaged, self.latched = False, reasons
+        elif not self.engaged and self._held(time_s):
+            self.engaged, self.latched = True, GuardReason.NONE
+        reported = GuardReason.NONE if self.engaged else reasons or self.latched | GuardReason.SETTLING
+        return self._ramp(len(tape), reported)
+
+    def _held(self, time_s: float) -> bool:
+        """Every sign clear for hold_s, and no slip for slip_hold_s."""
+        if self.clear_since_s is None or time_s - self.clear_since_s < self.config.hold_s:
+            return False
+        return self.last_slip_s is None or time_s - self.last_slip_s >= self.config.slip_hold_s
+
+    def _signs(self, rpy: np.ndarray, velocity_history: np.ndarray) -> GuardReason:
+        """The signs of harm present on this tick."""
+        reasons = GuardReason.NONE
+        if self._chattering():
+            reasons |= GuardReason.CHATTER
+        if self._error_growing():
+            reasons |= GuardReason.ERROR_GROWTH
+        if np.max(np.abs(rpy[:2])) > self.config.max_attitude_rad:
+            reasons |= GuardReason.ATTITUDE
+        if self.slip_acceleration(velocity_history) > self.config.max_slip_acceleration:
+            reasons |= GuardReason.SLIP
+        return reasons
+
+    def _chattering(self) -> bool:
+        """A hard-acting du_0 component reversing sign repeatedly over the window."""
+        offsets = np.array(self.offsets)
+        reversals = max(sign_flips(column, self.config.large_offset_level) for column in offsets.T)
+        return reversals >= self.config.max_reversals
+
+    def _error_growing(self) -> bool:
+        """Error energy of the newest half-window well above the oldest, du acting hard since the oldest.
+
+        A kick raises the error before the tape answers it, so du must already act in the oldest half.
+        """
+        if len(self.energies) < self.window_ticks:
+            return False
+        energies, half = np.array(self.energies), self.window_ticks // 2
+        older, newer = energies[:half].mean(), energies[half:].mean()
+        offsets = np.max(np.abs(np.array(self.offsets)), axis=1)
+        acting = offsets[:half].mean() >= self.config.large_offset_level
+        return acting and newer >= self.config.min_error_energy and newer > self.config.error_growth_ratio * older
+
+    def slip_acceleration(self, velocity_history: np.ndarray) -> float:
+        """Median |dv/dt| of the horizontal leg-odometry velocity over the slip window, m/s^2."""
+        samples = int(round(self.config.slip_window_s * ROBOT_RATE_HZ)) + 1
+        horizontal = np.asarray(velocity_history, dtype=float)[-samples:, 1:3]
+        if len(horizontal) < 2:
+            return 0.0
+        return float(np.median(np.linalg.norm(np.diff(horizontal, axis=0), axis=1)) * ROBOT_RATE_HZ)
+
+    def _ramp(self, horizon: int, reasons: GuardReason) -> GuardDecision:
+        """Move the gain one tick along its ramp; gains over the tape continue the ramp."""
+        if self.engaged:
+            rate = self.step_s / self.config.fade_in_s
+        else:
+            rate = -self.step_s / self.config.fade_out_s
+        self.gain = float(np.clip(self.gain + rate, 0.0, 1.0))
+        gains = np.clip(self.gain + rate * np.arange(horizon), 0.0, 1.0)
+        return GuardDecision(gains, self.engaged, reasons, describe(reasons))
+
+
+def sign_flips(values: np.ndarray, active_level: float) -> int:
+    """Sign changes between successive entries whose magnitude exceeds ``active_level``."""
+    signs = np.sign(values[np.abs(values) > active_level])
+    return int(np.count_nonzero(signs[1:] != signs[:-1]))
+
+
+def describe(reasons: GuardReason) -> str:
+    """A human-readable reason, e.g. 'harm guard: chatter, slip'."""
+    names = [reason.name.lower().replace("_", " ") for reason in GuardReason if reason and reason in reasons]
+    return "harm guard: " + ", ".join(names) if names else ""

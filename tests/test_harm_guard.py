@@ -1,0 +1,117 @@
+"""The do-no-harm guard on synthetic signals: what trips it, what does not, fade shape and hold time."""
+
+import numpy as np
+import pytest
+
+from adapter.harm_guard import GuardReason, HarmGuard, HarmGuardConfig
+
+BOUNDS = np.array([0.5, 0.5, 0.4])
+STEP_S = 0.02
+HORIZON = 10
+CALM_HISTORY = np.tile([0.0, 1.0, 0.0], (101, 1))  # leg odometry at a steady 1 m/s
+
+
+def _guard(**options) -> HarmGuard:
+    return HarmGuard(HarmGuardConfig(**options), BOUNDS, STEP_S)
+
+
+def _tick(guard, t, lateral=0.0, error=(0.0, 0.0, 0.0), rpy=(0.0, 0.0, 0.0), history=CALM_HISTORY):
+    tape = np.tile([0.0, 0.0, lateral], (HORIZON, 1))
+    return guard.update(t, tape, np.asarray(error, float), np.asarray(rpy, float), history)
+
+
+def _settle(guard, seconds=2.0):
+    """Calm ticks until the guard has engaged and faded in; returns the next time."""
+    steps = int(round(seconds / STEP_S))
+    for k in range(steps):
+        decision = _tick(guard, k * STEP_S, lateral=0.05)
+    assert decision.engaged and decision.gains[0] == pytest.approx(1.0)
+    return steps * STEP_S
+
+
+def test_starts_disengaged_and_engages_after_the_hold():
+    guard = _guard(hold_s=1.0, fade_in_s=0.5)
+    first = _tick(guard, 0.0)
+    assert not first.engaged and first.reasons == GuardReason.SETTLING and np.all(first.gains == 0.0)
+    times = np.arange(0, 100) * STEP_S
+    engaged = [_tick(guard, t).engaged for t in times[1:]]
+    assert times[1 + engaged.index(True)] == pytest.approx(1.0)
+
+
+def test_a_normal_tape_answering_a_kick_does_not_trip():
+    guard = _guard()
+    t = _settle(guard)
+    kick = [-0.4] * 10 + list(np.linspace(-0.4, 0.0, 15)) + [0.02, -0.02] * 10  # one sign, decays, small noise
+    for k, lateral in enumerate(kick):
+        decision = _tick(guard, t + k * STEP_S, lateral=lateral, error=(0.0, 0.0, 0.3 * lateral))
+        assert decision.engaged and decision.reasons == GuardReason.NONE
+
+
+def test_a_saturated_chattering_tape_trips_and_fades_out_linearly():
+    guard = _guard(fade_out_s=0.2)
+    t = _settle(guard)
+    gains = []
+    for k in range(30):
+        lateral = 0.4 if (k // 5) % 2 == 0 else -0.4  # at the bound, reversing every 0.1 s
+        decision = _tick(guard, t + k * STEP_S, lateral=lateral)
+        gains.append(decision.gains[0])
+    assert GuardReason.CHATTER in decision.reasons and not decision.engaged
+    assert "chatter" in decision.text
+    tripped = next(i for i, g in enumerate(gains) if g < 1.0)
+    ramp = np.array(gains[tripped:tripped + 10])
+    assert np.allclose(np.diff(ramp[ramp > 0.0]), -STEP_S / 0.2)  # 0.1 per tick, 0.2 s to zero
+    assert gains[tripped + 9] == pytest.approx(0.0) and gains[-1] == 0.0
+
+
+def test_gains_over_the_tape_continue_the_ramp():
+    guard = _guard(fade_out_s=0.2)
+    t = _settle(guard)
+    decision = _tick(guard, t, rpy=(0.4, 0.0, 0.0))
+    assert np.allclose(decision.gains, np.clip(0.9 - 0.1 * np.arange(HORIZON), 0.0, 1.0))
+
+
+def test_attitude_trips_and_hysteresis_holds_before_re_engaging():
+    guard = _guard(hold_s=1.0, max_attitude_rad=0.21, clear_attitude_rad=0.14)
+    t = _settle(guard)
+    assert GuardReason.ATTITUDE in _tick(guard, t, rpy=(0.25, 0.0, 0.0)).reasons
+    for k in range(1, 100):  # 0.18 rad: below the trip level, above the clear level: stays out
+        decision = _tick(guard, t + k * STEP_S, rpy=(0.18, 0.0, 0.0))
+    assert not decision.engaged and GuardReason.SETTLING in decision.reasons
+    t += 100 * STEP_S
+    engaged_at = next(k for k in range(200) if _tick(guard, t + k * STEP_S).engaged)
+    assert engaged_at * STEP_S == pytest.approx(1.0)
+
+
+def test_error_growing_while_the_tape_pushes_hard_trips():
+    guard = _guard()
+    t = _settle(guard)
+    for k in range(20):
+        decision = _tick(guard, t + k * STEP_S, lateral=0.35, error=(0.0, 0.0, 0.05 * 1.2 ** k))
+    assert GuardReason.ERROR_GROWTH in decision.reasons
+
+
+def test_sustained_odometry_acceleration_trips_as_slip_and_holds_longer():
+    guard = _guard(hold_s=1.0, slip_hold_s=5.0)
+    t = _settle(guard)
+    swings = np.column_stack([np.zeros(101), np.ones(101), 0.3 * np.sin(np.arange(101) * 2 * np.pi / 25)])
+    decision = _tick(guard, t, history=swings)  # about 15 m/s^2 at the median
+    assert GuardReason.SLIP in decision.reasons
+    engaged_at = next(k for k in range(1, 400) if _tick(guard, t + k * STEP_S).engaged)
+    assert engaged_at * STEP_S == pytest.approx(5.0)
+
+
+def test_one_kick_step_in_the_odometry_is_not_slip():
+    guard = _guard()
+    step = np.tile([0.0, 1.0, 0.0], (101, 1))
+    step[60:, 2] = 0.5  # 0.5 m/s in one sample
+    assert guard.slip_acceleration(step) == pytest.approx(0.0)
+
+
+def test_disabled_guard_passes_the_tape():
+    decision = _tick(_guard(enabled=False), 0.0, lateral=0.4, rpy=(1.0, 0.0, 0.0))
+    assert decision.engaged and np.all(decision.gains == 1.0)
+
+
+def test_config_rejects_non_positive_windows():
+    with pytest.raises(ValueError, match="fade_out_s"):
+        HarmGuardConfig(fade_out_s=0.0)
