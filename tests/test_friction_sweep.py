@@ -1,0 +1,26 @@
+"""Friction sweep: the claim is computed from the runs, and the guard keeps mpc up on slippery ground."""
+
+from tools.friction_sweep import run_one, summarise
+
+
+def _run(friction, policy, seed, fell, error=0.1, point="forward_trot"):
+    return {"friction": friction, "point": point, "policy": policy, "seed": seed, "fell": fell,
+            "fall_time_s": 1.0 if fell else None, "post_kick_error": None if fell else error}
+
+
+def test_claim_fails_only_where_adaptation_falls_and_the_base_walks():
+    runs = [_run(0.3, "passthrough", 0, False), _run(0.3, "mpc", 0, True),
+            _run(0.25, "passthrough", 0, True), _run(0.25, "mpc", 0, True),
+            _run(0.5, "passthrough", 0, False, 0.1), _run(0.5, "mpc", 0, False, 0.07)]
+    summary = summarise(runs)
+    assert summary["violations"] == ["0.3/forward_trot/mpc/seed 0"]
+    assert not summary["adaptation_never_falls_where_base_walks"]
+    assert summary["grid"]["0.25/forward_trot/mpc"]["falls"] == 1
+    assert abs(summary["mpc_post_kick_error_cut_at_reference"]["forward_trot"] - 0.3) < 1e-9
+    assert summary["forward_trot_cut_holds"]
+
+
+def test_mpc_does_not_fall_at_friction_0_3_where_passthrough_walks():
+    """The issue's case: forward trot at 1 m/s with the Figure 6 kicks on friction 0.3, seed 0."""
+    assert not run_one((0.3, "forward_trot", "passthrough", 0))["fell"]
+    assert not run_one((0.3, "forward_trot", "mpc", 0))["fell"]

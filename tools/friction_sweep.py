@@ -1,0 +1,137 @@
+"""Friction sweep: does the adaptation ever fall where the base controller alone walks?
+
+    python -m tools.friction_sweep [--workers 2] [--seeds 3]
+
+Forward trot at 1 m/s and lateral trot at 0.33 m/s with the Figure 6 kicks, on ground of each
+friction, for `passthrough`, `mpc` and `mpc+finetune`, each over several seeds. Writes
+`results/friction_sweep.json` (per cell: falls over seeds, mean post-kick error of the runs that
+walked) with the claim computed from the data, and `results/friction_sweep.png`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import multiprocessing
+import pathlib
+import sys
+
+import numpy as np
+
+from adapter.policy import OperatorSwitches
+from tools.experiments import OPERATING_POINTS, RESULTS, _impulses, _run, kick_response
+
+FRICTIONS = (0.25, 0.3, 0.35, 0.4, 0.5)
+SWEEP_POINTS = ("forward_trot", "lateral_trot")
+POLICIES = ("passthrough", "mpc", "mpc+finetune")
+ADAPTING = ("mpc", "mpc+finetune")
+DURATION_S = 24.0
+REFERENCE_FRICTION = 0.5  # friction of the shipped models' data and of the required error cut
+REQUIRED_CUT = 0.25  # mpc must cut the mean post-kick error by this much at the reference friction
+
+
+def run_one(job: tuple[float, str, str, int]) -> dict:
+    """One run of the sweep: falls and post-kick error."""
+    friction, point, policy, seed = job
+    command, axis = OPERATING_POINTS[point]
+    overrides = {"disturbances": {"impulses": _impulses(axis)}, "robot": {"ground_friction": friction}}
+    value = np.array(command)
+    arrays, fell = _run(policy, overrides, lambda t: (value, OperatorSwitches()), DURATION_S, seed)
+    error = kick_response(arrays, axis)["mean_avg"] if not fell else None
+    fall_time = float(arrays["time_s"][-1]) if fell and len(arrays["time_s"]) else None
+    return {"friction": friction, "point": point, "policy": policy, "seed": seed, "fell": fell,
+            "fall_time_s": fall_time, "post_kick_error": error}
+
+
+def summarise(runs: list[dict]) -> dict:
+    """Cells of the grid and the claims, computed from the runs."""
+    cells = {}
+    for run in runs:
+        key = f"{run['friction']}/{run['point']}/{run['policy']}"
+        cells.setdefault(key, []).append(run)
+    grid = {}
+    for key, members in cells.items():
+        errors = [m["post_kick_error"] for m in members if m["post_kick_error"] is not None]
+        grid[key] = {"runs": len(members), "falls": sum(m["fell"] for m in members),
+                     "mean_post_kick_error": float(np.mean(errors)) if errors else None}
+    violations = [f"{run['friction']}/{run['point']}/{run['policy']}/seed {run['seed']}" for run in runs
+                  if run["policy"] in ADAPTING and run["fell"] and not _base_fell(runs, run)]
+    cuts = {}
+    for point in sorted({r["point"] for r in runs}):
+        base = grid.get(f"{REFERENCE_FRICTION}/{point}/passthrough", {}).get("mean_post_kick_error")
+        with_mpc = grid.get(f"{REFERENCE_FRICTION}/{point}/mpc", {}).get("mean_post_kick_error")
+        cuts[point] = 1.0 - with_mpc / base if base and with_mpc is not None else None
+    return {"grid": grid, "adaptation_never_falls_where_base_walks": not violations, "violations": violations,
+            "reference_friction": REFERENCE_FRICTION, "mpc_post_kick_error_cut_at_reference": cuts,
+            "required_cut_forward_trot": REQUIRED_CUT,
+            "forward_trot_cut_holds": (cuts.get("forward_trot") or 0.0) >= REQUIRED_CUT}
+
+
+def _base_fell(runs: list[dict], run: dict) -> bool:
+    """Whether passthrough fell in the same friction, operating point and seed."""
+    return any(r["fell"] for r in runs if r["policy"] == "passthrough" and r["friction"] == run["friction"]
+               and r["point"] == run["point"] and r["seed"] == run["seed"])
+
+
+def run(frictions=FRICTIONS, points=SWEEP_POINTS, policies=POLICIES, seeds: int = 3, workers: int = 2,
+        out_dir: pathlib.Path = RESULTS) -> dict:
+    """Run the sweep, write the JSON and PNG, return the summary."""
+    jobs = list(itertools.product(frictions, points, policies, range(seeds)))
+    if workers > 1:
+        with multiprocessing.get_context("spawn").Pool(workers) as pool:
+            runs = pool.map(run_one, jobs, chunksize=1)
+    else:
+        runs = [run_one(job) for job in jobs]
+    summary = {**summarise(runs), "seeds": seeds, "duration_s": DURATION_S, "runs": runs}
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "friction_sweep.json").write_text(json.dumps(summary, indent=2) + "\n")
+    plot(summary, list(frictions), list(points), list(policies), out_dir / "friction_sweep.png")
+    return summary
+
+
+def plot(summary: dict, frictions: list, points: list, policies: list, path: pathlib.Path) -> None:
+    """Per operating point: falls (bars) and mean post-kick error (lines) against friction."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(2, len(points), figsize=(6 * len(points), 7), squeeze=False, sharex=True)
+    width = 0.8 / len(policies)
+    for c, point in enumerate(points):
+        for p, policy in enumerate(policies):
+            cells = [summary["grid"].get(f"{f}/{point}/{policy}", {}) for f in frictions]
+            x = np.arange(len(frictions)) + (p - (len(policies) - 1) / 2) * width
+            axes[0, c].bar(x, [cell.get("falls", 0) for cell in cells], width, label=policy)
+            errors = [cell.get("mean_post_kick_error") for cell in cells]
+            axes[1, c].plot(np.arange(len(frictions)), [np.nan if e is None else e for e in errors], "o-", label=policy)
+        axes[0, c].set_title(f"{point}: falls over {summary['seeds']} seeds")
+        axes[0, c].set_ylim(0, summary["seeds"] + 0.5)
+        axes[1, c].set_title(f"{point}: mean post-kick error (walking runs)")
+        axes[1, c].set_xticks(np.arange(len(frictions)), [str(f) for f in frictions])
+        axes[1, c].set_xlabel("ground friction")
+        axes[0, c].legend()
+        for r in range(2):
+            axes[r, c].grid(alpha=0.3)
+    axes[0, 0].set_ylabel("falls")
+    axes[1, 0].set_ylabel("m/s")
+    claim = summary["adaptation_never_falls_where_base_walks"]
+    figure.suptitle(f"Friction sweep with Figure 6 kicks: adaptation never falls where the base walks: {claim}")
+    figure.tight_layout()
+    figure.savefig(path, dpi=100)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command-line entry point."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--frictions", type=float, nargs="+", default=list(FRICTIONS))
+    args = parser.parse_args(argv)
+    summary = run(frictions=tuple(args.frictions), seeds=args.seeds, workers=args.workers)
+    print(json.dumps({k: v for k, v in summary.items() if k not in ("runs", "grid")}, indent=2))
+    return 0 if summary["adaptation_never_falls_where_base_walks"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
