@@ -70,27 +70,33 @@ def bench_simulation(sim_seconds: float = SIM_SECONDS) -> dict:
 def bench_against_reference(sim_seconds: float = SIM_SECONDS) -> dict:
     """The new path (compiled tick, condensed MPC) against the old one (numpy tick, sparse MPC), interleaved.
 
-    Both run the same seed and command; blocks of ticks alternate between them so machine noise
-    hits both alike. The ratio of their total times is `sim_speedup_vs_reference`.
+    All run the same seed and command; blocks of ticks alternate between them so machine noise
+    hits all alike. The ratio of old to new total time is `sim_speedup_vs_reference`; the numpy
+    tick with the condensed MPC in between separates what the MPC and the compiled tick each give.
     """
-    reference = build_simulation(load_scenario(overrides=SPARSE_MPC), seed=0, backend="reference")
-    compiled = build_simulation(load_scenario(), seed=0, backend="compiled")
-    walls = {"reference": 0.0, "compiled": 0.0}
-    for sim in (reference, compiled):
+    paths = {
+        "reference": build_simulation(load_scenario(overrides=SPARSE_MPC), seed=0, backend="reference"),
+        "numpy_condensed": build_simulation(load_scenario(), seed=0, backend="reference"),
+        "compiled": build_simulation(load_scenario(), seed=0, backend="compiled"),
+    }
+    walls = dict.fromkeys(paths, 0.0)
+    for sim in paths.values():
         sim.reset()
-    ticks = int(sim_seconds / compiled.control_dt)
-    for _ in range(ticks // INTERLEAVE_TICKS):
-        for name, sim in (("reference", reference), ("compiled", compiled)):
+    blocks = int(sim_seconds / paths["compiled"].control_dt) // INTERLEAVE_TICKS
+    for _ in range(blocks):
+        for name, sim in paths.items():
             start = time.perf_counter()
             for _ in range(INTERLEAVE_TICKS):
                 sim.step(COMMAND)
             walls[name] += time.perf_counter() - start
-    robot_time = ticks // INTERLEAVE_TICKS * INTERLEAVE_TICKS * compiled.control_dt
+    robot_time = blocks * INTERLEAVE_TICKS * paths["compiled"].control_dt
     return {
         "sim_speedup_vs_reference": round(walls["reference"] / walls["compiled"], 2),
+        "sim_speedup_compiled_over_numpy_tick": round(walls["numpy_condensed"] / walls["compiled"], 2),
         "sim_reference_realtime_factor": round(robot_time / walls["reference"], 2),
+        "sim_numpy_tick_condensed_mpc_realtime_factor": round(robot_time / walls["numpy_condensed"], 2),
         "sim_compiled_realtime_factor_interleaved": round(robot_time / walls["compiled"], 2),
-        "sim_reference_fell": bool(reference.fallen),
+        "sim_reference_fell": bool(paths["reference"].fallen),
     }
 
 
@@ -114,7 +120,10 @@ def run(out: str | None = None, sections: tuple[str, ...] = OPTIONAL_SECTIONS) -
         merged = json.loads(path.read_text()) if path.exists() else {}
         merged.update(results)
         path.write_text(json.dumps(merged, indent=2, sort_keys=True) + "\n")
-        print(f"wrote {path}")
+        kept = path.parent / "runs" / time.strftime("%Y%m%dT%H%M%S.json", time.gmtime())
+        kept.parent.mkdir(exist_ok=True)
+        kept.write_text(json.dumps(merged, indent=2, sort_keys=True) + "\n")
+        print(f"wrote {path} and {kept}")
     return results
 
 

@@ -19,8 +19,8 @@ import sys
 
 import numpy as np
 
-from adapter.policy import OperatorSwitches
-from tools.experiments import OPERATING_POINTS, RESULTS, _impulses, _run, kick_response
+from tools.closed_loop import ConstantCommand
+from tools.experiments import OPERATING_POINTS, RESULTS, ExperimentRun, _impulses, kick_response, run_experiment
 
 FRICTIONS = (0.25, 0.3, 0.35, 0.4, 0.5)
 SWEEP_POINTS = ("forward_trot", "lateral_trot")
@@ -36,8 +36,8 @@ def run_one(job: tuple[float, str, str, int]) -> dict:
     friction, point, policy, seed = job
     command, axis = OPERATING_POINTS[point]
     overrides = {"disturbances": {"impulses": _impulses(axis)}, "robot": {"ground_friction": friction}}
-    value = np.array(command)
-    arrays, fell = _run(policy, overrides, lambda t: (value, OperatorSwitches()), DURATION_S, seed)
+    arrays, fell = run_experiment(ExperimentRun(policy, ConstantCommand(np.array(command)), DURATION_S, seed,
+                                                scenario_overrides=overrides))
     error = kick_response(arrays, axis)["mean_avg"] if not fell else None
     fall_time = float(arrays["time_s"][-1]) if fell and len(arrays["time_s"]) else None
     return {"friction": friction, "point": point, "policy": policy, "seed": seed, "fell": fell,

@@ -1,0 +1,41 @@
+"""The README benchmark table is rendered from the kept bench runs."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from tools import bench_table
+
+
+def _bench_dir(tmp_path, runs: list[dict]):
+    """A bench directory with kept runs, the last of them as results.json."""
+    (tmp_path / "runs").mkdir()
+    for index, run in enumerate(runs):
+        (tmp_path / "runs" / f"{index:02d}.json").write_text(json.dumps(run))
+    (tmp_path / "results.json").write_text(json.dumps(runs[-1]))
+    return tmp_path
+
+
+def test_table_shows_latest_value_and_range(tmp_path):
+    bench = _bench_dir(tmp_path, [{"sim_realtime_factor": 17.5}, {"sim_realtime_factor": 21.25}])
+    readme = tmp_path / "README.md"
+    readme.write_text("intro\n<!-- bench-table -->\nold table\n<!-- /bench-table -->\nafter\n")
+    subprocess.run([sys.executable, "-m", "tools.bench_table", "--readme", str(readme), "--bench-dir", str(bench)],
+                   check=True, capture_output=True, timeout=60)
+    text = readme.read_text()
+    assert "old table" not in text and text.startswith("intro\n") and text.endswith("after\n")
+    row = next(line for line in text.splitlines() if "`sim_realtime_factor`" in line)
+    assert "| 21.25 | 17.5 – 21.25 | >= 15 |" in row
+    assert "| n/a | n/a |" in next(line for line in text.splitlines() if "`lcm_roundtrip_ms_p50`" in line)
+
+
+def test_missing_markers_say_what_to_add(tmp_path):
+    bench = _bench_dir(tmp_path, [{"sim_realtime_factor": 17.5}])
+    readme = tmp_path / "README.md"
+    readme.write_text("no markers here\n")
+    with pytest.raises(SystemExit, match="markers"):
+        bench_table.run(str(readme), str(bench))
