@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from common.timing import ADAPTER_PERIOD_S
 from adapter.adapter_stats import AdapterStats
 from adapter.answering import AnswerSchedule, Arrival, HistoryBuffer
 from adapter.lcm_bridge import (REPEATED_STATE_FLAG, AdapterLink, OperatorSample, RobotStateSample, StatusReport,
@@ -34,11 +35,14 @@ MS_PER_S = 1000.0
 IDLE_WAIT_S = 0.1  # longest select wait, so stop requests are seen promptly
 
 
+PERIOD_TOLERANCE_S = 1e-9  # policy and loop periods closer than this are the same
+
+
 @dataclass(frozen=True)
 class AdapterLoopConfig:
     """Timing of the adapter process (section ``adapter_process`` of a link profile)."""
 
-    period_s: float = 0.02  # one tape per this much robot time; also each tape step's length
+    period_s: float = ADAPTER_PERIOD_S  # one tape per this much robot time; also each tape step's length
     history_s: float = 0.4  # robot time of recent states kept for the observation (MLP histories up to H = 39)
     robot_rate_hz: float = 500.0  # state rate, to size the history
     restart_gap_s: float = 1.0  # a jump back in robot time larger than this is a robot restart
@@ -54,6 +58,11 @@ class AdapterLoop:
                  sync_operator: bool = False, stop_requested: Callable[[], bool] = lambda: False,
                  log: Callable[[str], None] = print,
                  shield: Callable[[], ContextManager[None]] = contextlib.nullcontext):
+        policy_period_s = getattr(policy, "period_s", config.period_s)
+        if abs(policy_period_s - config.period_s) > PERIOD_TOLERANCE_S:
+            raise ValueError(f"the policy steps at {policy_period_s} s but the adapter loop answers every "
+                             f"{config.period_s} s; set adapter_process.period_s in the link profile to the "
+                             f"policy's period (its DMDc model was fitted at that step)")
         self.policy, self.config, self.sync_operator = policy, config, sync_operator
         self._shield = shield  # wraps each policy call (signals held back while native solvers run)
         self._stop_requested, self._log = stop_requested, log

@@ -15,22 +15,17 @@ import argparse
 import functools
 import logging
 import sys
-import traceback
 
 import yaml
 
-from robot_sim.typed_config import ConfigError
-from tools.lcm_url import add_lcm_url_argument, multicast_self_test, resolve_lcm_url
-from tools.link_profile import load_profile, with_receive_buffer
-from tools.stop_flag import StopFlag, limit_native_threads
+from common.lcm_url import add_lcm_url_argument
+from common.link_profile import load_profile
+from common.process_main import (EXIT_OK, EXIT_RUN_FAILED, EXIT_STARTUP_FAILED, checked_url, installed_stop_flag,
+                                 run_loop, say)
+from common.stop_flag import limit_native_threads
+from common.typed_config import ConfigError
 
-EXIT_OK, EXIT_STARTUP_FAILED, EXIT_RUN_FAILED = 0, 2, 3
 PROFILE_SECTION = "adapter_process"
-
-
-def _say(text: str) -> None:
-    """One line of process output, flushed (the launcher shows it live)."""
-    print(text, flush=True)
 
 
 def _policy_config(path: str | None) -> dict:
@@ -57,29 +52,21 @@ def run(*, policy: str, lcm_url: str | None, policy_config: str | None = None, p
         config = link_profile.section(PROFILE_SECTION, AdapterLoopConfig)
         chosen = make_policy(policy, _policy_config(policy_config))
     except (ConfigError, OSError, ValueError, yaml.YAMLError) as error:
-        _say(f"adapter: configuration error: {error}")
+        say(f"adapter: configuration error: {error}")
         return EXIT_STARTUP_FAILED
-    url = with_receive_buffer(resolve_lcm_url(lcm_url, link_profile.lcm_url), config.receive_buffer_bytes)
-    ok, message = multicast_self_test(url)
-    if not ok:
-        _say(message)
+    url = checked_url(lcm_url, link_profile.lcm_url, config.receive_buffer_bytes)
+    if url is None:
         return EXIT_STARTUP_FAILED
-    stop = StopFlag()
-    stop.install()
-    loop = AdapterLoop(chosen, functools.partial(AdapterLink, url), config, sync_operator=sync_operator,
-                       stop_requested=stop, log=_say, shield=stop.deferred)
-    _say(f"adapter: policy {policy}, LCM {url}; waiting for robot states")
+    stop = installed_stop_flag()
     try:
-        stats = loop.run(duration_s)
-    except Exception:  # noqa: BLE001 - report any failure of the run with its traceback, then exit non-zero
-        _say("adapter: error during the run:\n" + traceback.format_exc())
-        return EXIT_RUN_FAILED
-    finally:
-        loop.link.close()
-    if stop():
-        _say(f"adapter: stopped by {stop.signal_name}")
-    _say(stats.report())
-    return EXIT_OK
+        loop = AdapterLoop(chosen, functools.partial(AdapterLink, url), config, sync_operator=sync_operator,
+                           stop_requested=stop, log=say, shield=stop.deferred)
+    except ValueError as error:
+        say(f"adapter: configuration error: {error}")
+        return EXIT_STARTUP_FAILED
+    say(f"adapter: policy {policy}, LCM {url}; waiting for robot states")
+    stats = run_loop("adapter", loop, duration_s, stop, lambda stats: stats.report())
+    return EXIT_RUN_FAILED if stats is None else EXIT_OK
 
 
 def build_parser() -> argparse.ArgumentParser:

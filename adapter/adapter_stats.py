@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import collections
-import json
 from typing import Any
 
 import numpy as np
 
 from adapter.answering import AnswerSchedule, Arrival
+from common.summary import parse_summary as common_parse_summary, summary_line
 
 SUMMARY_JSON_PREFIX = "adapter summary json: "
 MS_PER_S = 1000.0
@@ -80,13 +80,9 @@ class AdapterStats:
         line = (f"adapter summary: {summary['ticks']} ticks, {summary['repeats']} repeats, {summary['restarts']} "
                 f"restarts, tick p50 {summary['tick_ms_p50']} ms, bad messages {summary.get('bad_total', 0)} "
                 f"{summary.get('bad_messages', {})}")
-        return line + "\n" + SUMMARY_JSON_PREFIX + json.dumps(summary, sort_keys=True)
+        return line + "\n" + summary_line(SUMMARY_JSON_PREFIX, summary)
 
 
 def parse_summary(text: str) -> dict[str, Any] | None:
     """The JSON summary in an adapter process's output, or None."""
-    for line in reversed(text.splitlines()):
-        index = line.find(SUMMARY_JSON_PREFIX)
-        if index >= 0:
-            return json.loads(line[index + len(SUMMARY_JSON_PREFIX):])
-    return None
+    return common_parse_summary(text, SUMMARY_JSON_PREFIX)

@@ -26,6 +26,7 @@ import osqp
 import scipy.linalg.lapack
 import scipy.sparse
 
+from common.timing import ADAPTER_PERIOD_S
 from adapter.delay_embedding import ERROR_DIM
 from adapter.dmdc import DmdcModel
 
@@ -47,7 +48,7 @@ class MpcConfig:
     """Weights, horizon, bounds and solver tolerances of the DMDc-MPC."""
 
     horizon_steps: int = 10  # H_mpc, tape length in adapter steps
-    step_s: float = 0.02  # duration of one step (the 50 Hz adapter period), s
+    step_s: float = ADAPTER_PERIOD_S  # duration of one step (the 50 Hz adapter period), s
     error_weight: tuple[float, float, float] = (1.0, 1.0, 1.0)  # Q diagonal on e: 1/(rad/s)^2, 1/(m/s)^2, 1/(m/s)^2
     weight_all_delays: bool = False  # False: Q weighs only the newest error block of z (each e counted once)
     offset_weight: tuple[float, float, float] = (0.1, 0.1, 0.1)  # R diagonal: 1/(rad/s)^2, 1/(m/s)^2, 1/(m/s)^2

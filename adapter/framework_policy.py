@@ -34,13 +34,12 @@ from adapter.policy import (COMMAND_SIZE, AdapterMode, Observation, PolicyOutput
 from adapter.rls import RecursiveLeastSquares, RlsConfig
 from adapter.safety import AdapterSafety, SafetyFault
 from adapter.steady_state_mlp import MlpNumpy, load_mlp
-from robot_sim.typed_config import from_mapping
+from common.timing import ROBOT_RATE_HZ
+from common.typed_config import from_mapping
 
 MODELS_DIR = pathlib.Path(__file__).resolve().parent / "models"
-ROBOT_RATE_HZ = 500.0
 MLP_RATE_HZ = 100.0
 DEFAULT_DELAYS = 10  # N_e when no DMDc model is loaded (estimate-only policy)
-ADAPTER_PERIOD_S = 0.02  # one tick per 20 ms of robot time
 TIME_TOLERANCE_S = 1e-4  # robot time stamps closer than this are the same instant
 GUARD_FLAGS = {GuardReason.SETTLING: StatusFlag.GUARD_SETTLING, GuardReason.CHATTER: StatusFlag.GUARD_CHATTER,
                GuardReason.ERROR_GROWTH: StatusFlag.GUARD_ERROR_GROWTH, GuardReason.ATTITUDE: StatusFlag.GUARD_ATTITUDE,
@@ -80,7 +79,8 @@ class FrameworkPolicy:
         self.embedding = DelayEmbedding(n_delays, COMMAND_SIZE)
         self.window = HistoryWindow(self.history_steps)
         self.stride = int(round(ROBOT_RATE_HZ / MLP_RATE_HZ))
-        self.period_states = int(round(ROBOT_RATE_HZ * ADAPTER_PERIOD_S))
+        self.period_s = config.mpc.step_s  # the adapter period the DMDc model steps at
+        self.period_states = int(round(ROBOT_RATE_HZ * self.period_s))
         self.safety = AdapterSafety({"error": config.max_error})
         self.guard = HarmGuard(config.harm_guard, np.asarray(config.mpc.max_offset), config.mpc.step_s)
         self.reset()
@@ -208,7 +208,7 @@ class FrameworkPolicy:
     def _check_period(self, now_s: float) -> None:
         """Forget the last transition when this tick does not follow it by one adapter period."""
         previous, self.previous_time_s = self.previous_time_s, now_s
-        if previous is None or abs(now_s - previous - ADAPTER_PERIOD_S) > TIME_TOLERANCE_S:
+        if previous is None or abs(now_s - previous - self.period_s) > TIME_TOLERANCE_S:
             self.previous_z = None
             if previous is not None:
                 self.embedding.reset()  # z would span a gap in time

@@ -27,7 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-ROBOT_RATE_HZ = 500.0  # rate of the velocity history, Hz
+from common.timing import ROBOT_RATE_HZ  # rate of the velocity history, Hz
+
 
 
 class GuardReason(enum.IntFlag):

@@ -17,7 +17,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from robot_sim.typed_config import from_mapping
+from common.typed_config import from_mapping
 
 COMMAND_SIZE = 3  # [omega_z rad/s, v_x m/s, v_y m/s]
 NUM_LEGS = 4  # FR, FL, HR, HL

@@ -178,6 +178,19 @@ class LinearKFEstimator:
         self._P[:] = self._config.initial_covariance * np.eye(BLOCK_STATES)
 
     @property
+    def config(self) -> EstimatorConfig:
+        """The filter's noise and timing."""
+        return self._config
+
+    def state_rows(self) -> np.ndarray:
+        """(6, 3) copy of the state: rows p_body, v_body, then the four feet; columns x, y, z (world)."""
+        return self._X_axes.T.copy()
+
+    def compiled_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """The arrays a compiled twin updates in place: X (4, 6) and the prior input (2, 42) holding P."""
+        return self._X, self._prior_input
+
+    @property
     def position(self) -> np.ndarray:
         """(3,) m, body CoM in the world frame."""
         return self._X_axes[:, POSITION].copy()
@@ -211,7 +224,7 @@ class LinearKFEstimator:
         """
         arrays = (R_wb, omega_body, accel_world, foot_rel_body, foot_vel_rel_body, contact_phase)
         R_wb, omega_body, accel_world, *_, contact_phase = self._inputs.load(arrays)
-        self._step(R_wb, omega_body, accel_world, self._feet_input, contact_phase)
+        self.step_checked(R_wb, omega_body, accel_world, self._feet_input, contact_phase)
 
     def _set_noise(self, contact_phase: np.ndarray) -> tuple[list[float], list[float]]:
         """Write this tick's noise scales (trust law); return fused-velocity weights and 1 - trust."""
@@ -222,9 +235,9 @@ class LinearKFEstimator:
         self._noise_scales[:] = suspicion + [config.foot_sensor_noise_velocity / information]
         return [t / (s * information) for t, s in zip(trust, suspicion)], [1.0 - t for t in trust]
 
-    def _step(self, R_wb: np.ndarray, omega_body: np.ndarray, accel_world: np.ndarray,
-              feet_body: np.ndarray, contact_phase: np.ndarray) -> None:
-        """Update from checked inputs; feet_body (8, 3) stacks foot positions and foot velocities."""
+    def step_checked(self, R_wb: np.ndarray, omega_body: np.ndarray, accel_world: np.ndarray,
+                     feet_body: np.ndarray, contact_phase: np.ndarray) -> None:
+        """Update from inputs already checked; feet_body (8, 3) stacks foot positions and foot velocities."""
         velocity_weights, distrust = self._set_noise(contact_phase)
         np.matmul(self._prior_input[:, None], self._prior_map, out=self._prior_output[:, None])
         # Predict the state: p += dt v, v += dt a, feet constant.
@@ -286,8 +299,8 @@ class StateEstimator:
         arrays = (imu_quat, gyro, accel, foot_rel_body, foot_vel_rel_body, contact_phase)
         quat, gyro, accel, *_, contact_phase = self._inputs.load(arrays)
         R_wb, rpy, quat, omega_body, omega_world, accel_world = self.orientation.step_checked(quat, gyro, accel)
-        self.kf._step(R_wb, omega_body, accel_world, self._feet_input, contact_phase)
-        state = self.kf._X_axes.T.copy()  # rows p_body, v_body, feet
+        self.kf.step_checked(R_wb, omega_body, accel_world, self._feet_input, contact_phase)
+        state = self.kf.state_rows()
         velocity = state[VELOCITY]
         return StateEstimate(state[POSITION], velocity, velocity.dot(R_wb), rpy, omega_body, omega_world,
                              quat, R_wb, accel_world, state[FEET])

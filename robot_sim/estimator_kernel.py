@@ -199,7 +199,7 @@ def _prior(P_flat, suspicion, fused_variance, vertical, params, P_prior, CP, S):
 
 @njit(cache=True)
 def kf_update(X, prior_input, R, omega_body, accel_world, contact, phase, params):
-    """One predict/correct step of the linear KF on the reference filter's arrays (LinearKFEstimator._step).
+    """One predict/correct step of the linear KF on the reference filter's arrays (LinearKFEstimator.step_checked).
 
     X (4, 6) rows x, y, z, 0; prior_input (2, 42) = [vec P, noise scales, 1] per block; contact (4, 6)
     foot positions and velocities relative to the trunk; params = [dt, trust window, high suspect
@@ -307,7 +307,8 @@ class CompiledEstimator:
 
     def __init__(self, kf: LinearKFEstimator, geometry: LegGeometry, hip_positions: np.ndarray, foot_radius_m: float):
         self.kf = kf
-        config = kf._config
+        self._X, self._prior_input = kf.compiled_arrays()
+        config = kf.config
         side = [-1.0, 1.0, -1.0, 1.0]
         self._geometry = np.array([geometry.abad_link_m + geometry.knee_y_offset_m, geometry.thigh_m,
                                    geometry.shank_m, foot_radius_m, *side])
@@ -331,9 +332,8 @@ class CompiledEstimator:
     def update(self, sensordata: np.ndarray, imu_addresses: np.ndarray, noise: np.ndarray, noise_bounds: np.ndarray,
                q: np.ndarray, qd: np.ndarray, phase: np.ndarray) -> StateEstimate:
         """Estimate from the raw sensor buffer, the IMU noise draw (9 in [-1, 1]) and the encoders (12,)."""
-        kf = self.kf
         ok = estimator_tick(sensordata, imu_addresses, noise, noise_bounds, q, qd, self._geometry, self._hips,
-                            self._half_yaw, kf._X, kf._prior_input, self._kf_params, phase, self.imu,
+                            self._half_yaw, self._X, self._prior_input, self._kf_params, phase, self.imu,
                             self.legs, self.contact, self._estimate)
         if not ok:
             raise ValueError(f"IMU or encoder reading is not finite: imu {self.imu.tolist()}, q {q.tolist()}, "

@@ -1,8 +1,10 @@
 """The MuJoCo plant: the robot's body, motors and sensors, stepped at the physics rate.
 
-This is the only module that reads MuJoCo state. The controller side receives `SensorReadings`
-(IMU and encoders, with noise) and nothing else; `GroundTruth` exists for tests, plots and the
-debug channel.
+Inside `robot_sim/` this is the only module that touches MuJoCo's model and data: the simulation
+steps it, reads sensors (`SensorReadings`, or the raw sensor buffer and encoder views the
+compiled estimator reads) and asks it for the fall check's trunk pose and contacts. `GroundTruth`
+and `disturbance()` exist for tests, plots and the debug channel; offscreen renderers in `tools/`
+take `model` and `data` from here.
 """
 
 from __future__ import annotations
@@ -88,7 +90,7 @@ class Plant:
         self._lookup_ids()
         self._cache_views()
         self._impulse_steps_left = 0
-        self._noise_bounds = np.repeat([imu.orientation_noise_rad, imu.gyro_noise_rps, imu.accel_noise_mps2], 3)
+        self.noise_bounds = np.repeat([imu.orientation_noise_rad, imu.gyro_noise_rps, imu.accel_noise_mps2], 3)
 
     def _lookup_ids(self) -> None:
         """Find every address by name once, so nothing indexes qpos by position."""
@@ -202,7 +204,7 @@ class Plant:
     def read_sensors(self) -> SensorReadings:
         """IMU and encoder readings with the configured noise."""
         cfg, sd = self.imu_config, self.data.sensordata
-        noise = self.rng.uniform(-1.0, 1.0, 9) * self._noise_bounds
+        noise = self.rng.uniform(-1.0, 1.0, 9) * self.noise_bounds
         quat = _quat_multiply(sd[self._quat_slice], _small_rotation(noise[0:3]))
         gyro = sd[self._gyro_slice] + noise[3:6]
         accel = sd[self._accel_slice] + noise[6:9]
@@ -225,6 +227,11 @@ class Plant:
         if cfg.encoder_speed_noise_rps:
             qd = qd + self.rng.normal(0.0, cfg.encoder_speed_noise_rps, qd.shape)
         return q, qd
+
+    def disturbance(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """External trunk force and torque (N, N m, world frame) and gravity (m/s^2) now, for the debug channel."""
+        wrench = self.data.xfrc_applied[self.trunk_id]
+        return wrench[:3].copy(), wrench[3:].copy(), self.model.opt.gravity.copy()
 
     def ground_truth(self) -> GroundTruth:
         """True trunk state and contacts, for tests, plots and the debug channel only."""

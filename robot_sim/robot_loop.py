@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from common.timing import ADAPTER_PERIOD_S
 from robot_sim.command_mux import VALIDATION_FAILURES, CommandMux, CommandMuxConfig, CommandTape, TapeOutcome
 from robot_sim.lcm_bridge import (ClockMode, OperatorCommand, RobotLink, ground_truth_message, mark_resent,
                                   state_flags, state_message)
@@ -46,7 +47,7 @@ ROUNDTRIP_PENDING_LIMIT = 50  # lockstep-point states remembered for the round-t
 class RobotLoopConfig:
     """Timing of the robot process loop (section ``robot_process`` of a link profile)."""
 
-    adapter_period_s: float = 0.02  # the adapter answers one state per period: lockstep points
+    adapter_period_s: float = ADAPTER_PERIOD_S  # the adapter answers one state per period: lockstep points
     lockstep_timeout_s: float = 0.1  # wait for an answer before resending the state
     # Lockstep only: poll without blocking this long before sleeping in select. Sleeping for every
     # answer costs this VM more than the poll (two-process lockstep 1.9x -> 2.5x real time when
@@ -257,6 +258,4 @@ def _whole_ticks(period_s: float, control_dt_s: float) -> int:
 
 def _disturbance(sim: Simulation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """External trunk force and torque (world frame) and gravity, from the simulator, for ground truth."""
-    plant = sim.plant
-    wrench = plant.data.xfrc_applied[plant.trunk_id]
-    return wrench[:3].copy(), wrench[3:].copy(), plant.model.opt.gravity.copy()
+    return sim.plant.disturbance()

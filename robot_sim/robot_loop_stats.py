@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from common.summary import parse_summary as common_parse_summary, summary_line
 from robot_sim.command_mux import CommandMux, MuxOutput, TapeOutcome
 from robot_sim.pacing import PacingStats
 from robot_sim.simulation import RobotState
@@ -106,7 +106,7 @@ class LoopStats:
             f"  tapes accepted {summary['tapes_accepted']}, rejected {summary['tape_rejections']}, expirations "
             f"{summary['tape_expirations']}; bad messages {summary['bad_total']} {summary['bad_messages']}",
             f"  {'FELL: ' + str(summary['fall_reason']) if summary['fell'] else 'walked without falling'}",
-            SUMMARY_JSON_PREFIX + json.dumps(summary, sort_keys=True),
+            summary_line(SUMMARY_JSON_PREFIX, summary),
         ]
         return "\n".join(lines)
 
@@ -123,8 +123,4 @@ def progress_line(state: RobotState, playback: MuxOutput) -> str:
 
 def parse_summary(text: str) -> dict[str, Any] | None:
     """The JSON summary in a robot process's output, or None."""
-    for line in reversed(text.splitlines()):
-        index = line.find(SUMMARY_JSON_PREFIX)
-        if index >= 0:
-            return json.loads(line[index + len(SUMMARY_JSON_PREFIX):])
-    return None
+    return common_parse_summary(text, SUMMARY_JSON_PREFIX)

@@ -18,19 +18,15 @@ import logging
 import sys
 import traceback
 
-from robot_sim.typed_config import ConfigError
-from tools.lcm_url import add_lcm_url_argument, multicast_self_test, resolve_lcm_url
-from tools.link_profile import load_profile, with_receive_buffer
-from tools.stop_flag import StopFlag, limit_native_threads
+from common.lcm_url import add_lcm_url_argument
+from common.link_profile import load_profile
+from common.process_main import (EXIT_FELL, EXIT_OK, EXIT_RUN_FAILED, EXIT_STARTUP_FAILED, checked_url,
+                                 installed_stop_flag, run_loop, say)
+from common.stop_flag import limit_native_threads
+from common.typed_config import ConfigError
 
-EXIT_WALKED, EXIT_FELL, EXIT_STARTUP_FAILED, EXIT_RUN_FAILED = 0, 1, 2, 3
 MODES = ("realtime", "fast", "lockstep")  # names of lcm_bridge.ClockMode members, lower case
 PROFILE_SECTION = "robot_process"
-
-
-def _say(text: str) -> None:
-    """One line of process output, flushed (the launcher shows it live)."""
-    print(text, flush=True)
 
 
 def run(*, scenario: str | None, seed: int, mode: str, duration_s: float, lcm_url: str | None,
@@ -47,36 +43,25 @@ def run(*, scenario: str | None, seed: int, mode: str, duration_s: float, lcm_ur
         loop_config = link_profile.section(PROFILE_SECTION, RobotLoopConfig)
         sim = build_simulation(load_scenario(scenario), seed)
     except (ConfigError, OSError) as error:
-        _say(f"robot: configuration error: {error}")
+        say(f"robot: configuration error: {error}")
         return EXIT_STARTUP_FAILED
     except Exception:  # noqa: BLE001 - a simulation that cannot be built is a start-up failure, with its traceback
-        _say("robot: could not build the simulation:\n" + traceback.format_exc())
+        say("robot: could not build the simulation:\n" + traceback.format_exc())
         return EXIT_STARTUP_FAILED
     clock_mode = ClockMode[mode.upper()]
-    url = resolve_lcm_url(lcm_url, link_profile.lcm_url)
-    if clock_mode is not ClockMode.REALTIME:
-        url = with_receive_buffer(url, loop_config.receive_buffer_bytes)
-    ok, message = multicast_self_test(url)
-    if not ok:
-        _say(message)
+    buffer = None if clock_mode is ClockMode.REALTIME else loop_config.receive_buffer_bytes
+    url = checked_url(lcm_url, link_profile.lcm_url, buffer)
+    if url is None:
         return EXIT_STARTUP_FAILED
-    stop = StopFlag()
-    stop.install()
+    stop = installed_stop_flag()
     sim.reset()
-    _say(f"robot: stood up; {mode} mode, {duration_s:g} s, seed {seed}, LCM {url}")
+    say(f"robot: stood up; {mode} mode, {duration_s:g} s, seed {seed}, LCM {url}")
     loop = RobotLoop(sim, functools.partial(RobotLink, url), clock_mode, loop_config, ground_truth=ground_truth,
-                     sync_operator=sync_operator, stop_requested=stop, log=_say, shield=stop.deferred)
-    try:
-        stats = loop.run(duration_s)
-    except Exception:  # noqa: BLE001 - report any failure of the run with its traceback, then exit non-zero
-        _say("robot: error during the run:\n" + traceback.format_exc())
+                     sync_operator=sync_operator, stop_requested=stop, log=say, shield=stop.deferred)
+    stats = run_loop("robot", loop, duration_s, stop, lambda stats: stats.report(mode))
+    if stats is None:
         return EXIT_RUN_FAILED
-    finally:
-        loop.link.close()
-    if stop():
-        _say(f"robot: stopped by {stop.signal_name}")
-    _say(stats.report(mode))
-    return EXIT_FELL if stats.fell else EXIT_WALKED
+    return EXIT_FELL if stats.fell else EXIT_OK
 
 
 def build_parser() -> argparse.ArgumentParser:

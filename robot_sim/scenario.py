@@ -17,7 +17,7 @@ from robot_sim.locomotion import LocomotionConfig
 from robot_sim.plant import ImuConfig
 from robot_sim.robot_config import RobotConfig
 from robot_sim.standup import FallConfig, StandUpConfig
-from robot_sim.typed_config import from_mapping, read_yaml_mapping
+from common.typed_config import from_mapping, read_yaml_mapping
 
 CONFIG_DIR = pathlib.Path(__file__).resolve().parent.parent / "config"
 BASE_FILES = {"robot": "robot.yaml", "estimator": "estimator.yaml", "locomotion": "controller.yaml"}

@@ -35,7 +35,7 @@ for _constant in (_STAND_UP_PHASES, _NO_DELTA):
 
 
 class RobotStatus(enum.IntEnum):
-    """What the robot is doing; values match the wire status field."""
+    """What the robot is doing (the wire numbers these differently: `lcm_bridge.wire_status` maps them)."""
 
     OK = 0
     STANDING_UP = 1
@@ -180,7 +180,7 @@ class Simulation:
         q, qd = self.plant.encoders()
         phase = _STAND_UP_PHASES if standing_up else self.locomotion.gait.stance_progress()
         compiled = self.compiled
-        estimate = compiled.update(self.plant.sensordata_view, self.plant.imu_addresses, noise, self.plant._noise_bounds,
+        estimate = compiled.update(self.plant.sensordata_view, self.plant.imu_addresses, noise, self.plant.noise_bounds,
                                    q, qd, phase)
         total = command + delta
         if standing_up:

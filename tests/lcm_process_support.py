@@ -18,9 +18,9 @@ import pytest
 from lcm_types import channels, wire
 from lcm_types.cheetah_lcm import robot_state_t
 from lcm_types.receiving import handle_pending
-from tools.lcm_url import multicast_self_test
+from common.lcm_url import multicast_self_test
 from tools.process_group import ProcessGroup, python_module
-from tools.stop_flag import SINGLE_THREAD_ENVIRONMENT
+from common.stop_flag import SINGLE_THREAD_ENVIRONMENT
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parent.parent
 MULTICAST_GROUP = "239.255.76.67"

@@ -14,7 +14,7 @@ from adapter.policy import (Observation, OperatorSwitches, Policy, PolicyOutput,
                             register_policy)
 from lcm_types import channels
 from lcm_types.cheetah_lcm import adapter_status_t, command_tape_t, robot_state_t
-from robot_sim.typed_config import ConfigError
+from common.typed_config import ConfigError
 
 TICK_US = 2000
 PERIOD_US = 20_000

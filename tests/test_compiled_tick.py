@@ -62,7 +62,8 @@ def test_compiled_estimator_matches_the_reference_filter_on_random_inputs():
         quat = rng.normal(size=4)
         sensordata[:4], sensordata[4:] = quat / np.linalg.norm(quat), rng.normal(size=6)
         noise, phase = rng.uniform(-1.0, 1.0, 9), rng.uniform(0.0, 1.0, 4) * (rng.random(4) < 0.7)
-        compiled.kf._X[:], compiled.kf._prior_input[:] = reference_kf._X, reference_kf._prior_input
+        for mine, theirs in zip(compiled.kf.compiled_arrays(), reference_kf.compiled_arrays()):
+            mine[:] = theirs
         estimate = compiled.update(sensordata, np.array([0, 4, 7]), noise, np.full(9, 0.01), q, qd, phase)
         imu_quat, gyro, accel = compiled.imu[:4], compiled.imu[4:7], compiled.imu[7:10]
         foot_leg, jacobian = foot_position_and_jacobian(geometry, q.reshape(4, 3))
@@ -76,7 +77,8 @@ def test_compiled_estimator_matches_the_reference_filter_on_random_inputs():
         reference_kf.update(estimate.R_wb, gyro, estimate.accel_world, rel, vel, phase)
         np.testing.assert_allclose(estimate.position, reference_kf.position, rtol=0, atol=1e-10)
         np.testing.assert_allclose(estimate.velocity_world, reference_kf.velocity_world, rtol=0, atol=1e-10)
-        np.testing.assert_allclose(compiled.kf._prior_input, reference_kf._prior_input, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(compiled.kf.compiled_arrays()[1], reference_kf.compiled_arrays()[1], rtol=1e-9,
+                                   atol=1e-12)
 
 
 def test_compiled_leg_side_matches_the_reference_leg_command():
@@ -86,7 +88,7 @@ def test_compiled_leg_side_matches_the_reference_leg_command():
     locomotion = sim.locomotion
     q, qd = sim.plant.encoders()
     estimate = sim.compiled.update(sim.plant.sensordata_view, sim.plant.imu_addresses, np.zeros(9),
-                                   sim.plant._noise_bounds, q, qd, locomotion.gait.stance_progress())
+                                   sim.plant.noise_bounds, q, qd, locomotion.gait.stance_progress())
     fields = ("v_des", "position_des", "forces_world", "swing_start", "was_stance", "attitude_integral", "footholds")
     legs, saved, tick = sim.compiled.legs.copy(), {name: copy.deepcopy(getattr(locomotion, name)) for name in fields}, \
         (locomotion.tick, locomotion.gait.tick)
@@ -124,7 +126,7 @@ def test_a_non_finite_sensor_reading_is_refused_by_the_compiled_estimator():
     sensordata = np.array([1.0, 0, 0, 0, 0, 0, 0, 0, 0, 9.81])
     q = np.zeros(12)
     q[4] = np.nan
-    before = compiled.kf._X.copy()
+    before = compiled.kf.state_rows()
     with pytest.raises(ValueError, match="not finite"):
         compiled.update(sensordata, np.array([0, 4, 7]), np.zeros(9), np.zeros(9), q, np.zeros(12), np.zeros(4))
-    np.testing.assert_array_equal(compiled.kf._X, before)
+    np.testing.assert_array_equal(compiled.kf.state_rows(), before)

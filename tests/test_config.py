@@ -3,7 +3,7 @@
 import pytest
 
 from robot_sim.scenario import ScenarioConfig, load_scenario
-from robot_sim.typed_config import ConfigError, load_yaml
+from common.typed_config import ConfigError, load_yaml
 
 
 def test_base_configs_load_to_the_published_defaults():

@@ -10,7 +10,7 @@ import pytest
 from robot_sim.constants import GRAVITY_MPS2, NUM_LEGS
 from robot_sim.estimator import EstimatorConfig, LinearKFEstimator, StateEstimator, contact_trust
 from robot_sim.orientation import OrientationEstimator, quat_to_rotation, rotation_to_rpy
-from robot_sim.typed_config import from_mapping
+from common.typed_config import from_mapping
 
 DT_S = 0.002
 # Foot positions relative to the body CoM (m, body frame) near the stand pose, leg order FR, FL, HR, HL.

@@ -8,7 +8,7 @@ import sys
 
 import yaml
 
-from tools import lcm_url
+from common import lcm_url
 
 REPO_ROOT = pathlib.Path(lcm_url.__file__).resolve().parent.parent
 LOCAL_URL = "udpm://239.255.76.67:7667?ttl=0"
@@ -48,7 +48,7 @@ def test_local_multicast_result_is_reported() -> None:
 
 def test_tool_runs_as_subprocess() -> None:
     result = subprocess.run(
-        [sys.executable, "-m", "tools.lcm_url", "--lcm-url", "memq://"],
+        [sys.executable, "-m", "common.lcm_url", "--lcm-url", "memq://"],
         cwd=REPO_ROOT, capture_output=True, text=True, timeout=30,
     )
     assert result.returncode == 0 and "memq://" in result.stdout

@@ -9,9 +9,9 @@ import pytest
 
 from adapter.adapter_loop import AdapterLoopConfig
 from robot_sim.robot_loop import RobotLoopConfig
-from robot_sim.typed_config import ConfigError
-from tools.lcm_url import url_ttl
-from tools.link_profile import load_profile, with_receive_buffer
+from common.typed_config import ConfigError
+from common.lcm_url import url_ttl
+from common.link_profile import load_profile, with_receive_buffer
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parent.parent
 REAL_ROBOT_PROFILE = REPO_ROOT / "config" / "real_robot.yaml"

@@ -16,7 +16,7 @@ import pytest
 from lcm_types import channels
 from lcm_types.cheetah_lcm import command_tape_t, robot_state_t
 from tools import gen_lcm_types, log_to_arrays
-from tools.lcm_url import multicast_self_test
+from common.lcm_url import multicast_self_test
 
 LOCAL_URL = "udpm://239.255.76.67:7667?ttl=0"
 LOG_START_US = 1_700_000_000_000_000

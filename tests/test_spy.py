@@ -14,7 +14,7 @@ import pytest
 
 from lcm_types.cheetah_lcm import robot_state_t
 from tools import spy
-from tools.lcm_url import multicast_self_test
+from common.lcm_url import multicast_self_test
 
 REPO_ROOT = pathlib.Path(spy.__file__).resolve().parent.parent
 LOCAL_URL = "udpm://239.255.76.67:7667?ttl=0"

@@ -31,9 +31,9 @@ from adapter.adapter_stats import parse_summary as parse_adapter_summary
 from robot_sim.robot_loop_stats import parse_summary as parse_robot_summary
 from lcm_types.receiving import handle_pending
 from robot_sim.pacing import DeadlinePacer
-from tools.lcm_url import multicast_self_test
+from common.lcm_url import multicast_self_test
 from tools.process_group import ProcessGroup, python_module, wait_for_line
-from tools.stop_flag import SINGLE_THREAD_ENVIRONMENT
+from common.stop_flag import SINGLE_THREAD_ENVIRONMENT
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parent.parent
 TIMELINE = str(REPO_ROOT / "config" / "timelines" / "forward_1ms.yaml")

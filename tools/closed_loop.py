@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from common.timing import ADAPTER_PERIOD_S
 from adapter.answering import HistoryBuffer
 from adapter.policy import Observation, OperatorSwitches, Policy, PolicyOutput
 from robot_sim.command_mux import CommandMux, CommandMuxConfig, CommandTape
@@ -20,7 +21,6 @@ from robot_sim.recording import true_velocity_components
 from robot_sim.simulation import RobotStatus, Simulation
 
 ADAPTER_PERIOD_TICKS = 10  # 20 ms of 2 ms control ticks: 50 Hz
-ADAPTER_PERIOD_S = 0.02
 HISTORY_STATES = 200  # 0.4 s at 500 Hz, as the adapter process keeps (MLP histories up to H = 39)
 MICROSECONDS = 1_000_000
 

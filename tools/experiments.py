@@ -25,7 +25,8 @@ from adapter.policy import OperatorSwitches, make_policy
 from robot_sim.scenario import load_scenario
 from robot_sim.batch import SimulationCache
 from tools import parallel
-from tools.closed_loop import ADAPTER_PERIOD_S, CommandSchedule, constant_command, run_closed_loop
+from common.timing import ADAPTER_PERIOD_S
+from tools.closed_loop import CommandSchedule, constant_command, run_closed_loop
 
 RESULTS = pathlib.Path("results")
 KICK_TIMES_S = (5.0, 10.0, 15.0, 20.0)

@@ -27,7 +27,8 @@ from adapter.framework_policy import FrameworkConfig, FrameworkPolicy
 from robot_sim.scenario import load_scenario
 from robot_sim.batch import SimulationCache
 from tools import parallel
-from tools.closed_loop import ADAPTER_PERIOD_S, constant_command, run_closed_loop
+from common.timing import ADAPTER_PERIOD_S
+from tools.closed_loop import constant_command, run_closed_loop
 
 BASE_COMMANDS = (  # [wz rad/s, vx m/s, vy m/s], covering the training distribution's bulk
     (0.0, 0.0, 0.0), (0.0, 0.5, 0.0), (0.0, 1.0, 0.0), (0.0, -0.4, 0.0),

@@ -21,10 +21,10 @@ import pathlib
 import sys
 import time
 
-from tools.lcm_url import add_lcm_url_argument, multicast_self_test, resolve_lcm_url
-from tools.link_profile import load_profile
+from common.lcm_url import add_lcm_url_argument, multicast_self_test, resolve_lcm_url
+from common.link_profile import load_profile
 from tools.process_group import ProcessGroup, python_module
-from tools.stop_flag import SINGLE_THREAD_ENVIRONMENT, StopFlag
+from common.stop_flag import SINGLE_THREAD_ENVIRONMENT, StopFlag
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parent.parent
 POLL_S = 0.1

@@ -14,7 +14,7 @@ import shlex
 import sys
 
 from tools import gen_lcm_types
-from tools.lcm_url import add_lcm_url_argument, resolve_lcm_url
+from common.lcm_url import add_lcm_url_argument, resolve_lcm_url
 
 LCM_SPY_LAUNCHER = gen_lcm_types.LCM_WHEEL_ROOT / "bin" / "lcm-spy"
 

@@ -28,9 +28,9 @@ import yaml
 from lcm_types import channels
 from lcm_types.cheetah_lcm import robot_state_t, velocity_command_t
 from lcm_types.receiving import BadInputLog, handle_pending
-from tools.lcm_url import add_lcm_url_argument, multicast_self_test, resolve_lcm_url
-from tools.link_profile import DEFAULT_RECEIVE_BUFFER_BYTES, load_profile, with_receive_buffer
-from tools.stop_flag import StopFlag
+from common.lcm_url import add_lcm_url_argument, multicast_self_test, resolve_lcm_url
+from common.link_profile import DEFAULT_RECEIVE_BUFFER_BYTES, load_profile, with_receive_buffer
+from common.stop_flag import StopFlag
 
 KEEPALIVE_S = 0.1  # wall time between commands when no new robot state arrives
 PERIOD_US = 20_000  # one command per this much robot time (the adapter period)

@@ -20,7 +20,7 @@ from typing import Any, TextIO
 import lcm
 
 from lcm_types import wire
-from tools.lcm_url import add_lcm_url_argument, multicast_self_test, resolve_lcm_url
+from common.lcm_url import add_lcm_url_argument, multicast_self_test, resolve_lcm_url
 
 WINDOW_S = 2.0
 REFRESH_S = 1.0

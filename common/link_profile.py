@@ -15,7 +15,7 @@ import urllib.parse
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
-from robot_sim.typed_config import ConfigError, from_mapping, read_yaml_mapping
+from common.typed_config import ConfigError, from_mapping, read_yaml_mapping
 
 T = TypeVar("T")
 PROFILE_KEYS = frozenset({"description", "lcm_url", "robot_process", "adapter_process"})
