@@ -122,3 +122,17 @@ def test_loop_answers_every_tenth_state_and_repeats_without_advancing() -> None:
     assert tapes[-1].sequence == tapes[-2].sequence and tapes[-1].delta_u == tapes[-2].delta_u
     assert statuses[-1].flags & adapter_status_t.FLAG_REPEATED_STATE
     assert tapes[1].answers_utime == 20_000 and tapes[1].step_s == pytest.approx(0.02)
+
+
+def test_a_loop_period_the_policy_does_not_step_at_is_refused() -> None:
+    """A link profile that changes the adapter period would silently break the DMDc model's step."""
+    class FortyMillisecondPolicy:
+        period_s = 0.04
+
+        def reset(self) -> None:
+            pass
+
+    factory = lambda **callbacks: AdapterLink("memq://", lcm_handle=lcm.LCM("memq://"), **callbacks)  # noqa: E731
+    with pytest.raises(ValueError, match="policy steps at 0.04 s but the adapter loop answers every 0.02 s"):
+        AdapterLoop(FortyMillisecondPolicy(), factory, AdapterLoopConfig(), log=lambda _: None)
+    assert make_policy("mpc").period_s == AdapterLoopConfig().period_s
