@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import array
 import collections
 import json
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -15,7 +17,7 @@ MS_PER_S = 1000.0
 REJECTED_PREFIX = "rejected"
 
 
-def _percentile(values: list[float], percent: float) -> float | None:
+def _percentile(values: Sequence[float], percent: float) -> float | None:
     """Percentile, None when empty."""
     return float(np.percentile(values, percent)) if values else None
 
@@ -26,8 +28,9 @@ class AdapterStats:
     def __init__(self, period_s: float):
         self.period_s = period_s
         self.arrivals: collections.Counter[Arrival] = collections.Counter()
-        self.tick_ms: list[float] = []
-        self.period_ms: list[float] = []
+        # 8 bytes a value (a list of floats costs 32): a long run keeps every tick
+        self.tick_ms = array.array("d")
+        self.period_ms = array.array("d")
         self.overruns = 0
         self.operator_late = 0
         self.non_finite_tapes = 0

@@ -29,7 +29,7 @@ from adapter.dmdc_mpc import MpcConfig, MpcStatus, build_dmdc_mpc
 from adapter.harm_guard import GuardDecision, GuardReason, HarmGuard, HarmGuardConfig
 from adapter.mlp_finetune import FinetuneConfig, FinetunedSteadyStateEstimator
 from adapter.mlp_windows import HistoryWindow
-from adapter.policy import (COMMAND_SIZE, AdapterMode, Observation, PolicyOutput, PolicyStatus, StatusFlag,
+from adapter.policy import (COMMAND_SIZE, AdapterMode, FilterFigures, Observation, PolicyOutput, PolicyStatus, StatusFlag,
                             TapeSource)
 from adapter.rls import RecursiveLeastSquares, RlsConfig
 from adapter.safety import AdapterSafety, SafetyFault
@@ -151,7 +151,7 @@ class FrameworkPolicy:
             mode = AdapterMode.SAFETY_HOLD
         dmdc_gain = self.dmdc_filter.last_gain_norm if self.needs_dmdc else 0.0
         status = PolicyStatus(mode, flags, estimate.velocity, error, solve_ms, self.mlp.filter.last_gain_norm,
-                              dmdc_gain, reason)
+                              dmdc_gain, self._filter_figures(), reason)
         return PolicyOutput(tape, status, source)
 
     def _learn(self, observation: Observation, estimate, error: np.ndarray, mlp_on: bool, dmdc_on: bool,
@@ -213,12 +213,21 @@ class FrameworkPolicy:
             if previous is not None:
                 self.embedding.reset()  # z would span a gap in time
 
+    def _filter_figures(self) -> FilterFigures:
+        """Covariance traces and weight norms of the filters, for the status."""
+        mlp = self.mlp.filter
+        if not self.needs_dmdc:
+            return FilterFigures(mlp.covariance_trace, 0.0, mlp.weight_norm, 0.0)
+        dmdc = self.dmdc_filter
+        return FilterFigures(mlp.covariance_trace, dmdc.covariance_trace, mlp.weight_norm, dmdc.weight_norm)
+
     def _hold(self, mode: AdapterMode) -> PolicyOutput:
         """A zero tape while histories fill or the robot is not walking."""
         self.previous_z = None
         self.previous_time_s = None
         self.embedding.reset()
-        return PolicyOutput(np.zeros((self.config.mpc.horizon_steps, COMMAND_SIZE)), PolicyStatus(mode=mode))
+        status = PolicyStatus(mode=mode, filters=self._filter_figures())
+        return PolicyOutput(np.zeros((self.config.mpc.horizon_steps, COMMAND_SIZE)), status)
 
     def _freeze(self, fault: SafetyFault) -> PolicyOutput:
         """Zero tape, learning frozen for the rest of the run, and say why."""
@@ -226,7 +235,7 @@ class FrameworkPolicy:
         self.previous_z = None
         self.embedding.reset()
         status = PolicyStatus(mode=AdapterMode.SAFETY_HOLD, flags=fault.flag | StatusFlag.LEARNING_FROZEN,
-                              reason=fault.reason)
+                              filters=self._filter_figures(), reason=fault.reason)
         return PolicyOutput(np.zeros((self.config.mpc.horizon_steps, COMMAND_SIZE)), status)
 
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import lcm
 import numpy as np
 
+from adapter.policy import FilterFigures
 from lcm_types import channels
 from lcm_types.cheetah_lcm import adapter_status_t, command_tape_t, robot_state_t, velocity_command_t
 from lcm_types.receiving import REJECTED, BadInputLog, DecodingSubscriptions, handle_pending
@@ -72,6 +73,7 @@ class StatusReport:
     tick_time_ms: float
     mlp_gain_norm: float
     dmdc_gain_norm: float
+    filters: FilterFigures
     mode: int
     flags: int
     decode_errors: int
@@ -129,6 +131,10 @@ def encode_status(utime: int, sequence: int, report: StatusReport) -> bytes:
     message.error = _array(report.error).tolist()
     message.solve_time_ms, message.tick_time_ms = float(report.solve_time_ms), float(report.tick_time_ms)
     message.mlp_gain_norm, message.dmdc_gain_norm = float(report.mlp_gain_norm), float(report.dmdc_gain_norm)
+    filters = report.filters
+    message.mlp_covariance_trace = float(filters.mlp_covariance_trace)
+    message.dmdc_covariance_trace = float(filters.dmdc_covariance_trace)
+    message.mlp_weight_norm, message.dmdc_weight_norm = float(filters.mlp_weight_norm), float(filters.dmdc_weight_norm)
     message.mode, message.flags = int(report.mode), int(report.flags)
     message.decode_errors, message.rejected_messages = int(report.decode_errors), int(report.rejected_messages)
     message.sequence_gaps, message.deadline_overruns = int(report.sequence_gaps), int(report.deadline_overruns)

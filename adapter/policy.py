@@ -100,6 +100,16 @@ class Observation:
 
 
 @dataclass(frozen=True)
+class FilterFigures:
+    """Size of the finetuning filters' state: covariance traces and weight norms (zeros without filters)."""
+
+    mlp_covariance_trace: float = 0.0  # trace(P_MLP)
+    dmdc_covariance_trace: float = 0.0  # trace(P) of the DMDc filter
+    mlp_weight_norm: float = 0.0  # ||C||_F, the MLP last-layer correction
+    dmdc_weight_norm: float = 0.0  # ||[A B]||_F
+
+
+@dataclass(frozen=True)
 class PolicyStatus:
     """Health and learning values reported on adapter_status_t (zeros when a policy has none)."""
 
@@ -110,6 +120,7 @@ class PolicyStatus:
     solve_time_ms: float = 0.0  # time the policy measured for its solver, if it measured one
     mlp_gain_norm: float = 0.0
     dmdc_gain_norm: float = 0.0
+    filters: FilterFigures = field(default_factory=FilterFigures)  # size of the learned state
     reason: str = ""  # why tapes are held or faded, for logs (the flags carry it on the wire)
 
 

@@ -96,6 +96,16 @@ class RecursiveLeastSquares:
         return view
 
     @property
+    def covariance_trace(self) -> float:
+        """trace(P), bounded by ``max_covariance_trace``."""
+        return float(self._covariance.trace())
+
+    @property
+    def weight_norm(self) -> float:
+        """Frobenius norm of W."""
+        return float(np.sqrt(np.einsum("ij,ij->", self._weights, self._weights)))
+
+    @property
     def num_features(self) -> int:
         """p, the length of psi."""
         return self._weights.shape[0]

@@ -84,6 +84,7 @@ class RobotLoop:
         self._adapter_absent = False
         self._operator_absent = False
         self._published_at: collections.OrderedDict[int, float] = collections.OrderedDict()
+        self._roundtrips_reported = 0  # round trips already summarised in a progress line
 
     # ---- incoming -------------------------------------------------------------------------
     def _on_operator(self, command: OperatorCommand) -> None:
@@ -161,7 +162,9 @@ class RobotLoop:
         self.stats.count_tick(playback, state)
         every_us = round(self.config.report_every_s * MICROSECONDS_PER_SECOND)
         if every_us > 0 and self._now_us % every_us == 0:
-            self._log(progress_line(state, playback))
+            recent = self.stats.roundtrip_ms[self._roundtrips_reported:]
+            self._roundtrips_reported = len(self.stats.roundtrip_ms)
+            self._log(progress_line(state, playback, recent))
         return message
 
     def _after_tick(self, tick: int, message, pacer: DeadlinePacer) -> bool:

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import array
 import json
 from dataclasses import dataclass, field
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -14,9 +16,10 @@ from robot_sim.simulation import RobotState
 
 SUMMARY_JSON_PREFIX = "robot summary json: "
 MS_PER_S = 1000.0
+ROUNDTRIP_TAG = "roundtrip"  # progress-line tag of the recent state -> tape round trips
 
 
-def percentile_ms(values: list[float], percent: float) -> float | None:
+def percentile_ms(values: Sequence[float], percent: float) -> float | None:
     """Percentile of a list of milliseconds, None when empty."""
     return float(np.percentile(values, percent)) if values else None
 
@@ -42,7 +45,7 @@ class LoopStats:
     fell: bool = False
     fall_reason: str | None = None
     stopped_early: bool = False
-    roundtrip_ms: list[float] = field(default_factory=list)
+    roundtrip_ms: array.array = field(default_factory=lambda: array.array("d"))  # 8 bytes a value, kept all run
     pacing: PacingStats = field(default_factory=PacingStats)
     final_state: RobotState | None = None
     tapes_accepted: int = 0
@@ -111,14 +114,22 @@ class LoopStats:
         return "\n".join(lines)
 
 
-def progress_line(state: RobotState, playback: MuxOutput) -> str:
-    """One line on the robot's progress: time, executed command, body velocity, tape, status."""
+def progress_line(state: RobotState, playback: MuxOutput, roundtrip_ms: Sequence[float] = ()) -> str:
+    """One line on the robot's progress: time, command, body velocity, tape, status, recent round trips."""
     velocity = state.estimate.velocity_body
     tape = f"tape {playback.tape_sequence}" if playback.tape_playing else (
         "tape expired" if playback.tape_expired else "no tape")
     command = ", ".join(f"{value:+.2f}" for value in state.command_total)
     return (f"t={state.time_s:6.2f} s  u=[{command}]  v_body=[{velocity[0]:+.2f}, {velocity[1]:+.2f}]  {tape}  "
-            f"status={state.status.name}")
+            f"status={state.status.name}{_roundtrip_text(roundtrip_ms)}")
+
+
+def _roundtrip_text(roundtrip_ms: Sequence[float]) -> str:
+    """`` roundtrip p50 X p99 Y ms n N`` for the round trips since the last line, or nothing."""
+    if not len(roundtrip_ms):
+        return ""
+    p50, p99 = np.percentile(roundtrip_ms, (50, 99))
+    return f"  {ROUNDTRIP_TAG} p50 {p50:.3f} p99 {p99:.3f} ms n {len(roundtrip_ms)}"
 
 
 def parse_summary(text: str) -> dict[str, Any] | None:

@@ -13,11 +13,11 @@ class adapter_status_t(object):
     adapter tick (50 Hz). For monitoring and logs only: the robot does not act on it.
     """
 
-    __slots__ = ["utime", "sequence", "answers_sequence", "velocity_steady_state", "velocity_measured", "error", "solve_time_ms", "tick_time_ms", "mlp_gain_norm", "dmdc_gain_norm", "mode", "flags", "decode_errors", "rejected_messages", "sequence_gaps", "deadline_overruns"]
+    __slots__ = ["utime", "sequence", "answers_sequence", "velocity_steady_state", "velocity_measured", "error", "solve_time_ms", "tick_time_ms", "mlp_gain_norm", "dmdc_gain_norm", "mlp_covariance_trace", "dmdc_covariance_trace", "mlp_weight_norm", "dmdc_weight_norm", "mode", "flags", "decode_errors", "rejected_messages", "sequence_gaps", "deadline_overruns"]
 
-    __typenames__ = ["int64_t", "int64_t", "int64_t", "double", "double", "double", "double", "double", "double", "double", "int8_t", "int32_t", "int64_t", "int64_t", "int64_t", "int64_t"]
+    __typenames__ = ["int64_t", "int64_t", "int64_t", "double", "double", "double", "double", "double", "double", "double", "double", "double", "double", "double", "int8_t", "int32_t", "int64_t", "int64_t", "int64_t", "int64_t"]
 
-    __dimensions__ = [None, None, None, [3], [3], [3], None, None, None, None, None, None, None, None, None, None]
+    __dimensions__ = [None, None, None, [3], [3], [3], None, None, None, None, None, None, None, None, None, None, None, None, None, None]
 
     COMMAND_SIZE = 3
     COMMAND_YAW_RATE = 0
@@ -122,9 +122,33 @@ class adapter_status_t(object):
         LCM Type: double
         """
 
-        self.mode = 0
+        self.mlp_covariance_trace = 0.0
         """
         Euclidean norm of the DMDc filter Kalman gain K, dimensionless (0 when off)
+        LCM Type: double
+        """
+
+        self.dmdc_covariance_trace = 0.0
+        """
+        trace of the MLP filter covariance P_MLP (eq. 6; P0 = 100 I), filter units (0: no filter)
+        LCM Type: double
+        """
+
+        self.mlp_weight_norm = 0.0
+        """
+        trace of the DMDc filter covariance P (eq. 5; P0 = Z Z^T), filter units (0: no filter)
+        LCM Type: double
+        """
+
+        self.dmdc_weight_norm = 0.0
+        """
+        Frobenius norm of the MLP filter weights (last-layer correction C), m/s (0: no filter)
+        LCM Type: double
+        """
+
+        self.mode = 0
+        """
+        Frobenius norm of the DMDc filter weights W = [A B]^T, dimensionless (0: no filter)
         LCM Type: int8_t
         """
 
@@ -170,7 +194,7 @@ class adapter_status_t(object):
         buf.write(struct.pack('>3d', *self.velocity_steady_state[:3]))
         buf.write(struct.pack('>3d', *self.velocity_measured[:3]))
         buf.write(struct.pack('>3d', *self.error[:3]))
-        buf.write(struct.pack(">ddddbiqqqq", self.solve_time_ms, self.tick_time_ms, self.mlp_gain_norm, self.dmdc_gain_norm, self.mode, self.flags, self.decode_errors, self.rejected_messages, self.sequence_gaps, self.deadline_overruns))
+        buf.write(struct.pack(">ddddddddbiqqqq", self.solve_time_ms, self.tick_time_ms, self.mlp_gain_norm, self.dmdc_gain_norm, self.mlp_covariance_trace, self.dmdc_covariance_trace, self.mlp_weight_norm, self.dmdc_weight_norm, self.mode, self.flags, self.decode_errors, self.rejected_messages, self.sequence_gaps, self.deadline_overruns))
 
     @staticmethod
     def decode(data: bytes):
@@ -189,13 +213,13 @@ class adapter_status_t(object):
         self.velocity_steady_state = struct.unpack('>3d', buf.read(24))
         self.velocity_measured = struct.unpack('>3d', buf.read(24))
         self.error = struct.unpack('>3d', buf.read(24))
-        self.solve_time_ms, self.tick_time_ms, self.mlp_gain_norm, self.dmdc_gain_norm, self.mode, self.flags, self.decode_errors, self.rejected_messages, self.sequence_gaps, self.deadline_overruns = struct.unpack(">ddddbiqqqq", buf.read(69))
+        self.solve_time_ms, self.tick_time_ms, self.mlp_gain_norm, self.dmdc_gain_norm, self.mlp_covariance_trace, self.dmdc_covariance_trace, self.mlp_weight_norm, self.dmdc_weight_norm, self.mode, self.flags, self.decode_errors, self.rejected_messages, self.sequence_gaps, self.deadline_overruns = struct.unpack(">ddddddddbiqqqq", buf.read(101))
         return self
 
     @staticmethod
     def _get_hash_recursive(parents):
         if adapter_status_t in parents: return 0
-        tmphash = (0x70a1628c5e27314d) & 0xffffffffffffffff
+        tmphash = (0x6e843ebe21805347) & 0xffffffffffffffff
         tmphash  = (((tmphash<<1)&0xffffffffffffffff) + (tmphash>>63)) & 0xffffffffffffffff
         return tmphash
     _packed_fingerprint = None
