@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 
-.PHONY: setup test bench demo watch walk-check models experiments tables clean
+.PHONY: setup test bench soak demo watch walk-check models experiments tables clean
 
 setup: $(STAMP)
 
@@ -31,6 +31,10 @@ test: setup
 ## Benchmarks: print figures and write bench/results.json.
 bench: setup
 	$(PY) -m tools.bench --out bench/results.json
+
+## Soak: 60 minutes of robot time, lockstep, mpc+finetune, the paper's disturbances; results/soak.json and .png.
+soak: setup
+	$(PY) -m tools.soak --minutes 60
 
 walk-check: setup
 	$(PY) -m tools.walk_check --episodes 100 --seed 0

@@ -63,6 +63,8 @@ def test_covariance_stays_bounded_and_symmetric_under_unexciting_data():
     assert np.array_equal(covariance, covariance.T)
     assert np.min(np.linalg.eigvalsh(covariance)) > 0.0
     assert np.all(np.isfinite(rls.weights))
+    assert rls.covariance_trace == np.trace(covariance)
+    assert np.isclose(rls.weight_norm, np.linalg.norm(rls.weights))
 
 
 def test_gain_norm_is_the_norm_of_the_eq3_gain():

@@ -99,6 +99,9 @@ def test_switches_turn_finetuning_and_mpc_on_during_a_run(models):
     for k in range(12):
         output = policy.act(_observation(1.3 + 0.02 * k, [0.0, 0.8, 0.0], on))
     assert output.status.mlp_gain_norm > 0.0 and output.status.dmdc_gain_norm > 0.0
+    filters = output.status.filters
+    assert filters.dmdc_covariance_trace == policy.dmdc_filter.covariance_trace > 0.0
+    assert filters.mlp_weight_norm == policy.mlp.filter.weight_norm > 0.0
     assert output.status.flags & StatusFlag.MLP_FINETUNE_ON and output.status.flags & StatusFlag.DMDC_FINETUNE_ON
     assert np.any(output.tape != 0.0)
 

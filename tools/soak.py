@@ -73,11 +73,11 @@ def scenario_mapping(duration_s: float) -> dict:
 
 def timeline_entries(duration_s: float) -> list[dict]:
     """The command cycle repeated over ``duration_s``."""
-    entries, t = [], 0.0
+    entries, t, index = [], 0.0, 0
     while t < duration_s:
-        for length_s, command in COMMAND_CYCLE:
-            entries.append({"t": round(t, 6), "command": list(command)})
-            t += length_s
+        length_s, command = COMMAND_CYCLE[index % len(COMMAND_CYCLE)]
+        entries.append({"t": round(t, 6), "command": list(command)})
+        t, index = t + length_s, index + 1
     return entries
 
 
