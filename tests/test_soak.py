@@ -1,9 +1,9 @@
 """The soak tool as a subprocess, short: no fall, bounded filters, every probe sampled; plus its pure parts.
 
-The issue asks for a 3-minute soak in ``make test``. Here the two-process lockstep stack runs at
-about 1.1x to 1.6x real time on 2 shared cores (slower under a parallel test load), so 3 robot
-minutes would take 2 to 3 wall minutes; the test runs ``SOAK_MINUTES`` (2) robot minutes instead,
-about 80 to 110 s of wall time. RSS growth over so short a run is dominated by allocator and cache
+The issue asks for a 3-minute soak in ``make test``. The two-process lockstep stack with every
+disturbance runs at 1.2x to 2.6x real time on 2 shared cores depending on the host's load, so the
+test runs ``SOAK_MINUTES`` (2) robot minutes: measured 46 s of wall time on an idle host and about
+135 s while a second stack ran beside it. RSS growth over so short a run is dominated by allocator and cache
 noise (an MLP/filter history filling, numba's first calls), so only a loose bound is asserted; the
 5 % criterion is the 60-minute run's.
 """

@@ -55,8 +55,11 @@ def plot_soak(results: dict, path: str) -> None:
         axis.grid(True, alpha=0.3)
         axis.legend(loc="upper left", fontsize=8, ncol=4)
     verdict = "PASS" if results["pass"]["all"] else "FAIL"
-    figure.suptitle(f"Soak, {run['policy']}, lockstep: {run['minutes_robot_time']:g} robot min in "
-                    f"{run['wall_s'] / 60.0:.1f} wall min, falls {results['falls']}: {verdict}")
+    reached = results.get("robot_summary", {}).get("robot_time_s", 0.0) / 60.0
+    fall = results.get("robot_summary", {}).get("fall_reason")
+    figure.suptitle(f"Soak, {run['policy']}, lockstep: {reached:.1f} of {run['minutes_robot_time']:g} robot min in "
+                    f"{run['wall_s'] / 60.0:.1f} wall min, falls {results['falls']}"
+                    f"{' (' + fall + ')' if fall else ''}: {verdict}")
     figure.tight_layout()
     figure.savefig(path, dpi=90)
     plt.close(figure)

@@ -1,5 +1,7 @@
 """Soak samples -> figures, pass criteria, ``results/soak.json`` and ``results/soak.png``.
 
+    python -m tools.soak_report results/soak.json   # recompute figures and plot from the samples in it
+
 Definitions (robot time throughout):
 
 - ``falls``: 1 when the robot fell (a fall ends the run), else 0.
@@ -11,18 +13,20 @@ Definitions (robot time throughout):
   also "still growing" when its maximum over the last third exceeds ``GROWTH_FACTOR`` times the
   maximum before it; a pass needs neither to be still growing.
 - ``tape_latency_ms_p99_first_10min`` / ``_last_10min``: median of the 10 s windows' p99 round trip
-  (robot's view: state published -> answering tape received) over the first / last 10 minutes
-  (halves of the run when it is shorter than 20 minutes). Flat: last <= ``LATENCY_FACTOR`` first +
+  (robot's view: state published -> answering tape received) over the first / last 10 minutes of
+  the robot time reached (halves of it when shorter than 20 minutes). Flat: last <= ``LATENCY_FACTOR`` first +
   ``LATENCY_SLACK_MS``.
 - queue depths: bytes waiting in each process's LCM UDP sockets at each sample, max and last.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import pathlib
 import statistics
+import sys
 
 from adapter.adapter_stats import parse_summary as parse_adapter_summary
 from robot_sim.robot_loop_stats import parse_summary as parse_robot_summary
@@ -35,7 +39,6 @@ GROWTH_FACTOR = 1.5
 LATENCY_WINDOW_S = 600.0
 LATENCY_FACTOR = 1.5
 LATENCY_SLACK_MS = 1.0
-MIB = 1024.0 * 1024.0
 
 
 def rss_growth_pct(samples: list[dict], name: str, warmup_s: float) -> float | None:
@@ -104,20 +107,19 @@ def queue_figures(samples: list[dict]) -> dict:
     for name in PROCESSES:
         depths = [s[f"udp_rx_queue_bytes_{name}"] for s in samples if s[f"udp_rx_queue_bytes_{name}"] is not None]
         drops = [s[f"udp_drops_{name}"] for s in samples if s[f"udp_drops_{name}"] is not None]
-        out[name] = {"rx_queue_bytes_max": max(depths, default=None), "rx_queue_bytes_last": depths[-1] if depths else None,
+        out[name] = {"rx_queue_bytes_max": max(depths, default=None),
+                     "rx_queue_bytes_last": depths[-1] if depths else None,
                      "drops_last": drops[-1] if drops else None, "samples": len(depths)}
     return out
 
 
-def summarise(samples: list[dict], outputs: dict[str, str], run_info: dict) -> dict:
-    """All figures and the pass criteria of one soak."""
+def summarise(samples: list[dict], robot: dict, adapter: dict, run_info: dict) -> dict:
+    """All figures and the pass criteria of one soak (``robot``/``adapter``: the processes' JSON summaries)."""
     duration_s = run_info["minutes_robot_time"] * 60.0
-    robot = parse_robot_summary(outputs.get("robot", "")) or {}
-    adapter = parse_adapter_summary(outputs.get("adapter", "")) or {}
     falls = 1 if robot.get("fell") else 0
     growth = {name: rss_growth_pct(samples, name, run_info["warmup_s"]) for name in PROCESSES}
     filters = filter_figures(samples, filter_caps())
-    latency = latency_figures(samples, duration_s)
+    latency = latency_figures(samples, robot.get("robot_time_s", duration_s))  # the time reached
     completed = (run_info["failure"] is None and bool(robot) and not robot.get("stopped_early")
                  and abs(robot.get("robot_time_s", 0.0) - duration_s) < 1e-6)
     criteria = {"completed": completed, "no_fall": completed and falls == 0,
@@ -125,7 +127,8 @@ def summarise(samples: list[dict], outputs: dict[str, str], run_info: dict) -> d
                    for name in PROCESSES},
                 **filters.pop("criteria"), "latency_flat": latency.pop("latency_flat")}
     criteria["all"] = all(criteria.values())
-    return {"falls": falls, "rss_growth_pct_robot": growth["robot"], "rss_growth_pct_adapter": growth["adapter"],
+    return {"falls": falls, "robot_minutes_run": robot.get("robot_time_s", 0.0) / 60.0,
+            "fall_reason": robot.get("fall_reason"), "rss_growth_pct_robot": growth["robot"], "rss_growth_pct_adapter": growth["adapter"],
             **filters, **latency, "queues": queue_figures(samples), "pass": criteria, "run": run_info,
             "robot_summary": robot, "adapter_summary": adapter, "samples": samples}
 
@@ -133,7 +136,15 @@ def summarise(samples: list[dict], outputs: dict[str, str], run_info: dict) -> d
 def write_results(samples: list[dict], outputs: dict[str, str], run_info: dict, *, out: str,
                   plot: str | None) -> dict:
     """Summarise, write the JSON (and the plot), print the headline figures; returns the results."""
-    results = summarise(samples, outputs, run_info)
+    robot = parse_robot_summary(outputs.get("robot", "")) or {}
+    adapter = parse_adapter_summary(outputs.get("adapter", "")) or {}
+    results = summarise(samples, robot, adapter, run_info)
+    _write(results, out, plot)
+    return results
+
+
+def _write(results: dict, out: str, plot: str | None) -> None:
+    """The JSON, the plot and the headline."""
     path = pathlib.Path(out)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(results, indent=1, sort_keys=False) + "\n")
@@ -142,18 +153,26 @@ def write_results(samples: list[dict], outputs: dict[str, str], run_info: dict, 
 
         plot_soak(results, plot)
     print(headline(results), flush=True)
-    return results
+
+
 
 
 def headline(results: dict) -> str:
     """The figures a reader checks first, one per line."""
     keys = ("falls", "rss_growth_pct_robot", "rss_growth_pct_adapter", "p_trace_max", "w_norm_max",
             "tape_latency_ms_p99_first_10min", "tape_latency_ms_p99_last_10min")
-    lines = [f"soak: {results['run']['minutes_robot_time']:g} robot min in {results['run']['wall_s']:.0f} s wall"]
+    run = results["run"]
+    lines = [f"soak: {run['minutes_robot_time']:g} robot min asked, {robot_minutes_run(results):.2f} run, "
+             f"in {run['wall_s']:.0f} s wall"]
     lines += [f"  {key}: {_rounded(results[key])}" for key in keys]
     lines.append(f"  queues: {_rounded(results['queues'])}")
     lines.append(f"  pass: {results['pass']['all']}  {_rounded(results['pass'])}")
     return "\n".join(lines)
+
+
+def robot_minutes_run(results: dict) -> float:
+    """Robot time the run reached, min (less than asked after a fall or a failure)."""
+    return results.get("robot_summary", {}).get("robot_time_s", 0.0) / 60.0
 
 
 def _rounded(value):
@@ -163,3 +182,19 @@ def _rounded(value):
     if isinstance(value, dict):
         return {key: _rounded(item) for key, item in value.items()}
     return value
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Recompute the figures of a soak JSON from its samples and summaries, rewrite it and its plot."""
+    parser = argparse.ArgumentParser(description=main.__doc__)
+    parser.add_argument("json")
+    parser.add_argument("--plot", default=None, help="default: the JSON's name with .png")
+    args = parser.parse_args(argv)
+    old = json.loads(pathlib.Path(args.json).read_text())
+    results = summarise(old["samples"], old["robot_summary"], old["adapter_summary"], old["run"])
+    _write(results, args.json, args.plot or str(pathlib.Path(args.json).with_suffix(".png")))
+    return 0 if results["pass"]["all"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
