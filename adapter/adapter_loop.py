@@ -172,8 +172,9 @@ class AdapterLoop:
         report = StatusReport(
             answers_sequence, status.velocity_steady_state, measured, status.error, status.solve_time_ms,
             (time.perf_counter() - received_s) * MS_PER_S, status.mlp_gain_norm, status.dmdc_gain_norm,
-            status.filters, int(status.mode), int(status.flags) | extra_flags, self.stats.decode_errors(self.link),
-            self.stats.rejected(self.link), self.schedule.sequence_gaps, self.stats.overruns)
+            status.filters, int(status.mode), int(status.flags) | extra_flags,
+            self.stats.decode_errors(self.link), self.stats.rejected(self.link), self.schedule.sequence_gaps,
+            self.stats.overruns)
         self._status_sequence += 1
         self.link.publish_status(encode_status(time.time_ns() // 1000, self._status_sequence, report))
 

@@ -29,8 +29,8 @@ from adapter.dmdc_mpc import MpcConfig, MpcStatus, build_dmdc_mpc
 from adapter.harm_guard import GuardDecision, GuardReason, HarmGuard, HarmGuardConfig
 from adapter.mlp_finetune import FinetuneConfig, FinetunedSteadyStateEstimator
 from adapter.mlp_windows import HistoryWindow
-from adapter.policy import (COMMAND_SIZE, AdapterMode, FilterFigures, Observation, PolicyOutput, PolicyStatus, StatusFlag,
-                            TapeSource)
+from adapter.policy import (COMMAND_SIZE, AdapterMode, FilterFigures, Observation, PolicyOutput, PolicyStatus,
+                            StatusFlag, TapeSource)
 from adapter.rls import RecursiveLeastSquares, RlsConfig
 from adapter.safety import AdapterSafety, SafetyFault
 from adapter.steady_state_mlp import MlpNumpy, load_mlp
