@@ -30,12 +30,19 @@ class ImpulseEvent:
 
 @dataclass(frozen=True)
 class GravityConfig:
-    """g(t) = base + amplitude sin(2 pi t / period); the paper's Figure 4 uses amplitude (0, 1.5, 0), 3 s."""
+    """g(t) = base + amplitude sin(2 pi t / period); the paper's Figure 4 uses amplitude (0, 1.5, 0), 3 s.
+
+    With ``cycle_s`` > 0 the sway is on for the first ``on_s`` of every ``cycle_s`` (g = base
+    otherwise), so a long run can take turns between disturbances; whole sway periods in ``on_s``
+    and ``cycle_s`` start and end the sway where it is zero.
+    """
 
     enabled: bool = False
     base_mps2: tuple[float, float, float] = (0.0, 0.0, -GRAVITY_MPS2)
     amplitude_mps2: tuple[float, float, float] = (0.0, 1.5, 0.0)
     period_s: float = 3.0
+    cycle_s: float = 0.0  # s, 0: the sway is always on
+    on_s: float = 0.0  # s of each cycle with the sway on
 
 
 @dataclass(frozen=True)
@@ -51,8 +58,12 @@ class DisturbanceSchedule:
     """Decides, per physics step, which impulse fires and what gravity is."""
 
     def __init__(self, config: DisturbanceConfig, physics_dt_s: float):
-        if config.gravity.enabled and config.gravity.period_s <= 0:
-            raise ValueError(f"gravity period must be positive, got {config.gravity.period_s} s")
+        gravity = config.gravity
+        if gravity.enabled and gravity.period_s <= 0:
+            raise ValueError(f"gravity period must be positive, got {gravity.period_s} s")
+        if gravity.cycle_s < 0 or not 0 <= gravity.on_s <= max(gravity.cycle_s, 0.0):
+            raise ValueError(f"gravity on_s {gravity.on_s} s must lie in [0, cycle_s] and cycle_s "
+                             f"{gravity.cycle_s} s must not be negative")
         self.config = config
         self.dt = physics_dt_s
         self._impulses = sorted(config.impulses, key=lambda event: event.time_s)
@@ -71,9 +82,12 @@ class DisturbanceSchedule:
 
     def gravity(self, time_s: float) -> np.ndarray | None:
         """Gravity vector at time t, or None when the field is constant (not enabled)."""
-        if not self.config.gravity.enabled:
+        gravity = self.config.gravity
+        if not gravity.enabled:
             return None
-        return self._base + self._amplitude * np.sin(2 * np.pi * time_s / self.config.gravity.period_s)
+        if gravity.cycle_s > 0 and time_s % gravity.cycle_s >= gravity.on_s:
+            return self._base
+        return self._base + self._amplitude * np.sin(2 * np.pi * time_s / gravity.period_s)
 
     def impulse_due(self, time_s: float, yaw_rad: float = 0.0) -> np.ndarray | None:
         """The world-frame impulse to apply during the physics step starting at t, if one is due."""

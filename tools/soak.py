@@ -6,10 +6,10 @@ Runs robot and adapter (``mpc+finetune``) in lockstep with an operator timeline,
 launcher's part commands. ``--minutes`` are minutes of ROBOT time: in lockstep the robot waits for
 each 20 ms answer, so wall time depends on the host (about 1.1x real time on 2 shared cores).
 The scenario and timeline are generated for the requested length into a temporary directory:
-Figure 6 kicks (4.5 N s lateral, heading frame, alternating sign) every ``KICK_EVERY_S``, the
-water box and the Figure 4 gravity field for the whole run (the scenario has no time windows for
-either, so they are combined rather than cycled), and a command cycle of forward 1 m/s, lateral
-0.33 m/s, 0.33 rad/s turn at 1 m/s, and standing.
+the water box for the whole run (a payload cannot come and go), and the other two disturbances
+taking turns every ``DISTURBANCE_CYCLE_S``: the Figure 4 gravity sway for the first half, then
+Figure 6 kicks (4.5 N s lateral, heading frame, alternating sign) every ``KICK_EVERY_S``; under a
+command cycle of forward 1 m/s, lateral 0.33 m/s, 0.33 rad/s turn at 1 m/s, and standing.
 
 Every 10 s of robot time (the robot's progress line, ``report_every_s`` set through a link
 profile) one sample is taken, with the wall time it was taken at: RSS of both processes
@@ -48,7 +48,9 @@ KICK_NS = 4.5  # lateral impulse, N s (paper Figure 6)
 FIRST_KICK_S = 5.0
 # Command cycle: (duration s, [yaw rate rad/s, forward m/s, lateral m/s]).
 COMMAND_CYCLE = ((20.0, (0.0, 1.0, 0.0)), (15.0, (0.0, 0.0, 0.33)), (20.0, (0.33, 1.0, 0.0)), (10.0, (0.0, 0.0, 0.0)))
-GRAVITY = {"enabled": True, "base_mps2": [0.0, 0.0, -9.81], "amplitude_mps2": [0.0, 1.5, 0.0], "period_s": 3.0}
+DISTURBANCE_CYCLE_S = 60.0  # the gravity sway for the first half of each cycle, the kicks in the second
+GRAVITY = {"enabled": True, "base_mps2": [0.0, 0.0, -9.81], "amplitude_mps2": [0.0, 1.5, 0.0], "period_s": 3.0,
+           "cycle_s": DISTURBANCE_CYCLE_S, "on_s": DISTURBANCE_CYCLE_S / 2}
 WATER_BOX = {"enabled": True, "inner_length_m": 0.22, "inner_width_m": 0.15, "fill_depth_m": 0.06,
              "container_mass_kg": 0.3, "damping_ratio": 0.03}
 POLICY = "mpc+finetune"
@@ -64,10 +66,12 @@ def private_lcm_url() -> str:
 
 
 def scenario_mapping(duration_s: float) -> dict:
-    """Scenario with kicks every KICK_EVERY_S over ``duration_s``, the water box and the gravity field."""
+    """Scenario over ``duration_s``: the water box throughout; each cycle the gravity sway, then kicks."""
     count = int((duration_s - FIRST_KICK_S) // KICK_EVERY_S) + 1
-    kicks = [{"time_s": FIRST_KICK_S + i * KICK_EVERY_S, "impulse_ns": [0.0, KICK_NS * (-1) ** i, 0.0],
-              "frame": "heading"} for i in range(max(count, 0))]
+    times = [FIRST_KICK_S + i * KICK_EVERY_S for i in range(max(count, 0))]
+    times = [t for t in times if t % DISTURBANCE_CYCLE_S >= GRAVITY["on_s"]]  # kicks while the sway is off
+    kicks = [{"time_s": t, "impulse_ns": [0.0, KICK_NS * (-1) ** i, 0.0], "frame": "heading"}
+             for i, t in enumerate(times)]
     return {"disturbances": {"impulses": kicks, "gravity": GRAVITY, "water_box": WATER_BOX}}
 
 

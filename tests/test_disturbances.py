@@ -1,0 +1,33 @@
+"""Disturbance schedule: the gravity sway and its on/off cycle."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from robot_sim.disturbances import DisturbanceConfig, DisturbanceSchedule, GravityConfig
+
+BASE = np.array([0.0, 0.0, -9.81])
+
+
+def _schedule(**gravity) -> DisturbanceSchedule:
+    """A schedule with the sway enabled and the given gravity fields."""
+    return DisturbanceSchedule(DisturbanceConfig(gravity=GravityConfig(enabled=True, **gravity)), 0.001)
+
+
+def test_the_sway_follows_its_sine():
+    schedule = _schedule()
+    np.testing.assert_allclose(schedule.gravity(0.75), BASE + [0.0, 1.5, 0.0], atol=1e-12)
+    np.testing.assert_allclose(schedule.gravity(2.25), BASE - [0.0, 1.5, 0.0], atol=1e-12)
+
+
+def test_a_cycled_sway_is_on_for_on_s_of_each_cycle():
+    schedule = _schedule(cycle_s=60.0, on_s=30.0)
+    np.testing.assert_allclose(schedule.gravity(60.75), BASE + [0.0, 1.5, 0.0], atol=1e-9)
+    np.testing.assert_array_equal(schedule.gravity(30.75), BASE)
+    np.testing.assert_array_equal(schedule.gravity(119.99), BASE)
+
+
+def test_an_on_time_longer_than_the_cycle_is_refused():
+    with pytest.raises(ValueError, match="on_s 90.0 s must lie in"):
+        _schedule(cycle_s=60.0, on_s=90.0)
