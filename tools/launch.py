@@ -2,6 +2,7 @@
 
     python -m tools.launch --timeline config/timelines/forward_1ms.yaml --mode lockstep --duration 10 \
         [--policy passthrough] [--scenario FILE] [--seed 0] [--lcm-url URL] [--config PROFILE] [--ground-truth]
+        [--link-faults config/link_faults/loss20.yaml]
 
 Each part runs as its own process (``robot_sim.robot_process``, ``adapter.adapter_process``,
 ``tools.operator_timeline``) and its output is shown prefixed with its name. The run ends when
@@ -11,6 +12,9 @@ everything the same way. In lockstep mode robot and adapter wait for the timelin
 (``--sync-operator``), so the whole run is deterministic for a seed.
 Exit status: 0 when every part succeeded, 1 when any failed (the robot fell, a part crashed or
 could not start), 130 after Ctrl-C.
+With ``--link-faults FILE`` a fourth part, ``tools.link_emulator``, sits between robot and adapter:
+robot and timeline use the LCM URL, the adapter the same URL with the port one higher, and the
+emulator relays every channel between the two with the file's faults.
 """
 
 from __future__ import annotations
@@ -22,24 +26,33 @@ import sys
 import time
 
 from tools.lcm_url import add_lcm_url_argument, multicast_self_test, resolve_lcm_url
+from tools.link_emulator import READY_LINE, adapter_side_url
+from tools.link_faults import load_link_faults
 from tools.link_profile import load_profile
-from tools.process_group import ProcessGroup, python_module
+from tools.process_group import ProcessGroup, python_module, wait_for_line
 from tools.stop_flag import SINGLE_THREAD_ENVIRONMENT, StopFlag
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parent.parent
 POLL_S = 0.1
+LINK_STARTUP_S = 30.0  # longest wait for the link emulator to subscribe before the others start
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 
 
 def part_commands(*, timeline: str, mode: str, duration_s: float, lcm_url: str, policy: str,
                   policy_config: str | None, scenario: str | None, seed: int, profile: str | None,
-                  ground_truth: bool, adapter: bool) -> dict[str, list[str]]:
+                  ground_truth: bool, adapter: bool, link_faults: str | None = None) -> dict[str, list[str]]:
     """argv of each part, in start order."""
     common = ["--lcm-url", lcm_url] + (["--config", profile] if profile else [])
     sync = ["--sync-operator"] if mode == "lockstep" else []
     commands = {}
+    adapter_url = lcm_url
+    if link_faults is not None:
+        adapter_url = adapter_side_url(lcm_url)
+        commands["link"] = python_module("tools.link_emulator", "--robot-url", lcm_url, "--adapter-url", adapter_url,
+                                         "--config", link_faults, "--seed", str(seed))
     if adapter:
-        commands["adapter"] = python_module("adapter.adapter_process", "--policy", policy, *common, *sync,
+        adapter_common = ["--lcm-url", adapter_url] + (["--config", profile] if profile else [])
+        commands["adapter"] = python_module("adapter.adapter_process", "--policy", policy, *adapter_common, *sync,
                                             *(["--policy-config", policy_config] if policy_config else []))
     commands["operator"] = python_module("tools.operator_timeline", "--timeline", timeline, *common)
     commands["robot"] = python_module("robot_sim.robot_process", "--mode", mode, "--duration", str(duration_s),
@@ -69,10 +82,17 @@ def run(*, timeout_s: float | None = None, echo=sys.stdout, **parts) -> int:
     deadline = None if timeout_s is None else time.monotonic() + timeout_s
     environment = {**SINGLE_THREAD_ENVIRONMENT, **os.environ}  # three processes share the cores already
     with ProcessGroup(cwd=REPO_ROOT, env=environment, echo=echo) as group:
-        for name, argv in part_commands(**parts).items():
-            group.start(name, argv)
-        robot = group.children["robot"]
         failed = None
+        for name, argv in part_commands(**parts).items():
+            child = group.start(name, argv)
+            if name == "link" and not wait_for_line(child, READY_LINE, LINK_STARTUP_S):
+                failed = "the link emulator did not start"
+                break
+        robot = group.children.get("robot")
+        if robot is None:
+            group.stop_all()
+            print(f"[launch] failed: {failed}", file=echo, flush=True)
+            return EXIT_FAILED
         while robot.returncode is None and not stop() and failed is None:
             if deadline is not None and time.monotonic() > deadline:
                 failed = f"timeout after {timeout_s:g} s"
@@ -106,13 +126,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--ground-truth", action="store_true")
     parser.add_argument("--no-adapter", action="store_true", help="robot and timeline only")
     parser.add_argument("--timeout", type=float, default=None, help="give up after this many wall seconds")
+    parser.add_argument("--link-faults", default=None,
+                        help="link fault YAML: put tools.link_emulator between robot and adapter")
     args = parser.parse_args(argv)
+    if args.link_faults is not None:
+        load_link_faults(args.link_faults)  # a bad file fails here, naming the key, before anything starts
     if args.no_adapter and args.mode == "lockstep":
         parser.error("lockstep needs the adapter; use --mode fast or realtime with --no-adapter")
     url = resolve_lcm_url(args.lcm_url, load_profile(args.config).lcm_url)
     return run(timeout_s=args.timeout, timeline=args.timeline, mode=args.mode, duration_s=args.duration,
                lcm_url=url, policy=args.policy, policy_config=args.policy_config, scenario=args.scenario,
-               seed=args.seed, profile=args.config, ground_truth=args.ground_truth, adapter=not args.no_adapter)
+               seed=args.seed, profile=args.config, ground_truth=args.ground_truth, adapter=not args.no_adapter,
+               link_faults=args.link_faults)
 
 
 if __name__ == "__main__":
