@@ -12,7 +12,8 @@ everything the same way. In lockstep mode robot and adapter wait for the timelin
 (``--sync-operator``), so the whole run is deterministic for a seed.
 Exit status: 0 when every part succeeded, 1 when any failed (the robot fell, a part crashed or
 could not start), 130 after Ctrl-C.
-With ``--link-faults FILE`` a fourth part, ``tools.link_emulator``, sits between robot and adapter:
+The robot starts once the adapter reports that it listens (its models loaded), so a real-time
+run is adapted from its first seconds. With ``--link-faults FILE`` a fourth part, ``tools.link_emulator``, sits between robot and adapter:
 robot and timeline use the LCM URL, the adapter the same URL with the port one higher, and the
 emulator relays every channel between the two with the file's faults.
 """
@@ -35,6 +36,8 @@ from tools.stop_flag import SINGLE_THREAD_ENVIRONMENT, StopFlag
 REPO_ROOT = pathlib.Path(__file__).resolve().parent.parent
 POLL_S = 0.1
 LINK_STARTUP_S = 30.0  # longest wait for the link emulator to subscribe before the others start
+ADAPTER_STARTUP_S = 60.0  # longest wait for the adapter to load its models before the robot starts
+READY_LINES = {"adapter": "waiting for robot states"}  # part -> line it prints once it listens
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 
 
@@ -87,6 +90,9 @@ def run(*, timeout_s: float | None = None, echo=sys.stdout, **parts) -> int:
             child = group.start(name, argv)
             if name == "link" and not wait_for_line(child, READY_LINE, LINK_STARTUP_S):
                 failed = "the link emulator did not start"
+                break
+            if name in READY_LINES and not wait_for_line(child, READY_LINES[name], ADAPTER_STARTUP_S):
+                failed = f"the {name} did not start"
                 break
         robot = group.children.get("robot")
         if robot is None:
