@@ -5,7 +5,8 @@ The adapter answers the first state of every adapter period of robot time (slot
 lockstep robot waits. A state with the sequence already answered (a lockstep resend, or a
 duplicate) is a repeat: it gets the same tape again and must not advance any filter. A state
 numbered 0, or one whose time jumps back by more than ``restart_gap_us``, means the robot
-restarted; an older state otherwise is out of order and ignored. Pure logic, no clock.
+restarted; an older state otherwise, or one stamped before the newest (time going back by less
+than the restart gap), is out of order and ignored, so the history stays in time order. Pure logic, no clock.
 """
 
 from __future__ import annotations
@@ -56,7 +57,8 @@ class AnswerSchedule:
             self._see(sample)
             self._answered = sample
             return Arrival.RESTART
-        if self._last_sequence is not None and sample.sequence <= self._last_sequence:
+        if self._last_sequence is not None and (sample.sequence <= self._last_sequence
+                                                or sample.utime < self._last_utime):
             return Arrival.OUT_OF_ORDER
         self._see(sample)
         if answered is None or sample.utime // self.period_us > answered.utime // self.period_us:

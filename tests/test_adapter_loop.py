@@ -39,6 +39,17 @@ def test_schedule_answers_first_state_of_each_period_and_repeats() -> None:
     assert schedule.classify(sample(10)) is Arrival.NEW_TICK
 
 
+def test_time_going_back_under_a_newer_sequence_is_out_of_order() -> None:
+    """A state numbered after the last but stamped before it (a robot clock fault) never enters the history."""
+    schedule = AnswerSchedule(PERIOD_US, restart_gap_us=1_000_000)
+    for n in range(12):
+        schedule.classify(sample(n))
+    assert schedule.classify(sample(12, utime=5 * TICK_US)) is Arrival.OUT_OF_ORDER
+    assert schedule.classify(sample(13)) is Arrival.INTERMEDIATE
+    assert schedule.classify(sample(20, utime=100 * TICK_US)) is Arrival.NEW_TICK
+    assert schedule.sequence_gaps == 1 + 6  # state 12 (rejected) and 14..19
+
+
 def test_history_buffer_keeps_the_newest_in_order() -> None:
     buffer = HistoryBuffer(capacity=4)
     for n in range(6):

@@ -68,6 +68,7 @@ def test_repeated_answer_is_a_duplicate_and_older_tapes_are_stale() -> None:
     (tape(0, [[0.0, float("nan"), 0.0]]), TapeOutcome.NON_FINITE),
     (tape(0, [[0.0, float("inf"), 0.0]]), TapeOutcome.NON_FINITE),
     (tape(0, [[0.0, 0.61, 0.0]]), TapeOutcome.BEYOND_LIMIT),
+    (tape(0, [[0.0, 1e6, 0.0]]), TapeOutcome.BEYOND_LIMIT),
     (tape(0, [[-1.5, 0.0, 0.0]]), TapeOutcome.BEYOND_LIMIT),
     (tape(0, [[0.0, 0.0, 0.0]] * 201), TapeOutcome.TOO_MANY_STEPS),
     (tape(0, [[0.0, 0.0, 0.0]], step_s=0.0), TapeOutcome.BAD_STEP),

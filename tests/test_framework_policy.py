@@ -142,3 +142,17 @@ def test_mlp_window_is_taken_by_time_stamp(models):
                                                                 full.history.contact_phase, full.history.velocity)))
     output = policy.act(dataclasses.replace(full, history=gappy))
     assert output.status.mode == AdapterMode.WARMING_UP
+
+
+def test_out_of_range_state_zeroes_the_tape_and_freezes_learning(models):
+    """A finite but absurd velocity (1e6 m/s) is out of range: zero tape, learning frozen, weights kept."""
+    policy = _policy(models, mlp_finetune=True, dmdc_finetune=True)
+    for k in range(12):
+        policy.act(_observation(1.0 + 0.02 * k, [0.0, 0.9, 0.0]))
+    weights = policy.dmdc_filter.weights.copy()
+    bad = policy.act(_observation(1.3, [0.0, 1e6, 0.0]))
+    assert np.all(bad.tape == 0.0) and bad.status.flags & StatusFlag.LEARNING_FROZEN
+    assert not bad.status.flags & StatusFlag.NAN_SEEN
+    for k in range(12):
+        policy.act(_observation(1.32 + 0.02 * k, [0.0, 0.9, 0.0]))
+    assert np.array_equal(policy.dmdc_filter.weights, weights)

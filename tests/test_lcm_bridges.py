@@ -107,6 +107,16 @@ def test_non_finite_state_is_counted(memq: lcm.LCM) -> None:
     assert adapter.bad_input.by_channel() == {channels.STATE_ESTIMATOR: {receiving.NON_FINITE: 1}}
 
 
+def test_non_finite_tape_is_counted_and_never_reaches_the_mux(memq: lcm.LCM) -> None:
+    robot = RobotLink("memq://", on_operator=lambda _: None, on_tape=lambda _: pytest.fail("bad tape used"),
+                      lcm_handle=memq)
+    message = command_tape_t()
+    message.step_s, message.num_steps, message.delta_u = 0.02, 1, [[0.0, float("nan"), 0.0]]
+    memq.publish(channels.ADAPTER_TAPE, message.encode())
+    robot.handle(0.5)
+    assert robot.bad_input.by_channel() == {channels.ADAPTER_TAPE: {receiving.NON_FINITE: 1}}
+
+
 def test_bad_input_log_is_rate_limited(caplog: pytest.LogCaptureFixture) -> None:
     now = [0.0]
     log = receiving.BadInputLog(log_interval_s=5.0, clock=lambda: now[0])
