@@ -188,16 +188,16 @@ class LinkEmulator:
             released += 1
         return released
 
-    def next_wait_s(self) -> float:
-        """Seconds until the next release (capped at IDLE_WAIT_S)."""
+    def next_wait_s(self, longest_s: float = IDLE_WAIT_S) -> float:
+        """Seconds until the next release (at most ``longest_s``)."""
         if not self._heap:
-            return IDLE_WAIT_S
-        return min(IDLE_WAIT_S, max(0.0, self._heap[0][0] - self._clock()))
+            return longest_s
+        return min(longest_s, max(0.0, self._heap[0][0] - self._clock()))
 
-    def serve_once(self) -> None:
+    def serve_once(self, longest_wait_s: float = IDLE_WAIT_S) -> None:
         """Wait for a message or the next release, handle what came, publish what is due."""
         descriptors = {side.handle.fileno(): side for side in (self.robot, self.adapter)}
-        ready, _, _ = select.select(list(descriptors), [], [], self.next_wait_s())
+        ready, _, _ = select.select(list(descriptors), [], [], self.next_wait_s(longest_wait_s))
         for descriptor in ready:
             handle_pending(descriptors[descriptor].handle, 0.0)
         self.release_due()
