@@ -22,7 +22,7 @@ from robot_sim.simulation import build_simulation
 
 SIM_SECONDS = 10.0
 WARMUP_TICKS = 250
-OPTIONAL_SECTIONS = ("tools.bench_lcm", "tools.bench_adapter", "tools.bench_cmpc")
+OPTIONAL_SECTIONS = ("tools.bench_lcm", "tools.bench_link", "tools.bench_adapter", "tools.bench_cmpc")
 
 
 class _TimedMpc:
