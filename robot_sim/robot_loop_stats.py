@@ -47,6 +47,7 @@ class LoopStats:
     final_state: RobotState | None = None
     tapes_accepted: int = 0
     tape_rejections: dict[str, int] = field(default_factory=dict)
+    tape_duplicates: int = 0  # the same tape again (answer to a resent or duplicated state): ignored
     tape_expirations: int = 0
     bad_messages: dict[str, dict[str, int]] = field(default_factory=dict)
     received: dict[str, int] = field(default_factory=dict)
@@ -63,6 +64,7 @@ class LoopStats:
         """Copy the mux's and the link's counters at the end of the run."""
         self.tapes_accepted = mux.outcomes[TapeOutcome.ACCEPTED]
         self.tape_rejections = mux.rejection_counts()
+        self.tape_duplicates = mux.outcomes[TapeOutcome.DUPLICATE]
         self.tape_expirations = mux.expirations
         self.bad_messages = link.bad_input.by_channel()
         self.received = dict(link.received)
@@ -80,6 +82,7 @@ class LoopStats:
             "resends": self.resends, "operator_late": self.operator_late,
             "lockstep_wait_s": round(self.lockstep_wait_s, 3), "startup_wait_s": round(self.startup_wait_s, 3),
             "tapes_accepted": self.tapes_accepted, "tape_rejections": self.tape_rejections,
+            "tape_duplicates": self.tape_duplicates,
             "tape_expirations": self.tape_expirations, "tape_ticks": self.tape_ticks,
             "expired_ticks": self.expired_ticks, "max_abs_delta_u": self.max_abs_delta_u,
             "roundtrip_count": len(self.roundtrip_ms),

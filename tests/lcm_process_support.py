@@ -10,9 +10,11 @@ import os
 import pathlib
 import random
 import threading
+import time
 from dataclasses import dataclass
 
 import lcm
+import numpy as np
 import pytest
 
 from lcm_types import channels, wire
@@ -62,6 +64,27 @@ def timeline_argv(url: str, timeline: str = SHORT_TIMELINE) -> list[str]:
     return python_module("tools.operator_timeline", "--lcm-url", url, "--timeline", timeline)
 
 
+def link_argv(robot_url: str, adapter_url: str, config: str | None = None, *extra: str) -> list[str]:
+    """The link emulator between a robot-side and an adapter-side URL."""
+    return python_module("tools.link_emulator", "--robot-url", robot_url, "--adapter-url", adapter_url,
+                         *(["--config", config] if config else []), *extra)
+
+
+def flood(url: str, channel_names: tuple[str, ...], rate_hz: float, duration_s: float, seed: int = 0) -> int:
+    """Publish random garbage (8 to 400 bytes) at ``rate_hz``, cycling over the channels; returns the count.
+
+    Paced on monotonic deadlines with sleeps, not a busy loop; meant for a background thread."""
+    handle = lcm.LCM(url)
+    random = np.random.default_rng(seed)
+    period_s, start = 1.0 / rate_hz, time.monotonic()
+    sent = 0
+    while sent < round(rate_hz * duration_s):
+        handle.publish(channel_names[sent % len(channel_names)], random.bytes(int(random.integers(8, 400))))
+        sent += 1
+        time.sleep(max(0.0, start + sent * period_s - time.monotonic()))
+    return sent
+
+
 @dataclass(frozen=True)
 class SeenState:
     """The parts of a robot_state_t the tests look at."""
@@ -73,6 +96,8 @@ class SeenState:
     velocity_body_x: float
     command_operator: tuple[float, ...]
     command_total: tuple[float, ...]
+    tape_sequence: int = -1
+    tape_step: int = -1
 
 
 class StateWatcher:
@@ -92,7 +117,7 @@ class StateWatcher:
             return  # the bad-input test publishes garbage here on purpose
         self.states.append(SeenState(message.utime, message.sequence, message.flags, message.status,
                                      message.vBody[0], tuple(message.command_operator),
-                                     tuple(message.command_total)))
+                                     tuple(message.command_total), message.tape_sequence, message.tape_step))
 
     def _serve(self) -> None:
         while not self._stop.is_set():
