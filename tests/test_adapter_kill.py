@@ -15,7 +15,7 @@ DURATION_S = 6.0
 KILL_AT_S = 1.5  # robot time at which the adapter is killed
 RESTART_AT_S = 2.5  # robot time at which a new adapter is started
 TAPE_LENGTH_S = 0.2  # passthrough: 10 steps of 20 ms
-WALL_TIMEOUT_S = 90.0
+WALL_TIMEOUT_S = 55.0  # per test
 SPEED_TOLERANCE_MPS = 0.25
 
 
@@ -61,3 +61,41 @@ def test_robot_survives_adapter_kill_and_resumes_with_a_new_adapter() -> None:
     assert abs(gap[-1].velocity_body_x - commanded) < SPEED_TOLERANCE_MPS  # walking on u alone
     assert any(_playing(s.flags) for s in after), "tapes were not played again after the restart"
     assert summary["tape_expirations"] >= 1 and summary["ticks"] == round(DURATION_S / 0.002)
+
+
+REPEATED_KILL_PERIOD_S = 3.0
+REPEATED_KILL_DURATION_S = 30.0
+
+
+def test_adapter_killed_every_3_s_for_30_s_never_makes_the_robot_fall() -> None:
+    """SIGKILL the adapter every 3 s of robot time and start a new one at once: each kill that found a
+    tape playing costs one expiration, the robot walks on u alone until the next adapter answers."""
+    url = private_url()
+    require_multicast(url)
+    watcher = StateWatcher(url)
+    deadline = time.monotonic() + WALL_TIMEOUT_S
+    kill_times = []
+    try:
+        with process_group() as group:
+            adapter = group.start("adapter_0", adapter_argv(url))
+            group.start("operator", timeline_argv(url))
+            robot = group.start("robot", robot_argv(url, "realtime", REPEATED_KILL_DURATION_S))
+            for number in range(1, round(REPEATED_KILL_DURATION_S / REPEATED_KILL_PERIOD_S)):
+                _wait_for_robot_time(watcher, number * REPEATED_KILL_PERIOD_S, deadline)
+                adapter.process.kill()
+                kill_times.append(watcher.latest_time_s)
+                adapter = group.start(f"adapter_{number}", adapter_argv(url))
+            code = robot.wait(max(1.0, deadline - time.monotonic()))
+    finally:
+        watcher.close()
+    summary = parse_summary(robot.output)
+    assert code == 0 and summary is not None and not summary["fell"], robot.output[-3000:]
+    assert summary["ticks"] == round(REPEATED_KILL_DURATION_S / 0.002)
+    states = watcher.states
+    playing_at_kill = sum(any(_playing(s.flags) for s in states if k - 0.1 < s.utime * 1e-6 <= k) for k in kill_times)
+    back = robot.output.count("adapter back")
+    print(f"{len(kill_times)} kills, {playing_at_kill} with a tape playing, {summary['tape_expirations']} "
+          f"expirations, {summary['expired_ticks']} ticks on u alone")
+    assert playing_at_kill >= len(kill_times) // 2, "the restarted adapters never got going"
+    assert playing_at_kill - 1 <= summary["tape_expirations"] <= len(kill_times) + 1
+    assert summary["expired_ticks"] > 0
