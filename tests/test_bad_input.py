@@ -3,12 +3,14 @@ adapter listen to are counted by the receiver, which keeps running."""
 
 from __future__ import annotations
 
+import threading
 import time
 
 import numpy as np
 
 from adapter.adapter_stats import parse_summary as parse_adapter_summary
-from lcm_process_support import StateWatcher, adapter_argv, private_url, process_group, require_multicast, robot_argv
+from lcm_process_support import (StateWatcher, adapter_argv, flood, private_url, process_group, require_multicast,
+                                 robot_argv)
 from lcm_types import channels
 from lcm_types.cheetah_lcm import adapter_status_t, command_tape_t, robot_state_t, velocity_command_t
 from robot_sim.robot_loop_stats import parse_summary as parse_robot_summary
@@ -83,3 +85,46 @@ def test_bad_packets_are_counted_and_both_processes_keep_running() -> None:
         assert all(_within(adapter_bad[channel].get(kind, 0)) for kind in KINDS), adapter_bad
     assert adapter_summary["ticks"] == robot_summary["lockstep_points"]
     assert wait_for_line(robot, "bad message on operator_command", 0.0)
+
+
+FLOOD_RATE_HZ = 2000.0
+FLOOD_S = 3.0
+FLOOD_DURATION_S = 6.0  # robot time of the flood run (realtime); the flood starts at 1 s
+
+
+def test_garbage_flood_at_2_khz_on_every_channel_is_counted_and_nothing_crashes() -> None:
+    """Random bytes at 2 kHz spread over all five channels while robot and adapter run in real time."""
+    url = private_url()
+    require_multicast(url)
+    watcher = StateWatcher(url)
+    sent: list[int] = []
+    try:
+        with process_group() as group:
+            adapter = group.start("adapter", adapter_argv(url))
+            assert wait_for_line(adapter, "waiting for robot states", 30.0), adapter.output
+            robot = group.start("robot", robot_argv(url, "realtime", FLOOD_DURATION_S))
+            deadline = time.monotonic() + WALL_TIMEOUT_S
+            while watcher.latest_time_s < 1.0 and time.monotonic() < deadline and robot.returncode is None:
+                time.sleep(0.05)
+            flooder = threading.Thread(target=lambda: sent.append(flood(url, channels.ALL_CHANNELS, FLOOD_RATE_HZ,
+                                                                        FLOOD_S)))
+            flooder.start()
+            flooder.join(FLOOD_S + 10.0)
+            robot_code = robot.wait(WALL_TIMEOUT_S)
+            adapter_code = adapter.stop()
+    finally:
+        watcher.close()
+    robot_summary, adapter_summary = parse_robot_summary(robot.output), parse_adapter_summary(adapter.output)
+    assert robot_code == 0 and robot_summary is not None and not robot_summary["fell"], robot.output[-3000:]
+    assert adapter_code == 0 and adapter_summary is not None, adapter.output[-3000:]
+    assert robot_summary["ticks"] == round(FLOOD_DURATION_S / 0.002)
+    per_channel = sent[0] // len(channels.ALL_CHANNELS)
+    robot_bad = {c: sum(robot_summary["bad_messages"].get(c, {}).values())
+                 for c in (channels.OPERATOR_COMMAND, channels.ADAPTER_TAPE)}
+    adapter_bad = {c: sum(adapter_summary["bad_messages"].get(c, {}).values())
+                   for c in (channels.STATE_ESTIMATOR, channels.OPERATOR_COMMAND)}
+    print(f"flood: {sent[0]} packets ({per_channel} per channel); robot counted {robot_bad}, adapter {adapter_bad}; "
+          f"robot overruns {robot_summary['overruns']}, tapes accepted {robot_summary['tapes_accepted']}")
+    for counted in (*robot_bad.values(), *adapter_bad.values()):
+        assert 0.9 * per_channel <= counted <= per_channel + 1  # UDP may lose a few on a loaded host
+    assert robot_summary["tapes_accepted"] > 0.6 * FLOOD_DURATION_S / 0.02  # the adapter kept answering
