@@ -41,6 +41,7 @@ READY_LINE = "link emulator: relaying"
 IDLE_WAIT_S = 0.1  # longest wait when nothing is due, so stop requests are seen promptly
 ECHO_MEMORY_S = 2.0  # own publications not heard back within this are forgotten
 SKIPPED_CHANNEL_PREFIX = "LCM_SELF_TEST"  # each side's multicast self-test stays on its side
+LATENESS_SAMPLES = 100_000  # newest release latenesses kept for the summary percentiles
 COUNTERS = ("received", "relayed", "dropped", "delayed", "reordered", "duplicated", "held_back")
 
 
@@ -139,7 +140,7 @@ class LinkEmulator:
         self._tiebreak = itertools.count()
         self._received_index: collections.Counter[tuple[str, str]] = collections.Counter()
         self._newest_released: dict[tuple[str, str], int] = {}
-        self.release_lateness_s: list[float] = []
+        self.release_lateness_s: collections.deque[float] = collections.deque(maxlen=LATENESS_SAMPLES)
         for side in (self.robot, self.adapter):
             side.handle.subscribe(".*", self._receiver(side))
 
