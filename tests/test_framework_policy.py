@@ -178,3 +178,17 @@ def test_error_beyond_the_limit_reports_its_reason(models):
     output = policy.act(_observation(1.0, [0.0, 5.0, 0.0]))
     assert output.status.mode == AdapterMode.SAFETY_HOLD and np.all(output.tape == 0.0)
     assert output.status.reason.startswith("error") and output.status.flags & StatusFlag.LEARNING_FROZEN
+
+
+def test_out_of_range_state_zeroes_the_tape_and_freezes_learning(models):
+    """A finite but absurd velocity (1e6 m/s) is out of range: zero tape, learning frozen, weights kept."""
+    policy = _policy(models, mlp_finetune=True, dmdc_finetune=True)
+    for k in range(12):
+        policy.act(_observation(1.0 + 0.02 * k, [0.0, 0.9, 0.0]))
+    weights = policy.dmdc_filter.weights.copy()
+    bad = policy.act(_observation(1.3, [0.0, 1e6, 0.0]))
+    assert np.all(bad.tape == 0.0) and bad.status.flags & StatusFlag.LEARNING_FROZEN
+    assert not bad.status.flags & StatusFlag.NAN_SEEN
+    for k in range(12):
+        policy.act(_observation(1.32 + 0.02 * k, [0.0, 0.9, 0.0]))
+    assert np.array_equal(policy.dmdc_filter.weights, weights)

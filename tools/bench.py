@@ -25,7 +25,7 @@ WARMUP_TICKS = 250
 INTERLEAVE_TICKS = 250  # 0.5 s of robot time per block when old and new path alternate
 COMMAND = np.array([0.3, 1.0, 0.1])  # turning trot with a lateral part
 SPARSE_MPC = {"locomotion": {"mpc": {"formulation": "sparse"}}}
-OPTIONAL_SECTIONS = ("tools.bench_lcm", "tools.bench_adapter", "tools.bench_cmpc")
+OPTIONAL_SECTIONS = ("tools.bench_lcm", "tools.bench_link", "tools.bench_adapter", "tools.bench_cmpc")
 
 
 class _TimedMpc:
