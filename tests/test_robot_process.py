@@ -36,6 +36,7 @@ def test_sigint_stops_a_realtime_run_cleanly() -> None:
     with process_group() as group:
         robot = group.start("robot", robot_argv(url, "realtime", 60.0))
         assert wait_for_line(robot, "stood up", WALL_TIMEOUT_S), robot.output
+        assert wait_for_line(robot, "t=  0.00 s", WALL_TIMEOUT_S), robot.output  # the loop has started ticking
         robot.process.send_signal(signal.SIGINT)
         code = robot.wait(10.0)
     summary = parse_summary(robot.output)

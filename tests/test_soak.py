@@ -19,7 +19,7 @@ import lcm
 
 from lcm_process_support import REPO_ROOT, TEST_ENVIRONMENT, private_url, require_multicast
 from tools.process_group import python_module
-from tools.soak import KICK_EVERY_S, scenario_mapping, timeline_entries
+from tools.soak import DISTURBANCE_CYCLE_S, FIRST_KICK_S, GRAVITY, KICK_EVERY_S, scenario_mapping, timeline_entries
 from tools.soak_probes import resident_set_bytes, udp_queues
 from tools.soak_report import latency_figures
 
@@ -32,7 +32,11 @@ LOOSE_RSS_GROWTH_PCT = 20.0
 def test_generated_inputs_cover_the_run() -> None:
     duration_s = 300.0
     kicks = scenario_mapping(duration_s)["disturbances"]["impulses"]
-    assert len(kicks) == int(duration_s // KICK_EVERY_S) and kicks[-1]["time_s"] <= duration_s
+    cycle, sway_s = DISTURBANCE_CYCLE_S, GRAVITY["on_s"]
+    every = [FIRST_KICK_S + i * KICK_EVERY_S for i in range(int((duration_s - FIRST_KICK_S) // KICK_EVERY_S) + 1)]
+    expected = [t for t in every if t % cycle >= sway_s]
+    assert [kick["time_s"] for kick in kicks] == expected  # kicks only while the gravity sway is off
+    assert kicks and kicks[-1]["time_s"] <= duration_s
     assert {kick["impulse_ns"][1] for kick in kicks} == {4.5, -4.5}
     times = [entry["t"] for entry in timeline_entries(duration_s)]
     assert times == sorted(times) and times[0] == 0.0 and times[-1] < duration_s
