@@ -3,7 +3,11 @@
 Problem, with the tape ``du_0 .. du_{H-1}`` applied at ticks t, t+1, ... (``du_i`` during [t+i, t+i+1)):
 
     min  sum_{i=1..H} z_i^T Q z_i + sum_{i=0..H-1} du_i^T R du_i
-    s.t. z_{i+1} = A z_i + B du_i,  z_0 = z_t,  |du_i| <= du_max (elementwise).
+    s.t. z_{i+1} = A z_i + B du_i,  z_0 = z_t,  |du_i| <= du_max (elementwise),
+         optionally |du_i - du_{i-1}| <= rate dt, with du_{-1} the offset the robot is playing now.
+
+(The rate limit is ours, not the paper's: without it the box QP may answer a bad measurement with a
+bang-bang tape, +du_max to -du_max within a few steps.)
 
 (The paper sums ``du_1 .. du_H``; with ``z_1 = A z_0 + B du_0`` the input that no kept state depends on
 is ``du_H``, so the consistent sum is over ``du_0 .. du_{H-1}``.)
@@ -52,6 +56,8 @@ class MpcConfig:
     weight_all_delays: bool = False  # False: Q weighs only the newest error block of z (each e counted once)
     offset_weight: tuple[float, float, float] = (0.1, 0.1, 0.1)  # R diagonal: 1/(rad/s)^2, 1/(m/s)^2, 1/(m/s)^2
     max_offset: tuple[float, float, float] = (0.5, 0.5, 0.5)  # |du| bound: rad/s, m/s, m/s
+    # |du_i - du_{i-1}| / step_s bound: rad/s^2, m/s^2, m/s^2; None: no rate limit (the paper's problem)
+    max_offset_rate: tuple[float, float, float] | None = None
     absolute_tolerance: float = 1e-6  # OSQP eps_abs
     relative_tolerance: float = 1e-6  # OSQP eps_rel
     max_iterations: int = 4000  # OSQP max_iter
@@ -133,10 +139,36 @@ class DmdcMpc:
         num_variables = self.horizon * self.input_dim
         self._upper_cols, self._upper_rows = np.tril_indices(num_variables)  # CSC order of the upper triangle
         self._stacked_bound = np.tile(self.max_offset, self.horizon)
+        self._constraints, self._rate_step = self._constraint_rows(num_variables)
         self._build_condensed(A, B)
         self._solver = self._setup_solver(num_variables)
         self._last_primal = np.zeros(num_variables)
-        self._last_dual = np.zeros(num_variables)
+        self._last_dual = np.zeros(self._constraints.shape[0])
+
+    @property
+    def rate_limited(self) -> bool:
+        """Whether the problem bounds the change of du between steps."""
+        return self._rate_step is not None
+
+    def _constraint_rows(self, num_variables: int) -> tuple[np.ndarray, np.ndarray | None]:
+        """C of ``l <= C U <= u``: the box rows I, then (rate limit) the step differences; and rate dt."""
+        if self.config.max_offset_rate is None:
+            return np.eye(num_variables), None
+        rate = np.asarray(self.config.max_offset_rate, dtype=np.float64)
+        if rate.shape != (self.input_dim,) or np.any(rate <= 0.0):
+            raise ValueError(f"max_offset_rate must be {self.input_dim} positive rates, got {rate.tolist()}")
+        difference = np.eye(num_variables) - np.eye(num_variables, k=-self.input_dim)  # du_i - du_{i-1}
+        return np.vstack([np.eye(num_variables), difference]), rate * self.config.step_s
+
+    def _bounds(self, playing: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper bounds of the constraint rows; the first rate rows are relative to ``playing``."""
+        box = self._stacked_bound
+        if self._rate_step is None:
+            return -box, box
+        rate = np.tile(self._rate_step, self.horizon)
+        start = np.zeros_like(rate)
+        start[: self.input_dim] = playing
+        return np.concatenate([-box, start - rate]), np.concatenate([box, start + rate])
 
     def set_model(self, A: np.ndarray, B: np.ndarray) -> None:
         """Use new A, B (e.g. after a recursive DMDc update): rebuild G, F and update OSQP in place."""
@@ -145,12 +177,21 @@ class DmdcMpc:
         self._build_condensed(A, B)
         self._solver.update(Px=self._hessian[self._upper_rows, self._upper_cols])
 
-    def solve(self, initial_state: np.ndarray) -> MpcResult:
-        """Solve the box-constrained problem from ``z_0``; a zero tape and a status flag on failure."""
-        if not np.isfinite(initial_state).all():
+    def solve(self, initial_state: np.ndarray, playing: np.ndarray | None = None) -> MpcResult:
+        """Solve from ``z_0``; a zero tape and a status flag on failure.
+
+        ``playing`` (m,) is the offset the robot plays now, which du_0 replaces; the rate limit starts
+        from it (zero if None). Without a rate limit it is not used.
+        """
+        playing = np.zeros(self.input_dim) if playing is None else np.asarray(playing, dtype=np.float64)
+        if not (np.isfinite(initial_state).all() and np.isfinite(playing).all()):
             return self._zero_result(MpcStatus.INVALID_STATE, "not run", 0, 0.0)
         linear_term = self._linear_map @ initial_state
-        self._solver.update(q=linear_term)
+        lower, upper = self._bounds(np.clip(playing, -self.max_offset, self.max_offset))
+        if self.rate_limited:
+            self._solver.update(q=linear_term, l=lower, u=upper)
+        else:
+            self._solver.update(q=linear_term)
         self._solver.warm_start(x=self._shifted(self._last_primal), y=self._shifted(self._last_dual))
         result = self._solver.solve(raise_error=False)
         info = result.info
@@ -161,7 +202,9 @@ class DmdcMpc:
         self._last_primal[:] = result.x
         self._last_dual[:] = result.y
         primal, refined = result.x, False
-        if self.config.refine_active_set:
+        if self.config.refine_active_set and self.rate_limited:
+            primal, refined = self._refine_general(primal, linear_term, lower, upper)
+        elif self.config.refine_active_set:
             primal, refined = self._refine(primal, linear_term)
         tape = np.clip(primal.reshape(self.horizon, self.input_dim), -self.max_offset, self.max_offset)
         return MpcResult(tape, MpcStatus.SOLVED, info.status, info.iter, info.run_time, refined)
@@ -204,6 +247,29 @@ class DmdcMpc:
         )
         return (refined, True) if consistent else (primal, False)
 
+    def _refine_general(self, primal: np.ndarray, linear_term: np.ndarray, lower: np.ndarray,
+                        upper: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Exact solution on OSQP's active rows of ``l <= C U <= u`` (box and rate) if it passes KKT checks."""
+        rows, width = self._constraints @ primal, upper - lower
+        at_upper = rows >= upper - ACTIVE_BOUND_TOLERANCE * width
+        at_lower = ~at_upper & (rows <= lower + ACTIVE_BOUND_TOLERANCE * width)
+        active = at_upper | at_lower
+        active_rows = self._constraints[active]
+        size, count = len(primal), int(active.sum())
+        kkt = np.zeros((size + count, size + count))
+        kkt[:size, :size], kkt[:size, size:], kkt[size:, :size] = self._hessian, active_rows.T, active_rows
+        right = np.concatenate([-linear_term, np.where(at_upper, upper, lower)[active]])
+        try:
+            solution = np.linalg.solve(kkt, right)
+        except np.linalg.LinAlgError:  # dependent active rows (a box and a rate row on the same du_0)
+            return primal, False
+        refined, multipliers = solution[:size], solution[size:]
+        slack = GRADIENT_SIGN_TOLERANCE * (1.0 + np.max(np.abs(linear_term)))
+        feasible = np.all(self._constraints @ refined <= upper + slack) and np.all(
+            self._constraints @ refined >= lower - slack)
+        signs = np.all(multipliers[at_upper[active]] >= -slack) and np.all(multipliers[at_lower[active]] <= slack)
+        return (refined, True) if feasible and signs else (primal, False)
+
     def _build_condensed(self, A: np.ndarray, B: np.ndarray) -> None:
         """Compute G and F; G's Cholesky factor follows lazily on first use."""
         self._hessian, self._linear_map = condensed_matrices(
@@ -212,19 +278,20 @@ class DmdcMpc:
         self._hessian_factor: np.ndarray | None = None
 
     def _setup_solver(self, num_variables: int) -> osqp.OSQP:
-        """One OSQP set-up on the dense upper-triangle pattern of G with box constraints I U in [-b, b]."""
+        """One OSQP set-up on the dense upper-triangle pattern of G with the constraint rows C U in [l, u]."""
         column_starts = np.concatenate([[0], np.cumsum(np.arange(1, num_variables + 1))])
         hessian = scipy.sparse.csc_matrix(
             (self._hessian[self._upper_rows, self._upper_cols], self._upper_rows, column_starts),
             shape=(num_variables, num_variables),
         )
         solver = osqp.OSQP()
+        lower, upper = self._bounds(np.zeros(self.input_dim))
         solver.setup(
             hessian,
             np.zeros(num_variables),
-            scipy.sparse.identity(num_variables, format="csc"),
-            -self._stacked_bound,
-            self._stacked_bound,
+            scipy.sparse.csc_matrix(self._constraints),
+            lower,
+            upper,
             verbose=False,
             eps_abs=self.config.absolute_tolerance,
             eps_rel=self.config.relative_tolerance,
@@ -234,11 +301,12 @@ class DmdcMpc:
         )
         return solver
 
-    def _shifted(self, stacked_tape: np.ndarray) -> np.ndarray:
-        """Receding-horizon warm start: drop the first step and append a zero step."""
-        shifted = np.zeros_like(stacked_tape)
-        shifted[: -self.input_dim] = stacked_tape[self.input_dim :]
-        return shifted
+    def _shifted(self, stacked: np.ndarray) -> np.ndarray:
+        """Receding-horizon warm start: in each block of H steps drop the first step and append a zero step."""
+        blocks = stacked.reshape(-1, self.horizon, self.input_dim)
+        shifted = np.zeros_like(blocks)
+        shifted[:, :-1] = blocks[:, 1:]
+        return shifted.reshape(stacked.shape)
 
     def _zero_result(self, status: MpcStatus, solver_status: str, iterations: int, time_s: float) -> MpcResult:
         """A zero tape with a failure status."""

@@ -59,7 +59,11 @@ class FrameworkConfig:
     follow_switches: bool = False  # the operator's switches decide the three above during a run
     max_error: float = 3.0  # |e| component beyond which the state is not trusted: zero tape, learning frozen
     # |du| bounds inside the robot's tape limits (robot_sim.command_mux: 1.0, 0.6, 0.4), which reject more
-    mpc: MpcConfig = field(default_factory=lambda: MpcConfig(max_offset=(0.5, 0.5, 0.4)))
+    # Rate limit on du: 2 m/s^2 is below mu g = 2.45 m/s^2 on the slipperiest ground of the friction sweep
+    # (mu = 0.25), so a tape never asks for a faster velocity change than the feet can give; yaw: the same
+    # acceleration at the feet's ~0.25 m lever arm, 8 rad/s^2.
+    mpc: MpcConfig = field(default_factory=lambda: MpcConfig(max_offset=(0.5, 0.5, 0.4),
+                                                             max_offset_rate=(8.0, 2.0, 2.0)))
     mlp_filter: FinetuneConfig = field(default_factory=FinetuneConfig)
     dmdc_filter: RlsConfig = field(default_factory=RlsConfig)  # paper: R1 = 1e-3 I, R2 = 1e5
     dmdc_covariance_scale: float = 1.0  # P0 = scale Z Z^T (paper)
@@ -135,7 +139,8 @@ class FrameworkPolicy:
         tape, source, solve_ms = np.zeros((self.config.mpc.horizon_steps, COMMAND_SIZE)), TapeSource.ZERO, 0.0
         reason = self.frozen_reason
         if use_mpc and self.embedding.ready:
-            result = self.mpc.solve(self.previous_z)
+            playing = history.command_total[-1] - history.command_operator[-1]  # du_0 replaces it one tick on
+            result = self.mpc.solve(self.previous_z, playing)
             solve_ms = result.solve_time_s * 1e3
             if result.status == MpcStatus.SOLVED:
                 tape, source = result.tape, TapeSource.DMDC_MPC

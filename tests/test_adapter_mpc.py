@@ -165,3 +165,38 @@ def test_tick_benchmark_runs_every_part():
     medians = run_tick_benchmark(num_ticks=20)
     assert set(medians) == set(PART_NAMES)
     assert all(medians[name] > 0.0 for name in PART_NAMES)  # timings themselves are never asserted
+
+
+RATE = (2.0, 2.0)  # per second; 0.04 per 20 ms step
+
+
+@pytest.mark.parametrize("playing", [np.zeros(2), np.array([0.3, -0.3])])
+def test_rate_limited_tape_moves_at_most_rate_dt_per_step_from_the_playing_offset(playing):
+    mpc = make_mpc(max_offset_rate=RATE)
+    result = mpc.solve(np.array([2.0, -1.0, 0.5]), playing)
+    assert result.status is MpcStatus.SOLVED
+    steps = np.diff(np.vstack([playing, result.tape]), axis=0)
+    assert np.max(np.abs(steps)) <= 0.04 + 1e-7
+    assert np.all(np.abs(result.tape) <= BOUND + 1e-9)
+    assert np.max(np.abs(steps)) > 0.039  # the limit is active: the box tape would jump further
+
+
+def test_rate_limited_refinement_matches_a_tight_osqp_solution():
+    state, playing = np.array([2.0, -1.0, 0.5]), np.array([0.1, -0.2])
+    refined = make_mpc(max_offset_rate=RATE).solve(state, playing)
+    tight = make_mpc(max_offset_rate=RATE, refine_active_set=False, absolute_tolerance=1e-10,
+                     relative_tolerance=1e-10, max_iterations=200_000).solve(state, playing)
+    assert refined.refined
+    np.testing.assert_allclose(refined.tape, tight.tape, atol=1e-6)
+
+
+def test_a_loose_rate_limit_gives_the_box_solution():
+    state = np.array([2.0, -1.0, 0.5])
+    box = make_mpc().solve(state)
+    loose = make_mpc(max_offset_rate=(1e3, 1e3)).solve(state, np.zeros(2))
+    np.testing.assert_allclose(loose.tape, box.tape, atol=1e-6)
+
+
+def test_rate_limit_must_be_positive_per_input():
+    with pytest.raises(ValueError, match="max_offset_rate"):
+        make_mpc(max_offset_rate=(1.0, 0.0))

@@ -1,6 +1,6 @@
 """Friction sweep: the claim is computed from the runs, and the guard keeps mpc up on slippery ground."""
 
-from tools.friction_sweep import run_one, summarise
+from tools.friction_sweep import DURATION_S, run_one, summarise
 
 
 def _run(friction, policy, seed, fell, error=0.1, point="forward_trot"):
@@ -22,5 +22,23 @@ def test_claim_fails_only_where_adaptation_falls_and_the_base_walks():
 
 def test_mpc_does_not_fall_at_friction_0_3_where_passthrough_walks():
     """The issue's case: forward trot at 1 m/s with the Figure 6 kicks on friction 0.3, seed 0."""
-    assert not run_one((0.3, "forward_trot", "passthrough", 0))["fell"]
-    assert not run_one((0.3, "forward_trot", "mpc", 0))["fell"]
+    assert not run_one((0.3, "forward_trot", "passthrough", 0, DURATION_S))["fell"]
+    assert not run_one((0.3, "forward_trot", "mpc", 0, DURATION_S))["fell"]
+
+
+def test_friction_sweep_runs_as_a_command_line_tool(tmp_path):
+    """A tiny grid (one friction, one point, one policy, one 6 s run with one kick) through the executor."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    command = [sys.executable, "-m", "tools.friction_sweep", "--frictions", "0.5", "--points", "lateral_trot",
+               "--policies", "passthrough", "--seeds", "1", "--duration", "6", "--workers", "1",
+               "--out-dir", str(tmp_path)]
+    done = subprocess.run(command, capture_output=True, text=True, timeout=180, env=os.environ.copy())
+    assert done.returncode == 0, done.stderr
+    summary = json.loads((tmp_path / "friction_sweep.json").read_text())
+    assert summary["adaptation_never_falls_where_base_walks"]
+    assert summary["runs"][0]["post_kick_error"] is not None
+    assert (tmp_path / "friction_sweep.png").stat().st_size > 0

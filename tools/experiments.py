@@ -98,12 +98,14 @@ def run_experiment_batch(runs: list[ExperimentRun]) -> list[tuple[dict, bool]]:
 
 
 def kick_response(arrays: dict, axis: str) -> dict:
-    """Peak and mean absolute tracking error along ``axis`` in the window after each kick."""
+    """Peak and mean absolute tracking error along ``axis`` in the window after each kick inside the run."""
     t = arrays["time_s"]
     error = np.abs(arrays[f"true_{axis}"] - arrays[f"u_{axis}"])
     peaks, means = [], []
     for kick in KICK_TIMES_S:
         window = (t >= kick) & (t < kick + RESPONSE_WINDOW_S)
+        if not window.any():  # a run shorter than the kick schedule
+            continue
         peaks.append(float(error[window].max()))
         means.append(float(error[window].mean()))
     return {"peak": peaks, "mean": means, "peak_avg": float(np.mean(peaks)), "mean_avg": float(np.mean(means))}

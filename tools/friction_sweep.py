@@ -1,11 +1,14 @@
 """Friction sweep: does the adaptation ever fall where the base controller alone walks?
 
-    python -m tools.friction_sweep [--workers 2] [--seeds 3]
+    python -m tools.friction_sweep [--workers 2 | --ray ADDRESS] [--seeds 3]
+    python -m tools.friction_sweep --frictions 0.5 --points lateral_trot --policies passthrough \
+        --seeds 1 --duration 6 --out-dir /tmp/sweep      # a tiny grid
 
 Forward trot at 1 m/s and lateral trot at 0.33 m/s with the Figure 6 kicks, on ground of each
 friction, for `passthrough`, `mpc` and `mpc+finetune`, each over several seeds. Writes
 `results/friction_sweep.json` (per cell: falls over seeds, mean post-kick error of the runs that
-walked) with the claim computed from the data, and `results/friction_sweep.png`.
+walked) with the claim computed from the data, and `results/friction_sweep.png`. Runs go to worker
+processes through `tools.parallel` (one reused simulation per scenario in each worker task).
 """
 
 from __future__ import annotations
@@ -13,14 +16,15 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
-import multiprocessing
 import pathlib
 import sys
 
 import numpy as np
 
-from adapter.policy import OperatorSwitches
-from tools.experiments import OPERATING_POINTS, RESULTS, _impulses, _run, kick_response
+from robot_sim.batch import SimulationCache
+from tools import parallel
+from tools.closed_loop import constant_command
+from tools.experiments import OPERATING_POINTS, RESULTS, ExperimentRun, _impulses, kick_response, run_experiment
 
 FRICTIONS = (0.25, 0.3, 0.35, 0.4, 0.5)
 SWEEP_POINTS = ("forward_trot", "lateral_trot")
@@ -31,17 +35,26 @@ REFERENCE_FRICTION = 0.5  # friction of the shipped models' data and of the requ
 REQUIRED_CUT = 0.25  # mpc must cut the mean post-kick error by this much at the reference friction
 
 
-def run_one(job: tuple[float, str, str, int]) -> dict:
-    """One run of the sweep: falls and post-kick error."""
-    friction, point, policy, seed = job
+SweepJob = tuple[float, str, str, int, float]  # friction, operating point, policy, seed, duration s
+
+
+def run_one(job: SweepJob, simulations: SimulationCache | None = None) -> dict:
+    """One run of the sweep: falls and post-kick error (over the kicks inside the run)."""
+    friction, point, policy, seed, duration_s = job
     command, axis = OPERATING_POINTS[point]
     overrides = {"disturbances": {"impulses": _impulses(axis)}, "robot": {"ground_friction": friction}}
-    value = np.array(command)
-    arrays, fell = _run(policy, overrides, lambda t: (value, OperatorSwitches()), DURATION_S, seed)
+    experiment = ExperimentRun(policy, constant_command(command), duration_s, seed, scenario_overrides=overrides)
+    arrays, fell = run_experiment(experiment, simulations)
     error = kick_response(arrays, axis)["mean_avg"] if not fell else None
     fall_time = float(arrays["time_s"][-1]) if fell and len(arrays["time_s"]) else None
     return {"friction": friction, "point": point, "policy": policy, "seed": seed, "fell": fell,
             "fall_time_s": fall_time, "post_kick_error": error}
+
+
+def run_sweep_batch(jobs: list[SweepJob]) -> list[dict]:
+    """The runs of one worker task, on one reused simulation per scenario."""
+    simulations = SimulationCache()
+    return [run_one(job, simulations) for job in jobs]
 
 
 def summarise(runs: list[dict]) -> dict:
@@ -74,16 +87,12 @@ def _base_fell(runs: list[dict], run: dict) -> bool:
                and r["point"] == run["point"] and r["seed"] == run["seed"])
 
 
-def run(frictions=FRICTIONS, points=SWEEP_POINTS, policies=POLICIES, seeds: int = 3, workers: int = 2,
-        out_dir: pathlib.Path = RESULTS) -> dict:
+def run(frictions=FRICTIONS, points=SWEEP_POINTS, policies=POLICIES, seeds: int = 3, workers: int | None = None,
+        ray_address: str | None = None, duration_s: float = DURATION_S, out_dir: pathlib.Path = RESULTS) -> dict:
     """Run the sweep, write the JSON and PNG, return the summary."""
-    jobs = list(itertools.product(frictions, points, policies, range(seeds)))
-    if workers > 1:
-        with multiprocessing.get_context("spawn").Pool(workers) as pool:
-            runs = pool.map(run_one, jobs, chunksize=1)
-    else:
-        runs = [run_one(job) for job in jobs]
-    summary = {**summarise(runs), "seeds": seeds, "duration_s": DURATION_S, "runs": runs}
+    jobs = [(*cell, duration_s) for cell in itertools.product(frictions, points, policies, range(seeds))]
+    runs = parallel.run_jobs(run_sweep_batch, jobs, workers, ray_address)
+    summary = {**summarise(runs), "seeds": seeds, "duration_s": duration_s, "runs": runs}
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "friction_sweep.json").write_text(json.dumps(summary, indent=2) + "\n")
     plot(summary, list(frictions), list(points), list(policies), out_dir / "friction_sweep.png")
@@ -125,10 +134,16 @@ def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=3)
-    parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--frictions", type=float, nargs="+", default=list(FRICTIONS))
+    parser.add_argument("--points", nargs="+", default=list(SWEEP_POINTS), choices=sorted(OPERATING_POINTS))
+    parser.add_argument("--policies", nargs="+", default=list(POLICIES))
+    parser.add_argument("--duration", type=float, default=DURATION_S, help="seconds per run")
+    parser.add_argument("--out-dir", type=pathlib.Path, default=RESULTS)
+    parallel.add_arguments(parser, chunk_size=False)
     args = parser.parse_args(argv)
-    summary = run(frictions=tuple(args.frictions), seeds=args.seeds, workers=args.workers)
+    summary = run(frictions=tuple(args.frictions), points=tuple(args.points), policies=tuple(args.policies),
+                  seeds=args.seeds, workers=args.workers, ray_address=args.ray, duration_s=args.duration,
+                  out_dir=args.out_dir)
     print(json.dumps({k: v for k, v in summary.items() if k not in ("runs", "grid")}, indent=2))
     return 0 if summary["adaptation_never_falls_where_base_walks"] else 1
 
