@@ -40,6 +40,7 @@ _WIRE_STATUS = {
     RobotStatus.STANDING_UP: robot_state_t.STATUS_STANDING_UP,
     RobotStatus.FALLEN: robot_state_t.STATUS_FALLEN,
     RobotStatus.ESTOP: robot_state_t.STATUS_ESTOP,
+    RobotStatus.SAFETY_FALLBACK: robot_state_t.STATUS_SAFETY_FALLBACK,
 }
 
 

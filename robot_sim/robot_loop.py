@@ -36,6 +36,7 @@ from robot_sim.lcm_bridge import (ClockMode, OperatorCommand, RobotLink, ground_
                                   state_flags, state_message)
 from robot_sim.pacing import DeadlinePacer
 from robot_sim.robot_loop_stats import LoopStats, progress_line
+from robot_sim.safety import SafeMux, SafetyChecker
 from robot_sim.simulation import RobotStatus, Simulation
 
 MICROSECONDS_PER_SECOND = 1_000_000
@@ -75,6 +76,7 @@ class RobotLoop:
         self.dt_us = round(sim.control_dt * MICROSECONDS_PER_SECOND)
         self.ticks_per_answer = _whole_ticks(config.adapter_period_s, sim.control_dt)
         self.mux = CommandMux(config.command_mux)
+        self.safety = SafeMux(self.mux, SafetyChecker(sim.scenario.safety))
         self.link = link_factory(on_operator=self._on_operator, on_tape=self._on_tape)
         self.stats = LoopStats()
         self._operator: OperatorCommand | None = None
@@ -92,7 +94,8 @@ class RobotLoop:
         self._operator_absent = False
         if command.estop and not self._estop:
             self._estop = True
-            self._log("operator e-stop: commands zeroed, tapes ignored")
+            self.sim.estop()
+            self._log("operator e-stop: damped stand-down, tapes ignored; latched until the robot process restarts")
 
     def _on_tape(self, tape: CommandTape) -> None:
         """Offer a tape to the mux and note which state it answers."""
@@ -107,7 +110,7 @@ class RobotLoop:
             self._log(f"adapter back at robot time {self._now_us / MICROSECONDS_PER_SECOND:.3f} s")
         if self._estop:
             return
-        outcome = self.mux.offer(tape, self._now_us)
+        outcome = self.safety.offer(tape, self._now_us)  # None: ignored in safety fallback
         if outcome in VALIDATION_FAILURES or outcome in (TapeOutcome.FROM_FUTURE, TapeOutcome.STALE):
             self.link.record_rejected_tape(tape, outcome.value)
 
@@ -141,14 +144,18 @@ class RobotLoop:
         if self.mode is ClockMode.FAST:
             self.link.handle(0.0)
         operator = np.zeros(3) if (self._operator is None or self._estop) else self._operator.command
-        playback = self.mux.command(operator, self._now_us)
+        was_fallback = self.safety.fallback
+        estimate = None if self.sim.state is None else self.sim.state.estimate  # checked before control
+        playback = self.safety.command(operator, self._now_us, estimate)
+        if self.safety.fallback != was_fallback:
+            self._log_fallback()
         truth = self.sim.ground_truth() if self.ground_truth else None
         with self._shield():
             state = self.sim.step(operator, playback.delta_u)
         utime = round(state.time_s * MICROSECONDS_PER_SECOND)
         if utime != self._now_us:
             raise RuntimeError(f"simulation time {state.time_s} s does not match tick {tick} ({self._now_us} us)")
-        status = RobotStatus.FALLEN if self.sim.fallen else (RobotStatus.ESTOP if self._estop else None)
+        status = _status(self.sim.fallen, self._estop, self.safety.fallback)
         message = state_message(state, utime, tick, playback, self.mode, state_flags(playback, overrun=overran),
                                 status)
         if tick % self.ticks_per_answer == 0:
@@ -159,10 +166,20 @@ class RobotLoop:
         if truth is not None:
             self.link.publish_ground_truth(ground_truth_message(truth, utime, tick, *_disturbance(self.sim)))
         self.stats.count_tick(playback, state)
+        self.stats.safety_fallback_ticks += self.safety.fallback
         every_us = round(self.config.report_every_s * MICROSECONDS_PER_SECOND)
         if every_us > 0 and self._now_us % every_us == 0:
             self._log(progress_line(state, playback))
         return message
+
+    def _log_fallback(self) -> None:
+        """One line when the robot enters or leaves safety fallback."""
+        now_s = self._now_us / MICROSECONDS_PER_SECOND
+        if self.safety.fallback:
+            self.stats.safety_fallbacks += 1
+            self._log(f"safety fallback at {now_s:.3f} s: {self.safety.checker.reason.value}; tapes ignored")
+        else:
+            self._log(f"safety fallback cleared at {now_s:.3f} s: tapes played again")
 
     def _after_tick(self, tick: int, message, pacer: DeadlinePacer) -> bool:
         """Lockstep wait or real-time pacing after a published tick; returns whether it overran."""
@@ -245,6 +262,15 @@ class RobotLoop:
             stats.operator_late += 1
             self._operator_absent = True
             self._log("operator did not follow robot time: operator sync suspended until it sends again")
+
+
+def _status(fallen: bool, estop: bool, fallback: bool) -> RobotStatus | None:
+    """The published status when the loop overrides the simulation's: fallen, e-stop, safety fallback."""
+    if fallen:
+        return RobotStatus.FALLEN
+    if estop:
+        return RobotStatus.ESTOP
+    return RobotStatus.SAFETY_FALLBACK if fallback else None
 
 
 def _whole_ticks(period_s: float, control_dt_s: float) -> int:

@@ -42,6 +42,8 @@ class LoopStats:
     fell: bool = False
     fall_reason: str | None = None
     stopped_early: bool = False
+    safety_fallbacks: int = 0  # times the robot entered safety fallback
+    safety_fallback_ticks: int = 0  # ticks run in safety fallback
     roundtrip_ms: list[float] = field(default_factory=list)
     pacing: PacingStats = field(default_factory=PacingStats)
     final_state: RobotState | None = None
@@ -87,7 +89,8 @@ class LoopStats:
             "roundtrip_ms_p99": percentile_ms(self.roundtrip_ms, 99),
             "bad_messages": self.bad_messages, "bad_total": sum(sum(k.values()) for k in self.bad_messages.values()),
             "received": self.received, "fell": self.fell, "fall_reason": self.fall_reason,
-            "stopped_early": self.stopped_early,
+            "stopped_early": self.stopped_early, "safety_fallbacks": self.safety_fallbacks,
+            "safety_fallback_ticks": self.safety_fallback_ticks,
             "final_position": final.estimate.position.tolist() if final else None,
             "final_velocity_body": final.estimate.velocity_body.tolist() if final else None,
             "final_command_operator": final.command_operator.tolist() if final else None,

@@ -1,6 +1,7 @@
 """A scenario: robot, sensors, estimator, controller and disturbances, composed from YAML files.
 
-`config/robot.yaml`, `config/estimator.yaml` and `config/controller.yaml` hold the base values;
+`config/robot.yaml`, `config/estimator.yaml`, `config/controller.yaml` and `config/safety.yaml` hold the
+base values;
 a scenario file (`config/scenarios/*.yaml`) overrides any section. Every file is checked against
 its dataclass on its own, so an unknown or mistyped key is reported with the file it is in.
 """
@@ -16,11 +17,13 @@ from robot_sim.estimator import EstimatorConfig
 from robot_sim.locomotion import LocomotionConfig
 from robot_sim.plant import ImuConfig
 from robot_sim.robot_config import RobotConfig
+from robot_sim.safety import SafetyConfig
 from robot_sim.standup import FallConfig, StandUpConfig
 from robot_sim.typed_config import from_mapping, read_yaml_mapping
 
 CONFIG_DIR = pathlib.Path(__file__).resolve().parent.parent / "config"
-BASE_FILES = {"robot": "robot.yaml", "estimator": "estimator.yaml", "locomotion": "controller.yaml"}
+BASE_FILES = {"robot": "robot.yaml", "estimator": "estimator.yaml", "locomotion": "controller.yaml",
+              "safety": "safety.yaml"}
 
 
 @dataclass(frozen=True)
@@ -35,6 +38,7 @@ class ScenarioConfig:
     stand_up: StandUpConfig = field(default_factory=StandUpConfig)
     fall: FallConfig = field(default_factory=FallConfig)
     disturbances: DisturbanceConfig = field(default_factory=DisturbanceConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)  # robot-side checker and e-stop damping
 
 
 def _merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:

@@ -3,6 +3,9 @@
 `build_simulation(scenario, seed)` wires the parts; `Simulation.reset()` stands the robot up from
 rest; `Simulation.step(command, delta_u)` advances one control tick (2 ms, two physics steps) and
 returns what the robot publishes. Same scenario and seed give the same trajectory.
+`Simulation.estop()` latches a damped stand-down (zero leg forces, joint damping only, status ESTOP)
+until the next `reset()`; an e-stopped robot sitting down is not a fall, tipping beyond the fall
+limit on roll or pitch still is.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from robot_sim.disturbances import DisturbanceSchedule
 from robot_sim.estimator import StateEstimate, StateEstimator
 from robot_sim.estimator_kernel import CompiledEstimator
 from robot_sim.kinematics import contact_point, foot_position_and_jacobian, shank_angular_velocity
-from robot_sim.leg_control import leg_torques
+from robot_sim.leg_control import LegCommand, leg_torques
 from robot_sim.locomotion import ConvexMpcLocomotion
 from robot_sim.orientation import quat_to_rotation
 from robot_sim.plant import GroundTruth, Plant
@@ -35,12 +38,13 @@ for _constant in (_STAND_UP_PHASES, _NO_DELTA):
 
 
 class RobotStatus(enum.IntEnum):
-    """What the robot is doing; values match the wire status field."""
+    """What the robot is doing (lcm_bridge.wire_status maps it to robot_state_t.STATUS_*)."""
 
     OK = 0
     STANDING_UP = 1
     FALLEN = 2
     ESTOP = 3
+    SAFETY_FALLBACK = 4  # set by the robot loops (robot_sim/safety.py), never by the simulation
 
 
 @dataclass(frozen=True)
@@ -93,6 +97,11 @@ class Simulation:
         self.disturbances = DisturbanceSchedule(scenario.disturbances, robot.physics_dt_s)
         self.compiled = CompiledEstimator(self.estimator.kf, robot.geometry, self.hip_positions, self.foot_radius)
         self._torque = np.zeros(3 * NUM_LEGS)
+        self._estop_command = LegCommand.zeros()
+        self._estop_command.kd_joint[:] = scenario.safety.estop_joint_damping_nms
+        # e-stopped: sitting down is expected, so only tipping over beyond the fall limit counts
+        self._estop_fall = dataclasses.replace(scenario.fall, min_trunk_height_m=-math.inf)
+        self.estopped = False
         self._tick = self._tick_compiled if backend == "compiled" else self._tick_reference
         self._plant_step = self.plant.step_compiled if backend == "compiled" else self.plant.step
         self.state: RobotState | None = None
@@ -116,6 +125,7 @@ class Simulation:
         self.disturbances.reset()
         self.locomotion_start_s = None
         self.fall = None
+        self.estopped = False
         zero = np.zeros(3)
         while not self.stand_up.done:
             self._tick(zero, zero, standing_up=True)
@@ -142,6 +152,10 @@ class Simulation:
             return self.state
         return self._tick(command, delta, standing_up=False)
 
+    def estop(self) -> None:
+        """Latch the damped stand-down: from the next tick the legs only damp their joints, status ESTOP."""
+        self.estopped = True
+
     def ground_truth(self) -> GroundTruth:
         """True state, for tests and plots only."""
         return self.plant.ground_truth()
@@ -164,6 +178,9 @@ class Simulation:
         if standing_up:
             leg_command = self.stand_up.step(foot_leg)
             state = self._publish(estimate, command, total, RobotStatus.STANDING_UP, phase)
+        elif self.estopped:
+            leg_command = self._estop_command
+            state = self._publish(estimate, command, _NO_DELTA + command, RobotStatus.ESTOP, phase)
         else:
             state = self._publish(estimate, command, total, RobotStatus.OK, phase)
             leg_command = self.locomotion.step(estimate, foot_rel_body, total)
@@ -183,11 +200,15 @@ class Simulation:
         estimate = compiled.update(self.plant.sensordata_view, self.plant.imu_addresses, noise, self.plant._noise_bounds,
                                    q, qd, phase)
         total = command + delta
-        if standing_up:
+        if standing_up or self.estopped:
             legs = compiled.legs
             foot_leg, foot_vel, jacobian = legs[:, 0:3], legs[:, 3:6], legs[:, 9:18].reshape(NUM_LEGS, 3, 3)
-            leg_command = self.stand_up.step(foot_leg.copy())
-            state = self._publish(estimate, command, total, RobotStatus.STANDING_UP, phase)
+            if standing_up:
+                leg_command = self.stand_up.step(foot_leg.copy())
+                state = self._publish(estimate, command, total, RobotStatus.STANDING_UP, phase)
+            else:
+                leg_command = self._estop_command
+                state = self._publish(estimate, command, _NO_DELTA + command, RobotStatus.ESTOP, phase)
             torque = leg_torques(leg_command, q.reshape(NUM_LEGS, 3), qd.reshape(NUM_LEGS, 3), foot_leg, foot_vel,
                                  jacobian).ravel()
         else:
@@ -220,8 +241,9 @@ class Simulation:
     def _check_fall(self) -> None:
         """Stop the episode when the trunk state says the robot has fallen."""
         plant = self.plant
-        reason = fall_reason(self.scenario.fall, plant.trunk_position_view, plant.trunk_rotation_view,
-                             plant.trunk_on_ground())
+        config, on_ground = (self._estop_fall, False) if self.estopped else (self.scenario.fall,
+                                                                             plant.trunk_on_ground())
+        reason = fall_reason(config, plant.trunk_position_view, plant.trunk_rotation_view, on_ground)
         if reason is not None and self.fall is None:
             self.fall = reason
 

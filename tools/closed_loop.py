@@ -1,6 +1,7 @@
 """Robot and adapter policy in one process, wired as over LCM but without the wire.
 
-The robot side plays tapes through the same `CommandMux` as the robot process and the adapter side
+The robot side plays tapes through the same `CommandMux` and safety checker (`robot_sim.safety.SafeMux`,
+limits from the scenario) as the robot process, and the adapter side
 builds the same `Observation` as the adapter loop, so an in-process run is the lockstep two-process
 run minus LCM: deterministic, and fast enough for data collection, experiments and tests. The
 policy never sees ground truth; the recorder keeps it for plots.
@@ -17,6 +18,7 @@ from adapter.answering import HistoryBuffer
 from adapter.policy import Observation, OperatorSwitches, Policy, PolicyOutput
 from robot_sim.command_mux import CommandMux, CommandMuxConfig, CommandTape
 from robot_sim.recording import true_velocity_components
+from robot_sim.safety import SafeMux, SafetyChecker
 from robot_sim.simulation import RobotStatus, Simulation
 
 ADAPTER_PERIOD_TICKS = 10  # 20 ms of 2 ms control ticks: 50 Hz
@@ -77,15 +79,17 @@ def run_closed_loop(sim: Simulation, policy: Policy, schedule: CommandSchedule, 
                     mux_config: CommandMuxConfig | None = None) -> tuple[RunRecord, bool]:
     """Run from the current (stood-up) state; return the 50 Hz record and whether the robot fell.
 
-    ``extra_delta(t)`` adds a scripted command perturbation on top of the tape (DMDc data kicks).
+    ``extra_delta(t)`` adds a scripted command perturbation on top of the tape (DMDc data kicks); it
+    stands for the operator's command, so it is added after the safety checker, which trusts the operator.
+    In safety fallback the policy sees the robot as not OK, as the adapter process does.
     """
-    mux, history = CommandMux(mux_config), HistoryBuffer(HISTORY_STATES)
+    mux, history = SafeMux(CommandMux(mux_config), SafetyChecker(sim.scenario.safety)), HistoryBuffer(HISTORY_STATES)
     policy.reset()
     record, tape_number = RunRecord(), 0
     for tick in range(int(round(duration_s / sim.control_dt))):
         t = sim.time_s
         command, switches = schedule(t)
-        delta = mux.command(command, int(round(t * MICROSECONDS))).delta_u
+        delta = mux.command(command, int(round(t * MICROSECONDS)), sim.state.estimate).delta_u
         if extra_delta is not None:
             delta = delta + extra_delta(t)
         state = sim.step(command, delta)
@@ -99,7 +103,7 @@ def run_closed_loop(sim: Simulation, policy: Policy, schedule: CommandSchedule, 
             continue
         observation = Observation(state.time_s, tick, state.command_operator, state.command_total,
                                   state.contact_phase, velocity, est.rpy, switches,
-                                  state.status == RobotStatus.OK, history.history())
+                                  state.status == RobotStatus.OK and not mux.fallback, history.history())
         output: PolicyOutput = policy.act(observation)
         tape_number += 1
         mux.offer(CommandTape(tape_number, tick, utime, ADAPTER_PERIOD_S, output.tape, int(output.source)),
