@@ -13,6 +13,7 @@ from lcm_types import channels
 from lcm_types.cheetah_lcm import command_tape_t, robot_state_t, velocity_command_t
 from robot_sim.lcm_bridge import ClockMode, RobotLink
 from robot_sim.robot_loop import RobotLoop, RobotLoopConfig
+from robot_sim.scenario import ScenarioConfig
 from robot_sim.simulation import RobotStatus
 
 CONTROL_DT_S = 0.002
@@ -20,19 +21,27 @@ FAST_TIMEOUTS = dict(lockstep_timeout_s=0.01, lockstep_resends=2, startup_wait_s
 
 
 class FakeSimulation:
-    """Steps time and echoes the command; nothing falls."""
+    """Steps time and echoes the command; nothing falls. ``roll_at(tick)`` gives the estimated roll (rad)."""
 
     control_dt = CONTROL_DT_S
     fallen = False
     fall = None
+    scenario = ScenarioConfig()
 
-    def __init__(self) -> None:
+    def __init__(self, roll_at=lambda tick: 0.0) -> None:
         self.ticks = 0
         self.commands: list[np.ndarray] = []
+        self.roll_at = roll_at
+        self.state = None
+        self.estopped = False
+
+    def estop(self) -> None:
+        self.estopped = True
 
     def step(self, command: np.ndarray, delta_u: np.ndarray) -> types.SimpleNamespace:
+        rpy = np.array([self.roll_at(self.ticks), 0.0, 0.0])
         estimate = types.SimpleNamespace(position=np.zeros(3), velocity_world=np.zeros(3), velocity_body=np.zeros(3),
-                                         rpy=np.zeros(3), omega_body=np.zeros(3), omega_world=np.zeros(3),
+                                         rpy=rpy, omega_body=np.zeros(3), omega_world=np.zeros(3),
                                          quat_wxyz=np.array([1.0, 0.0, 0.0, 0.0]))
         state = types.SimpleNamespace(time_s=self.ticks * CONTROL_DT_S, estimate=estimate,
                                       contact_phase=np.zeros(4), stance_progress=np.zeros(4),
@@ -40,6 +49,7 @@ class FakeSimulation:
                                       status=RobotStatus.OK)
         self.ticks += 1
         self.commands.append(command + delta_u)
+        self.state = state
         return state
 
 
@@ -120,6 +130,22 @@ def test_estop_zeroes_the_command_and_ignores_tapes() -> None:
     loop.run(0.06)
     assert all(np.all(command == 0.0) for command in sim.commands[1:])
     assert published[-1].status == robot_state_t.STATUS_ESTOP
+    assert sim.estopped  # the simulation's damped stand-down is latched
+
+
+def test_a_tilted_state_gives_safety_fallback_until_level_for_hold_s() -> None:
+    """Roll 0.6 rad (limit 0.5) during ticks 10..19: tapes ignored, STATUS_SAFETY_FALLBACK, back after 1 s."""
+    memq, sim = lcm.LCM("memq://"), FakeSimulation(roll_at=lambda tick: 0.6 if 10 <= tick < 20 else 0.0)
+    FakeAdapter(memq)
+    published = []
+    memq.subscribe(channels.STATE_ESTIMATOR, lambda _c, data: published.append(robot_state_t.decode(data)))
+    stats = _loop(memq, sim).run(1.2)
+    status = {message.sequence: message.status for message in published}
+    assert status[5] == robot_state_t.STATUS_OK and np.isclose(sim.commands[5][1], 0.1)  # tape playing
+    assert status[12] == status[500] == robot_state_t.STATUS_SAFETY_FALLBACK
+    assert np.all([command[1] == 0.0 for command in sim.commands[12:500]])  # tapes ignored
+    assert status[530] == robot_state_t.STATUS_OK and np.isclose(sim.commands[540][1], 0.1)
+    assert stats.safety_fallbacks == 1
 
 
 @pytest.mark.parametrize("period_s", [0.021, 0.001])

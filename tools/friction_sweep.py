@@ -99,6 +99,32 @@ def run(frictions=FRICTIONS, points=SWEEP_POINTS, policies=POLICIES, seeds: int 
     return summary
 
 
+def table(summary: dict) -> str:
+    """The grid as a markdown table: falls over seeds and mean post-kick error (m/s) per cell, then the claims."""
+    runs = summary["runs"]
+    frictions = sorted({r["friction"] for r in runs})
+    columns = [(p, q) for p in dict.fromkeys(r["point"] for r in runs) for q in dict.fromkeys(r["policy"] for r in runs)]
+    lines = ["| friction | " + " | ".join(f"{p} {q}" for p, q in columns) + " |",
+             "|---" * (len(columns) + 1) + "|"]
+    for friction in frictions:
+        cells = [summary["grid"].get(f"{friction}/{p}/{q}") for p, q in columns]
+        lines.append(f"| {friction} | " + " | ".join(_cell(c) for c in cells) + " |")
+    cuts = ", ".join(f"{point} {cut:.1%}" for point, cut in summary["mpc_post_kick_error_cut_at_reference"].items()
+                     if cut is not None)
+    lines.append(f"\nadaptation_never_falls_where_base_walks: {summary['adaptation_never_falls_where_base_walks']}"
+                 f" (violations: {summary['violations'] or 'none'}); mpc post-kick error cut at friction "
+                 f"{summary['reference_friction']}: {cuts}")
+    return "\n".join(lines)
+
+
+def _cell(cell: dict | None) -> str:
+    """'falls/runs, error' of one cell."""
+    if cell is None:
+        return "-"
+    error = cell["mean_post_kick_error"]
+    return f"{cell['falls']}/{cell['runs']} falls, " + ("-" if error is None else f"{error:.3f}")
+
+
 def plot(summary: dict, frictions: list, points: list, policies: list, path: pathlib.Path) -> None:
     """Per operating point: falls (bars) and mean post-kick error (lines) against friction."""
     import matplotlib
@@ -144,6 +170,7 @@ def main(argv: list[str] | None = None) -> int:
     summary = run(frictions=tuple(args.frictions), points=tuple(args.points), policies=tuple(args.policies),
                   seeds=args.seeds, workers=args.workers, ray_address=args.ray, duration_s=args.duration,
                   out_dir=args.out_dir)
+    print(table(summary))
     print(json.dumps({k: v for k, v in summary.items() if k not in ("runs", "grid")}, indent=2))
     return 0 if summary["adaptation_never_falls_where_base_walks"] else 1
 
