@@ -42,3 +42,16 @@ def test_friction_sweep_runs_as_a_command_line_tool(tmp_path):
     assert summary["adaptation_never_falls_where_base_walks"]
     assert summary["runs"][0]["post_kick_error"] is not None
     assert (tmp_path / "friction_sweep.png").stat().st_size > 0
+
+
+def test_rate_limited_mpc_alone_does_not_fall_after_the_first_kick_at_friction_0_25_on_the_lateral_trot():
+    """The case the rate limit fixed, with the robot-side checker off so only the adapter's fix acts:
+    without the rate limit the MPC's bang-bang tape tipped the robot over by 5.7 s (seed 0)."""
+    from tools.closed_loop import constant_command
+    from tools.experiments import ExperimentRun, _impulses, run_experiment
+
+    overrides = {"disturbances": {"impulses": _impulses("vx")}, "robot": {"ground_friction": 0.25},
+                 "safety": {"enabled": False}}
+    _, fell = run_experiment(ExperimentRun("mpc", constant_command((0.0, 0.0, 0.33)), 8.0, 0,
+                                           scenario_overrides=overrides))
+    assert not fell
