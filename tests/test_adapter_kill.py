@@ -29,6 +29,10 @@ def _playing(flags: int) -> bool:
     return bool(flags & robot_state_t.FLAG_TAPE_PLAYING)
 
 
+def _expired(flags: int) -> bool:
+    return bool(flags & robot_state_t.FLAG_TAPE_EXPIRED)
+
+
 def test_robot_survives_adapter_kill_and_resumes_with_a_new_adapter() -> None:
     url = private_url()
     require_multicast(url)
@@ -97,5 +101,10 @@ def test_adapter_killed_every_3_s_for_30_s_never_makes_the_robot_fall() -> None:
     print(f"{len(kill_times)} kills, {playing_at_kill} with a tape playing, {summary['tape_expirations']} "
           f"expirations, {summary['expired_ticks']} ticks on u alone")
     assert playing_at_kill >= len(kill_times) // 2, "the restarted adapters never got going"
-    assert playing_at_kill - 1 <= summary["tape_expirations"] <= len(kill_times) + 1
+    # A kill costs an expiration only when the new adapter's first answer comes after the old tape
+    # ran out (200 ms): on a quiet host a restart can be faster. Every expiration is counted: the
+    # robot's count matches the expirations seen on the wire, and none happens without a kill.
+    seen = sum(_expired(b.flags) and not _expired(a.flags) for a, b in zip(states, states[1:]))
+    assert abs(seen - summary["tape_expirations"]) <= 1, (seen, summary["tape_expirations"])
+    assert 1 <= summary["tape_expirations"] <= len(kill_times) + 1
     assert summary["expired_ticks"] > 0
