@@ -147,7 +147,8 @@ class FrameworkPolicy:
             else:
                 flags |= StatusFlag.SOLVER_FAILED
         if self.needs_dmdc:  # the guard watches even while the MPC is switched off
-            decision = self.guard.update(observation.time_s, tape, error, observation.rpy, history.velocity)
+            decision = self.guard.update(observation.time_s, tape, error, observation.rpy, history.velocity,
+                                         history.time_s)
             if use_mpc:
                 tape, source, flags = self._apply_guard(decision, tape, source, flags)
                 reason = decision.text or reason

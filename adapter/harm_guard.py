@@ -100,13 +100,17 @@ class HarmGuard:
         self.latched = GuardReason.NONE  # signs of the last trip, reported until re-engaged
 
     def update(self, time_s: float, tape: np.ndarray, error: np.ndarray, rpy: np.ndarray,
-               velocity_history: np.ndarray) -> GuardDecision:
-        """Check the signs of harm on this tick and return the gains for the proposed ``tape``."""
+               velocity_history: np.ndarray, time_history: np.ndarray | None = None) -> GuardDecision:
+        """Check the signs of harm on this tick and return the gains for the proposed ``tape``.
+
+        ``time_history`` (s) gives the robot time of each velocity sample; without it the samples
+        are taken as ROBOT_RATE_HZ apart (lost states make the real gaps longer).
+        """
         if not self.config.enabled:
             return GuardDecision(np.ones(len(tape)), True, GuardReason.NONE, "")
         self.offsets.append(np.asarray(tape[0], dtype=float) / self.bounds)
         self.energies.append(float(np.dot(error, error)))
-        reasons = self._signs(rpy, velocity_history)
+        reasons = self._signs(rpy, velocity_history, time_history)
         attitude_clear = np.max(np.abs(rpy[:2])) < self.config.clear_attitude_rad
         if reasons or not attitude_clear:
             self.clear_since_s = None
@@ -127,7 +131,7 @@ class HarmGuard:
             return False
         return self.last_slip_s is None or time_s - self.last_slip_s >= self.config.slip_hold_s
 
-    def _signs(self, rpy: np.ndarray, velocity_history: np.ndarray) -> GuardReason:
+    def _signs(self, rpy: np.ndarray, velocity_history: np.ndarray, time_history: np.ndarray | None) -> GuardReason:
         """The signs of harm present on this tick."""
         reasons = GuardReason.NONE
         if self._chattering():
@@ -136,7 +140,7 @@ class HarmGuard:
             reasons |= GuardReason.ERROR_GROWTH
         if np.max(np.abs(rpy[:2])) > self.config.max_attitude_rad:
             reasons |= GuardReason.ATTITUDE
-        if self.slip_acceleration(velocity_history) > self.config.max_slip_acceleration:
+        if self.slip_acceleration(velocity_history, time_history) > self.config.max_slip_acceleration:
             reasons |= GuardReason.SLIP
         return reasons
 
@@ -159,13 +163,25 @@ class HarmGuard:
         acting = offsets[:half].mean() >= self.config.large_offset_level
         return acting and newer >= self.config.min_error_energy and newer > self.config.error_growth_ratio * older
 
-    def slip_acceleration(self, velocity_history: np.ndarray) -> float:
-        """Median |dv/dt| of the horizontal leg-odometry velocity over the slip window, m/s^2."""
-        samples = int(round(self.config.slip_window_s * ROBOT_RATE_HZ)) + 1
-        horizontal = np.asarray(velocity_history, dtype=float)[-samples:, 1:3]
-        if len(horizontal) < 2:
+    def slip_acceleration(self, velocity_history: np.ndarray, time_history: np.ndarray | None = None) -> float:
+        """Median |dv/dt| of the horizontal leg-odometry velocity over the slip window, m/s^2.
+
+        Each difference is divided by its own time step when ``time_history`` is given, so a
+        state lost on the link does not double a step's apparent acceleration.
+        """
+        velocity = np.asarray(velocity_history, dtype=float)
+        if time_history is None:
+            times = np.arange(len(velocity)) / ROBOT_RATE_HZ
+        else:
+            times = np.asarray(time_history, dtype=float)
+        recent = times >= times[-1] - self.config.slip_window_s - 0.5 / ROBOT_RATE_HZ if len(times) else times
+        horizontal, times = velocity[recent, 1:3], times[recent]
+        steps = np.diff(times)
+        moving = steps > 0.0
+        if not moving.any():
             return 0.0
-        return float(np.median(np.linalg.norm(np.diff(horizontal, axis=0), axis=1)) * ROBOT_RATE_HZ)
+        rates = np.linalg.norm(np.diff(horizontal, axis=0), axis=1)[moving] / steps[moving]
+        return float(np.median(rates))
 
     def _ramp(self, horizon: int, reasons: GuardReason) -> GuardDecision:
         """Move the gain one tick along its ramp; gains over the tape continue the ramp."""

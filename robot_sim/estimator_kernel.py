@@ -3,7 +3,7 @@
 The same arithmetic as `plant.read_sensors`, `kinematics.foot_position_and_jacobian`,
 `kinematics.contact_point`, `orientation.OrientationEstimator` and `estimator.LinearKFEstimator`,
 written as loops that numba compiles, so one call replaces some forty numpy calls. The numpy
-classes stay the reference: `tests/test_fast_tick.py` compares the two on the same inputs. The KF
+classes stay the reference: `tests/test_compiled_tick.py` compares the two on the same inputs. The KF
 works on the reference filter's own arrays (state X and the prior input holding P), so either
 implementation can take over from the other at any tick.
 """
@@ -332,9 +332,12 @@ class CompiledEstimator:
     def update(self, sensordata: np.ndarray, imu_addresses: np.ndarray, noise: np.ndarray, noise_bounds: np.ndarray,
                q: np.ndarray, qd: np.ndarray, phase: np.ndarray) -> StateEstimate:
         """Estimate from the raw sensor buffer, the IMU noise draw (9 in [-1, 1]) and the encoders (12,)."""
-        ok = estimator_tick(sensordata, imu_addresses, noise, noise_bounds, q, qd, self._geometry, self._hips,
-                            self._half_yaw, self._X, self._prior_input, self._kf_params, phase, self.imu,
-                            self.legs, self.contact, self._estimate)
+        try:
+            ok = estimator_tick(sensordata, imu_addresses, noise, noise_bounds, q, qd, self._geometry, self._hips,
+                                self._half_yaw, self._X, self._prior_input, self._kf_params, phase, self.imu,
+                                self.legs, self.contact, self._estimate)
+        except ZeroDivisionError as error:  # a zero-norm quaternion, as the reference's ValueError says
+            raise ValueError(f"IMU quaternion has zero norm: {self.imu[:4].tolist()}") from error
         if not ok:
             raise ValueError(f"IMU or encoder reading is not finite: imu {self.imu.tolist()}, q {q.tolist()}, "
                              f"qd {qd.tolist()}; the estimator keeps its last state")

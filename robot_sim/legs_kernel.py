@@ -3,7 +3,7 @@
 The same arithmetic as `swing.FootholdPlanner.plan`, `swing.swing_path`,
 `locomotion.ConvexMpcLocomotion._leg_command`, `leg_control.leg_torques` and
 `actuator.MotorModel.torque`, as loops numba compiles. Those numpy versions stay the reference
-(`tests/test_fast_tick.py` compares both on the same inputs).
+(`tests/test_compiled_tick.py` compares both on the same inputs).
 """
 
 from __future__ import annotations

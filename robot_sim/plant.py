@@ -131,6 +131,12 @@ class Plant:
         ground = model.geom("ground").id
         self._trunk_clearance_m = float(model.geom_rbound[self.trunk_geom] + model.geom_margin[self.trunk_geom]
                                         + model.geom_margin[ground])
+        owners = {"joint_speed_view": data.qvel, "joint_angle_view": data.qpos, "_ctrl_view": data.ctrl,
+                  "trunk_position_view": data.qpos, "trunk_rotation_view": data.xmat}
+        for name, owner in owners.items():
+            if not np.shares_memory(getattr(self, name), owner):
+                raise ValueError(f"{name} is not a view of MjData (joint or actuator addresses not consecutive); "
+                                 f"the compiled path needs consecutive joints and actuators in controller order")
         motors = self.motors
         self._motor_arrays = (motors.gear, motors._back_emf_per_speed, motors._torque_per_volt, motors.voltage,
                               motors._output_limit)

@@ -110,7 +110,11 @@ class SafetyChecker:
             self.failures += 0 if self.fallback else 1
             self.fallback, self.reason, self.last_failure_s = True, reason, time_s
         elif self.fallback and time_s - self.last_failure_s >= self.config.hold_s:
-            self.fallback, self.reason = False, None
+            reason = check_command(self.config, delta_u, self.previous_delta_u)  # the tick that leaves plays du
+            if reason is None:
+                self.fallback, self.reason = False, None
+            else:
+                self.reason, self.last_failure_s = reason, time_s
         played = np.zeros(COMMAND_SIZE) if self.fallback else np.asarray(delta_u, dtype=float)
         self.previous_delta_u = played
         return played

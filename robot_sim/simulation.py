@@ -168,7 +168,7 @@ class Simulation:
         foot_leg, jacobian = foot_position_and_jacobian(self.geometry, q)
         foot_vel = np.matmul(jacobian, qd[:, :, None])[:, :, 0]
         foot_rel_body = self.hip_positions + foot_leg
-        phase = _STAND_UP_PHASES if standing_up else self.locomotion.gait.stance_progress()
+        phase = _STAND_UP_PHASES if standing_up or self.estopped else self.locomotion.gait.stance_progress()
         down_body = -quat_to_rotation(sensors.imu_quat_wxyz)[2]  # world -z in the body frame
         contact_rel, contact_vel = contact_point(foot_rel_body, foot_vel, shank_angular_velocity(q, qd), down_body,
                                                  self.foot_radius)
@@ -195,7 +195,7 @@ class Simulation:
         """`_tick_reference` with the estimator tick and the leg side in compiled code (same arithmetic)."""
         noise = self.rng.uniform(-1.0, 1.0, 9)
         q, qd = self.plant.encoders()
-        phase = _STAND_UP_PHASES if standing_up else self.locomotion.gait.stance_progress()
+        phase = _STAND_UP_PHASES if standing_up or self.estopped else self.locomotion.gait.stance_progress()
         compiled = self.compiled
         estimate = compiled.update(self.plant.sensordata_view, self.plant.imu_addresses, noise, self.plant.noise_bounds,
                                    q, qd, phase)

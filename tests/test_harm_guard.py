@@ -115,3 +115,14 @@ def test_disabled_guard_passes_the_tape():
 def test_config_rejects_non_positive_windows():
     with pytest.raises(ValueError, match="fade_out_s"):
         HarmGuardConfig(fade_out_s=0.0)
+
+
+def test_lost_states_do_not_inflate_the_slip_acceleration():
+    """States lost on the link leave longer gaps; each difference is divided by its own time step."""
+    times = np.arange(0.0, 0.4, 0.002)
+    velocity = np.column_stack([np.zeros_like(times), 3.0 * times, np.zeros_like(times)])  # 3 m/s^2 along x
+    kept = np.arange(len(times)) % 3 != 1  # every third state lost
+    guard = _guard()
+    assert guard.slip_acceleration(velocity, times) == pytest.approx(3.0)
+    assert guard.slip_acceleration(velocity[kept], times[kept]) == pytest.approx(3.0)
+    assert guard.slip_acceleration(velocity[kept]) > 4.0  # what a fixed 500 Hz step would have read

@@ -37,4 +37,8 @@ def test_command_line_prints_the_committed_table() -> None:
     result = subprocess.run(python_module("tools.link_sweep", "--table-from", str(committed)), cwd=REPO_ROOT,
                             env=TEST_ENVIRONMENT, capture_output=True, text=True, timeout=60)
     assert result.returncode == 0, result.stderr[-2000:]
-    assert len(json.loads(committed.read_text())["cells"]) == 20 and "passthrough" in result.stdout
+    sweep = json.loads(committed.read_text())
+    assert "passthrough" in result.stdout
+    grid = {(cell["loss_percent"], cell["delay_ms"]) for cell in sweep["cells"]}
+    losses, delays = {loss for loss, _ in grid}, {delay for _, delay in grid}
+    assert len(sweep["cells"]) == len(grid) == len(losses) * len(delays)  # each cell of its grid, once

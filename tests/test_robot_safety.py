@@ -146,3 +146,13 @@ def test_estop_sits_the_robot_down_slowly_without_a_fall_and_latches(backend):
     assert heights[-1] < 0.1  # sat down
     assert np.all(state.command_total == state.command_operator)  # no tape plays in e-stop
     assert sim.reset().status is RobotStatus.OK and not sim.estopped
+
+
+def test_the_tick_that_leaves_fallback_still_checks_the_command():
+    """Leaving fallback after the hold does not let a jumping delta_u through unchecked."""
+    checker = SafetyChecker(SafetyConfig(hold_s=0.01))
+    level = estimate()
+    checker.check(0.0, estimate(rpy=(0.9, 0.0, 0.0)), np.zeros(3))
+    assert checker.fallback
+    played = checker.check(0.1, level, np.array([0.0, 0.5, 0.0]))  # hold over, but a 0.5 m/s jump from zero
+    assert checker.fallback and np.all(played == 0.0) and checker.reason is not None

@@ -237,13 +237,20 @@ def parse_summary(text: str) -> dict[str, Any] | None:
     return None
 
 
+def _group_and_port(url: str) -> tuple[str, int | None]:
+    """The multicast group and port an LCM URL listens on (the query does not change them)."""
+    parsed = urllib.parse.urlparse(url)
+    return parsed.scheme + "://" + (parsed.hostname or ""), parsed.port
+
+
 def run(*, robot_url: str, adapter_url: str, config: str | None, seed: int | None = None,
         duration_s: float | None = None) -> int:
     """Relay until SIGINT/SIGTERM (or ``duration_s``), then print the summary; returns the exit status."""
     for url in (robot_url, adapter_url):
         check_local(url)
-    if robot_url == adapter_url:
-        raise ValueError("the robot and adapter URLs must differ (the emulator would hear its own output)")
+    if _group_and_port(robot_url) == _group_and_port(adapter_url):
+        raise ValueError(f"the robot and adapter URLs must use different multicast groups or ports, got {robot_url} "
+                         f"and {adapter_url} (the emulator would hear its own output)")
     fault_config = load_link_faults(config)
     if seed is not None:
         fault_config = dataclasses.replace(fault_config, seed=seed)

@@ -21,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import pathlib
 from dataclasses import dataclass, field
+import zlib
 from typing import Any
 
 import numpy as np
@@ -142,12 +143,27 @@ class LinkFaults:
 
     def __init__(self, config: LinkFaultConfig, generator: np.random.Generator | None = None):
         self.config = config
-        self.generator = generator if generator is not None else np.random.default_rng(config.seed)
+        self.generator = generator  # one generator for everything when given (tests), else one per stream
+        self._streams: dict[tuple[str, str], np.random.Generator] = {}
+
+    def _random(self, direction: str, channel: str) -> np.random.Generator:
+        """The generator of one (direction, channel) stream, seeded from the config's seed and the names.
+
+        One generator per stream makes each stream's fates independent of how messages of other
+        channels interleave with it in real time, so a seed gives the same faults run after run.
+        """
+        if self.generator is not None:
+            return self.generator
+        key = (direction, channel)
+        if key not in self._streams:
+            names = [zlib.crc32(name.encode()) for name in key]
+            self._streams[key] = np.random.default_rng([self.config.seed, *names])
+        return self._streams[key]
 
     def fate(self, direction: str, channel: str) -> MessageFate:
         """What happens to one message received in ``direction`` on ``channel``."""
         faults = self.config.directions[direction].for_channel(channel)
-        random = self.generator
+        random = self._random(direction, channel)
         base_s = (faults.delay_ms + faults.jitter_ms * random.random()) / MS_PER_S
         held_back = faults.reorder_probability > 0.0 and random.random() < faults.reorder_probability
         if held_back:
