@@ -140,13 +140,11 @@ class Plant:
         motors = self.motors
         self._motor_arrays = (motors.gear, motors._back_emf_per_speed, motors._torque_per_volt, motors.voltage,
                               motors._output_limit)
-        self._produced = np.empty(len(self.actuator_ids))
 
     def step_compiled(self, desired_torque_nm: np.ndarray) -> None:
         """`step` with the motor model in compiled code (same arithmetic)."""
         gear, back_emf, per_volt, voltage, limit = self._motor_arrays
-        motor_torque(desired_torque_nm, self.joint_speed_view, gear, back_emf, per_volt, voltage, limit, self._produced)
-        self._ctrl_view[:] = self._produced
+        motor_torque(desired_torque_nm, self.joint_speed_view, gear, back_emf, per_volt, voltage, limit, self._ctrl_view)
         mujoco.mj_step(self.model, self.data)
         if self._impulse_steps_left:
             self._count_down_impulse()

@@ -62,7 +62,7 @@ class LoopStats:
         self.ticks += 1
         self.tape_ticks += playback.tape_playing
         self.expired_ticks += playback.tape_expired
-        self.max_abs_delta_u = max(self.max_abs_delta_u, float(np.max(np.abs(playback.delta_u))))
+        self.max_abs_delta_u = max(self.max_abs_delta_u, *(abs(value) for value in playback.delta_u.tolist()))
         self.final_state = state
 
     def finish(self, mux: CommandMux, link: Any) -> None:

@@ -18,6 +18,7 @@ loop play tapes the same way. Pure logic: no LCM, no wall clock; time is an argu
 
 from __future__ import annotations
 
+import math
 import enum
 from dataclasses import dataclass
 
@@ -66,22 +67,26 @@ class SafetyConfig:
 def check_state(config: SafetyConfig, estimate: StateEstimate) -> SafetyReason | None:
     """The state rules: a finite estimate, then roll and pitch limits."""
     values = (estimate.position, estimate.velocity_world, estimate.rpy, estimate.omega_body, estimate.quat_wxyz)
-    if not all(np.all(np.isfinite(value)) for value in values):
+    if not math.isfinite(sum(float(value.dot(value)) for value in values)):  # any NaN or inf makes it so
         return SafetyReason.NON_FINITE_ESTIMATE
-    if abs(estimate.rpy[0]) > config.max_roll_rad:
+    roll, pitch, _ = estimate.rpy.tolist()
+    if abs(roll) > config.max_roll_rad:
         return SafetyReason.ROLL
-    if abs(estimate.rpy[1]) > config.max_pitch_rad:
+    if abs(pitch) > config.max_pitch_rad:
         return SafetyReason.PITCH
     return None
 
 
 def check_command(config: SafetyConfig, delta_u: np.ndarray, previous_delta_u: np.ndarray) -> SafetyReason | None:
     """The command rules on the offset the mux plays: per-axis limits, then the rate away from zero."""
-    if not np.all(np.isfinite(delta_u)) or np.any(np.abs(delta_u) > np.asarray(config.max_delta_u)):
+    now, before = np.asarray(delta_u, dtype=float).tolist(), np.asarray(previous_delta_u, dtype=float).tolist()
+    if not all(abs(value) <= limit for value, limit in zip(now, config.max_delta_u)):  # NaN fails too
         return SafetyReason.DELTA_U_LIMIT
-    towards_zero = (delta_u * previous_delta_u >= 0.0) & (np.abs(delta_u) <= np.abs(previous_delta_u))
-    jump = np.abs(delta_u - previous_delta_u) > np.asarray(config.max_delta_u_step)
-    return SafetyReason.DELTA_U_RATE if np.any(jump & ~towards_zero) else None
+    for value, last, step in zip(now, before, config.max_delta_u_step):  # plain floats: 3 axes, 500 Hz
+        towards_zero = value * last >= 0.0 and abs(value) <= abs(last)
+        if abs(value - last) > step and not towards_zero:
+            return SafetyReason.DELTA_U_RATE
+    return None
 
 
 class SafetyChecker:

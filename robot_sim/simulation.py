@@ -145,7 +145,7 @@ class Simulation:
         """Advance one control tick with operator command [wz, vx, vy] and an optional adapter delta."""
         command = np.asarray(command, dtype=float)
         delta = _NO_DELTA if delta_u is None else np.asarray(delta_u, dtype=float)
-        if command.shape != (3,) or delta.shape != (3,) or not math.isfinite(float(command.sum() + delta.sum())):
+        if command.shape != (3,) or delta.shape != (3,) or not math.isfinite(sum(command.tolist() + delta.tolist())):
             raise ValueError(f"command and delta_u must be 3 finite numbers [wz rad/s, vx m/s, vy m/s], got "
                              f"{command.tolist()} and {delta.tolist()}; the robot keeps its last state")
         if self.fall is not None:
