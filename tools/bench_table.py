@@ -18,6 +18,7 @@ START, END = "<!-- bench-table -->", "<!-- /bench-table -->"
 # (key, what it measures, goal as text; empty when the figure has no goal)
 ROWS = (
     ("sim_realtime_factor", "one robot in one process, full estimator and convex MPC", ">= 15"),
+    ("sim_compiled_realtime_factor_interleaved", "the same, timed interleaved with the old path", ">= 15"),
     ("sim_tick_us_mean", "mean 2 ms control tick, us", ""),
     ("sim_speedup_vs_reference", "new path over the numpy/sparse-OSQP path, interleaved in one run", ""),
     ("sim_reference_realtime_factor", "the old path, same run", ""),
