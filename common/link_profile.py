@@ -40,10 +40,7 @@ def load_profile(path: str | pathlib.Path | None) -> LinkProfile:
     """Read a profile file; None gives the defaults."""
     if path is None:
         return LinkProfile()
-    raw = read_yaml_mapping(path, kind="profile file")
-    unknown = sorted(set(raw) - PROFILE_KEYS)
-    if unknown:
-        raise ConfigError(f"{path}: unknown key '{unknown[0]}'; valid keys are: {', '.join(sorted(PROFILE_KEYS))}")
+    raw = read_yaml_mapping(path, kind="profile file", known_keys=PROFILE_KEYS)
     url = raw.get("lcm_url")
     if url is not None and not isinstance(url, str):
         raise ConfigError(f"{path}: 'lcm_url' must be a string, got {url!r}")

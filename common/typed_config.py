@@ -26,8 +26,12 @@ def load_yaml(cls: type[T], path: str | pathlib.Path) -> T:
     return from_mapping(cls, read_yaml_mapping(path), source=str(path))
 
 
-def read_yaml_mapping(path: str | pathlib.Path, kind: str = "config file") -> dict[str, Any]:
-    """The top-level mapping of a YAML file, or ConfigError naming the file and what is wrong."""
+def read_yaml_mapping(path: str | pathlib.Path, kind: str = "config file",
+                      known_keys: frozenset[str] | None = None) -> dict[str, Any]:
+    """The top-level mapping of a YAML file, or ConfigError naming the file and what is wrong.
+
+    With ``known_keys``, a top-level key outside them is an error that lists the valid ones.
+    """
     path = pathlib.Path(path)
     if not path.is_file():
         raise ConfigError(f"{path}: {kind} not found")
@@ -37,6 +41,9 @@ def read_yaml_mapping(path: str | pathlib.Path, kind: str = "config file") -> di
         raise ConfigError(f"{path}: not valid YAML: {error}") from error
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: a {kind} must hold a mapping of keys, got {type(data).__name__}")
+    unknown = sorted(set(data) - known_keys) if known_keys is not None else []
+    if unknown:
+        raise ConfigError(f"{path}: unknown key '{unknown[0]}'; valid keys are: {', '.join(sorted(known_keys))}")
     return data
 
 

@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 from robot_sim.constants import GRAVITY_MPS2
-from robot_sim.estimator import (BLOCK_ROWS, BLOCK_STATES, COVARIANCE_SIZE, GAIN_INPUT_SIZE,
+from robot_sim.estimator import (BLOCK_ROWS, BLOCK_STATES, COVARIANCE_SIZE,
                                  HORIZONTAL_DET_LIMIT_M4, HORIZONTAL_SHRINK_FACTOR, LinearKFEstimator, StateEstimate)
 from robot_sim.kinematics import LegGeometry
 

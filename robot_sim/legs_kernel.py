@@ -8,8 +8,6 @@ The same arithmetic as `swing.FootholdPlanner.plan`, `swing.swing_path`,
 
 from __future__ import annotations
 
-import math
-
 from numba import njit
 
 from robot_sim.constants import GRAVITY_MPS2

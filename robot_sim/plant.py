@@ -207,18 +207,13 @@ class Plant:
 
     def read_sensors(self) -> SensorReadings:
         """IMU and encoder readings with the configured noise."""
-        cfg, sd = self.imu_config, self.data.sensordata
+        sd = self.data.sensordata
         noise = self.rng.uniform(-1.0, 1.0, 9) * self.noise_bounds
         quat = _quat_multiply(sd[self._quat_slice], _small_rotation(noise[0:3]))
         gyro = sd[self._gyro_slice] + noise[3:6]
         accel = sd[self._accel_slice] + noise[6:9]
-        q = self.data.qpos[self.joint_qpos].reshape(NUM_LEGS, 3)
-        qd = self.data.qvel[self.joint_qvel].reshape(NUM_LEGS, 3)
-        if cfg.encoder_angle_noise_rad:
-            q = q + self.rng.normal(0.0, cfg.encoder_angle_noise_rad, q.shape)
-        if cfg.encoder_speed_noise_rps:
-            qd = qd + self.rng.normal(0.0, cfg.encoder_speed_noise_rps, qd.shape)
-        return SensorReadings(quat, gyro, accel, q, qd)
+        q, qd = self.encoders()  # after the IMU draw: the noise stream's order
+        return SensorReadings(quat, gyro, accel, q.reshape(NUM_LEGS, 3).copy(), qd.reshape(NUM_LEGS, 3).copy())
 
     def encoders(self) -> tuple[np.ndarray, np.ndarray]:
         """Joint angles and speeds (12,) with the configured encoder noise; views of MjData when noiseless."""

@@ -97,7 +97,6 @@ def test_adapter_killed_every_3_s_for_30_s_never_makes_the_robot_fall() -> None:
     assert summary["ticks"] == round(REPEATED_KILL_DURATION_S / 0.002)
     states = watcher.states
     playing_at_kill = sum(any(_playing(s.flags) for s in states if k - 0.1 < s.utime * 1e-6 <= k) for k in kill_times)
-    back = robot.output.count("adapter back")
     print(f"{len(kill_times)} kills, {playing_at_kill} with a tape playing, {summary['tape_expirations']} "
           f"expirations, {summary['expired_ticks']} ticks on u alone")
     assert playing_at_kill >= len(kill_times) // 2, "the restarted adapters never got going"

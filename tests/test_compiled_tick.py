@@ -65,7 +65,7 @@ def test_compiled_estimator_matches_the_reference_filter_on_random_inputs():
         for mine, theirs in zip(compiled.kf.compiled_arrays(), reference_kf.compiled_arrays()):
             mine[:] = theirs
         estimate = compiled.update(sensordata, np.array([0, 4, 7]), noise, np.full(9, 0.01), q, qd, phase)
-        imu_quat, gyro, accel = compiled.imu[:4], compiled.imu[4:7], compiled.imu[7:10]
+        imu_quat, gyro = compiled.imu[:4], compiled.imu[4:7]
         foot_leg, jacobian = foot_position_and_jacobian(geometry, q.reshape(4, 3))
         foot_vel = np.matmul(jacobian, qd.reshape(4, 3)[:, :, None])[:, :, 0]
         down = -quat_to_rotation(imu_quat)[2]

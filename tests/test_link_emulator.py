@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from lcm_process_support import REPO_ROOT, private_url, process_group, require_multicast
+from common.link_profile import load_profile
 from common.typed_config import ConfigError
 from tools.link_emulator import LinkEmulator, adapter_side_url, check_local, parse_summary
 from tools.link_faults import ADAPTER_TO_ROBOT, ROBOT_TO_ADAPTER, LinkFaults, load_link_faults, uniform_faults
@@ -105,7 +106,8 @@ def test_drops_duplicates_and_reordering_are_counted_as_they_happened(tmp_path: 
 def test_urls_must_stay_on_this_host() -> None:
     check_local("udpm://239.255.76.67:7667?ttl=0")
     check_local("memq://")
-    for url in ("udpm://239.255.76.67:7667?ttl=1", "udp://127.0.0.1:7667"):
+    real_robot = load_profile(REPO_ROOT / "config" / "real_robot.yaml").lcm_url  # parsed, never opened
+    for url in (real_robot, "udp://127.0.0.1:7667"):
         with pytest.raises(ValueError, match="ttl=0"):
             check_local(url)
     assert adapter_side_url("udpm://239.255.76.67:7667?ttl=0") == "udpm://239.255.76.67:7668?ttl=0"

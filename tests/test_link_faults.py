@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import pathlib
 import statistics
-import time
 from dataclasses import dataclass
 
 from adapter.adapter_stats import parse_summary as parse_adapter_summary

@@ -93,20 +93,25 @@ def lcm_pingpong_ms(count: int = PING_COUNT) -> list[float]:
     handle = lcm.LCM(url)
     pongs: list[float] = []
     handle.subscribe(PONG_CHANNEL, lambda _channel, _data: pongs.append(time.perf_counter()))
-    payload = bytes(PING_BYTES)
-    round_trips: list[float] = []
     with ProcessGroup(cwd=REPO_ROOT, env=ENVIRONMENT) as group:
         echo = group.start("echo", python_module("tools.bench_lcm", "--echo", url))
         if not wait_for_line(echo, "echoing", STARTUP_TIMEOUT_S):
             raise BenchError(f"echo child did not start:\n{echo.output[-2000:]}")
-        for _ in range(count):
-            pongs.clear()
-            sent = time.perf_counter()
-            handle.publish(PING_CHANNEL, payload)
-            handle_pending(handle, PING_TIMEOUT_S)
-            if pongs:
-                round_trips.append((pongs[0] - sent) * 1000.0)
-            time.sleep(PING_SPACING_S)
+        return ping_round_trips(handle, pongs, count)
+
+
+def ping_round_trips(handle: lcm.LCM, pongs: list[float], count: int) -> list[float]:
+    """``count`` ping-pongs of a bare 330-byte message on ``handle`` (``pongs`` collects replies), ms."""
+    payload = bytes(PING_BYTES)
+    round_trips = []
+    for _ in range(count):
+        pongs.clear()
+        sent = time.perf_counter()
+        handle.publish(PING_CHANNEL, payload)
+        handle_pending(handle, PING_TIMEOUT_S)
+        if pongs:
+            round_trips.append((pongs[0] - sent) * 1000.0)
+        time.sleep(PING_SPACING_S)
     return round_trips
 
 

@@ -19,28 +19,12 @@ import time
 
 import lcm
 
-from lcm_types.receiving import handle_pending
-from tools.bench_lcm import (ENVIRONMENT, PING_BYTES, PING_CHANNEL, PING_SPACING_S, PING_TIMEOUT_S, PONG_CHANNEL,
-                             REPO_ROOT, STARTUP_TIMEOUT_S, BenchError, _private_url)
+from tools.bench_lcm import (ENVIRONMENT, PONG_CHANNEL, REPO_ROOT, STARTUP_TIMEOUT_S, BenchError, _private_url,
+                             ping_round_trips)
 from tools.link_emulator import READY_LINE, adapter_side_url
 from tools.process_group import ProcessGroup, python_module, wait_for_line
 
 ROUNDS = 4  # direct and relayed batches alternate this many times
-
-
-def _round_trips(handle: lcm.LCM, pongs: list[float], count: int) -> list[float]:
-    """``count`` ping-pongs on ``handle``, ms."""
-    payload = bytes(PING_BYTES)
-    round_trips = []
-    for _ in range(count):
-        pongs.clear()
-        sent = time.perf_counter()
-        handle.publish(PING_CHANNEL, payload)
-        handle_pending(handle, PING_TIMEOUT_S)
-        if pongs:
-            round_trips.append((pongs[0] - sent) * 1000.0)
-        time.sleep(PING_SPACING_S)
-    return round_trips
 
 
 def _subscribed(url: str) -> tuple[lcm.LCM, list[float]]:
@@ -66,8 +50,8 @@ def run(count: int = 400) -> dict:
         direct, relayed = _subscribed(direct_url), _subscribed(robot_url)
         direct_ms, relayed_ms = [], []
         for _ in range(ROUNDS):
-            direct_ms += _round_trips(*direct, count // ROUNDS)
-            relayed_ms += _round_trips(*relayed, count // ROUNDS)
+            direct_ms += ping_round_trips(*direct, count // ROUNDS)
+            relayed_ms += ping_round_trips(*relayed, count // ROUNDS)
     if not direct_ms or not relayed_ms:
         raise BenchError("no ping-pong came back")
     direct_p50, relayed_p50 = statistics.median(direct_ms), statistics.median(relayed_ms)

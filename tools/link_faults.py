@@ -109,10 +109,7 @@ def load_link_faults(path: str | pathlib.Path | None) -> LinkFaultConfig:
     """Read a fault file strictly (unknown keys name the file); None gives a perfect link."""
     if path is None:
         return LinkFaultConfig()
-    raw = read_yaml_mapping(path, kind="link fault file")
-    unknown = sorted(set(raw) - FILE_KEYS)
-    if unknown:
-        raise ConfigError(f"{path}: unknown key '{unknown[0]}'; valid keys are: {', '.join(sorted(FILE_KEYS))}")
+    raw = read_yaml_mapping(path, kind="link fault file", known_keys=FILE_KEYS)
     seed = raw.get("seed", 0)
     if not isinstance(seed, int) or isinstance(seed, bool):
         raise ConfigError(f"{path}: 'seed' must be an int, got {seed!r}")
