@@ -3,7 +3,7 @@
     python -m adapter.adapter_process --policy passthrough [--policy-config FILE] [--lcm-url URL] \
         [--config PROFILE] [--sync-operator] [--duration WALL_S]
 
-Listens to ``state_estimator`` and ``operator_command`` (never ``ground_truth``), publishes
+Listens to ``adapter_state`` and ``operator_command`` (never ``ground_truth``), publishes
 ``adapter_tape`` and ``adapter_status``. Runs until SIGINT/SIGTERM (or ``--duration`` seconds of
 wall time), then prints a summary and a JSON line. Exit status: 0 after a clean stop, 2 start-up
 failure (multicast, config, unknown policy), 3 error during the run.

@@ -1,6 +1,6 @@
 """The adapter's LCM edge: the only adapter module that knows the wire types.
 
-Incoming: robot_state_t on ``state_estimator`` becomes ``RobotStateSample`` and velocity_command_t
+Incoming: robot_state_t on ``adapter_state`` becomes ``RobotStateSample`` and velocity_command_t
 on ``operator_command`` becomes ``OperatorSample`` (plain values, handed to callbacks). The adapter
 never subscribes to ``ground_truth``. Outgoing: ``encode_tape`` and ``encode_status`` build the
 command_tape_t and adapter_status_t bytes that ``AdapterLink`` publishes. Bad packets are counted
@@ -150,13 +150,13 @@ class AdapterLink:
         self.lcm = lcm_handle if lcm_handle is not None else lcm.LCM(url)
         self.bad_input = bad_input or BadInputLog()
         self._subscriptions = DecodingSubscriptions(self.lcm, self.bad_input)
-        self._subscriptions.subscribe(channels.STATE_ESTIMATOR, robot_state_t, decode_state, on_state)
+        self._subscriptions.subscribe(channels.ADAPTER_STATE, robot_state_t, decode_state, on_state)
         self._subscriptions.subscribe(channels.OPERATOR_COMMAND, velocity_command_t, decode_operator, on_operator)
         self.received = self._subscriptions.received
 
     def record_rejected_state(self, sample: RobotStateSample, reason: str) -> None:
         """Count a decoded state the adapter would not use (e.g. out of order)."""
-        self.bad_input.record(channels.STATE_ESTIMATOR, f"{REJECTED}_{reason}",
+        self.bad_input.record(channels.ADAPTER_STATE, f"{REJECTED}_{reason}",
                               f"state {sample.sequence} at {sample.utime} us: {reason}")
 
     def publish_tape(self, data: bytes) -> None:

@@ -19,7 +19,7 @@ lcm_url: "udpm://239.255.76.67:7667?ttl=1&recv_buf_size=2097152"
 adapter_process:
   period_s: 0.02                 # one tape per 20 ms of robot time; also each tape step's length
   history_s: 0.4                 # recent states kept for the policy observation (MLP H up to 39)
-  robot_rate_hz: 500.0           # state_estimator rate of the robot
+  robot_rate_hz: 500.0           # adapter_state rate of the robot
   restart_gap_s: 1.0             # robot clock jumping back more than this = robot restarted
   operator_sync_timeout_s: 0.05  # only used against a lockstep (simulated) robot
   waiting_status_period_s: 0.5   # WAITING status while no state arrives

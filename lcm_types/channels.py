@@ -1,13 +1,14 @@
 """LCM channel names of the project, one constant each, with the nominal publish rate.
 
-Names follow the Mini Cheetah software where it has one (``state_estimator``). Which message
-type travels on which channel is in ``lcm_types.wire.CHANNEL_MESSAGE_TYPES``.
+The state channel is ``adapter_state``, not Cheetah-Software's ``state_estimator`` (which carries
+its own ``state_estimator_lcmt``), so that a stock robot's traffic and ours can share one LCM
+network. Which message type travels on which channel is in ``lcm_types.wire.CHANNEL_MESSAGE_TYPES``.
 """
 
 from __future__ import annotations
 
 # robot -> adapter: cheetah_lcm.robot_state_t, every control tick.
-STATE_ESTIMATOR = "state_estimator"
+ADAPTER_STATE = "adapter_state"
 # operator or scenario -> robot and adapter: cheetah_lcm.velocity_command_t.
 OPERATOR_COMMAND = "operator_command"
 # adapter -> robot: cheetah_lcm.command_tape_t, one per adapter tick.
@@ -18,7 +19,7 @@ ADAPTER_STATUS = "adapter_status"
 GROUND_TRUTH = "ground_truth"
 
 ALL_CHANNELS: tuple[str, ...] = (
-    STATE_ESTIMATOR,
+    ADAPTER_STATE,
     OPERATOR_COMMAND,
     ADAPTER_TAPE,
     ADAPTER_STATUS,
@@ -27,7 +28,7 @@ ALL_CHANNELS: tuple[str, ...] = (
 
 # Nominal publish rates, Hz (operator commands are sent on change and at least this often).
 NOMINAL_RATE_HZ: dict[str, float] = {
-    STATE_ESTIMATOR: 500.0,
+    ADAPTER_STATE: 500.0,
     OPERATOR_COMMAND: 10.0,
     ADAPTER_TAPE: 50.0,
     ADAPTER_STATUS: 50.0,

@@ -37,7 +37,7 @@ MESSAGE_TYPES: tuple[type, ...] = (
 )
 
 CHANNEL_MESSAGE_TYPES: dict[str, type] = {
-    channels.STATE_ESTIMATOR: robot_state_t,
+    channels.ADAPTER_STATE: robot_state_t,
     channels.OPERATOR_COMMAND: velocity_command_t,
     channels.ADAPTER_TAPE: command_tape_t,
     channels.ADAPTER_STATUS: adapter_status_t,

@@ -155,8 +155,8 @@ class RobotLink:
                               f"tape {tape.sequence} answering state {tape.answers_sequence}: {reason}")
 
     def publish_state(self, message: robot_state_t) -> None:
-        """Send one state on the state_estimator channel."""
-        self.lcm.publish(channels.STATE_ESTIMATOR, message.encode())
+        """Send one state on the adapter_state channel."""
+        self.lcm.publish(channels.ADAPTER_STATE, message.encode())
 
     def publish_ground_truth(self, message: ground_truth_t) -> None:
         """Send one ground-truth sample on its debug channel."""

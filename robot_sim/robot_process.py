@@ -3,7 +3,7 @@
     python -m robot_sim.robot_process --scenario config/scenarios/x.yaml --seed 0 --mode lockstep \
         --duration 10 [--lcm-url URL] [--config PROFILE] [--ground-truth] [--sync-operator]
 
-Stands the robot up, then publishes robot_state_t on ``state_estimator`` every control tick
+Stands the robot up, then publishes robot_state_t on ``adapter_state`` every control tick
 (500 Hz of robot time) and listens to ``operator_command`` and ``adapter_tape``; ground truth goes
 on ``ground_truth`` only with ``--ground-truth``. Prints a summary (and a JSON line) at the end.
 Exit status: 0 walked, 1 fell, 2 start-up failure (multicast, config), 3 error during the run.

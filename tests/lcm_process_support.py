@@ -106,7 +106,7 @@ class StateWatcher:
     def __init__(self, url: str):
         self.states: list[SeenState] = []
         self._lcm = lcm.LCM(url)
-        self._lcm.subscribe(channels.STATE_ESTIMATOR, self._record)
+        self._lcm.subscribe(channels.ADAPTER_STATE, self._record)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._serve, name="state-watcher", daemon=True)
         self._thread.start()

@@ -111,7 +111,7 @@ def _publish(memq: lcm.LCM, state: RobotStateSample) -> None:
     message.utime, message.sequence = state.utime, state.sequence
     message.clock_mode = robot_state_t.CLOCK_LOCKSTEP
     message.flags = robot_state_t.FLAG_RESENT if state.resent else 0
-    memq.publish(channels.STATE_ESTIMATOR, message.encode())
+    memq.publish(channels.ADAPTER_STATE, message.encode())
 
 
 def test_loop_answers_every_tenth_state_and_repeats_without_advancing() -> None:

@@ -33,7 +33,7 @@ def test_answers_states_of_a_fake_robot() -> None:
         for sequence in range(0, 31):
             state = robot_state_t()
             state.sequence, state.utime, state.clock_mode = sequence, sequence * 2000, robot_state_t.CLOCK_LOCKSTEP
-            handle.publish(channels.STATE_ESTIMATOR, state.encode())
+            handle.publish(channels.ADAPTER_STATE, state.encode())
             time.sleep(0.001)
         while len(tapes) < 4 and time.monotonic() < deadline:
             handle_pending(handle, 0.1)
@@ -42,7 +42,7 @@ def test_answers_states_of_a_fake_robot() -> None:
     assert [tape.answers_sequence for tape in tapes] == [0, 10, 20, 30]
     assert all(tape.num_steps == 10 and tape.policy == command_tape_t.POLICY_ZERO for tape in tapes)
     summary = parse_summary(adapter.output)
-    assert code == 0 and summary["ticks"] == 4 and summary["received"]["state_estimator"] == 31
+    assert code == 0 and summary["ticks"] == 4 and summary["received"]["adapter_state"] == 31
 
 
 def test_unknown_policy_is_a_start_up_failure() -> None:

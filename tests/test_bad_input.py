@@ -22,7 +22,7 @@ WALL_TIMEOUT_S = 120.0
 LISTENED = {  # channel -> the type its receiver expects
     channels.OPERATOR_COMMAND: velocity_command_t,
     channels.ADAPTER_TAPE: command_tape_t,
-    channels.STATE_ESTIMATOR: robot_state_t,
+    channels.ADAPTER_STATE: robot_state_t,
 }
 KINDS = ("unknown_type", "truncated", "wrong_type")
 
@@ -81,7 +81,7 @@ def test_bad_packets_are_counted_and_both_processes_keep_running() -> None:
         assert all(_within(robot_bad[channel].get(kind, 0)) for kind in KINDS), robot_bad
     assert _within(robot_bad[channels.ADAPTER_TAPE].get("rejected_beyond_limit", 0)), robot_bad
     adapter_bad = adapter_summary["bad_messages"]
-    for channel in (channels.STATE_ESTIMATOR, channels.OPERATOR_COMMAND):
+    for channel in (channels.ADAPTER_STATE, channels.OPERATOR_COMMAND):
         assert all(_within(adapter_bad[channel].get(kind, 0)) for kind in KINDS), adapter_bad
     assert adapter_summary["ticks"] == robot_summary["lockstep_points"]
     assert wait_for_line(robot, "bad message on operator_command", 0.0)
@@ -122,7 +122,7 @@ def test_garbage_flood_at_2_khz_on_every_channel_is_counted_and_nothing_crashes(
     robot_bad = {c: sum(robot_summary["bad_messages"].get(c, {}).values())
                  for c in (channels.OPERATOR_COMMAND, channels.ADAPTER_TAPE)}
     adapter_bad = {c: sum(adapter_summary["bad_messages"].get(c, {}).values())
-                   for c in (channels.STATE_ESTIMATOR, channels.OPERATOR_COMMAND)}
+                   for c in (channels.ADAPTER_STATE, channels.OPERATOR_COMMAND)}
     print(f"flood: {sent[0]} packets ({per_channel} per channel); robot counted {robot_bad}, adapter {adapter_bad}; "
           f"robot overruns {robot_summary['overruns']}, tapes accepted {robot_summary['tapes_accepted']}")
     for counted in (*robot_bad.values(), *adapter_bad.values()):

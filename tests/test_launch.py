@@ -69,4 +69,4 @@ def test_spy_sees_every_channel_of_a_live_launch_and_ctrl_c_stops_every_part() -
     assert "[robot] robot: stopped by SIGINT" in launcher.output
     assert set(rates) == set(ALL_CHANNELS), rates
     assert all(rate > 0.0 for _, rate in rates.values()), rates
-    assert rates["state_estimator"][0] == "robot_state_t" and rates["adapter_tape"][0] == "command_tape_t"
+    assert rates["adapter_state"][0] == "robot_state_t" and rates["adapter_tape"][0] == "command_tape_t"

@@ -87,7 +87,7 @@ def test_robot_counts_bad_input_per_channel_and_kind(memq: lcm.LCM) -> None:
 def test_adapter_counts_bad_input_and_ignores_ground_truth(memq: lcm.LCM) -> None:
     received = []
     adapter = AdapterLink("memq://", on_state=received.append, on_operator=received.append, lcm_handle=memq)
-    listened = [(channels.STATE_ESTIMATOR, robot_state_t), (channels.OPERATOR_COMMAND, velocity_command_t)]
+    listened = [(channels.ADAPTER_STATE, robot_state_t), (channels.OPERATOR_COMMAND, velocity_command_t)]
     for channel, expected in listened:
         for data, _ in _bad_packets(expected, adapter_status_t()):
             memq.publish(channel, data)
@@ -102,9 +102,9 @@ def test_non_finite_state_is_counted(memq: lcm.LCM) -> None:
                           lcm_handle=memq)
     message = robot_state_t()
     message.vBody = [float("nan"), 0.0, 0.0]
-    memq.publish(channels.STATE_ESTIMATOR, message.encode())
+    memq.publish(channels.ADAPTER_STATE, message.encode())
     adapter.handle(0.5)
-    assert adapter.bad_input.by_channel() == {channels.STATE_ESTIMATOR: {receiving.NON_FINITE: 1}}
+    assert adapter.bad_input.by_channel() == {channels.ADAPTER_STATE: {receiving.NON_FINITE: 1}}
 
 
 def test_non_finite_tape_is_counted_and_never_reaches_the_mux(memq: lcm.LCM) -> None:

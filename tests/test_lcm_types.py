@@ -150,6 +150,6 @@ def test_bad_message_counter() -> None:
     counter = wire.BadMessageCounter()
     assert counter.decode(channels.ADAPTER_TAPE, command_tape_t, b"garbage") is None
     assert counter.decode(channels.ADAPTER_TAPE, command_tape_t, command_tape_t().encode()) is not None
-    counter.record(channels.STATE_ESTIMATOR, "made up")
+    counter.record(channels.ADAPTER_STATE, "made up")
     assert counter.total == 2 and counter.counts[channels.ADAPTER_TAPE] == 1
-    assert "state_estimator: 1 bad, last: made up" in counter.summary()
+    assert "adapter_state: 1 bad, last: made up" in counter.summary()

@@ -22,7 +22,7 @@ SERVE_WAIT_S = 0.0005  # the test publishes from the emulator's own thread, so i
 DELAY_TOLERANCE_MS = 2.0  # the emulator aims well under 1 ms (bench_link prints it); a loaded host adds its own
 
 
-def _relay(config, messages: int, spacing_s: float = 0.0005, channel: str = "state_estimator"):
+def _relay(config, messages: int, spacing_s: float = 0.0005, channel: str = "adapter_state"):
     """Publish ``messages`` numbered payloads on the robot side; return (arrivals, emulator, send times)."""
     robot, adapter = lcm.LCM("memq://"), lcm.LCM("memq://")
     emulator = LinkEmulator(robot, adapter, LinkFaults(config))
@@ -82,7 +82,7 @@ def test_every_message_crosses_once_with_the_delay_and_nothing_comes_back() -> N
     assert np.median(np.abs(delays_ms - 5.0)) < DELAY_TOLERANCE_MS / 2 and np.min(delays_ms) >= 5.0
     assert emulator.summary()["release_lateness_ms_p50"] < DELAY_TOLERANCE_MS / 4
     counts = emulator.summary()["counts"]
-    assert counts[ROBOT_TO_ADAPTER]["state_estimator"]["relayed"] == 200
+    assert counts[ROBOT_TO_ADAPTER]["adapter_state"]["relayed"] == 200
     assert counts[ADAPTER_TO_ROBOT] == {}  # the relayed copies heard on the adapter side were not sent back
     assert emulator.summary()["own_echoes_ignored"] == 200
 
@@ -92,7 +92,7 @@ def test_drops_duplicates_and_reordering_are_counted_as_they_happened(tmp_path: 
     path.write_text("seed: 3\nrobot_to_adapter:\n  default: {drop_probability: 0.1, duplicate_probability: 0.1,"
                     " reorder_probability: 0.1, reorder_extra_ms: 3.0}\n")
     arrivals, emulator, _ = _relay(load_link_faults(path), 600)
-    counts = emulator.summary()["counts"][ROBOT_TO_ADAPTER]["state_estimator"]
+    counts = emulator.summary()["counts"][ROBOT_TO_ADAPTER]["adapter_state"]
     numbers = [number for _, number in arrivals]
     assert counts["received"] == 600 and counts["relayed"] == len(numbers)
     assert counts["relayed"] == 600 + counts["duplicated"] - counts["dropped"]

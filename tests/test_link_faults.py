@@ -82,9 +82,9 @@ def test_lockstep_with_20_percent_loss_both_ways_resends_and_counts_misses(tmp_p
     run = _run(FAULTS / "loss20.yaml", "lockstep", duration_s, str(profile))
     _walked(run, duration_s)
     robot = run.robot
-    dropped_states = run.link_count(ROBOT_TO_ADAPTER, channels.STATE_ESTIMATOR, "dropped")
+    dropped_states = run.link_count(ROBOT_TO_ADAPTER, channels.ADAPTER_STATE, "dropped")
     dropped_tapes = run.link_count(ADAPTER_TO_ROBOT, channels.ADAPTER_TAPE, "dropped")
-    sent_states = run.link_count(ROBOT_TO_ADAPTER, channels.STATE_ESTIMATOR, "received")
+    sent_states = run.link_count(ROBOT_TO_ADAPTER, channels.ADAPTER_STATE, "received")
     assert 0.15 < dropped_states / sent_states < 0.25, run.link
     assert robot["resends"] > 0 and robot["misses"] > 0, robot
     assert robot["answered"] + robot["misses"] == robot["lockstep_points"] == round(duration_s / TAPE_STEP_S)
@@ -102,7 +102,7 @@ def test_realtime_with_20_percent_loss_both_ways_keeps_walking() -> None:
     duration_s = 8.0
     run = _run(FAULTS / "loss20.yaml", "realtime", duration_s)
     _walked(run, duration_s)
-    dropped_states = run.link_count(ROBOT_TO_ADAPTER, channels.STATE_ESTIMATOR, "dropped")
+    dropped_states = run.link_count(ROBOT_TO_ADAPTER, channels.ADAPTER_STATE, "dropped")
     assert abs(run.adapter["sequence_gaps"] - dropped_states) <= 0.05 * dropped_states + 5, run.adapter
     sent_tapes = run.link_count(ADAPTER_TO_ROBOT, channels.ADAPTER_TAPE, "received")
     relayed_tapes = run.link_count(ADAPTER_TO_ROBOT, channels.ADAPTER_TAPE, "relayed")
@@ -142,8 +142,8 @@ def test_duplicated_and_reordered_messages_are_recognised_and_counted() -> None:
     stale = run.robot["tape_rejections"].get("stale", 0)
     assert reordered_tapes > 0 and abs(stale - reordered_tapes) <= 2, (run.robot, run.link)
     assert 0 < run.robot["tape_duplicates"] <= duplicated_tapes + run.adapter["repeats"]
-    reordered_states = run.link_count(ROBOT_TO_ADAPTER, channels.STATE_ESTIMATOR, "reordered")
-    duplicated_states = run.link_count(ROBOT_TO_ADAPTER, channels.STATE_ESTIMATOR, "duplicated")
+    reordered_states = run.link_count(ROBOT_TO_ADAPTER, channels.ADAPTER_STATE, "reordered")
+    duplicated_states = run.link_count(ROBOT_TO_ADAPTER, channels.ADAPTER_STATE, "duplicated")
     print(f"shuffle: tapes reordered {reordered_tapes} / stale {stale}, duplicated {duplicated_tapes} / robot "
           f"duplicates {run.robot['tape_duplicates']}; states reordered {reordered_states}, duplicated "
           f"{duplicated_states} / adapter out of order {run.adapter['out_of_order']}, repeats {run.adapter['repeats']}")

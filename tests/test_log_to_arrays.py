@@ -36,12 +36,12 @@ def _write_log(path: pathlib.Path) -> None:
     """States, tapes (one empty), an undecodable state and an unknown channel."""
     event_log = lcm.EventLog(str(path), "w", overwrite=True)
     for sequence in range(NUM_STATES):
-        event_log.write_event(LOG_START_US + sequence * STATE_PERIOD_US, channels.STATE_ESTIMATOR, _state(sequence).encode())
+        event_log.write_event(LOG_START_US + sequence * STATE_PERIOD_US, channels.ADAPTER_STATE, _state(sequence).encode())
         tape = command_tape_t()
         tape.num_steps = sequence % 3
         tape.delta_u = [(0.5, float(sequence), 0.0)] * tape.num_steps
         event_log.write_event(LOG_START_US + sequence * STATE_PERIOD_US + 1, channels.ADAPTER_TAPE, tape.encode())
-    event_log.write_event(LOG_START_US + 10**6, channels.STATE_ESTIMATOR, b"truncated")
+    event_log.write_event(LOG_START_US + 10**6, channels.ADAPTER_STATE, b"truncated")
     event_log.write_event(LOG_START_US + 10**6, "someone_elses_channel", b"0123456789")
     event_log.close()
 
@@ -55,17 +55,17 @@ def test_event_log_converts_to_npz_and_csv(tmp_path: pathlib.Path) -> None:
         cwd=gen_lcm_types.REPO_ROOT, capture_output=True, text=True, timeout=60,
     )
     assert result.returncode == 0, result.stderr
-    assert "state_estimator: 10 x robot_state_t, 1 skipped" in result.stdout
+    assert "adapter_state: 10 x robot_state_t, 1 skipped" in result.stdout
     arrays = np.load(npz_path)
-    np.testing.assert_array_equal(arrays["state_estimator.sequence"], np.arange(NUM_STATES))
-    np.testing.assert_allclose(arrays["state_estimator.command_total"][:, 1], 1.0 + np.arange(NUM_STATES))
-    np.testing.assert_allclose(arrays["state_estimator.log_time_s"], np.arange(NUM_STATES) * STATE_PERIOD_US / 1e6)
-    np.testing.assert_allclose(arrays["state_estimator.time_s"], arrays["state_estimator.log_time_s"])
+    np.testing.assert_array_equal(arrays["adapter_state.sequence"], np.arange(NUM_STATES))
+    np.testing.assert_allclose(arrays["adapter_state.command_total"][:, 1], 1.0 + np.arange(NUM_STATES))
+    np.testing.assert_allclose(arrays["adapter_state.log_time_s"], np.arange(NUM_STATES) * STATE_PERIOD_US / 1e6)
+    np.testing.assert_allclose(arrays["adapter_state.time_s"], arrays["adapter_state.log_time_s"])
     first_steps = arrays["adapter_tape.delta_u_first"]
     assert first_steps.shape == (NUM_STATES, 3) and np.isnan(first_steps[0]).all()
     np.testing.assert_allclose(first_steps[1], [0.5, 1.0, 0.0])
     assert not any(key.startswith("someone_elses_channel") for key in arrays.files)
-    header = (tmp_path / "state_estimator.csv").read_text().splitlines()[0].split(",")
+    header = (tmp_path / "adapter_state.csv").read_text().splitlines()[0].split(",")
     assert "command_total_1" in header and "quat_3" in header
     assert (tmp_path / "run.png").stat().st_size > 10_000
 

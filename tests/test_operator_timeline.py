@@ -62,7 +62,7 @@ def test_publisher_answers_robot_time() -> None:
             handle_pending(handle, 0.1)
         state = robot_state_t()
         state.sequence, state.utime = 1500, 3_000_000  # robot time 3 s: second entry of short_walk
-        handle.publish(channels.STATE_ESTIMATOR, state.encode())
+        handle.publish(channels.ADAPTER_STATE, state.encode())
         while not any(c.utime == 3_000_000 for c in commands) and time.monotonic() < deadline:
             handle_pending(handle, 0.1)
         code = operator.stop()

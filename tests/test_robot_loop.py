@@ -60,7 +60,7 @@ class FakeAdapter:
                  operator: bool = False):
         self.memq, self.drop_first_of, self.silent, self.operator = memq, drop_first_of, silent, operator
         self.seen: list[tuple[int, bool]] = []
-        memq.subscribe(channels.STATE_ESTIMATOR, self._answer)
+        memq.subscribe(channels.ADAPTER_STATE, self._answer)
 
     def _answer(self, _channel: str, data: bytes) -> None:
         state = robot_state_t.decode(data)
@@ -126,7 +126,7 @@ def test_estop_zeroes_the_command_and_ignores_tapes() -> None:
     stop.command, stop.flags = [0.0, 1.0, 0.0], velocity_command_t.FLAG_ESTOP
     memq.publish(channels.OPERATOR_COMMAND, stop.encode())
     published = []
-    memq.subscribe(channels.STATE_ESTIMATOR, lambda _c, data: published.append(robot_state_t.decode(data)))
+    memq.subscribe(channels.ADAPTER_STATE, lambda _c, data: published.append(robot_state_t.decode(data)))
     loop.run(0.06)
     assert all(np.all(command == 0.0) for command in sim.commands[1:])
     assert published[-1].status == robot_state_t.STATUS_ESTOP
@@ -138,7 +138,7 @@ def test_a_tilted_state_gives_safety_fallback_until_level_for_hold_s() -> None:
     memq, sim = lcm.LCM("memq://"), FakeSimulation(roll_at=lambda tick: 0.6 if 10 <= tick < 20 else 0.0)
     FakeAdapter(memq)
     published = []
-    memq.subscribe(channels.STATE_ESTIMATOR, lambda _c, data: published.append(robot_state_t.decode(data)))
+    memq.subscribe(channels.ADAPTER_STATE, lambda _c, data: published.append(robot_state_t.decode(data)))
     stats = _loop(memq, sim).run(1.2)
     status = {message.sequence: message.status for message in published}
     assert status[5] == robot_state_t.STATUS_OK and np.isclose(sim.commands[5][1], 0.1)  # tape playing

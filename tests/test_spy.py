@@ -27,7 +27,7 @@ def test_statistics_of_a_steady_stream() -> None:
     message = robot_state_t().encode()
     for tick in range(300):
         stats.record(tick * PUBLISH_PERIOD_S, message)
-    summary = stats.summarize("state_estimator", 299 * PUBLISH_PERIOD_S)
+    summary = stats.summarize("adapter_state", 299 * PUBLISH_PERIOD_S)
     assert summary.type_name == "robot_state_t" and summary.count == 300
     assert summary.rate_hz == pytest.approx(100.0)
     assert summary.interval_std_ms == pytest.approx(0.0, abs=1e-6)
@@ -48,9 +48,9 @@ def test_show_decodes_latest_message() -> None:
     monitor = spy.SpyMonitor()
     state = robot_state_t()
     state.sequence = 42
-    monitor.record("state_estimator", 0.0, state.encode())
-    text = spy.render(monitor, 0.0, "state_estimator")
-    assert "state_estimator (robot_state_t):" in text and "sequence = 42" in text
+    monitor.record("adapter_state", 0.0, state.encode())
+    text = spy.render(monitor, 0.0, "adapter_state")
+    assert "adapter_state (robot_state_t):" in text and "sequence = 42" in text
     assert "nothing received" in spy.render(monitor, 0.0, "elsewhere")
 
 

@@ -54,7 +54,7 @@ class Recorder:
         self.command_vy: dict[int, float] = {}
         self._lcm = lcm.LCM(url)
         self._lcm.subscribe(channels.GROUND_TRUTH, self._truth)
-        self._lcm.subscribe(channels.STATE_ESTIMATOR, self._state)
+        self._lcm.subscribe(channels.ADAPTER_STATE, self._state)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._serve, name="sweep-recorder", daemon=True)
         self._thread.start()

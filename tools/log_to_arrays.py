@@ -2,7 +2,7 @@
 
 Every message is identified by its fingerprint and decoded with ``lcm_types.wire``. Each field of
 each channel becomes one array named ``<channel>.<field>`` with the message index first, for
-example ``state_estimator.command_total`` of shape (N, 3). Each channel also gets ``log_time_s``
+example ``adapter_state.command_total`` of shape (N, 3). Each channel also gets ``log_time_s``
 (receive time in the log, seconds after the first event) and ``time_s`` (the message's own
 ``utime`` in seconds). A variable-length array such as ``adapter_tape.delta_u`` is stored as its
 first row, ``delta_u_first`` (NaN when empty), the step the robot applies first.
@@ -162,7 +162,7 @@ def _velocity_components(arrays: dict[str, np.ndarray], prefix: str) -> np.ndarr
 
 def _answered_time(arrays: dict[str, np.ndarray], channel: str) -> np.ndarray:
     """Robot time of the state each adapter message answers (its own utime is the laptop's clock)."""
-    sequences, times = arrays["state_estimator.sequence"], arrays["state_estimator.time_s"]
+    sequences, times = arrays["adapter_state.sequence"], arrays["adapter_state.time_s"]
     order = np.argsort(sequences)
     index = np.clip(np.searchsorted(sequences[order], arrays[f"{channel}.answers_sequence"]), 0, len(order) - 1)
     return times[order][index]
@@ -174,7 +174,7 @@ def plot_run(arrays: dict[str, np.ndarray], path: pathlib.Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    state, tape, status = "state_estimator", "adapter_tape", "adapter_status"
+    state, tape, status = "adapter_state", "adapter_tape", "adapter_status"
     figure, axes = plt.subplots(3, 1, figsize=(10, 7), sharex=True)
     velocity = _velocity_components(arrays, state)
     for index, ax in enumerate(axes):

@@ -106,7 +106,7 @@ class TimelinePublisher:
         self._answered: tuple[int, int] | None = None
         self._latest_utime: int | None = None
         self._last_sent_s = -np.inf
-        self.lcm.subscribe(channels.STATE_ESTIMATOR, self._handle_state)
+        self.lcm.subscribe(channels.ADAPTER_STATE, self._handle_state)
 
     def _handle_state(self, channel: str, data: bytes) -> None:
         """Answer the first state of each 20 ms slot, and resends of it."""

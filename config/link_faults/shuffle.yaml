@@ -3,7 +3,7 @@ seed: 0
 robot_to_adapter:
   default: {jitter_ms: 0.5}
   channels:
-    state_estimator: {duplicate_probability: 0.05, reorder_probability: 0.05, reorder_extra_ms: 5.0}
+    adapter_state: {duplicate_probability: 0.05, reorder_probability: 0.05, reorder_extra_ms: 5.0}
 adapter_to_robot:
   default: {jitter_ms: 0.5}
   channels:

@@ -9,7 +9,7 @@ import struct
 
 class robot_state_t(object):
     """
-    State estimate of the robot, published by the robot process on channel "state_estimator"
+    State estimate of the robot, published by the robot process on channel "adapter_state"
     at 500 Hz (every control tick). It carries only what the real robot knows: the estimator
     output (Mini Cheetah state_estimator_lcmt fields, same names), the gait's contact phases and
     the command being executed. Ground truth goes on "ground_truth" (ground_truth_t) instead.
