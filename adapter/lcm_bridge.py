@@ -18,6 +18,7 @@ import numpy as np
 from adapter.policy import FilterFigures
 from lcm_types import channels
 from lcm_types.cheetah_lcm import adapter_status_t, command_tape_t, robot_state_t, velocity_command_t
+from lcm_types.fixed_layout import FixedLayout
 from lcm_types.receiving import REJECTED, BadInputLog, DecodingSubscriptions, handle_pending
 
 REPEATED_STATE_FLAG = adapter_status_t.FLAG_REPEATED_STATE
@@ -86,8 +87,23 @@ def _array(values) -> np.ndarray:
     return np.array(values, dtype=float)
 
 
+STATE_LAYOUT = FixedLayout(robot_state_t)
+_STATE_FIELDS = tuple(STATE_LAYOUT.fields[name] for name in (
+    "p", "vWorld", "vBody", "rpy", "omegaBody", "omegaWorld", "contact_phase", "command_operator", "command_total"))
+_UTIME, _SEQUENCE, _STATUS, _CLOCK_MODE, _FLAGS = (STATE_LAYOUT.fields[name] for name in (
+    "utime", "sequence", "status", "clock_mode", "flags"))
+
+
+def state_from_values(values: tuple) -> RobotStateSample:
+    """Plain values of a robot_state_t from its flat value tuple (``STATE_LAYOUT``); the 500 Hz path."""
+    arrays = [np.array(values[field], dtype=float) for field in _STATE_FIELDS]
+    return RobotStateSample(
+        values[_UTIME], values[_SEQUENCE], *arrays, values[_STATUS] == robot_state_t.STATUS_OK,
+        values[_CLOCK_MODE] == robot_state_t.CLOCK_LOCKSTEP, bool(values[_FLAGS] & robot_state_t.FLAG_RESENT))
+
+
 def decode_state(message: robot_state_t) -> RobotStateSample:
-    """Plain values of a decoded robot_state_t."""
+    """Plain values of a decoded robot_state_t (the reference for ``state_from_values``)."""
     return RobotStateSample(
         int(message.utime), int(message.sequence), _array(message.p), _array(message.vWorld),
         _array(message.vBody), _array(message.rpy), _array(message.omegaBody), _array(message.omegaWorld),
@@ -150,7 +166,7 @@ class AdapterLink:
         self.lcm = lcm_handle if lcm_handle is not None else lcm.LCM(url)
         self.bad_input = bad_input or BadInputLog()
         self._subscriptions = DecodingSubscriptions(self.lcm, self.bad_input)
-        self._subscriptions.subscribe(channels.ADAPTER_STATE, robot_state_t, decode_state, on_state)
+        self._subscriptions.subscribe_values(channels.ADAPTER_STATE, STATE_LAYOUT, state_from_values, on_state)
         self._subscriptions.subscribe(channels.OPERATOR_COMMAND, velocity_command_t, decode_operator, on_operator)
         self.received = self._subscriptions.received
 

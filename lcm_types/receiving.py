@@ -20,6 +20,7 @@ from typing import Any
 import lcm
 
 from lcm_types import wire
+from lcm_types.fixed_layout import FixedLayout
 
 LOG_INTERVAL_S = 5.0  # at most one log line per channel and reason kind in this time
 
@@ -74,6 +75,18 @@ class BadInputLog:
             self.record(channel, NON_FINITE, f"{message_type.__name__}: non-finite value in field {field}")
             return None
         return message
+
+    def decode_values(self, channel: str, layout: FixedLayout, data: bytes) -> tuple | None:
+        """The flat values of a fixed-layout message (one ``struct`` call), or None after counting why.
+
+        A packet the fast path refuses goes through ``decode`` for the same reason and count as the
+        generated decoder gives; one it then accepts (a sum of floats that overflowed) is returned.
+        """
+        values = layout.unpack(data)
+        if values is not None:
+            return values
+        message = self.decode(channel, layout.message_type, data)
+        return None if message is None else tuple(layout.values_of(message))
 
     def record(self, channel: str, kind: str, reason: str) -> None:
         """Count one bad message and log it unless this channel and kind logged recently."""
@@ -150,13 +163,24 @@ class DecodingSubscriptions:
     def subscribe(self, channel: str, message_type: type, convert: Callable[[Any], Any],
                   callback: Callable[[Any], None]) -> None:
         """Decode ``channel`` as ``message_type``, convert, and call ``callback`` with the value."""
+        self._subscribe(channel, lambda received, data: self.bad_input.decode(received, message_type, data),
+                        convert, callback)
+
+    def subscribe_values(self, channel: str, layout: FixedLayout, convert: Callable[[tuple], Any],
+                         callback: Callable[[Any], None]) -> None:
+        """As ``subscribe`` for a fixed-layout type: ``convert`` takes the flat value tuple."""
+        self._subscribe(channel, lambda received, data: self.bad_input.decode_values(received, layout, data),
+                        convert, callback)
+
+    def _subscribe(self, channel: str, decode: Callable[[str, bytes], Any], convert: Callable[[Any], Any],
+                   callback: Callable[[Any], None]) -> None:
         self.received[channel] = 0
 
         def handle(received_channel: str, data: bytes) -> None:
-            message = self.bad_input.decode(received_channel, message_type, data)
-            if message is not None:
+            decoded = decode(received_channel, data)
+            if decoded is not None:
                 self.received[received_channel] += 1
-                callback(convert(message))
+                callback(convert(decoded))
 
         self._subscriptions.append(self.lcm.subscribe(channel, handle))
 

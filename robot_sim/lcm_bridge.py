@@ -1,7 +1,8 @@
 """The robot side's LCM edge: the only robot module that knows the wire types.
 
-Outgoing: ``state_message`` turns a ``RobotState`` and the mux's playback into robot_state_t;
-``ground_truth_message`` turns ``GroundTruth`` into ground_truth_t (debug channel only).
+Outgoing: ``encode_state`` turns a ``RobotState`` and the mux's playback into robot_state_t bytes
+with one precompiled ``struct`` (``lcm_types.fixed_layout``); ``state_message`` builds the same
+message through the generated class and stays as its reference. ``ground_truth_message`` turns ``GroundTruth`` into ground_truth_t (debug channel only).
 Incoming: ``RobotLink`` subscribes to operator commands and adapter tapes, decodes them into the
 plain ``OperatorCommand`` and ``CommandTape`` and hands them to callbacks. Bad packets are counted
 per channel and reason in ``RobotLink.bad_input`` and logged rate-limited; they never raise.
@@ -18,13 +19,17 @@ import numpy as np
 
 from lcm_types import channels
 from lcm_types.cheetah_lcm import command_tape_t, ground_truth_t, robot_state_t, velocity_command_t
+from lcm_types.fixed_layout import FixedLayout
 from lcm_types.receiving import REJECTED, BadInputLog, DecodingSubscriptions, handle_pending
 from robot_sim.command_mux import CommandTape, MuxOutput
 from robot_sim.plant import GroundTruth
 from robot_sim.simulation import RobotState, RobotStatus
 
-__all__ = ["ClockMode", "CommandTape", "OperatorCommand", "RobotLink", "ground_truth_message", "mark_resent",
-           "state_flags", "state_message", "wire_status"]
+__all__ = ["ClockMode", "CommandTape", "EncodedState", "OperatorCommand", "RobotLink", "encode_state",
+           "ground_truth_message", "mark_resent", "state_flags", "state_message", "wire_status"]
+
+STATE_LAYOUT = FixedLayout(robot_state_t)
+_FLAGS_INDEX = STATE_LAYOUT.fields["flags"]
 
 
 class ClockMode(enum.IntEnum):
@@ -75,9 +80,38 @@ def state_flags(playback: MuxOutput, resent: bool = False, overrun: bool = False
     return flags
 
 
-def mark_resent(message: robot_state_t) -> robot_state_t:
+@dataclass
+class EncodedState:
+    """One published state: its bytes, and the values they were packed from (for a resend)."""
+
+    sequence: int
+    utime: int
+    values: list
+    data: bytes
+
+
+def encode_state(state: RobotState, utime: int, sequence: int, playback: MuxOutput, clock_mode: ClockMode,
+                 flags: int, status: RobotStatus | None = None) -> EncodedState:
+    """The robot_state_t bytes of one control tick, equal to ``state_message(...).encode()``."""
+    estimate = state.estimate
+    values = [int(utime), int(sequence), *estimate.position.tolist(), *estimate.velocity_world.tolist(),
+              *estimate.velocity_body.tolist(), *estimate.rpy.tolist(), *estimate.omega_body.tolist(),
+              *estimate.omega_world.tolist(), *estimate.quat_wxyz.tolist(), *_floats(state.contact_phase),
+              *_floats(state.stance_progress), *_floats(state.command_operator), *_floats(state.command_total),
+              int(playback.tape_sequence), int(playback.tape_step),
+              wire_status(state.status if status is None else status), int(clock_mode), int(flags)]
+    return EncodedState(int(sequence), int(utime), values, STATE_LAYOUT.pack(values))
+
+
+def _floats(values) -> list[float]:
+    """A vector as a list of Python floats."""
+    return np.asarray(values, dtype=float).tolist()
+
+
+def mark_resent(message: EncodedState) -> EncodedState:
     """The same state flagged as a lockstep resend (same sequence and utime)."""
-    message.flags |= robot_state_t.FLAG_RESENT
+    message.values[_FLAGS_INDEX] |= robot_state_t.FLAG_RESENT
+    message.data = STATE_LAYOUT.pack(message.values)
     return message
 
 
@@ -154,9 +188,9 @@ class RobotLink:
         self.bad_input.record(channels.ADAPTER_TAPE, f"{REJECTED}_{reason}",
                               f"tape {tape.sequence} answering state {tape.answers_sequence}: {reason}")
 
-    def publish_state(self, message: robot_state_t) -> None:
-        """Send one state on the adapter_state channel."""
-        self.lcm.publish(channels.ADAPTER_STATE, message.encode())
+    def publish_state(self, message: EncodedState) -> None:
+        """Send one encoded state on the adapter_state channel."""
+        self.lcm.publish(channels.ADAPTER_STATE, message.data)
 
     def publish_ground_truth(self, message: ground_truth_t) -> None:
         """Send one ground-truth sample on its debug channel."""

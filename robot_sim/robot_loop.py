@@ -33,8 +33,8 @@ import numpy as np
 
 from common.timing import ADAPTER_PERIOD_S
 from robot_sim.command_mux import VALIDATION_FAILURES, CommandMux, CommandMuxConfig, CommandTape, TapeOutcome
-from robot_sim.lcm_bridge import (ClockMode, OperatorCommand, RobotLink, ground_truth_message, mark_resent,
-                                  state_flags, state_message)
+from robot_sim.lcm_bridge import (ClockMode, OperatorCommand, RobotLink, encode_state, ground_truth_message,
+                                  mark_resent, state_flags)
 from robot_sim.pacing import DeadlinePacer
 from robot_sim.robot_loop_stats import LoopStats, progress_line
 from robot_sim.safety import SafeMux, SafetyChecker
@@ -158,8 +158,8 @@ class RobotLoop:
         if utime != self._now_us:
             raise RuntimeError(f"simulation time {state.time_s} s does not match tick {tick} ({self._now_us} us)")
         status = _status(self.sim.fallen, self._estop, self.safety.fallback)
-        message = state_message(state, utime, tick, playback, self.mode, state_flags(playback, overrun=overran),
-                                status)
+        message = encode_state(state, utime, tick, playback, self.mode, state_flags(playback, overrun=overran),
+                               status)
         if tick % self.ticks_per_answer == 0:
             self._published_at[tick] = time.perf_counter()
             if len(self._published_at) > ROUNDTRIP_PENDING_LIMIT:

@@ -12,12 +12,12 @@ from adapter.lcm_bridge import AdapterLink, RobotStateSample, encode_tape
 from lcm_types import channels, receiving
 from lcm_types.cheetah_lcm import adapter_status_t, command_tape_t, robot_state_t, velocity_command_t
 from robot_sim.command_mux import CommandMux
-from robot_sim.lcm_bridge import ClockMode, RobotLink, mark_resent, state_flags, state_message
+from robot_sim.lcm_bridge import ClockMode, RobotLink, encode_state, mark_resent, state_flags
 from robot_sim.simulation import RobotStatus
 
 
 def fake_state(time_s: float = 0.04) -> types.SimpleNamespace:
-    """Just the attributes ``state_message`` reads, with recognisable values."""
+    """Just the attributes ``state_message`` and ``encode_state`` read, with recognisable values."""
     estimate = types.SimpleNamespace(
         position=np.array([1.0, 2.0, 0.3]), velocity_world=np.array([0.5, 0.0, 0.0]),
         velocity_body=np.array([0.49, 0.01, 0.0]), rpy=np.array([0.0, 0.01, 0.2]),
@@ -38,7 +38,7 @@ def test_state_reaches_the_adapter_as_plain_values(memq: lcm.LCM) -> None:
     robot = RobotLink("memq://", on_operator=lambda _: None, on_tape=lambda _: None, lcm_handle=memq)
     adapter = AdapterLink("memq://", on_state=states.append, on_operator=lambda _: None, lcm_handle=memq)
     playback = CommandMux().command(np.zeros(3), 0)
-    message = state_message(fake_state(), 40_000, 20, playback, ClockMode.LOCKSTEP, state_flags(playback))
+    message = encode_state(fake_state(), 40_000, 20, playback, ClockMode.LOCKSTEP, state_flags(playback))
     robot.publish_state(message)
     robot.publish_state(mark_resent(message))
     adapter.handle(0.5)

@@ -14,7 +14,11 @@ import pathlib
 import sys
 import time
 
-import numpy as np
+from common.stop_flag import limit_native_threads
+
+limit_native_threads()  # one BLAS thread, as in the robot process; must precede the numpy import
+
+import numpy as np  # noqa: E402
 
 from robot_sim.cmpc import ConvexMpc
 from robot_sim.scenario import load_scenario
@@ -25,7 +29,8 @@ WARMUP_TICKS = 250
 INTERLEAVE_TICKS = 250  # 0.5 s of robot time per block when old and new path alternate
 COMMAND = np.array([0.3, 1.0, 0.1])  # turning trot with a lateral part
 SPARSE_MPC = {"locomotion": {"mpc": {"formulation": "sparse"}}}
-OPTIONAL_SECTIONS = ("tools.bench_lcm", "tools.bench_link", "tools.bench_adapter", "tools.bench_cmpc")
+OPTIONAL_SECTIONS = ("tools.bench_codec", "tools.bench_lcm", "tools.bench_link", "tools.bench_adapter",
+                     "tools.bench_cmpc")
 
 
 class _TimedMpc:

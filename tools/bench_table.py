@@ -36,6 +36,10 @@ ROWS = (
     ("lcm_pingpong_ms_p50", "bare LCM echo between two processes (the floor)", ""),
     ("lockstep_realtime_factor", "two processes, lockstep, full controller", ">= 6"),
     ("collect_episodes_per_min", "steady-state collection, 2 workers, start-up included", ">= 200"),
+    ("state_encode_speedup", "robot_state_t encode: generated class over one struct, interleaved", ""),
+    ("state_encode_us_p50_struct", "the struct encode, us", ""),
+    ("state_decode_speedup", "robot_state_t decode and check: generated class over one struct, interleaved", ""),
+    ("state_decode_us_p50_struct", "the struct decode, us", ""),
     ("adapter_tick_ms_p50", "`mpc+finetune` policy tick", ""),
     ("adapter_tick_ms_p99", "", ""),
 )

@@ -27,6 +27,7 @@ import yaml
 
 from lcm_types import channels
 from lcm_types.cheetah_lcm import robot_state_t, velocity_command_t
+from lcm_types.fixed_layout import FixedLayout
 from lcm_types.receiving import BadInputLog, handle_pending
 from common.lcm_url import add_lcm_url_argument, multicast_self_test, resolve_lcm_url
 from common.link_profile import DEFAULT_RECEIVE_BUFFER_BYTES, load_profile, with_receive_buffer
@@ -94,6 +95,10 @@ def load_timeline(path: str | pathlib.Path) -> Timeline:
     return Timeline(tuple(times), tuple(commands), tuple(flags))
 
 
+STATE_LAYOUT = FixedLayout(robot_state_t)  # every state is read for its clock: one struct call each
+_SEQUENCE, _UTIME = STATE_LAYOUT.fields["sequence"], STATE_LAYOUT.fields["utime"]
+
+
 class TimelinePublisher:
     """Sends the timeline's command for each 20 ms of robot time it sees."""
 
@@ -110,15 +115,16 @@ class TimelinePublisher:
 
     def _handle_state(self, channel: str, data: bytes) -> None:
         """Answer the first state of each 20 ms slot, and resends of it."""
-        state = self.bad_input.decode(channel, robot_state_t, data)
-        if state is None:
+        values = self.bad_input.decode_values(channel, STATE_LAYOUT, data)
+        if values is None:
             return
-        key = (state.sequence, state.utime)
-        slot_is_new = self._answered is None or state.utime // PERIOD_US != self._answered[1] // PERIOD_US
+        key = (values[_SEQUENCE], values[_UTIME])
+        utime = key[1]
+        slot_is_new = self._answered is None or utime // PERIOD_US != self._answered[1] // PERIOD_US
         if slot_is_new or key == self._answered:
             self._answered = key
-            self._latest_utime = state.utime
-            self.publish(state.utime)
+            self._latest_utime = utime
+            self.publish(utime)
 
     def publish(self, utime: int) -> None:
         """Send the command in force at robot time ``utime`` (us), stamped with it."""
