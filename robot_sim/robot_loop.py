@@ -128,12 +128,13 @@ class RobotLoop:
             if self._stop_requested():
                 self.stats.stopped_early = True
                 break
+            tick_started_s = time.monotonic()
             message = self._tick(tick, overran)
             if self.sim.fallen:
                 self.stats.fell = True
                 self.stats.fall_reason = str(self.sim.fall)
                 break
-            overran = self._after_tick(tick, message, pacer)
+            overran = self._after_tick(tick, message, pacer, tick_started_s)
         self.stats.wall_s = time.perf_counter() - started
         self.stats.robot_time_s = self.stats.ticks * self.sim.control_dt
         self.stats.pacing = pacer.stats
@@ -185,13 +186,13 @@ class RobotLoop:
         else:
             self._log(f"safety fallback cleared at {now_s:.3f} s: tapes played again")
 
-    def _after_tick(self, tick: int, message, pacer: DeadlinePacer) -> bool:
+    def _after_tick(self, tick: int, message, pacer: DeadlinePacer, started_s: float) -> bool:
         """Lockstep wait or real-time pacing after a published tick; returns whether it overran."""
         if self.mode is ClockMode.LOCKSTEP and tick % self.ticks_per_answer == 0:
             self._lockstep_wait(message, first=tick == 0)
         if self.mode is not ClockMode.REALTIME:
             return False
-        start_next_s, overran = pacer.finish_tick(time.monotonic())
+        start_next_s, overran = pacer.finish_tick(time.monotonic(), started_s)
         self._wait_until(start_next_s)
         return overran
 

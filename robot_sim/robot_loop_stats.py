@@ -83,6 +83,8 @@ class LoopStats:
             "realtime_factor": round(self.robot_time_s / self.wall_s, 3) if self.wall_s > 0 else None,
             "overruns": self.pacing.overruns, "dropped_ticks": self.pacing.dropped_ticks,
             "worst_lateness_ms": round(self.pacing.worst_lateness_s * MS_PER_S, 3),
+            "runtime_overruns": self.pacing.runtime_overruns, "late_events": self.pacing.late_events,
+            "worst_tick_runtime_ms": round(self.pacing.worst_runtime_s * MS_PER_S, 3),
             "lockstep_points": self.lockstep_points, "answered": self.answered, "misses": self.misses,
             "resends": self.resends, "operator_late": self.operator_late,
             "lockstep_wait_s": round(self.lockstep_wait_s, 3), "startup_wait_s": round(self.startup_wait_s, 3),
@@ -109,7 +111,9 @@ class LoopStats:
             f"robot summary: {summary['ticks']} ticks, {summary['robot_time_s']:.3f} s robot time in "
             f"{summary['wall_s']:.2f} s wall ({summary['realtime_factor']}x), mode {mode_name}",
             f"  overruns {summary['overruns']}, dropped ticks {summary['dropped_ticks']}, "
-            f"worst lateness {summary['worst_lateness_ms']} ms",
+            f"worst lateness {summary['worst_lateness_ms']} ms; {summary['late_events']} late events, "
+            f"{summary['runtime_overruns']} ticks whose own compute overran (worst "
+            f"{summary['worst_tick_runtime_ms']} ms)",
             f"  lockstep points {summary['lockstep_points']}, answered {summary['answered']}, misses "
             f"{summary['misses']}, resends {summary['resends']}, operator late {summary['operator_late']}",
             f"  tapes accepted {summary['tapes_accepted']}, rejected {summary['tape_rejections']}, expirations "

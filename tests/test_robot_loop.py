@@ -152,3 +152,22 @@ def test_a_tilted_state_gives_safety_fallback_until_level_for_hold_s() -> None:
 def test_adapter_period_must_be_whole_ticks(period_s: float) -> None:
     with pytest.raises(ValueError, match="whole number of control ticks"):
         _loop(lcm.LCM("memq://"), FakeSimulation(), config={"adapter_period_s": period_s})
+
+
+def test_pacer_tells_a_host_stall_from_a_slow_tick():
+    from robot_sim.pacing import DeadlinePacer
+
+    pacer = DeadlinePacer(0.002, max_catch_up_ticks=10)
+    pacer.start(0.0)
+    now = 0.0
+    start_next, _ = pacer.finish_tick(now + 0.0002, now)  # on time
+    now = start_next + 0.015  # the wait woke 15 ms late (a stall): the next ticks catch up
+    late = 0
+    for _ in range(12):
+        start_next, overran = pacer.finish_tick(now + 0.0002, now)
+        late += overran
+        now = max(start_next, now + 0.0002)
+    assert late == pacer.stats.overruns >= 7 and pacer.stats.late_events == 1 and pacer.stats.runtime_overruns == 0
+    start_next, overran = pacer.finish_tick(start_next + 0.0025, start_next)  # a tick that computes 2.5 ms
+    assert overran and pacer.stats.runtime_overruns == 1 and pacer.stats.late_events == 2
+    assert abs(pacer.stats.worst_runtime_s - 0.0025) < 1e-12

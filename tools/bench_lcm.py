@@ -115,8 +115,8 @@ def ping_round_trips(handle: lcm.LCM, pongs: list[float], count: int) -> list[fl
     return round_trips
 
 
-def empty_tick_overruns_per_s(duration_s: float, period_s: float = CONTROL_PERIOD_S) -> float:
-    """Overruns per second of the robot's pacer around an empty tick: the host's own floor.
+def empty_tick_overruns_per_s(duration_s: float, period_s: float = CONTROL_PERIOD_S) -> tuple[float, float]:
+    """Overruns and late events per second of the robot's pacer around an empty tick: the host's own floor.
 
     The same `DeadlinePacer` and the same wait (select on an LCM handle until the next deadline)
     as the robot loop in real-time mode, with nothing to compute.
@@ -129,7 +129,7 @@ def empty_tick_overruns_per_s(duration_s: float, period_s: float = CONTROL_PERIO
         handle_pending(handle, 0.0)
         while (remaining_s := start_next_s - time.monotonic()) > 0.0:
             handle_pending(handle, remaining_s)
-    return pacer.stats.overruns / duration_s
+    return pacer.stats.overruns / duration_s, pacer.stats.late_events / duration_s
 
 
 def _median(values: list[float | None]) -> float | None:
@@ -155,7 +155,11 @@ def run(realtime_s: float = 60.0, lockstep_s: float = 10.0, repeats: int = 1, se
         "adapter_period_jitter_ms_p50": _median([adapter["period_jitter_ms_p50"] for _, adapter in realtime]),
         "adapter_tick_ms_p50": _median([adapter["tick_ms_p50"] for _, adapter in realtime]),
         "realtime_overruns_per_s": _median([robot["overruns"] / robot["robot_time_s"] for robot, _ in realtime]),
-        "realtime_overruns_per_s_floor": _median(floor),
+        "realtime_overruns_per_s_floor": _median([overruns for overruns, _ in floor]),
+        "realtime_late_events_per_s": _median([robot["late_events"] / robot["robot_time_s"] for robot, _ in realtime]),
+        "realtime_late_events_per_s_floor": _median([events for _, events in floor]),
+        "realtime_runtime_overruns": sum(robot["runtime_overruns"] for robot, _ in realtime),
+        "realtime_worst_tick_runtime_ms": max(robot["worst_tick_runtime_ms"] for robot, _ in realtime),
         "realtime_run_s": realtime_s,
         "lockstep_realtime_factor": _median([robot["realtime_factor"] for robot, _ in lockstep]),
         "lockstep_misses": sum(robot["misses"] for robot, _ in lockstep),
