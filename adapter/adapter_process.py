@@ -2,26 +2,33 @@
 
     python -m adapter.adapter_process --policy passthrough [--policy-config FILE] [--lcm-url URL] \
         [--config PROFILE] [--sync-operator] [--duration WALL_S]
+    python -m adapter.adapter_process --offline LOG --policy NAME [--out OUT.lcm|OUT.npz] [--plot PNG]
 
 Listens to ``adapter_state`` and ``operator_command`` (never ``ground_truth``), publishes
 ``adapter_tape`` and ``adapter_status``. Runs until SIGINT/SIGTERM (or ``--duration`` seconds of
 wall time), then prints a summary and a JSON line. Exit status: 0 after a clean stop, 2 start-up
-failure (multicast, config, unknown policy), 3 error during the run.
+failure (multicast, config, unknown policy, a ``file://`` URL), 3 error during the run.
+
+``--offline LOG`` runs the policy over a recorded log's states and operator commands instead
+(``adapter.offline``): nothing is published, the log is read as fast as possible, and the new
+tapes and statuses go to ``--out`` (an LCM log, or NPZ arrays when it ends in ``.npz``; default
+``LOG.offline.lcm``) with a plot of v, v_ss and the tape in ``--plot`` (default ``OUT.png``).
 """
 
 from __future__ import annotations
 
 import argparse
 import functools
-import logging
+import pathlib
 import sys
+import time
 
 import yaml
 
-from common.lcm_url import add_lcm_url_argument
+from common.lcm_url import add_lcm_url_argument, resolve_lcm_url
 from common.link_profile import load_profile
-from common.process_main import (EXIT_OK, EXIT_RUN_FAILED, EXIT_STARTUP_FAILED, checked_url, installed_stop_flag,
-                                 run_loop, say)
+from common.process_main import (EXIT_OK, EXIT_RUN_FAILED, EXIT_STARTUP_FAILED, checked_url, configure_logging,
+                                 installed_stop_flag, run_loop, say)
 from common.stop_flag import limit_native_threads
 from common.typed_config import ConfigError
 
@@ -39,20 +46,65 @@ def _policy_config(path: str | None) -> dict:
     return raw
 
 
-def run(*, policy: str, lcm_url: str | None, policy_config: str | None = None, profile: str | None = None,
-        sync_operator: bool = False, duration_s: float | None = None) -> int:
-    """Build, self-test and serve; returns the exit status."""
-    # numpy and the policies are imported here, after main() limited the native threads.
-    from adapter.adapter_loop import AdapterLoop, AdapterLoopConfig
-    from adapter.lcm_bridge import AdapterLink
+def _built(policy: str, policy_config: str | None, profile: str | None) -> tuple | None:
+    """(link profile, loop config, policy), or None after saying what is wrong with the configuration."""
+    from adapter.adapter_loop import AdapterLoopConfig
     from adapter.policy import make_policy
 
     try:
         link_profile = load_profile(profile)
-        config = link_profile.section(PROFILE_SECTION, AdapterLoopConfig)
-        chosen = make_policy(policy, _policy_config(policy_config))
+        return (link_profile, link_profile.section(PROFILE_SECTION, AdapterLoopConfig),
+                make_policy(policy, _policy_config(policy_config)))
     except (ConfigError, OSError, ValueError, yaml.YAMLError) as error:
         say(f"adapter: configuration error: {error}")
+        return None
+
+
+def run_offline(*, log_path: pathlib.Path, policy: str, out_path: pathlib.Path | None = None,
+                plot_path: pathlib.Path | None = None, policy_config: str | None = None,
+                profile: str | None = None) -> int:
+    """Run ``policy`` over a recorded log, write its tapes and statuses and the plot; returns the exit status."""
+    from adapter import offline
+
+    if not log_path.is_file():
+        say(f"adapter: {log_path}: no such log file (record one with `lcm-logger LOG`)")
+        return EXIT_STARTUP_FAILED
+    built = _built(policy, policy_config, profile)
+    if built is None:
+        return EXIT_STARTUP_FAILED
+    _, config, chosen = built
+    out_path = out_path or log_path.with_name(log_path.name + ".offline.lcm")
+    plot_path = plot_path or out_path.with_name(out_path.name + ".png")
+    started = time.perf_counter()
+    try:
+        result = offline.replay(log_path, chosen, config, log=say)
+    except (OSError, ValueError) as error:
+        say(f"adapter: cannot replay {log_path}: {error}")
+        return EXIT_RUN_FAILED
+    (offline.write_npz if out_path.suffix == ".npz" else offline.write_log)(result, out_path)
+    offline.plot(result, plot_path)
+    say(f"adapter: offline, policy {policy}: {result.events_read} events of {log_path} in "
+        f"{time.perf_counter() - started:.2f} s wall; wrote {out_path} and {plot_path}")
+    say(result.stats.report())
+    return EXIT_OK
+
+
+def run(*, policy: str, lcm_url: str | None, policy_config: str | None = None, profile: str | None = None,
+        sync_operator: bool = False, duration_s: float | None = None) -> int:
+    """Build, self-test and serve; returns the exit status."""
+    # numpy and the policies are imported here, after main() limited the native threads.
+    from adapter.adapter_loop import AdapterLoop
+    from adapter.lcm_bridge import AdapterLink
+
+    from adapter.offline import log_url_refusal
+
+    built = _built(policy, policy_config, profile)
+    if built is None:
+        return EXIT_STARTUP_FAILED
+    link_profile, config, chosen = built
+    refusal = log_url_refusal(resolve_lcm_url(lcm_url, link_profile.lcm_url))
+    if refusal is not None:
+        say(f"adapter: {refusal}")
         return EXIT_STARTUP_FAILED
     url = checked_url(lcm_url, link_profile.lcm_url, config.receive_buffer_bytes)
     if url is None:
@@ -80,6 +132,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--sync-operator", action="store_true",
                         help="lockstep: wait for the operator command stamped with the state's robot time")
     parser.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds")
+    parser.add_argument("--offline", type=pathlib.Path, default=None, metavar="LOG",
+                        help="run the policy over this recorded LCM log instead of serving live (publishes nothing)")
+    parser.add_argument("--out", type=pathlib.Path, default=None,
+                        help="--offline output: LCM log, or NPZ when it ends in .npz (default LOG.offline.lcm)")
+    parser.add_argument("--plot", type=pathlib.Path, default=None,
+                        help="--offline plot of v, v_ss and the tape (default OUT.png)")
     return parser
 
 
@@ -87,7 +145,10 @@ def main(argv: list[str] | None = None) -> int:
     """Parse arguments and run the adapter process."""
     args = build_parser().parse_args(argv)
     limit_native_threads()
-    logging.basicConfig(level=logging.INFO, format="adapter: %(message)s")
+    configure_logging("adapter")
+    if args.offline is not None:
+        return run_offline(log_path=args.offline, policy=args.policy, out_path=args.out, plot_path=args.plot,
+                           policy_config=args.policy_config, profile=args.config)
     return run(policy=args.policy, lcm_url=args.lcm_url, policy_config=args.policy_config, profile=args.config,
                sync_operator=args.sync_operator, duration_s=args.duration)
 

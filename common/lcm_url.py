@@ -4,6 +4,11 @@ The URL comes from, in order: an explicit argument (``--lcm-url``), the ``LCM_DE
 environment variable (the same variable the LCM library reads), a config value, and finally
 ``DEFAULT_LCM_URL``, whose ``ttl=0`` keeps every packet on this host. A real robot is reached by
 passing its network's URL explicitly; nothing here ever raises the TTL on its own.
+
+The multicast self-test publishes on the URL's group, interface options and TTL but on a port of
+its own (``SELF_TEST_PORT``), so its ``LCM_SELF_TEST_*`` messages never reach the run's
+subscribers, its lcm-logger logs or its spy tables. Multicast routing and loopback are per group
+and interface, not per port, so the test answers the same question.
 """
 
 from __future__ import annotations
@@ -23,6 +28,8 @@ LCM_URL_ENVIRONMENT_VARIABLE = "LCM_DEFAULT_URL"
 MULTICAST_FIX = "sudo ip link set lo multicast on; sudo ip route add 224.0.0.0/4 dev lo"
 SELF_TEST_CHANNEL_PREFIX = "LCM_SELF_TEST_"
 SELF_TEST_RESEND_S = 0.2
+LCM_DEFAULT_GROUP = "239.255.76.67"  # what LCM uses for a udpm:// URL without an address
+SELF_TEST_PORT = 7661  # no project URL uses it; the port below it when a URL does
 
 
 def resolve_lcm_url(
@@ -56,8 +63,17 @@ def add_lcm_url_argument(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def self_test_url(url: str) -> str:
+    """``url`` (a ``udpm://`` URL) with its port replaced by the self-test's own port."""
+    parsed = urllib.parse.urlparse(url)
+    port = SELF_TEST_PORT if parsed.port != SELF_TEST_PORT else SELF_TEST_PORT - 1
+    return parsed._replace(netloc=f"{parsed.hostname or LCM_DEFAULT_GROUP}:{port}").geturl()
+
+
 def multicast_self_test(url: str, timeout_s: float = 1.0) -> tuple[bool, str]:
-    """Publish on a private channel and wait for the echo; ``(ok, one-line message)``."""
+    """Publish on a private channel and wait for the echo; ``(ok, one-line message)``.
+
+    The echo travels on ``self_test_url(url)``: the same group and options, the self-test's port."""
     scheme = urllib.parse.urlparse(url).scheme
     if scheme == "memq":
         return True, "memq:// is in-process; no multicast needed"
@@ -65,7 +81,7 @@ def multicast_self_test(url: str, timeout_s: float = 1.0) -> tuple[bool, str]:
         return True, f"{scheme}:// is not UDP multicast; self-test not applicable"
     failure = f"LCM multicast self-test failed on {url}: {{}}; to fix, run: {MULTICAST_FIX}"
     try:
-        lcm_handle = lcm.LCM(url)
+        lcm_handle = lcm.LCM(self_test_url(url))
     except (RuntimeError, OSError) as error:
         return False, failure.format(f"cannot open it ({error}; check the address too)")
     channel = f"{SELF_TEST_CHANNEL_PREFIX}{os.getpid()}_{secrets.token_hex(4)}"

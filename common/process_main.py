@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import traceback
 from collections.abc import Callable
 from typing import Any, Protocol
@@ -11,6 +12,9 @@ from common.link_profile import with_receive_buffer
 from common.stop_flag import StopFlag
 
 EXIT_OK, EXIT_FELL, EXIT_STARTUP_FAILED, EXIT_RUN_FAILED = 0, 1, 2, 3
+# PyOpenGL, imported by mujoco when MUJOCO_GL=egl or osmesa, logs at INFO that its optional C
+# accelerator is missing ("No OpenGL_accelerate module loaded"); the processes log at INFO.
+QUIET_LOGGERS = ("OpenGL",)
 
 
 class Loop(Protocol):
@@ -20,6 +24,13 @@ class Loop(Protocol):
 
     def run(self, duration_s: float | None) -> Any:
         """Run and return the loop's statistics."""
+
+
+def configure_logging(process_name: str) -> None:
+    """INFO logging prefixed with the process name, without third-party notices at INFO."""
+    logging.basicConfig(level=logging.INFO, format=f"{process_name}: %(message)s")
+    for name in QUIET_LOGGERS:
+        logging.getLogger(name).setLevel(logging.WARNING)
 
 
 def say(text: str) -> None:

@@ -14,14 +14,13 @@ from __future__ import annotations
 
 import argparse
 import functools
-import logging
 import sys
 import traceback
 
 from common.lcm_url import add_lcm_url_argument
 from common.link_profile import load_profile
 from common.process_main import (EXIT_FELL, EXIT_OK, EXIT_RUN_FAILED, EXIT_STARTUP_FAILED, checked_url,
-                                 installed_stop_flag, run_loop, say)
+                                 configure_logging, installed_stop_flag, run_loop, say)
 from common.stop_flag import limit_native_threads
 from common.typed_config import ConfigError
 
@@ -83,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     """Parse arguments and run the robot process."""
     args = build_parser().parse_args(argv)
     limit_native_threads()
-    logging.basicConfig(level=logging.INFO, format="robot: %(message)s")
+    configure_logging("robot")
     return run(scenario=args.scenario, seed=args.seed, mode=args.mode, duration_s=args.duration,
                lcm_url=args.lcm_url, profile=args.config, ground_truth=args.ground_truth,
                sync_operator=args.sync_operator)
