@@ -20,6 +20,7 @@ import pathlib
 import sys
 import time
 from dataclasses import dataclass
+from typing import Protocol
 
 import lcm
 import numpy as np
@@ -40,6 +41,13 @@ FLAG_BITS = {
     "dmdc_finetune": velocity_command_t.FLAG_DMDC_FINETUNE,
     "estop": velocity_command_t.FLAG_ESTOP,
 }
+
+
+class CommandSource(Protocol):
+    """What the publisher sends: a timeline, or a live operator such as ``tools.teleop``."""
+
+    def at(self, t_s: float) -> tuple[np.ndarray, int]:
+        """Command [omega_z, v_x, v_y] and flag bits in force at robot time ``t_s``."""
 
 
 class TimelineError(ValueError):
@@ -97,7 +105,7 @@ def load_timeline(path: str | pathlib.Path) -> Timeline:
 class TimelinePublisher:
     """Sends the timeline's command for each 20 ms of robot time it sees."""
 
-    def __init__(self, timeline: Timeline, url: str):
+    def __init__(self, timeline: CommandSource, url: str):
         self.timeline = timeline
         self.lcm = lcm.LCM(url)
         self.bad_input = BadInputLog()
@@ -131,13 +139,21 @@ class TimelinePublisher:
         self.sent += 1
         self._last_sent_s = time.monotonic()
 
+    def publish_now(self) -> None:
+        """Send the command in force now (it changed), stamped with the latest robot time seen."""
+        self.publish(self._latest_utime or 0)
+
+    def serve_once(self, timeout_s: float) -> None:
+        """Handle the states queued (waiting up to ``timeout_s``), then send a keepalive when one is due."""
+        handle_pending(self.lcm, timeout_s)
+        if time.monotonic() - self._last_sent_s >= KEEPALIVE_S:
+            self.publish_now()
+
     def serve(self, stop: StopFlag, duration_s: float | None = None) -> None:
         """Handle states and send keepalives until stopped."""
         end = None if duration_s is None else time.monotonic() + duration_s
         while not stop() and (end is None or time.monotonic() < end):
-            handle_pending(self.lcm, KEEPALIVE_S / 2)
-            if time.monotonic() - self._last_sent_s >= KEEPALIVE_S:
-                self.publish(self._latest_utime or 0)
+            self.serve_once(KEEPALIVE_S / 2)
 
 
 def run(*, timeline: str, lcm_url: str, duration_s: float | None = None) -> int:
