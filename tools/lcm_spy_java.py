@@ -2,7 +2,9 @@
 
 Builds ``build/cheetah_lcm.jar`` first when it is missing or older than an ``.lcm`` file, then
 runs the ``lcm-spy`` launcher of the lcm wheel with ``CLASSPATH`` holding that jar, so lcm-spy
-decodes every ``cheetah_lcm`` message field by field. Needs a display (X11 or Wayland).
+decodes every ``cheetah_lcm`` message field by field. Needs a display (X11 or Wayland): without
+one it says so in one line, with the ``xvfb-run`` command that gives it a virtual X server,
+instead of letting Java die with a HeadlessException stack trace.
 """
 
 from __future__ import annotations
@@ -17,6 +19,17 @@ from tools import gen_lcm_types
 from common.lcm_url import add_lcm_url_argument, resolve_lcm_url
 
 LCM_SPY_LAUNCHER = gen_lcm_types.LCM_WHEEL_ROOT / "bin" / "lcm-spy"
+DISPLAY_VARIABLES = ("DISPLAY", "WAYLAND_DISPLAY")
+EXIT_NO_DISPLAY = 2
+NO_DISPLAY = ("lcm_spy_java: no display ($DISPLAY and $WAYLAND_DISPLAY are unset), and lcm-spy is a window; on a "
+              "headless host run it under a virtual X server: xvfb-run -a python -m tools.lcm_spy_java "
+              "(xvfb-run is in Debian's xvfb package), or use the terminal spy: python -m tools.spy")
+
+
+def has_display(environ: dict[str, str] | None = None) -> bool:
+    """Whether an X11 or Wayland display is set for the GUI."""
+    environ = os.environ if environ is None else environ
+    return any(environ.get(name) for name in DISPLAY_VARIABLES)
 
 
 def spy_command(jar_path: pathlib.Path, lcm_url: str, environ: dict[str, str] | None = None) -> tuple[list[str], dict[str, str]]:
@@ -29,6 +42,9 @@ def spy_command(jar_path: pathlib.Path, lcm_url: str, environ: dict[str, str] | 
 
 def run(*, lcm_url: str, jar_path: pathlib.Path, rebuild: bool = False, print_only: bool = False) -> int:
     """Build the jar if needed, then print or exec the lcm-spy command."""
+    if not print_only and not has_display():
+        print(NO_DISPLAY, file=sys.stderr)
+        return EXIT_NO_DISPLAY
     try:
         if rebuild or gen_lcm_types.jar_is_stale(jar_path):
             print(f"building {gen_lcm_types.build_jar(jar_path)}", file=sys.stderr)

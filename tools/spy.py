@@ -2,8 +2,11 @@
 
 Subscribes to every channel (".*") and prints a table every ``--refresh`` seconds; with
 ``--duration S`` it stops after S seconds, prints a final table and exits 0. ``--show CHANNEL``
-adds the decoded fields of the latest message on that channel. Rates and intervals are taken
-over the last ``--window`` seconds of arrivals.
+adds the decoded fields of the latest message on that channel. ``win_Hz``, the intervals and the
+bandwidth are taken over the last ``--window`` seconds of arrivals; ``run_Hz`` is the mean rate
+over the whole run, from the channel's first message to its last, so a channel that carried
+thousands of messages and then stopped still shows the rate it ran at. The multicast self-test's
+channels (``LCM_SELF_TEST_*``, sent by this project's processes at start-up) are not shown.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from typing import Any, TextIO
 import lcm
 
 from lcm_types import wire
-from common.lcm_url import add_lcm_url_argument, multicast_self_test, resolve_lcm_url
+from common.lcm_url import SELF_TEST_CHANNEL_PREFIX, add_lcm_url_argument, multicast_self_test, resolve_lcm_url
 
 WINDOW_S = 2.0
 REFRESH_S = 1.0
@@ -39,7 +42,8 @@ class ChannelSummary:
     channel: str
     type_name: str
     count: int
-    rate_hz: float
+    rate_hz: float  # over the window
+    run_rate_hz: float  # first to last message of the whole run
     interval_std_ms: float
     interval_p99_ms: float
     kilobytes_per_s: float
@@ -67,12 +71,16 @@ class ChannelStats:
     window_s: float
     count: int = 0
     latest: bytes = b""
+    first_s: float = math.nan
+    last_s: float = math.nan
     arrivals: collections.deque = dataclasses.field(default_factory=collections.deque)
 
     def record(self, t_s: float, data: bytes) -> None:
         """Add one message that arrived at ``t_s`` (seconds, monotonic)."""
         self.count += 1
         self.latest = data
+        self.first_s = t_s if self.count == 1 else self.first_s
+        self.last_s = t_s
         self.arrivals.append((t_s, len(data)))
         self._forget_before(t_s - self.window_s)
 
@@ -89,10 +97,16 @@ class ChannelStats:
             type_name=type_label(self.latest),
             count=self.count,
             rate_hz=rate_hz,
+            run_rate_hz=self.run_rate_hz(),
             interval_std_ms=statistics.pstdev(intervals) * MS_PER_S if intervals else math.nan,
             interval_p99_ms=percentile(intervals, INTERVAL_PERCENTILE) * MS_PER_S if intervals else math.nan,
             kilobytes_per_s=rate_hz * mean_bytes / BYTES_PER_KB,
         )
+
+    def run_rate_hz(self) -> float:
+        """Mean rate from the first message to the last, 0 before two messages."""
+        span_s = self.last_s - self.first_s
+        return (self.count - 1) / span_s if self.count > 1 and span_s > 0 else 0.0
 
     def _forget_before(self, t_s: float) -> None:
         """Drop arrivals older than ``t_s``."""
@@ -106,9 +120,13 @@ class SpyMonitor:
     def __init__(self, window_s: float = WINDOW_S):
         self.window_s = window_s
         self.channels: dict[str, ChannelStats] = {}
+        self.self_test_messages = 0  # on LCM_SELF_TEST_* channels, counted but not shown
 
     def record(self, channel: str, t_s: float, data: bytes) -> None:
-        """Add one message on ``channel``."""
+        """Add one message on ``channel`` (a self-test message is only counted)."""
+        if channel.startswith(SELF_TEST_CHANNEL_PREFIX):
+            self.self_test_messages += 1
+            return
         if channel not in self.channels:
             self.channels[channel] = ChannelStats(self.window_s)
         self.channels[channel].record(t_s, data)
@@ -120,10 +138,10 @@ class SpyMonitor:
 
 def format_table(summaries: list[ChannelSummary]) -> str:
     """The summaries as an aligned text table."""
-    header = ("channel", "type", "count", "rate_Hz", "dt_std_ms", "dt_p99_ms", "kB/s")
+    header = ("channel", "type", "count", "win_Hz", "run_Hz", "dt_std_ms", "dt_p99_ms", "kB/s")
     rows = [
-        (s.channel, s.type_name, str(s.count), f"{s.rate_hz:.1f}", f"{s.interval_std_ms:.2f}",
-         f"{s.interval_p99_ms:.2f}", f"{s.kilobytes_per_s:.2f}")
+        (s.channel, s.type_name, str(s.count), f"{s.rate_hz:.1f}", f"{s.run_rate_hz:.1f}",
+         f"{s.interval_std_ms:.2f}", f"{s.interval_p99_ms:.2f}", f"{s.kilobytes_per_s:.2f}")
         for s in summaries
     ]
     widths = [max(len(row[i]) for row in [header, *rows]) for i in range(len(header))]
