@@ -9,10 +9,12 @@ validation loss is kept. Training is deterministic for a given seed (and torch t
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 
 import numpy as np
 import torch
+from tqdm import tqdm
 
 from adapter.steady_state_mlp import OUTPUT_DIM, MlpConfig, SteadyStateMlp
 
@@ -108,9 +110,12 @@ def episode_mae_report(
 
 
 def train_steady_state_mlp(
-    observations: np.ndarray, targets: np.ndarray, episode_id: np.ndarray, mlp_config: MlpConfig, config: TrainConfig
+    observations: np.ndarray, targets: np.ndarray, episode_id: np.ndarray, mlp_config: MlpConfig, config: TrainConfig,
+    progress: bool = False,
 ) -> TrainResult:
-    """Train on (N, input_dim) observations and (N, 3) targets split by episode; return the best model."""
+    """Train on (N, input_dim) observations and (N, 3) targets split by episode; return the best model.
+
+    With ``progress`` a tqdm bar on stderr counts the iterations."""
     if observations.shape != (targets.shape[0], mlp_config.input_dim) or targets.shape[1:] != (OUTPUT_DIM,):
         expected = f"(N, {mlp_config.input_dim}) and (N, {OUTPUT_DIM})"
         raise ValueError(f"expected {expected} arrays, got {observations.shape} and {targets.shape}")
@@ -140,7 +145,8 @@ def train_steady_state_mlp(
     history: list[tuple[int, float, float]] = []
     best_loss, best_iteration, best_state = np.inf, 0, _copy_state(model)
     batches = _batch_indices(train_rows.size, config.batch_size, rng)
-    for iteration in range(1, config.iterations + 1):
+    for iteration in tqdm(range(1, config.iterations + 1), desc="training", unit="it", file=sys.stderr,
+                          disable=not progress, mininterval=1.0, leave=False):
         batch = torch.as_tensor(next(batches))
         loss = torch.mean((model.forward_standardised(train_inputs[batch]) - train_targets[batch]) ** 2)
         optimiser.zero_grad(set_to_none=True)

@@ -20,6 +20,7 @@ import sys
 from dataclasses import dataclass, field
 
 import numpy as np
+from tqdm import tqdm
 
 from adapter.policy import OperatorSwitches, make_policy
 from robot_sim.scenario import load_scenario
@@ -262,7 +263,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     names = list(EXPERIMENTS) if args.experiment == "all" else [args.experiment]
     with parallel.ray_connection(args.ray, args.workers):  # one Ray connection for all the experiments
-        for name in names:
+        for name in tqdm(names, desc="experiments", unit="experiment", file=sys.stderr):
             result = EXPERIMENTS[name](seed=args.seed, workers=args.workers, ray_address=args.ray)
             RESULTS.mkdir(exist_ok=True)
             (RESULTS / f"{name}.json").write_text(json.dumps(result, indent=2) + "\n")

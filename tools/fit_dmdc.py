@@ -85,7 +85,8 @@ def collect(mlp_path: str, seed: int, interval_s: float = INTERVAL_S, workers: i
             ray_address: str | None = None, chunk_size: int | None = None) -> list[dict]:
     """All eight intervals, in parallel, in base-command order."""
     jobs = [(i, command, mlp_path, seed, interval_s) for i, command in enumerate(BASE_COMMANDS)]
-    segments = parallel.run_jobs(run_interval_batch, jobs, workers, ray_address, chunk_size)
+    segments = parallel.run_jobs(run_interval_batch, jobs, workers, ray_address, chunk_size,
+                                 progress="DMDc collection")
     fell = [s["index"] for s in segments if s["fell"]]
     if fell:
         raise SystemExit(f"the robot fell during DMDc intervals {fell}; lower KICK_AMPLITUDE")

@@ -17,6 +17,8 @@ import os
 import pathlib
 import sys
 
+from tqdm import tqdm
+
 from tools import collect_steady_state, train_steady_state
 from tools.datasets import load_dataset
 
@@ -50,10 +52,10 @@ def run(data: str = "data/steady_state_train.npz", test: str = "data/steady_stat
     """Build both tables and write them."""
     _ensure(data, large or episodes, seed)
     _ensure(test, test_episodes, seed + 1)
-    table1 = {str(n): _row(data, test, 10, n, iterations, seed, PAPER_TABLE1[str(n)]) for n in (100, episodes)}
+    table1 = {str(n): _row(data, test, 10, n, iterations, seed, PAPER_TABLE1[str(n)]) for n in tqdm((100, episodes), desc="Table 1", unit="row", file=sys.stderr)}
     if large:
         table1[str(large)] = _row(data, test, 10, large, iterations, seed, PAPER_TABLE1["12000"])
-    table2 = {str(h): _row(data, test, h, episodes, iterations, seed, PAPER_TABLE2[str(h)]) for h in (1, 10, 20)}
+    table2 = {str(h): _row(data, test, h, episodes, iterations, seed, PAPER_TABLE2[str(h)]) for h in tqdm((1, 10, 20), desc="Table 2", unit="row", file=sys.stderr)}
     result = {
         "table1": table1, "table2": table2,
         "metadata": {

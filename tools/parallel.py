@@ -26,6 +26,8 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from tqdm import tqdm
+
 LOCAL_RAY = "local"
 CHUNKS_PER_WORKER = 4  # chunks queued per worker slot: keeps the slots busy to the end
 MAX_CHUNK_SIZE = 16  # jobs per chunk at most, so progress still moves on small clusters
@@ -199,13 +201,15 @@ def _slots(workers: int | None, ray_address: str | None) -> int:
 
 
 def run_jobs(run_batch: BatchFunction, jobs: Sequence, workers: int | None = None, ray_address: str | None = None,
-             chunk_size: int | None = None, on_result: Callable[[int, Any], None] | None = None) -> list:
+             chunk_size: int | None = None, on_result: Callable[[int, Any], None] | None = None,
+             progress: str | None = None) -> list:
     """Run ``run_batch`` on chunks of ``jobs`` in worker processes; return one result per job, in job order.
 
     ``run_batch(list_of_jobs) -> list_of_results`` must be a module-level function. ``workers`` is the
     pool size (default: every core) or, with ``ray_address="local"``, the local instance's CPUs.
     ``on_result(index, result)`` is called in this process as results arrive (in completion order).
-    A failing job raises JobFailed naming the jobs, with the worker's traceback.
+    A failing job raises JobFailed naming the jobs, with the worker's traceback. With ``progress``
+    (a description) a tqdm bar on stderr counts the finished jobs.
     """
     jobs = list(jobs)
     if not jobs:
@@ -216,7 +220,8 @@ def run_jobs(run_batch: BatchFunction, jobs: Sequence, workers: int | None = Non
         chunks = make_chunks(jobs, chunk_size or default_chunk_size(len(jobs), _slots(workers, ray_address)))
         outcomes = (_pool_outcomes(run_batch, chunks, _slots(workers, None)) if ray_address is None
                     else _ray_outcomes(run_batch, chunks))
-        with contextlib.closing(outcomes):
+        bar = tqdm(total=len(jobs), desc=progress, unit="job", file=sys.stderr, disable=progress is None)
+        with contextlib.closing(outcomes), bar:
             for outcome in outcomes:
                 if outcome.error is not None:
                     raise JobFailed(outcome.error)
@@ -224,6 +229,7 @@ def run_jobs(run_batch: BatchFunction, jobs: Sequence, workers: int | None = Non
                     results[outcome.first + offset] = result
                     if on_result is not None:
                         on_result(outcome.first + offset, result)
+                bar.update(len(outcome.results))
     return results
 
 

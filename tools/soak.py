@@ -33,6 +33,7 @@ import time
 import urllib.parse
 
 import yaml
+from tqdm import tqdm
 
 from tools.launch import part_commands
 from common.lcm_url import multicast_self_test
@@ -116,8 +117,9 @@ def _sample(t_s: float, match: re.Match, started_s: float, pids: dict[str, int],
 
 
 def _follow(group: ProcessGroup, stop: StopFlag, deadline_s: float, started_s: float, port: int,
-            status: StatusListener) -> tuple[list[dict], str | None]:
-    """Sample at each robot progress line until the robot exits; (samples, failure or None)."""
+            status: StatusListener, bar: tqdm) -> tuple[list[dict], str | None]:
+    """Sample at each robot progress line until the robot exits, moving ``bar`` to its robot time; (samples,
+    failure or None)."""
     robot, samples, seen = group.children["robot"], [], 0
     pids = {name: group.children[name].process.pid for name in ("robot", "adapter")}
     while True:
@@ -126,6 +128,7 @@ def _follow(group: ProcessGroup, stop: StopFlag, deadline_s: float, started_s: f
             match = PROGRESS.search(line)
             if match and line.startswith("t="):
                 samples.append(_sample(float(match["t"]), match, started_s, pids, port, status))
+                bar.update(round(float(match["t"])) - bar.n)
         seen = len(lines)
         if robot.returncode is not None:
             return samples, None
@@ -161,7 +164,8 @@ def run(*, minutes: float, out: str, plot: str | None, seed: int = 0, warmup_s: 
             with ProcessGroup(cwd=REPO_ROOT, env=environment, echo=echo) as group:
                 for name, argv in commands.items():
                     group.start(name, argv)
-                samples, failure = _follow(group, stop, deadline_s, started_s, port, status)
+                with tqdm(total=round(duration_s), desc="soak", unit="robot s", file=sys.stderr) as bar:
+                    samples, failure = _follow(group, stop, deadline_s, started_s, port, status, bar)
                 codes = group.stop_all()
                 outputs = {name: child.output for name, child in group.children.items()}
         finally:

@@ -51,7 +51,8 @@ def run(data: str, out: str | None = None, history_steps: int = 10, episodes: in
     mlp_config = MlpConfig(history_steps=history_steps)
     config = TrainConfig(iterations=iterations, seed=seed)
     start = time.perf_counter()
-    result = train_steady_state_mlp(observations.astype(np.float32), targets, episode_id, mlp_config, config)
+    result = train_steady_state_mlp(observations.astype(np.float32), targets, episode_id, mlp_config, config,
+                                    progress=not quiet)
     summary = {
         "history_steps": history_steps, "episodes": used, "iterations": iterations, "seed": seed,
         "parameters": result.model.num_parameters(),
