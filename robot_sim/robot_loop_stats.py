@@ -118,7 +118,7 @@ class LoopStats:
             f"{summary['misses']}, resends {summary['resends']}, operator late {summary['operator_late']}",
             f"  tapes accepted {summary['tapes_accepted']}, rejected {summary['tape_rejections']}, expirations "
             f"{summary['tape_expirations']}; bad messages {summary['bad_total']} {summary['bad_messages']}",
-            f"  {'FELL: ' + str(summary['fall_reason']) if summary['fell'] else 'walked without falling'}",
+            f"  {_outcome(summary)}",
             summary_line(SUMMARY_JSON_PREFIX, summary),
         ]
         return "\n".join(lines)
@@ -145,3 +145,13 @@ def _roundtrip_text(roundtrip_ms: Sequence[float]) -> str:
 def parse_summary(text: str) -> dict[str, Any] | None:
     """The JSON summary in a robot process's output, or None."""
     return common_parse_summary(text, SUMMARY_JSON_PREFIX)
+
+
+def _outcome(summary: dict[str, Any]) -> str:
+    """The run's outcome in words: a fall, a run that never got an operator command, or a walk."""
+    if summary["fell"]:
+        return f"FELL: {summary['fall_reason']}"
+    if not summary["received"].get("operator_command"):
+        return ("no operator command arrived: trotted in place without falling (start python -m tools.teleop or "
+                "python -m tools.operator_timeline on the same LCM URL to move it)")
+    return "walked without falling"

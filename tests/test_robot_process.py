@@ -22,6 +22,7 @@ def test_fast_run_alone_walks_and_reports() -> None:
     assert result.returncode == 0 and summary is not None, result.stdout[-2000:] + result.stderr[-2000:]
     assert summary["ticks"] == 500 and summary["mode"] == "fast" and summary["lockstep_points"] == 0
     assert "recv_buf_size" in result.stdout  # faster than real time: bigger receive buffer
+    assert "no operator command arrived: trotted in place" in result.stdout  # not "walked"
 
 
 def test_bad_scenario_is_a_start_up_failure() -> None:
