@@ -120,6 +120,7 @@ def ground_truth_message(truth: GroundTruth, utime: int, sequence: int, disturba
     message.disturbance_force_world = np.asarray(disturbance_force_world, dtype=float).tolist()
     message.disturbance_torque_world = np.asarray(disturbance_torque_world, dtype=float).tolist()
     message.gravity_world = np.asarray(gravity_world, dtype=float).tolist()
+    message.joint_angle = truth.joint_angle_rad.tolist()
     return message
 
 

@@ -60,6 +60,7 @@ class GroundTruth:
     omega_body_rps: np.ndarray
     foot_contact: np.ndarray  # (4,) bool
     trunk_ground_contact: bool
+    joint_angle_rad: np.ndarray  # (4, 3), leg order FR, FL, HR, HL; ab/ad, hip, knee
 
 
 def _quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -248,6 +249,7 @@ class Plant:
         return GroundTruth(
             float(d.time), d.qpos[self.root_qpos:self.root_qpos + 3].copy(), quat, R_wb, v_world,
             R_wb.T @ v_world, R_wb @ omega_body, omega_body, contacts, bool(trunk_contact),
+            d.qpos[self.joint_qpos].reshape(NUM_LEGS, 3),
         )
 
 

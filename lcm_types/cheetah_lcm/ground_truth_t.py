@@ -14,21 +14,26 @@ class ground_truth_t(object):
     indexed FR, FL, HR, HL (LEG_* below).
     """
 
-    __slots__ = ["utime", "sequence", "position_world", "quat", "velocity_world", "velocity_body", "angular_velocity_world", "angular_velocity_body", "foot_contact", "disturbance_force_world", "disturbance_torque_world", "gravity_world"]
+    __slots__ = ["utime", "sequence", "position_world", "quat", "velocity_world", "velocity_body", "angular_velocity_world", "angular_velocity_body", "foot_contact", "disturbance_force_world", "disturbance_torque_world", "gravity_world", "joint_angle"]
 
-    __typenames__ = ["int64_t", "int64_t", "double", "double", "double", "double", "double", "double", "boolean", "double", "double", "double"]
+    __typenames__ = ["int64_t", "int64_t", "double", "double", "double", "double", "double", "double", "boolean", "double", "double", "double", "double"]
 
-    __dimensions__ = [None, None, [3], [4], [3], [3], [3], [3], [4], [3], [3], [3]]
+    __dimensions__ = [None, None, [3], [4], [3], [3], [3], [3], [4], [3], [3], [3], [4, 3]]
 
     NUM_LEGS = 4
     LEG_FR = 0
     LEG_FL = 1
     LEG_HR = 2
     LEG_HL = 3
+    JOINTS_PER_LEG = 3
 
     def __init__(self):
         self.utime = 0
-        """ LCM Type: int64_t """
+        """
+        ab/ad, hip, knee
+        LCM Type: int64_t
+        """
+
         self.sequence = 0
         """
         simulation time, us (same clock as robot_state_t.utime)
@@ -95,6 +100,12 @@ class ground_truth_t(object):
         LCM Type: double[3]
         """
 
+        self.joint_angle = [ [ 0.0 for dim1 in range(3) ] for dim0 in range(4) ]
+        """
+        gravity acceleration in force, world frame, m/s^2 (0, 0, -9.81 nominal)
+        LCM Type: double[4][3]
+        """
+
 
     def encode(self):
         buf = BytesIO()
@@ -114,6 +125,8 @@ class ground_truth_t(object):
         buf.write(struct.pack('>3d', *self.disturbance_force_world[:3]))
         buf.write(struct.pack('>3d', *self.disturbance_torque_world[:3]))
         buf.write(struct.pack('>3d', *self.gravity_world[:3]))
+        for i0 in range(4):
+            buf.write(struct.pack('>3d', *self.joint_angle[i0][:3]))
 
     @staticmethod
     def decode(data: bytes):
@@ -139,12 +152,15 @@ class ground_truth_t(object):
         self.disturbance_force_world = struct.unpack('>3d', buf.read(24))
         self.disturbance_torque_world = struct.unpack('>3d', buf.read(24))
         self.gravity_world = struct.unpack('>3d', buf.read(24))
+        self.joint_angle = []
+        for i0 in range(4):
+            self.joint_angle.append(struct.unpack('>3d', buf.read(24)))
         return self
 
     @staticmethod
     def _get_hash_recursive(parents):
         if ground_truth_t in parents: return 0
-        tmphash = (0xbaae9897c231ac49) & 0xffffffffffffffff
+        tmphash = (0x36515008cbd917d6) & 0xffffffffffffffff
         tmphash  = (((tmphash<<1)&0xffffffffffffffff) + (tmphash>>63)) & 0xffffffffffffffff
         return tmphash
     _packed_fingerprint = None
