@@ -1,11 +1,12 @@
 """The robot process: the simulated Mini Cheetah on LCM, as the real robot would be.
 
     python -m robot_sim.robot_process --scenario config/scenarios/x.yaml --seed 0 --mode lockstep \
-        --duration 10 [--lcm-url URL] [--config PROFILE] [--ground-truth] [--sync-operator]
+        --duration 10 [--lcm-url URL] [--config PROFILE] [--ground-truth] [--sync-operator] [--viewer]
 
 Stands the robot up, then publishes robot_state_t on ``adapter_state`` every control tick
 (500 Hz of robot time) and listens to ``operator_command`` and ``adapter_tape``; ground truth goes
-on ``ground_truth`` only with ``--ground-truth``. Prints a summary (and a JSON line) at the end.
+on ``ground_truth`` only with ``--ground-truth``. ``--viewer`` opens MuJoCo's viewer on the
+simulation (needs a display; ``robot_sim/viewer.py``). Prints a summary (and a JSON line) at the end.
 Exit status: 0 walked, 1 fell, 2 start-up failure (multicast, config), 3 error during the run.
 SIGINT and SIGTERM end the run cleanly after the current tick.
 """
@@ -30,13 +31,15 @@ PROFILE_SECTION = "robot_process"
 
 
 def run(*, scenario: str | None, seed: int, mode: str, duration_s: float, lcm_url: str | None,
-        profile: str | None = None, ground_truth: bool = False, sync_operator: bool = False) -> int:
+        profile: str | None = None, ground_truth: bool = False, sync_operator: bool = False,
+        viewer: bool = False) -> int:
     """Build, self-test, stand up and run the robot; returns the exit status."""
     # numpy and the simulation are imported here, after main() limited the native threads.
     from robot_sim.lcm_bridge import ClockMode, RobotLink
     from robot_sim.robot_loop import RobotLoop, RobotLoopConfig
     from robot_sim.scenario import load_scenario
     from robot_sim.simulation import build_simulation
+    from robot_sim.viewer import viewed_link_factory
 
     try:
         link_profile = load_profile(profile)
@@ -55,13 +58,34 @@ def run(*, scenario: str | None, seed: int, mode: str, duration_s: float, lcm_ur
         return EXIT_STARTUP_FAILED
     stop = installed_stop_flag()
     sim.reset()
+    link_factory = functools.partial(RobotLink, url)
+    window = _open_viewer(sim) if viewer else None
+    if viewer and window is None:
+        return EXIT_STARTUP_FAILED
+    if window is not None:
+        link_factory = viewed_link_factory(link_factory, window)
     say(f"robot: stood up; {mode} mode, {duration_s:g} s, seed {seed}, LCM {url}")
-    loop = RobotLoop(sim, functools.partial(RobotLink, url), clock_mode, loop_config, ground_truth=ground_truth,
+    loop = RobotLoop(sim, link_factory, clock_mode, loop_config, ground_truth=ground_truth,
                      sync_operator=sync_operator, stop_requested=stop, log=say, shield=stop.deferred)
-    stats = run_loop("robot", loop, duration_s, stop, lambda stats: stats.report(mode))
+    try:
+        stats = run_loop("robot", loop, duration_s, stop, lambda stats: stats.report(mode))
+    finally:
+        if window is not None:
+            window.close()
     if stats is None:
         return EXIT_RUN_FAILED
     return EXIT_FELL if stats.fell else EXIT_OK
+
+
+def _open_viewer(sim):
+    """MuJoCo's viewer on the simulation, or None (said why) when there is no display."""
+    from robot_sim.viewer import LiveViewer, ViewerUnavailable
+
+    try:
+        return LiveViewer(sim.plant.model, sim.plant.data)
+    except ViewerUnavailable as error:
+        say(f"robot: {error}")
+        return None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -76,6 +100,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--ground-truth", action="store_true", help="also publish the ground_truth debug channel")
     parser.add_argument("--sync-operator", action="store_true",
                         help="lockstep: also wait for an operator command stamped with robot time")
+    parser.add_argument("--viewer", action="store_true",
+                        help="open MuJoCo's viewer on the simulation (needs a display; synced at 30 Hz of wall time)")
     return parser
 
 
@@ -86,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="robot: %(message)s")
     return run(scenario=args.scenario, seed=args.seed, mode=args.mode, duration_s=args.duration,
                lcm_url=args.lcm_url, profile=args.config, ground_truth=args.ground_truth,
-               sync_operator=args.sync_operator)
+               sync_operator=args.sync_operator, viewer=args.viewer)
 
 
 if __name__ == "__main__":

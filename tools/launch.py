@@ -43,7 +43,8 @@ EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 
 def part_commands(*, timeline: str, mode: str, duration_s: float, lcm_url: str, policy: str,
                   policy_config: str | None, scenario: str | None, seed: int, profile: str | None,
-                  ground_truth: bool, adapter: bool, link_faults: str | None = None) -> dict[str, list[str]]:
+                  ground_truth: bool, adapter: bool, link_faults: str | None = None,
+                  viewer: bool = False) -> dict[str, list[str]]:
     """argv of each part, in start order."""
     common = ["--lcm-url", lcm_url] + (["--config", profile] if profile else [])
     sync = ["--sync-operator"] if mode == "lockstep" else []
@@ -61,7 +62,8 @@ def part_commands(*, timeline: str, mode: str, duration_s: float, lcm_url: str, 
     commands["robot"] = python_module("robot_sim.robot_process", "--mode", mode, "--duration", str(duration_s),
                                       "--seed", str(seed), *common, *sync,
                                       *(["--scenario", scenario] if scenario else []),
-                                      *(["--ground-truth"] if ground_truth else []))
+                                      *(["--ground-truth"] if ground_truth else []),
+                                      *(["--viewer"] if viewer else []))
     return commands
 
 
@@ -131,6 +133,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--config", default=None, help="link profile YAML passed to every part")
     parser.add_argument("--ground-truth", action="store_true")
     parser.add_argument("--no-adapter", action="store_true", help="robot and timeline only")
+    parser.add_argument("--viewer", action="store_true", help="the robot opens MuJoCo's viewer (needs a display)")
     parser.add_argument("--timeout", type=float, default=None, help="give up after this many wall seconds")
     parser.add_argument("--link-faults", default=None,
                         help="link fault YAML: put tools.link_emulator between robot and adapter")
@@ -143,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     return run(timeout_s=args.timeout, timeline=args.timeline, mode=args.mode, duration_s=args.duration,
                lcm_url=url, policy=args.policy, policy_config=args.policy_config, scenario=args.scenario,
                seed=args.seed, profile=args.config, ground_truth=args.ground_truth, adapter=not args.no_adapter,
-               link_faults=args.link_faults)
+               link_faults=args.link_faults, viewer=args.viewer)
 
 
 if __name__ == "__main__":

@@ -1,9 +1,12 @@
 """Watch the robot: stand up, walk a scripted command sequence, print tracking, plot and render.
 
     python -m tools.watch --plot out/watch.png --render out/watch_render.png
+    python -m tools.watch --viewer [--screenshot docs/viewer.png]     # MuJoCo's viewer (needs a display)
 
 The default script trots in place, walks forward, sideways, turns and stops. `--timeline FILE`
-takes a YAML list of `{t: seconds, command: [wz, vx, vy]}` entries instead.
+takes a YAML list of `{t: seconds, command: [wz, vx, vy]}` entries instead. `--viewer` shows the
+walk in real time in MuJoCo's passive viewer (``robot_sim/viewer.py``), command and estimate overlaid (no adapter
+runs here, so v_ss reads n/a); `--screenshot PATH` grabs the X display at the end of the walk.
 """
 
 from __future__ import annotations
@@ -11,13 +14,16 @@ from __future__ import annotations
 import argparse
 import os
 import pathlib
+import subprocess
 import sys
+import time
 
 import numpy as np
 import yaml
 
 from robot_sim.scenario import load_scenario
 from robot_sim.simulation import build_simulation
+from robot_sim.viewer import LiveViewer, Overlay, ViewerUnavailable
 
 DEFAULT_SCRIPT = (  # (start time s, [wz rad/s, vx m/s, vy m/s])
     (0.0, (0.0, 0.0, 0.0)), (1.0, (0.0, 0.5, 0.0)), (3.0, (0.0, 1.0, 0.0)), (5.0, (0.0, 0.3, 0.4)),
@@ -48,29 +54,71 @@ def command_at(timeline, t: float) -> np.ndarray:
 
 
 def run(duration_s: float = DURATION_S, seed: int = 0, scenario: str | None = None, timeline: str | None = None,
-        plot: str | None = None, render: str | None = None) -> dict:
+        plot: str | None = None, render: str | None = None, viewer: bool = False,
+        screenshot: str | None = None) -> dict:
     """Walk the script; return the per-phase tracking summary."""
     script = load_timeline(timeline)
     sim = build_simulation(load_scenario(scenario), seed)
     sim.reset()
-    rows = []
-    for _ in range(int(round(duration_s / sim.control_dt))):
-        command = command_at(script, sim.time_s)
-        state = sim.step(command)
-        truth = sim.ground_truth()
-        est = state.estimate
-        rows.append((state.time_s, *command, est.omega_world[2], *est.velocity_body[:2],
-                     truth.omega_world_rps[2], *truth.velocity_body_mps[:2]))
-        if sim.fallen:
-            print(f"FELL at t = {state.time_s:.2f} s: {sim.fall}")
-            break
-    data = np.array(rows)
+    window = _open_viewer(sim) if viewer else None
+    try:
+        data = _walk(sim, script, duration_s, window)
+        if screenshot and window is not None:
+            grab_display(screenshot)
+    finally:
+        if window is not None:
+            window.close()
     summary = _summarise(data, script)
     if plot:
         _plot(data, plot)
     if render:
         _render(sim, render)
     return {"fell": sim.fall, "phases": summary}
+
+
+def _walk(sim, script, duration_s: float, window) -> np.ndarray:
+    """Step the simulation through the script; one row of command, estimate and truth per tick."""
+    rows = []
+    started_s, start_robot_s = time.monotonic(), sim.time_s
+    for _ in range(int(round(duration_s / sim.control_dt))):
+        command = command_at(script, sim.time_s)
+        state = sim.step(command)
+        truth = sim.ground_truth()
+        est = state.estimate
+        velocity = (est.omega_world[2], *est.velocity_body[:2])
+        rows.append((state.time_s, *command, *velocity, truth.omega_world_rps[2], *truth.velocity_body_mps[:2]))
+        if window is not None and window.due():
+            window.show(Overlay(state.time_s, command, state.command_total, np.array(velocity)))
+            time.sleep(max(0.0, state.time_s - start_robot_s - (time.monotonic() - started_s)))  # real time
+        if sim.fallen:
+            print(f"FELL at t = {state.time_s:.2f} s: {sim.fall}")
+            break
+    return np.array(rows)
+
+
+def _open_viewer(sim):
+    """MuJoCo's viewer on the simulation; exits with the reason when there is no display."""
+    try:
+        return LiveViewer(sim.plant.model, sim.plant.data)
+    except ViewerUnavailable as error:
+        raise SystemExit(f"watch: {error}") from error
+
+
+def grab_display(path: str) -> None:
+    """A PNG of the X display cropped to what is drawn (the viewer window), grabbed by imageio-ffmpeg's ffmpeg."""
+    import imageio_ffmpeg
+    from PIL import Image
+
+    display = os.environ.get("DISPLAY")
+    if not display:
+        raise SystemExit("watch: --screenshot needs an X display (DISPLAY is not set)")
+    pathlib.Path(path).parent.mkdir(parents=True, exist_ok=True)
+    subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-loglevel", "error", "-f", "x11grab", "-i", display,
+                    "-frames:v", "1", path], check=True, timeout=30)
+    with Image.open(path) as screen:
+        drawn = screen.convert("RGB")
+    drawn.crop(drawn.getbbox() or (0, 0, *drawn.size)).save(path)  # the bare screen around the window is black
+    print(f"wrote {path}")
 
 
 def _summarise(data: np.ndarray, script) -> list[dict]:
@@ -137,8 +185,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--timeline", default=None, help="YAML list of {t, command}")
     parser.add_argument("--plot", default=None, help="PNG of command, estimate and truth")
     parser.add_argument("--render", default=None, help="PNG render of the robot (offscreen)")
+    parser.add_argument("--viewer", action="store_true", help="show the walk in MuJoCo's viewer (needs a display)")
+    parser.add_argument("--screenshot", default=None, help="with --viewer: PNG of the display at the end")
     args = parser.parse_args(argv)
-    result = run(args.duration, args.seed, args.scenario, args.timeline, args.plot, args.render)
+    if args.screenshot and not args.viewer:
+        parser.error("--screenshot needs --viewer")
+    result = run(args.duration, args.seed, args.scenario, args.timeline, args.plot, args.render, args.viewer,
+                 args.screenshot)
     return 1 if result["fell"] else 0
 
 
