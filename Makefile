@@ -15,10 +15,10 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[dev,cluster]'
 	touch $(STAMP)
 
-## The main job: robot and adapter (DMDc-MPC) as two LCM processes, lockstep, with the Figure 6 impulses.
+## The main job: the Figure 6 forward trot over LCM (robot, adapter, timeline; lockstep), 4 kicks, without and
+## with adaptation; out/demo.mp4 (side by side), out/demo.png (lateral error) and the post-kick error cut.
 demo: setup
-	$(PY) -m tools.launch --timeline config/timelines/forward_1ms.yaml --mode lockstep --duration 12 \
-		--policy mpc --scenario config/scenarios/impulses_fig6.yaml
+	$(PY) -m tools.demo --duration 24
 
 ## In-process scripted walk with tracking summary, plot and offscreen render.
 watch: setup

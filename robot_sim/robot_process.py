@@ -41,6 +41,8 @@ def run(*, scenario: str | None, seed: int, mode: str, duration_s: float, lcm_ur
     from robot_sim.simulation import build_simulation
     from robot_sim.viewer import viewed_link_factory
 
+    if viewer and not _display_ok():  # before the slow build, so a missing display is said at once
+        return EXIT_STARTUP_FAILED
     try:
         link_profile = load_profile(profile)
         loop_config = link_profile.section(PROFILE_SECTION, RobotLoopConfig)
@@ -58,12 +60,11 @@ def run(*, scenario: str | None, seed: int, mode: str, duration_s: float, lcm_ur
         return EXIT_STARTUP_FAILED
     stop = installed_stop_flag()
     sim.reset()
-    link_factory = functools.partial(RobotLink, url)
     window = _open_viewer(sim) if viewer else None
     if viewer and window is None:
         return EXIT_STARTUP_FAILED
-    if window is not None:
-        link_factory = viewed_link_factory(link_factory, window)
+    link_factory = functools.partial(RobotLink, url)
+    link_factory = link_factory if window is None else viewed_link_factory(link_factory, window)
     say(f"robot: stood up; {mode} mode, {duration_s:g} s, seed {seed}, LCM {url}")
     loop = RobotLoop(sim, link_factory, clock_mode, loop_config, ground_truth=ground_truth,
                      sync_operator=sync_operator, stop_requested=stop, log=say, shield=stop.deferred)
@@ -75,6 +76,18 @@ def run(*, scenario: str | None, seed: int, mode: str, duration_s: float, lcm_ur
     if stats is None:
         return EXIT_RUN_FAILED
     return EXIT_FELL if stats.fell else EXIT_OK
+
+
+def _display_ok() -> bool:
+    """Whether the viewer can open a window here; says why not."""
+    from robot_sim.viewer import ViewerUnavailable, require_display
+
+    try:
+        require_display()
+    except ViewerUnavailable as error:
+        say(f"robot: {error}")
+        return False
+    return True
 
 
 def _open_viewer(sim):

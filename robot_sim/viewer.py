@@ -14,6 +14,7 @@ The viewer needs a display. ``require_display`` refuses with one clear line when
 from __future__ import annotations
 
 import os
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -25,6 +26,7 @@ from lcm_types.cheetah_lcm import adapter_status_t, robot_state_t
 from lcm_types.receiving import DecodingSubscriptions
 
 DISPLAY_RATE_HZ = 30.0
+CLOSE_WAIT_S = 5.0
 CAMERA_DISTANCE_M, CAMERA_AZIMUTH_DEG, CAMERA_ELEVATION_DEG = 1.6, 135.0, -20.0
 NO_DISPLAY_HINT = ("run it under a virtual display: xvfb-run -a -s '-screen 0 1280x720x24' <command>, "
                    "or render a video offscreen instead: python -m tools.render")
@@ -93,8 +95,12 @@ class LiveViewer:
 
         self._period_s, self._clock = 1.0 / display_rate_hz, clock
         self._next_frame_s = 0.0
+        before = set(threading.enumerate())
         self._handle = mujoco.viewer.launch_passive(model, data, show_left_ui=False, show_right_ui=False)
+        self._window_threads = set(threading.enumerate()) - before  # the viewer's own thread(s)
         with self._handle.lock():
+            for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION):
+                self._handle.user_scn.flags[flag] = 0  # software GL draws several times faster without them
             camera = self._handle.cam
             camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
             camera.trackbodyid = model.body(track_body).id
@@ -114,8 +120,10 @@ class LiveViewer:
         self._next_frame_s = self._clock() + self._period_s
 
     def close(self) -> None:
-        """Close the window."""
+        """Close the window and wait for the viewer's thread to release GL (exiting before it can crash)."""
         self._handle.close()
+        for thread in self._window_threads:
+            thread.join(timeout=CLOSE_WAIT_S)
 
 
 class ViewedLink:

@@ -15,6 +15,7 @@ set here when unset) and encoded as H.264 by imageio-ffmpeg, which ships its own
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import pathlib
 import sys
@@ -63,6 +64,7 @@ class Trajectory:
         frame_times = self.time_s[0] + np.arange(int(np.floor((self.time_s[-1] - self.time_s[0]) * fps + 1e-6)) + 1) / fps
         return np.clip(np.searchsorted(self.time_s, frame_times - 0.5e-6), 0, self.time_s.size - 1)
 
+    @functools.cached_property
     def command_changes(self) -> list[tuple[float, np.ndarray]]:
         """(time, new command) of every change of the operator command."""
         steps = np.flatnonzero(np.abs(np.diff(self.command, axis=0)).max(axis=1) > COMMAND_CHANGE_MPS) + 1
@@ -213,20 +215,28 @@ class FrameDrawer:
         mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_ARROW, 0.02, tail, tip)
         scene.ngeom += 1
 
+    @staticmethod
+    @functools.cache
+    def _font(height_px: int):
+        """PIL's built-in scalable font, sized to the frame."""
+        from PIL import ImageFont
+
+        return ImageFont.load_default(size=max(12, height_px // 24))
+
     def _burn_text(self, pixels: np.ndarray, trajectory: Trajectory, index: int) -> np.ndarray:
         """Time, command, label and the active marks written into the frame."""
-        from PIL import Image, ImageDraw, ImageFont
+        from PIL import Image, ImageDraw
 
         image = Image.fromarray(pixels)
         draw = ImageDraw.Draw(image)
-        font = ImageFont.load_default(size=max(12, pixels.shape[0] // 24))
+        font = self._font(pixels.shape[0])
         t = float(trajectory.time_s[index])
         wz, vx, vy = trajectory.command[index]
         lines = [(self.label, TEXT_COLOUR)] if self.label else []
         lines.append((f"t {t:5.2f} s   command vx {vx:+.2f} vy {vy:+.2f} m/s  wz {wz:+.2f} rad/s", TEXT_COLOUR))
         lines += [(kick_text(k), KICK_COLOUR) for k in trajectory.kicks if k.time_s <= t < k.time_s + MARK_S]
         lines += [(f"COMMAND -> vx {c[1]:+.2f} vy {c[2]:+.2f} wz {c[0]:+.2f} at {when:.2f} s", COMMAND_COLOUR)
-                  for when, c in trajectory.command_changes() if when <= t < when + MARK_S]
+                  for when, c in trajectory.command_changes if when <= t < when + MARK_S]
         y = 4
         for text, colour in lines:
             draw.text((6, y), text, fill=colour, font=font, stroke_width=2, stroke_fill=(0, 0, 0))

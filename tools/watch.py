@@ -23,7 +23,7 @@ import yaml
 
 from robot_sim.scenario import load_scenario
 from robot_sim.simulation import build_simulation
-from robot_sim.viewer import LiveViewer, Overlay, ViewerUnavailable
+from robot_sim.viewer import LiveViewer, Overlay, ViewerUnavailable, require_display
 
 DEFAULT_SCRIPT = (  # (start time s, [wz rad/s, vx m/s, vy m/s])
     (0.0, (0.0, 0.0, 0.0)), (1.0, (0.0, 0.5, 0.0)), (3.0, (0.0, 1.0, 0.0)), (5.0, (0.0, 0.3, 0.4)),
@@ -58,6 +58,8 @@ def run(duration_s: float = DURATION_S, seed: int = 0, scenario: str | None = No
         screenshot: str | None = None) -> dict:
     """Walk the script; return the per-phase tracking summary."""
     script = load_timeline(timeline)
+    if viewer:
+        _require_display()
     sim = build_simulation(load_scenario(scenario), seed)
     sim.reset()
     window = _open_viewer(sim) if viewer else None
@@ -94,6 +96,14 @@ def _walk(sim, script, duration_s: float, window) -> np.ndarray:
             print(f"FELL at t = {state.time_s:.2f} s: {sim.fall}")
             break
     return np.array(rows)
+
+
+def _require_display() -> None:
+    """Exit with the reason when the viewer cannot open a window here."""
+    try:
+        require_display()
+    except ViewerUnavailable as error:
+        raise SystemExit(f"watch: {error}") from error
 
 
 def _open_viewer(sim):

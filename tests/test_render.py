@@ -1,0 +1,143 @@
+"""Video and viewer: tools.render writes the frames it should, a ground-truth log holds the pose, and
+--viewer refuses cleanly without a display."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import pathlib
+import shutil
+import subprocess
+import sys
+
+import imageio.v2 as imageio
+import lcm
+import numpy as np
+import pytest
+
+from lcm_types import channels
+from robot_sim.lcm_bridge import ground_truth_message
+from robot_sim.simulation import build_simulation
+from robot_sim.viewer import ViewerUnavailable, require_display
+from tools.render import Kick, PoseRecorder, Trajectory, read_log_trajectory
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+RECORD_S, FPS, WIDTH, HEIGHT = 0.5, 10, 320, 184
+KICK_AT_S = 0.2
+
+
+def _environment(**changes: str | None) -> dict[str, str]:
+    """This environment for a tool subprocess, with ``changes`` (None removes a variable)."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT), MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+    for name, value in changes.items():
+        env.pop(name, None) if value is None else env.__setitem__(name, value)
+    return env
+
+
+@pytest.fixture(scope="module")
+def short_record() -> Trajectory:
+    """Half a second of trotting in process, the pose sampled every tick, one kick marked at 0.2 s."""
+    sim = build_simulation(seed=0)
+    sim.reset()
+    recorder = PoseRecorder(sim)
+    command = [0.0, 0.5, 0.0]
+    recorder.observe(command)
+    for _ in range(round(RECORD_S / sim.control_dt)):
+        sim.step(command)
+        recorder.observe(command)
+    return dataclasses.replace(recorder.trajectory(), kicks=(Kick(KICK_AT_S, (0.0, 4.5, 0.0)),))
+
+
+def _kick_red_pixels(frame: np.ndarray) -> int:
+    """Pixels of the kick mark's red (text and arrow)."""
+    red, green, blue = (frame[..., channel].astype(int) for channel in range(3))
+    return int(((red > 200) & (green < 130) & (blue < 120)).sum())
+
+
+def test_render_writes_one_frame_per_period_of_the_size_asked(short_record: Trajectory, tmp_path: pathlib.Path):
+    record, video = tmp_path / "record.npz", tmp_path / "run.mp4"
+    short_record.save(record)
+    result = subprocess.run([sys.executable, "-m", "tools.render", "--record", str(record), "--out", str(video),
+                             "--fps", str(FPS), "--width", str(WIDTH), "--height", str(HEIGHT), "--label", "test"],
+                            cwd=ROOT, env=_environment(), capture_output=True, text=True, timeout=180)
+    assert result.returncode == 0, result.stdout + result.stderr
+    frames = [frame for frame in imageio.get_reader(str(video))]
+    assert len(frames) == round(RECORD_S * FPS) + 1  # frames at 0, 0.1, ..., 0.5 s
+    assert all(frame.shape == (HEIGHT, WIDTH, 3) for frame in frames)
+    assert frames[0].std() > 10.0  # a scene, not a blank frame
+    before, after = frames[round(KICK_AT_S * FPS) - 1], frames[round(KICK_AT_S * FPS) + 1]
+    assert _kick_red_pixels(after) > _kick_red_pixels(before) + 50  # the kick is marked once it happened
+
+
+def test_frame_samples_are_every_period_from_first_to_last_sample():
+    time_s = np.arange(501) * 0.002  # 0 .. 1 s at 500 Hz
+    trajectory = Trajectory(time_s, np.zeros((501, 3)), np.tile([1.0, 0, 0, 0], (501, 1)), np.zeros((501, 4, 3)),
+                            np.zeros((501, 3)))
+    assert trajectory.frame_samples(10.0).tolist() == list(range(0, 501, 50))
+
+
+def test_command_changes_are_found_where_the_command_steps():
+    time_s = np.arange(5) * 0.5
+    command = np.array([[0, 0.5, 0], [0, 0.5, 0], [0, 1.0, 0], [0, 1.0, 0], [0.3, 1.0, 0]])
+    trajectory = Trajectory(time_s, np.zeros((5, 3)), np.zeros((5, 4)), np.zeros((5, 4, 3)), command)
+    assert [when for when, _ in trajectory.command_changes] == [1.0, 2.0]
+
+
+def test_a_ground_truth_log_gives_back_the_simulated_pose(tmp_path: pathlib.Path):
+    sim = build_simulation(seed=0)
+    sim.reset()
+    log_path, poses = tmp_path / "truth.lcmlog", []
+    event_log = lcm.EventLog(str(log_path), "w", overwrite=True)
+    for tick in range(5):
+        sim.step([0.0, 0.5, 0.0])
+        truth = sim.ground_truth()
+        poses.append(sim.plant.data.qpos.copy())
+        message = ground_truth_message(truth, tick * 2000, tick, np.zeros(3), np.zeros(3), np.zeros(3))
+        event_log.write_event(tick * 2000, channels.GROUND_TRUTH, message.encode())
+    event_log.close()
+    trajectory = read_log_trajectory(log_path)
+    plant = sim.plant
+    expected = np.array(poses)
+    np.testing.assert_allclose(trajectory.trunk_position, expected[:, plant.root_qpos:plant.root_qpos + 3])
+    np.testing.assert_allclose(trajectory.trunk_quat, expected[:, plant.root_qpos + 3:plant.root_qpos + 7])
+    np.testing.assert_allclose(trajectory.joint_angle.reshape(5, 12), expected[:, plant.joint_qpos])
+
+
+def test_render_refuses_a_frame_size_the_encoder_would_change(short_record: Trajectory, tmp_path: pathlib.Path):
+    record = tmp_path / "record.npz"
+    short_record.save(record)
+    result = subprocess.run([sys.executable, "-m", "tools.render", "--record", str(record), "--out",
+                             str(tmp_path / "x.mp4"), "--width", "321"], cwd=ROOT, env=_environment(),
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert "multiples of 8" in result.stderr
+
+
+def test_require_display_says_how_to_run_without_one():
+    with pytest.raises(ViewerUnavailable, match="DISPLAY is not set.*xvfb-run"):
+        require_display({})
+
+
+@pytest.mark.parametrize("argv", [
+    ["robot_sim.robot_process", "--viewer", "--duration", "0.1", "--mode", "fast"],
+    ["tools.watch", "--viewer", "--duration", "0.1"],
+])
+def test_viewer_flag_refuses_without_a_display(argv: list[str]):
+    result = subprocess.run([sys.executable, "-m", *argv], cwd=ROOT, capture_output=True, text=True, timeout=60,
+                            env=_environment(DISPLAY=None, WAYLAND_DISPLAY=None))
+    output = result.stdout + result.stderr
+    assert result.returncode in (1, 2), output  # robot: start-up failure (2); watch: SystemExit with the reason (1)
+    assert "needs a display" in output and "xvfb-run" in output
+    assert "Traceback" not in output
+
+
+@pytest.mark.skipif(shutil.which("xvfb-run") is None, reason="xvfb-run not installed (apt-get install xvfb)")
+def test_viewer_opens_under_xvfb_and_shows_the_overlay(tmp_path: pathlib.Path):
+    screenshot = tmp_path / "viewer.png"
+    result = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1280x720x24", sys.executable, "-m", "tools.watch",
+                             "--viewer", "--duration", "0.3", "--screenshot", str(screenshot)],
+                            cwd=ROOT, env=_environment(), capture_output=True, text=True, timeout=180)
+    assert result.returncode == 0, result.stdout + result.stderr
+    image = imageio.imread(screenshot)
+    assert image.shape[0] >= 200 and image.shape[1] >= 300  # the viewer window, cropped out of the screen
+    assert image[..., :3].std() > 10.0
