@@ -45,7 +45,7 @@ def short_record() -> Trajectory:
     for _ in range(round(RECORD_S / sim.control_dt)):
         sim.step(command)
         recorder.observe(command)
-    return dataclasses.replace(recorder.trajectory(), kicks=(Kick(KICK_AT_S, (0.0, 4.5, 0.0)),))
+    return dataclasses.replace(recorder.trajectory(), kicks=(Kick(KICK_AT_S, (0.0, 4.5, 0.0), "heading"),))
 
 
 def _kick_red_pixels(frame: np.ndarray) -> int:
@@ -141,3 +141,16 @@ def test_viewer_opens_under_xvfb_and_shows_the_overlay(tmp_path: pathlib.Path):
     image = imageio.imread(screenshot)
     assert image.shape[0] >= 200 and image.shape[1] >= 300  # the viewer window, cropped out of the screen
     assert image[..., :3].std() > 10.0
+
+
+def test_a_saved_record_loads_back_with_its_kicks(short_record: Trajectory, tmp_path: pathlib.Path):
+    short_record.save(tmp_path / "record.npz")
+    loaded = Trajectory.load(tmp_path / "record.npz")
+    assert loaded.kicks == short_record.kicks
+    np.testing.assert_array_equal(loaded.joint_angle, short_record.joint_angle)
+
+
+def test_loading_an_npz_that_is_not_a_record_says_what_is_missing(tmp_path: pathlib.Path):
+    np.savez(tmp_path / "other.npz", time_s=np.zeros(3))
+    with pytest.raises(ValueError, match="not a pose record, missing"):
+        Trajectory.load(tmp_path / "other.npz")

@@ -40,10 +40,11 @@ TEXT_COLOUR, KICK_COLOUR, COMMAND_COLOUR = (255, 255, 255), (255, 80, 60), (255,
 
 @dataclass(frozen=True)
 class Kick:
-    """An impulse through the trunk at ``time_s`` (robot time), N s, in the frame the scenario gives."""
+    """An impulse through the trunk at ``time_s`` (robot time), N s, in the world or the robot's heading frame."""
 
     time_s: float
     impulse_ns: tuple[float, float, float]
+    frame: str = "world"  # "heading": x forward, y left at the moment it fires (robot_sim.disturbances)
 
 
 @dataclass(frozen=True)
@@ -61,7 +62,8 @@ class Trajectory:
         """Index of the sample shown in each frame: frames every 1/fps s from the first sample to the last."""
         if self.time_s.size == 0:
             raise ValueError("the run has no samples to render")
-        frame_times = self.time_s[0] + np.arange(int(np.floor((self.time_s[-1] - self.time_s[0]) * fps + 1e-6)) + 1) / fps
+        count = int(np.floor((self.time_s[-1] - self.time_s[0]) * fps + 1e-6)) + 1
+        frame_times = self.time_s[0] + np.arange(count) / fps
         return np.clip(np.searchsorted(self.time_s, frame_times - 0.5e-6), 0, self.time_s.size - 1)
 
     @functools.cached_property
@@ -72,7 +74,8 @@ class Trajectory:
 
     def save(self, path: str | pathlib.Path) -> None:
         """Write the trajectory as NPZ (what ``--record`` reads)."""
-        kicks = np.array([(k.time_s, *k.impulse_ns) for k in self.kicks], dtype=float).reshape(-1, 4)
+        kicks = np.array([(k.time_s, *k.impulse_ns, k.frame == "heading") for k in self.kicks],
+                         dtype=float).reshape(-1, 5)
         np.savez(path, time_s=self.time_s, trunk_position=self.trunk_position, trunk_quat=self.trunk_quat,
                  joint_angle=self.joint_angle, command=self.command, kicks=kicks)
 
@@ -84,14 +87,15 @@ class Trajectory:
             if missing:
                 raise ValueError(f"{path}: not a pose record, missing {sorted(missing)} (write it with "
                                  f"PoseRecorder(...).trajectory().save(path))")
-            kicks = tuple(Kick(float(row[0]), tuple(row[1:])) for row in stored["kicks"]) if "kicks" in stored else ()
+            kicks = tuple(Kick(float(row[0]), tuple(row[1:4]), "heading" if row[4] else "world")
+                          for row in stored["kicks"]) if "kicks" in stored else ()
             return cls(stored["time_s"], stored["trunk_position"], stored["trunk_quat"], stored["joint_angle"],
                        stored["command"], kicks)
 
 
 def scenario_kicks(scenario) -> tuple[Kick, ...]:
     """The impulses of a scenario config as kicks."""
-    return tuple(Kick(float(event.time_s), tuple(float(v) for v in event.impulse_ns))
+    return tuple(Kick(float(event.time_s), tuple(float(v) for v in event.impulse_ns), event.frame)
                  for event in scenario.disturbances.impulses)
 
 
@@ -195,12 +199,14 @@ class FrameDrawer:
         return self._burn_text(self.renderer.render(), trajectory, index)
 
     def _add_arrow(self, trajectory: Trajectory, index: int, kick: Kick) -> None:
-        """An arrow through the trunk along the kick, in the robot's heading at the time shown."""
+        """An arrow into the trunk along the kick (a heading-frame kick turned by the heading when it fired)."""
         mujoco, scene = self._mujoco, self.renderer.scene
         if scene.ngeom >= scene.maxgeom:
             return
-        w, x, y, z = trajectory.trunk_quat[index]
-        yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        yaw = 0.0
+        if kick.frame == "heading":
+            w, x, y, z = trajectory.trunk_quat[_nearest(trajectory, kick.time_s)]
+            yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
         c, s = np.cos(yaw), np.sin(yaw)
         jx, jy, jz = kick.impulse_ns
         direction = np.array([c * jx - s * jy, s * jx + c * jy, jz])
@@ -262,14 +268,16 @@ def _drawer_for(label: str, width: int, height: int, scenario: str | None = None
 
 
 def frames(trajectories: Sequence[Trajectory], labels: Sequence[str], *, fps: float = DEFAULT_FPS,
-           width: int = DEFAULT_WIDTH, height: int = DEFAULT_HEIGHT, scenario: str | None = None) -> Iterator[np.ndarray]:
+           width: int = DEFAULT_WIDTH, height: int = DEFAULT_HEIGHT,
+           scenario: str | None = None) -> Iterator[np.ndarray]:
     """Frames of the trajectories side by side, on the first one's frame times (shorter runs hold their last)."""
     drawers = [_drawer_for(label, width, height, scenario) for label in labels]
     try:
         first = trajectories[0]
         for index in first.frame_samples(fps):
             t = first.time_s[index]
-            row = [drawer.draw(trajectory, _nearest(trajectory, t)) for drawer, trajectory in zip(drawers, trajectories)]
+            row = [drawer.draw(trajectory, _nearest(trajectory, t))
+                   for drawer, trajectory in zip(drawers, trajectories)]
             yield np.concatenate(row, axis=1)
     finally:
         for drawer in drawers:
