@@ -9,6 +9,7 @@ import pathlib
 import shutil
 import subprocess
 import sys
+from unittest import mock
 
 import imageio.v2 as imageio
 import lcm
@@ -16,9 +17,11 @@ import numpy as np
 import pytest
 
 from lcm_types import channels
-from robot_sim.lcm_bridge import ground_truth_message
+from lcm_types.cheetah_lcm import adapter_status_t, robot_state_t
+from robot_sim.lcm_bridge import RobotLink, ground_truth_message
 from robot_sim.simulation import build_simulation
-from robot_sim.viewer import ViewerUnavailable, require_display
+from robot_sim.viewer import LiveViewer, ViewedLink, ViewerUnavailable, overlay_columns, require_display
+from tools.launch import part_commands
 from tools.render import Kick, PoseRecorder, Trajectory, read_log_trajectory
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
@@ -154,3 +157,37 @@ def test_loading_an_npz_that_is_not_a_record_says_what_is_missing(tmp_path: path
     np.savez(tmp_path / "other.npz", time_s=np.zeros(3))
     with pytest.raises(ValueError, match="not a pose record, missing"):
         Trajectory.load(tmp_path / "other.npz")
+
+
+def test_viewed_link_shows_only_due_states_with_the_adapters_estimate():
+    memq = lcm.LCM("memq://")
+    heard: list[bytes] = []
+    memq.subscribe(channels.ADAPTER_STATE, lambda _channel, data: heard.append(data))
+    viewer = mock.create_autospec(LiveViewer, instance=True)
+    viewer.due.side_effect = [False, True]
+    link = ViewedLink(RobotLink("memq://", on_operator=lambda _: None, on_tape=lambda _: None, lcm_handle=memq), viewer)
+    status = adapter_status_t()
+    status.velocity_steady_state = [0.1, 0.9, -0.2]
+    memq.publish(channels.ADAPTER_STATUS, status.encode())
+    link.handle(0.0)
+    for utime in (2000, 4000):
+        state = robot_state_t()
+        state.utime, state.command_operator, state.vBody = utime, [0.0, 1.0, 0.0], [0.95, 0.05, 0.0]
+        link.publish_state(state)
+    link.handle(0.0)
+    assert len(heard) == 2  # every state is published, shown or not
+    [(overlay,), _] = viewer.show.call_args_list[0]
+    assert viewer.show.call_count == 1  # only the due state is shown
+    assert overlay.time_s == pytest.approx(0.004)
+    np.testing.assert_allclose(overlay.velocity_steady_state, [0.1, 0.9, -0.2])
+    labels, values = overlay_columns(overlay)
+    assert "v_ss (adapter)" in labels and "vx +0.90" in values and "vx +0.95" in values
+    link.close()
+
+
+def test_launch_passes_viewer_to_the_robot_only():
+    commands = part_commands(timeline="t.yaml", mode="lockstep", duration_s=1.0, lcm_url="memq://", policy="mpc",
+                             policy_config=None, scenario=None, seed=0, profile=None, ground_truth=False,
+                             adapter=True, viewer=True)
+    assert "--viewer" in commands["robot"]
+    assert all("--viewer" not in argv for name, argv in commands.items() if name != "robot")
