@@ -41,6 +41,7 @@ class FixedLayout:
         self.message_type = message_type
         self.fingerprint: bytes = message_type._get_packed_fingerprint()
         codes, self.fields, float_positions, position = [">8s"], {}, [], 0
+        self.shapes: dict[str, tuple[int, ...]] = {}  # array fields: constant dimensions, row-major
         for name, type_name, dimensions in zip(message_type.__slots__, message_type.__typenames__,
                                                message_type.__dimensions__):
             if type_name not in _FORMAT_BY_TYPE:
@@ -49,10 +50,11 @@ class FixedLayout:
                 count = 1
                 self.fields[name] = position
             else:
-                if len(dimensions) != 1 or not isinstance(dimensions[0], int):
-                    raise VariableLengthError(f"{message_type.__name__}.{name}: array length {dimensions} is not "
-                                              "one constant")
-                count = dimensions[0]
+                if not all(isinstance(dimension, int) for dimension in dimensions):
+                    raise VariableLengthError(f"{message_type.__name__}.{name}: array dimensions {dimensions} are "
+                                              "not all constants")
+                count = math.prod(dimensions)
+                self.shapes[name] = tuple(dimensions)
                 self.fields[name] = slice(position, position + count)
             codes.append(f"{count}{_FORMAT_BY_TYPE[type_name]}")
             if type_name in _FLOAT_TYPES:
@@ -76,11 +78,19 @@ class FixedLayout:
                 values = [(index + k) % 2 == 0 for k in range(width)]
             else:
                 values = [index + k + 1 for k in range(width)]
-            setattr(sample, name, values[0] if isinstance(field, int) else values)
+            setattr(sample, name, values[0] if isinstance(field, int) else self.nested(name, values))
         reference = sample.encode()
         if reference != self.pack(self.values_of(sample)):
             raise RuntimeError(f"{self.message_type.__name__}: the fixed layout does not match the generated "
                                "encoder; regenerate the types (python -m tools.gen_lcm_types)")
+
+    def nested(self, name: str, flat: Sequence) -> list:
+        """A flat run of values as the nested lists the generated class holds for field ``name``."""
+        shape = self.shapes[name]
+        nested = list(flat)
+        for size in reversed(shape[1:]):
+            nested = [nested[start:start + size] for start in range(0, len(nested), size)]
+        return nested
 
     def values_of(self, message: Any) -> list:
         """The flat value list of a message object (generated class or any object with its fields)."""
@@ -89,8 +99,10 @@ class FixedLayout:
             value = getattr(message, name)
             if isinstance(self.fields[name], int):
                 values.append(value)
-            else:
+            elif len(self.shapes[name]) == 1:
                 values.extend(value)
+            else:
+                values.extend(_flatten(value))
         return values
 
     def pack(self, values: Sequence) -> bytes:
@@ -115,5 +127,12 @@ class FixedLayout:
         return values
 
     def field(self, values: Sequence, name: str):
-        """One field of a flat value sequence: a scalar or a tuple."""
+        """One field of a flat value sequence: a scalar or a flat tuple (row-major for 2-D arrays)."""
         return values[self.fields[name]]
+
+
+def _flatten(value: Any) -> list:
+    """The numbers of nested lists or tuples, row-major."""
+    if isinstance(value, (list, tuple)):
+        return [number for item in value for number in _flatten(item)]
+    return [value]

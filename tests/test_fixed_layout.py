@@ -34,7 +34,7 @@ def random_message(message_type: type, rng: np.random.Generator):
         else:
             bits = {"int64_t": 63, "int32_t": 31, "int8_t": 7}[type_name]
             values = rng.integers(-(2 ** bits), 2 ** bits - 1, width, endpoint=True).tolist()
-        setattr(message, name, values[0] if isinstance(field, int) else values)
+        setattr(message, name, values[0] if isinstance(field, int) else layout.nested(name, values))
     return message
 
 
