@@ -25,7 +25,8 @@ from robot_sim.command_mux import CommandTape, MuxOutput
 from robot_sim.plant import GroundTruth
 from robot_sim.simulation import RobotState, RobotStatus
 
-__all__ = ["ClockMode", "CommandTape", "EncodedState", "OperatorCommand", "RobotLink", "encode_state",
+__all__ = ["ClockMode", "CommandTape", "EncodedState", "OperatorCommand", "RobotLink", "STATE_LAYOUT", "encode_state",
+           "encoded_from_message",
            "ground_truth_message", "mark_resent", "state_flags", "state_message", "wire_status"]
 
 STATE_LAYOUT = FixedLayout(robot_state_t)
@@ -101,6 +102,12 @@ def encode_state(state: RobotState, utime: int, sequence: int, playback: MuxOutp
               int(playback.tape_sequence), int(playback.tape_step),
               wire_status(state.status if status is None else status), int(clock_mode), int(flags)]
     return EncodedState(int(sequence), int(utime), values, STATE_LAYOUT.pack(values))
+
+
+def encoded_from_message(message: robot_state_t) -> EncodedState:
+    """The EncodedState of a generated robot_state_t (tests, tools that build states by field)."""
+    values = STATE_LAYOUT.values_of(message)
+    return EncodedState(int(message.sequence), int(message.utime), values, STATE_LAYOUT.pack(values))
 
 
 def _floats(values) -> list[float]:

@@ -22,7 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from lcm_types import channels
-from lcm_types.cheetah_lcm import adapter_status_t, robot_state_t
+from lcm_types.cheetah_lcm import adapter_status_t
+from robot_sim.lcm_bridge import STATE_LAYOUT, EncodedState
 from lcm_types.receiving import DecodingSubscriptions
 
 DISPLAY_RATE_HZ = 30.0
@@ -63,11 +64,13 @@ def overlay_columns(overlay: Overlay) -> tuple[str, str]:
     return "\n".join(label for label, _ in rows), "\n".join(value for _, value in rows)
 
 
-def overlay_from_state(message: robot_state_t, velocity_steady_state: np.ndarray | None) -> Overlay:
+def overlay_from_state(message: EncodedState, velocity_steady_state: np.ndarray | None) -> Overlay:
     """The overlay of one published robot_state_t."""
-    velocity = np.array([message.omegaWorld[2], message.vBody[0], message.vBody[1]])
-    return Overlay(message.utime / 1e6, np.array(message.command_operator), np.array(message.command_total),
-                   velocity, velocity_steady_state)
+    values = message.values
+    omega_world, velocity_body = STATE_LAYOUT.field(values, "omegaWorld"), STATE_LAYOUT.field(values, "vBody")
+    velocity = np.array([omega_world[2], velocity_body[0], velocity_body[1]])
+    return Overlay(message.utime / 1e6, np.array(STATE_LAYOUT.field(values, "command_operator")),
+                   np.array(STATE_LAYOUT.field(values, "command_total")), velocity, velocity_steady_state)
 
 
 def require_display(environ: dict | None = None) -> None:
@@ -139,7 +142,7 @@ class ViewedLink:
     def _on_status(self, velocity_steady_state: np.ndarray) -> None:
         self._velocity_steady_state = velocity_steady_state
 
-    def publish_state(self, message: robot_state_t) -> None:
+    def publish_state(self, message: EncodedState) -> None:
         """Publish, then show the state if a frame is due."""
         self._link.publish_state(message)
         if self._viewer.due():

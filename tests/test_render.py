@@ -18,7 +18,7 @@ import pytest
 
 from lcm_types import channels
 from lcm_types.cheetah_lcm import adapter_status_t, robot_state_t
-from robot_sim.lcm_bridge import RobotLink, ground_truth_message
+from robot_sim.lcm_bridge import RobotLink, encoded_from_message, ground_truth_message
 from robot_sim.simulation import build_simulation
 from robot_sim.viewer import LiveViewer, ViewedLink, ViewerUnavailable, overlay_columns, require_display
 from tools.launch import part_commands
@@ -173,7 +173,7 @@ def test_viewed_link_shows_only_due_states_with_the_adapters_estimate():
     for utime in (2000, 4000):
         state = robot_state_t()
         state.utime, state.command_operator, state.vBody = utime, [0.0, 1.0, 0.0], [0.95, 0.05, 0.0]
-        link.publish_state(state)
+        link.publish_state(encoded_from_message(state))
     link.handle(0.0)
     assert len(heard) == 2  # every state is published, shown or not
     [(overlay,), _] = viewer.show.call_args_list[0]
