@@ -1,0 +1,192 @@
+// A fake robot: replays recorded estimator states through RobotBridge over LCM, as a
+// Cheetah-Software controller would call it, in lockstep with the adapter.
+//
+//   fake_robot --lcm-url URL --replay FILE [--ticks-per-answer 10] [--timeout-ms 100] [--resends 3]
+//              [--startup-wait-s 30] [--max-consecutive-misses 3]
+//
+// FILE holds "tick" lines (tools/replay_format.hpp): the clock, estimate, contact phases and
+// operator command of each control tick, e.g. taken from a simulator run. The bridge computes the
+// executed command from the adapter's live tapes. Lockstep as robot_sim/robot_loop.py: at every
+// ticks-per-answer-th tick the replay waits for the tape answering that state, resends the state
+// (flagged RESENT) after each timeout, and counts a miss after the resends; after
+// max-consecutive-misses misses it stops waiting until a tape arrives again. Ends with a line
+// "fake robot summary json: {...}". Exit status 0 replayed, 2 bad arguments or file, 3 LCM error.
+#include <chrono>
+#include <cmath>
+#include <fstream>
+#include <iostream>
+
+#include "replay_format.hpp"
+
+using namespace cheetah_bridge;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+struct Options {
+  std::string lcm_url;
+  std::string replay;
+  int64_t ticks_per_answer = 10;
+  int timeout_ms = 100;
+  int resends = 3;
+  double startup_wait_s = 30.0;
+  int max_consecutive_misses = 3;
+};
+
+struct Counts {
+  int64_t ticks = 0, lockstep_points = 0, answered = 0, misses = 0, resends = 0, consecutive_misses = 0;
+  double max_abs_delta_u = 0.0;
+};
+
+std::vector<TickInput> read_replay(const std::string& path) {
+  std::ifstream file(path);
+  if (!file) throw std::runtime_error("cannot open replay file " + path);
+  std::vector<TickInput> ticks;
+  for_each_event(file, [&](const std::string& kind, Tokens& tokens, int line_number) {
+    if (kind != "tick") throw std::runtime_error(path + " line " + std::to_string(line_number) + ": expected tick");
+    ticks.push_back(parse_tick(tokens));
+  });
+  if (ticks.empty()) throw std::runtime_error(path + " holds no tick lines");
+  return ticks;
+}
+
+class Replay {
+ public:
+  Replay(const Options& options, RobotBridge& bridge) : options_(options), bridge_(bridge) {}
+
+  void run(const std::vector<TickInput>& ticks) {
+    for (size_t tick = 0; tick < ticks.size(); ++tick) {
+      const TickOutput out = bridge_.tick(ticks[tick]);
+      ++counts_.ticks;
+      for (double value : out.playback.delta_u) counts_.max_abs_delta_u = std::max(counts_.max_abs_delta_u, std::fabs(value));
+      if (static_cast<int64_t>(tick) % options_.ticks_per_answer == 0) lockstep_wait(out.sequence, tick == 0);
+    }
+  }
+
+  const Counts& counts() const { return counts_; }
+
+ private:
+  void lockstep_wait(int64_t sequence, bool first) {
+    ++counts_.lockstep_points;
+    if (absent_ && bridge_.core().latest_answer() > answer_when_absent_) absent_ = false;
+    if (absent_) {
+      bridge_.receive(0);
+      ++counts_.misses;
+      return;
+    }
+    const int resends = first ? static_cast<int>(std::ceil(options_.startup_wait_s * 1000.0 / options_.timeout_ms))
+                              : options_.resends;
+    for (int attempt = 0; attempt <= resends; ++attempt) {
+      if (wait_for_answer(sequence)) break;
+      if (attempt < resends) {
+        bridge_.resend_last_state();
+        counts_.resends += first ? 0 : 1;
+      }
+    }
+    score(sequence);
+  }
+
+  bool wait_for_answer(int64_t sequence) {
+    const Clock::time_point deadline = Clock::now() + std::chrono::milliseconds(options_.timeout_ms);
+    while (bridge_.core().latest_answer() < sequence) {
+      const auto remaining = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now()).count();
+      if (remaining <= 0) return bridge_.core().latest_answer() >= sequence;
+      bridge_.receive(static_cast<int>(remaining));
+    }
+    return true;
+  }
+
+  void score(int64_t sequence) {
+    if (bridge_.core().latest_answer() >= sequence) {
+      ++counts_.answered;
+      counts_.consecutive_misses = 0;
+      return;
+    }
+    ++counts_.misses;
+    if (++counts_.consecutive_misses >= options_.max_consecutive_misses) {
+      absent_ = true;
+      answer_when_absent_ = bridge_.core().latest_answer();
+      std::cerr << "fake_robot: no adapter answer for " << counts_.consecutive_misses
+                << " lockstep points: running on the operator command alone until a tape arrives\n";
+    }
+  }
+
+  const Options& options_;
+  RobotBridge& bridge_;
+  Counts counts_;
+  bool absent_ = false;
+  int64_t answer_when_absent_ = -1;
+};
+
+Options parse(int argc, char** argv) {
+  Options options;
+  for (int i = 1; i < argc; ++i) {
+    const std::string name = argv[i];
+    if (i + 1 >= argc) throw std::invalid_argument(name + " needs a value");
+    const std::string value = argv[++i];
+    if (name == "--lcm-url") options.lcm_url = value;
+    else if (name == "--replay") options.replay = value;
+    else if (name == "--ticks-per-answer") options.ticks_per_answer = std::stoll(value);
+    else if (name == "--timeout-ms") options.timeout_ms = std::stoi(value);
+    else if (name == "--resends") options.resends = std::stoi(value);
+    else if (name == "--startup-wait-s") options.startup_wait_s = std::stod(value);
+    else if (name == "--max-consecutive-misses") options.max_consecutive_misses = std::stoi(value);
+    else throw std::invalid_argument("unknown option " + name);
+  }
+  if (options.lcm_url.empty() || options.replay.empty()) throw std::invalid_argument("--lcm-url and --replay are required");
+  if (options.lcm_url.find("ttl=0") == std::string::npos && options.lcm_url.rfind("memq://", 0) != 0) {
+    throw std::invalid_argument("the fake robot only runs on this host: give a udpm URL with ttl=0 (got " +
+                                options.lcm_url + ")");
+  }
+  if (options.ticks_per_answer < 1 || options.timeout_ms < 1) throw std::invalid_argument("periods must be positive");
+  return options;
+}
+
+void print_summary(const Counts& counts, const RobotBridge& bridge) {
+  const auto& mux = bridge.core().safe_mux().mux();
+  std::cout << "fake robot summary json: {\"ticks\": " << counts.ticks << ", \"lockstep_points\": "
+            << counts.lockstep_points << ", \"answered\": " << counts.answered << ", \"misses\": " << counts.misses
+            << ", \"resends\": " << counts.resends << ", \"published\": " << bridge.published()
+            << ", \"max_abs_delta_u\": " << number_text(counts.max_abs_delta_u) << ", \"expirations\": "
+            << mux.expirations() << ", \"outcomes\": {";
+  const char* separator = "";
+  for (const auto& [outcome, count] : mux.outcomes()) {
+    std::cout << separator << '"' << outcome_name(outcome) << "\": " << count;
+    separator = ", ";
+  }
+  std::cout << "}, \"bad_input\": {";
+  separator = "";
+  for (const auto& [key, count] : bridge.core().bad_input()) {
+    std::cout << separator << '"' << key.first << '/' << key.second << "\": " << count;
+    separator = ", ";
+  }
+  std::cout << "}}" << std::endl;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Options options;
+  std::vector<TickInput> ticks;
+  try {
+    options = parse(argc, argv);
+    ticks = read_replay(options.replay);
+  } catch (const std::exception& error) {
+    std::cerr << "fake_robot: " << error.what() << '\n';
+    return 2;
+  }
+  try {
+    BridgeConfig config;
+    config.lcm_url = options.lcm_url;
+    config.clock_mode = cheetah_lcm::robot_state_t::CLOCK_LOCKSTEP;
+    config.receive_every_tick = false;  // lockstep: messages are handled at lockstep points only
+    RobotBridge bridge(config);
+    Replay replay(options, bridge);
+    replay.run(ticks);
+    print_summary(replay.counts(), bridge);
+  } catch (const std::exception& error) {
+    std::cerr << "fake_robot: " << error.what() << '\n';
+    return 3;
+  }
+  return 0;
+}

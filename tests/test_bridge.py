@@ -1,0 +1,238 @@
+"""The C++ Cheetah-Software bridge (bridge/): build, unit tests, same commands as the Python robot, and a
+fake robot the adapter cannot tell from the simulator.
+
+Skipped, with the reason, only when cmake, a C++ compiler or Debian's LCM (liblcm-dev, liblcm-bin)
+is missing: ``.ci/run`` installs them.
+"""
+
+from __future__ import annotations
+
+import math
+import pathlib
+import shutil
+import subprocess
+
+import lcm
+import pytest
+
+from lcm_types import channels, wire
+from lcm_types.cheetah_lcm import command_tape_t, robot_state_t
+from adapter.adapter_stats import parse_summary as parse_adapter_summary
+from common.summary import parse_summary
+from lcm_process_support import (REPO_ROOT, adapter_argv, private_url, process_group, require_multicast, robot_argv,
+                                 timeline_argv)
+from robot_sim.robot_loop_stats import parse_summary as parse_robot_summary
+from test_bridge_events import play_in_python, random_events, scripted_events
+from tools.process_group import wait_for_line
+
+LCM_HEADER_DIRS = (pathlib.Path("/usr/include"), pathlib.Path("/usr/local/include"))
+INSTALL_HINT = "sudo apt-get install -y liblcm-dev liblcm-bin g++ cmake (what .ci/run does)"
+BUILD_TIMEOUT_S = 600.0
+REPLAY_DURATION_S = 2.0
+PROCESS_TIMEOUT_S = 240.0  # generous for a loaded 2-core machine
+FAKE_ROBOT_SUMMARY = "fake robot summary json: "
+
+
+def _missing_toolchain() -> str | None:
+    """What is missing to build the bridge, or None."""
+    for tool in ("cmake", "lcm-gen"):
+        if shutil.which(tool) is None and not pathlib.Path("/usr/bin", tool).exists():
+            return tool
+    if shutil.which("c++") is None and shutil.which("g++") is None:
+        return "a C++ compiler (g++)"
+    if not any((directory / "lcm" / "lcm-cpp.hpp").exists() for directory in LCM_HEADER_DIRS):
+        return "the LCM C++ header lcm/lcm-cpp.hpp (liblcm-dev)"
+    return None
+
+
+@pytest.fixture(scope="module")
+def build_dir(tmp_path_factory) -> pathlib.Path:
+    """The bridge built with cmake in a fresh directory."""
+    missing = _missing_toolchain()
+    if missing:
+        pytest.skip(f"C++ bridge not built: {missing} is not installed; {INSTALL_HINT}")
+    build = tmp_path_factory.mktemp("bridge_build")
+    for argv in (["cmake", "-S", str(REPO_ROOT / "bridge"), "-B", str(build), "-DCMAKE_BUILD_TYPE=Release"],
+                 ["cmake", "--build", str(build), "-j", "2"]):
+        result = subprocess.run(argv, capture_output=True, text=True, timeout=BUILD_TIMEOUT_S)
+        assert result.returncode == 0, f"{' '.join(argv)} failed:\n{result.stdout[-3000:]}\n{result.stderr[-3000:]}"
+    return build
+
+
+def test_the_cpp_unit_tests_pass(build_dir: pathlib.Path) -> None:
+    result = subprocess.run(["ctest", "--test-dir", str(build_dir), "--output-on-failure"], capture_output=True,
+                            text=True, timeout=120)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-2000:]
+    assert "100% tests passed" in result.stdout
+
+
+# ---- the same commands as the Python robot loop ----------------------------------------------
+
+def _play_in_cpp(build_dir: pathlib.Path, text: str) -> list[str]:
+    result = subprocess.run([str(build_dir / "mux_replay"), "-"], input=text, capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stderr[-2000:]
+    return result.stdout.splitlines()
+
+
+def _assert_same_lines(cpp: list[str], python: list[str]) -> None:
+    """Event lines equal one for one (numbers as floats, exactly); count lines equal as sets."""
+    cpp_events = [line for line in cpp if not line.startswith("count ")]
+    python_events = [line for line in python if not line.startswith("count ")]
+    assert len(cpp_events) == len(python_events)
+    for index, (ours, theirs) in enumerate(zip(cpp_events, python_events)):
+        if ours.startswith("tick "):
+            ours_fields, theirs_fields = ours.split(), theirs.split()
+            ours_numbers = [float(value) for value in ours_fields[2:8]]
+            theirs_numbers = [float(value) for value in theirs_fields[2:8]]
+            assert ours_numbers == theirs_numbers, f"event {index}: executed command differs\n{ours}\n{theirs}"
+            assert ours_fields[:2] + ours_fields[8:] == theirs_fields[:2] + theirs_fields[8:], (
+                f"event {index}: tape, status, flags or published state differ\n{ours[:200]}\n{theirs[:200]}")
+        else:
+            assert ours == theirs, f"event {index}: {ours!r} != {theirs!r}"
+    assert sorted(line for line in cpp if line.startswith("count ")) == sorted(
+        line for line in python if line.startswith("count "))
+
+
+def test_scripted_tapes_give_the_same_commands_in_cpp_and_python(build_dir: pathlib.Path) -> None:
+    """Late, expired, duplicate, stale, future, invalid and malformed tapes, fallbacks and an e-stop."""
+    text = scripted_events().text()
+    _assert_same_lines(_play_in_cpp(build_dir, text), play_in_python(text))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_random_tapes_give_the_same_commands_in_cpp_and_python(build_dir: pathlib.Path, seed: int) -> None:
+    text = random_events(seed).text()
+    _assert_same_lines(_play_in_cpp(build_dir, text), play_in_python(text))
+
+
+def test_the_comparison_sees_one_ulp(build_dir: pathlib.Path) -> None:
+    """The comparison can fail: one executed command moved by one ulp in the Python output is caught."""
+    text = scripted_events().text()
+    python = play_in_python(text)
+    index = next(i for i, line in enumerate(python) if line.startswith("tick ") and float(line.split()[3]) != 0.0)
+    fields = python[index].split()
+    fields[3] = repr(math.nextafter(float(fields[3]), math.inf))
+    python[index] = " ".join(fields)
+    with pytest.raises(AssertionError, match="executed command differs"):
+        _assert_same_lines(_play_in_cpp(build_dir, text), python)
+
+
+def test_mux_replay_names_a_bad_line(build_dir: pathlib.Path) -> None:
+    result = subprocess.run([str(build_dir / "mux_replay"), "-"], input="tick 0 0 0 0 1.0\n", capture_output=True,
+                            text=True, timeout=30)
+    assert result.returncode == 1 and "line 1: too few fields" in result.stderr
+
+
+# ---- the fake robot against the adapter -----------------------------------------------------
+
+TIMELINE = """\
+- {t: 0.0, command: [0.0, 0.5, 0.0], flags: [adaptation_enable]}
+- {t: 1.0, command: [0.2, 0.6, 0.0], flags: [adaptation_enable]}
+"""
+
+
+def _logger_argv(url: str, path: pathlib.Path) -> list[str]:
+    logger = "/usr/bin/lcm-logger" if pathlib.Path("/usr/bin/lcm-logger").exists() else "lcm-logger"
+    return [logger, f"--lcm-url={url}", "--quiet", "--force", str(path)]
+
+
+def _read_log(path: pathlib.Path) -> tuple[dict[int, bytes], dict[int, command_tape_t]]:
+    """States by sequence (RESENT flag cleared) and the first tape answering each state."""
+    states: dict[int, bytes] = {}
+    tapes: dict[int, command_tape_t] = {}
+    for event in lcm.EventLog(str(path), "r"):
+        if event.channel == channels.ADAPTER_STATE:
+            message, reason = wire.decode_or_none(robot_state_t, event.data)
+            assert message is not None, reason
+            message.flags &= ~robot_state_t.FLAG_RESENT
+            states.setdefault(message.sequence, message.encode())
+        elif event.channel == channels.ADAPTER_TAPE:
+            tape, reason = wire.decode_or_none(command_tape_t, event.data)
+            assert tape is not None, reason
+            tapes.setdefault(tape.answers_sequence, tape)
+    return states, tapes
+
+
+def _run_against_adapter(url: str, robot: list[str], log: pathlib.Path, timeline: pathlib.Path):
+    """Logger, adapter (mpc), operator timeline and a robot; the robot's and the adapter's output."""
+    with process_group() as group:
+        logger = group.start("logger", _logger_argv(url, log))
+        adapter = group.start("adapter", adapter_argv(url, "--sync-operator") + ["--policy", "mpc"])
+        assert wait_for_line(adapter, "waiting for robot states", 120.0), adapter.output[-2000:]
+        group.start("operator", timeline_argv(url, str(timeline)))
+        robot_child = group.start("robot", robot)
+        code = robot_child.wait(PROCESS_TIMEOUT_S)
+        group.stop_all()
+    assert logger.returncode is not None
+    return code, robot_child.output, adapter.output
+
+
+def _replay_line(state: bytes) -> str:
+    """The fake robot's input for one recorded state: clock, estimate, phases, operator command."""
+    message = robot_state_t.decode(state)
+    assert message.status == robot_state_t.STATUS_OK, f"state {message.sequence}: status {message.status}"
+    numbers = [*message.command_operator, *message.p, *message.vWorld, *message.vBody, *message.rpy,
+               *message.omegaBody, *message.omegaWorld, *message.quat, *message.contact_phase,
+               *message.stance_progress]
+    return " ".join(["tick", str(message.utime), "0", "0", "0", *(repr(float(value)) for value in numbers)])
+
+
+def _tape_fields(tape: command_tape_t) -> tuple:
+    """Everything in a tape but its utime (the adapter's wall clock)."""
+    return (tape.sequence, tape.answers_sequence, tape.answers_utime, tape.step_s, tape.policy, tape.num_steps,
+            [list(row) for row in tape.delta_u])
+
+
+def test_the_adapter_cannot_tell_the_fake_robot_from_the_simulator(build_dir: pathlib.Path,
+                                                                   tmp_path: pathlib.Path) -> None:
+    """A lockstep simulator run is recorded; the C++ fake robot replays its estimates through the
+    bridge against a fresh adapter. The adapter answers with the same tapes (all but their wall
+    clock), and the bridge publishes byte for byte the states the simulator published."""
+    url = private_url()
+    require_multicast(url)
+    timeline = tmp_path / "timeline.yaml"
+    timeline.write_text(TIMELINE)
+
+    simulator = robot_argv(url, "lockstep", REPLAY_DURATION_S, "--seed", "3", "--sync-operator")
+    code, robot_output, sim_adapter_output = _run_against_adapter(url, simulator, tmp_path / "sim.lcmlog", timeline)
+    summary = parse_robot_summary(robot_output)
+    assert code == 0 and summary is not None and summary["misses"] == 0, robot_output[-3000:]
+    sim_states, sim_tapes = _read_log(tmp_path / "sim.lcmlog")
+    ticks = round(REPLAY_DURATION_S / 0.002)
+    assert sorted(sim_states) == list(range(ticks)), "lcm-logger missed simulator states; rerun the test"
+    replay = tmp_path / "replay.txt"
+    replay.write_text("".join(_replay_line(sim_states[sequence]) + "\n" for sequence in range(ticks)))
+
+    fake = [str(build_dir / "fake_robot"), "--lcm-url", url, "--replay", str(replay)]
+    code, fake_output, fake_adapter_output = _run_against_adapter(url, fake, tmp_path / "fake.lcmlog", timeline)
+    assert code == 0, fake_output[-3000:]
+    fake_summary = parse_summary(fake_output, FAKE_ROBOT_SUMMARY)
+    assert fake_summary is not None, fake_output[-3000:]
+    assert fake_summary["answered"] == ticks // 10 and fake_summary["misses"] == 0, fake_summary
+    assert fake_summary["bad_input"] == {}, fake_summary
+    fake_states, fake_tapes = _read_log(tmp_path / "fake.lcmlog")
+
+    assert sorted(fake_states) == list(range(ticks)), "lcm-logger missed fake robot states; rerun the test"
+    differing = [sequence for sequence in range(ticks) if fake_states[sequence] != sim_states[sequence]]
+    assert not differing, f"{len(differing)} states differ, first {differing[0]}"
+    assert sorted(fake_tapes) == sorted(sim_tapes) == list(range(0, ticks, 10))
+    for sequence, tape in sim_tapes.items():
+        assert _tape_fields(fake_tapes[sequence]) == _tape_fields(tape), f"tape answering state {sequence} differs"
+    largest = max(abs(value) for tape in sim_tapes.values() for row in tape.delta_u for value in row)
+    assert largest > 0.01, "the adapter only sent zero tapes: the comparison would prove little"
+    assert fake_summary["max_abs_delta_u"] == summary["max_abs_delta_u"]
+
+    sim_adapter, fake_adapter = parse_adapter_summary(sim_adapter_output), parse_adapter_summary(fake_adapter_output)
+    assert sim_adapter and fake_adapter, sim_adapter_output[-2000:] + fake_adapter_output[-2000:]
+    for key in ("ticks", "restarts", "out_of_order", "sequence_gaps", "bad_total", "non_finite_tapes"):
+        assert fake_adapter[key] == sim_adapter[key], (key, fake_adapter[key], sim_adapter[key])
+    assert fake_adapter["bad_total"] == 0 and fake_adapter["ticks"] == ticks // 10
+
+
+def test_the_fake_robot_refuses_a_url_that_leaves_the_host(build_dir: pathlib.Path, tmp_path: pathlib.Path) -> None:
+    replay = tmp_path / "replay.txt"
+    replay.write_text("tick 0 0 0 0" + " 0.0" * 34 + "\n")
+    result = subprocess.run([str(build_dir / "fake_robot"), "--lcm-url", "udpm://239.255.76.67:7667?ttl=1",
+                             "--replay", str(replay)], capture_output=True, text=True, timeout=30)
+    assert result.returncode == 2 and "ttl=0" in result.stderr
