@@ -11,6 +11,7 @@ import math
 import pathlib
 import shutil
 import subprocess
+import time
 
 import lcm
 import pytest
@@ -163,9 +164,21 @@ def _run_against_adapter(url: str, robot: list[str], log: pathlib.Path, timeline
         group.start("operator", timeline_argv(url, str(timeline)))
         robot_child = group.start("robot", robot)
         code = robot_child.wait(PROCESS_TIMEOUT_S)
+        _wait_until_written(log)
         group.stop_all()
     assert logger.returncode is not None
     return code, robot_child.output, adapter.output
+
+
+def _wait_until_written(log: pathlib.Path, settle_s: float = 0.5, timeout_s: float = 20.0) -> None:
+    """Wait until lcm-logger has written what it received (the file stops growing)."""
+    deadline, size = time.monotonic() + timeout_s, -1
+    while time.monotonic() < deadline:
+        time.sleep(settle_s)
+        current = log.stat().st_size if log.exists() else -1
+        if current == size and current > 0:
+            return
+        size = current
 
 
 def _replay_line(state: bytes) -> str:
