@@ -2,7 +2,9 @@
 
 #include <lcm/lcm-cpp.hpp>
 
+#include <cmath>
 #include <stdexcept>
+#include <string>
 #include <sys/select.h>
 
 namespace cheetah_bridge {
@@ -70,6 +72,16 @@ std::string BridgeCore::receive_operator(const void* data, size_t size) {
 }
 
 TickOutput BridgeCore::tick(const TickInput& input, robot_state_t* message) {
+  if (sequence_ > 0 && input.utime <= now_us_) {
+    throw std::invalid_argument("robot clock went from " + std::to_string(now_us_) + " us to " +
+                                std::to_string(input.utime) + " us: utime must increase every tick (tapes are "
+                                "timed on it); restart the bridge when the robot clock restarts");
+  }
+  for (double value : input.command_operator) {
+    if (!std::isfinite(value)) {
+      throw std::invalid_argument("operator command must be 3 finite numbers [yaw rate rad/s, v_x m/s, v_y m/s]");
+    }
+  }
   if (input.estop) estop_ = true;
   now_us_ = input.utime;
   const Command command_operator = estop_ ? Command{} : input.command_operator;

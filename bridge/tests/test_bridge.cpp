@@ -4,6 +4,7 @@
 #include <functional>
 #include <iostream>
 #include <limits>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -172,8 +173,32 @@ void test_core_estop_and_published_state() {
   CHECK(out.estop && out.command == Command{} && message.status == cheetah_lcm::robot_state_t::STATUS_ESTOP);
   CHECK(message.command_operator[1] == 0.0);
   input.status = ControllerStatus::kFallen;
+  input.utime = 6000;
   CHECK(core.tick(input, &message).status == cheetah_lcm::robot_state_t::STATUS_FALLEN);
   CHECK(core.bad_input().empty());
+}
+
+bool throws_invalid_argument(const std::function<void()>& call) {
+  try {
+    call();
+  } catch (const std::invalid_argument&) {
+    return true;
+  }
+  return false;
+}
+
+void test_core_refuses_bad_ticks() {
+  BridgeCore core{BridgeConfig{}};
+  cheetah_lcm::robot_state_t message;
+  TickInput input;
+  input.utime = 2000;
+  core.tick(input, &message);
+  CHECK(throws_invalid_argument([&] { core.tick(input, &message); }));  // the clock did not move
+  input.utime = 4000;
+  input.command_operator[1] = std::numeric_limits<double>::quiet_NaN();
+  CHECK(throws_invalid_argument([&] { core.tick(input, &message); }));
+  input.command_operator[1] = 0.5;
+  CHECK(core.tick(input, &message).sequence == 1);
 }
 
 }  // namespace
@@ -187,6 +212,7 @@ int main() {
       {"rate limit away from zero", test_rate_limit_away_from_zero},
       {"wire decoding", test_wire_decoding},
       {"core e-stop and published state", test_core_estop_and_published_state},
+      {"core refuses bad ticks", test_core_refuses_bad_ticks},
   };
   for (const auto& [name, test] : tests) {
     const int before = failures;

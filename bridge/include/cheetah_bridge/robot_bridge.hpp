@@ -75,7 +75,8 @@ class BridgeCore {
   std::string receive_tape(const void* data, size_t size);
   // Received velocity_command_t bytes: "ok" (an e-stop flag latches) or "bad_<kind>".
   std::string receive_operator(const void* data, size_t size);
-  // One control tick: the command to execute, and the state to publish in *message.
+  // One control tick: the command to execute, and the state to publish in *message. Throws
+  // std::invalid_argument when utime does not increase or the operator command is not finite.
   TickOutput tick(const TickInput& input, cheetah_lcm::robot_state_t* message);
 
   const SafeMux& safe_mux() const { return safe_mux_; }
