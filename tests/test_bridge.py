@@ -7,6 +7,7 @@ is missing: ``.ci/run`` installs them.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import pathlib
 import shutil
@@ -19,6 +20,7 @@ import pytest
 from lcm_types import channels, wire
 from lcm_types.cheetah_lcm import command_tape_t, robot_state_t
 from adapter.adapter_stats import parse_summary as parse_adapter_summary
+from common.link_profile import with_receive_buffer
 from common.summary import parse_summary
 from lcm_process_support import (REPO_ROOT, adapter_argv, private_url, process_group, require_multicast, robot_argv,
                                  timeline_argv)
@@ -32,6 +34,7 @@ BUILD_TIMEOUT_S = 600.0
 REPLAY_DURATION_S = 2.0
 PROCESS_TIMEOUT_S = 240.0  # generous for a loaded 2-core machine
 FAKE_ROBOT_SUMMARY = "fake robot summary json: "
+LOGGER_RECEIVE_BUFFER_BYTES = 4_194_304
 
 
 def _missing_toolchain() -> str | None:
@@ -135,7 +138,9 @@ TIMELINE = """\
 
 def _logger_argv(url: str, path: pathlib.Path) -> list[str]:
     logger = "/usr/bin/lcm-logger" if pathlib.Path("/usr/bin/lcm-logger").exists() else "lcm-logger"
-    return [logger, f"--lcm-url={url}", "--quiet", "--force", str(path)]
+    # the fake robot sends each lockstep period's 10 states back to back: give the logger room
+    return [logger, f"--lcm-url={with_receive_buffer(url, LOGGER_RECEIVE_BUFFER_BYTES)}", "--quiet", "--force",
+            str(path)]
 
 
 def _read_log(path: pathlib.Path) -> tuple[dict[int, bytes], dict[int, command_tape_t]]:
@@ -197,50 +202,107 @@ def _tape_fields(tape: command_tape_t) -> tuple:
             [list(row) for row in tape.delta_u])
 
 
-def test_the_adapter_cannot_tell_the_fake_robot_from_the_simulator(build_dir: pathlib.Path,
-                                                                   tmp_path: pathlib.Path) -> None:
-    """A lockstep simulator run is recorded; the C++ fake robot replays its estimates through the
-    bridge against a fresh adapter. The adapter answers with the same tapes (all but their wall
-    clock), and the bridge publishes byte for byte the states the simulator published."""
-    url = private_url()
+@dataclasses.dataclass(frozen=True)
+class SimulatorRun:
+    """A recorded lockstep simulator run against the mpc adapter, and the replay file made from it."""
+
+    ticks: int
+    states: dict[int, bytes]
+    tapes: dict[int, command_tape_t]
+    robot_summary: dict
+    adapter_summary: dict
+    replay: pathlib.Path
+    timeline: pathlib.Path
+
+
+@pytest.fixture(scope="module")
+def simulator_run(build_dir: pathlib.Path, tmp_path_factory) -> SimulatorRun:
+    """The simulator, in lockstep with the adapter (mpc, synced operator), recorded by lcm-logger."""
+    url, directory = private_url(), tmp_path_factory.mktemp("simulator_run")
     require_multicast(url)
-    timeline = tmp_path / "timeline.yaml"
+    timeline = directory / "timeline.yaml"
     timeline.write_text(TIMELINE)
-
     simulator = robot_argv(url, "lockstep", REPLAY_DURATION_S, "--seed", "3", "--sync-operator")
-    code, robot_output, sim_adapter_output = _run_against_adapter(url, simulator, tmp_path / "sim.lcmlog", timeline)
-    summary = parse_robot_summary(robot_output)
+    code, robot_output, adapter_output = _run_against_adapter(url, simulator, directory / "sim.lcmlog", timeline)
+    summary, adapter_summary = parse_robot_summary(robot_output), parse_adapter_summary(adapter_output)
     assert code == 0 and summary is not None and summary["misses"] == 0, robot_output[-3000:]
-    sim_states, sim_tapes = _read_log(tmp_path / "sim.lcmlog")
+    assert adapter_summary is not None, adapter_output[-3000:]
+    states, tapes = _read_log(directory / "sim.lcmlog")
     ticks = round(REPLAY_DURATION_S / 0.002)
-    assert sorted(sim_states) == list(range(ticks)), "lcm-logger missed simulator states; rerun the test"
-    replay = tmp_path / "replay.txt"
-    replay.write_text("".join(_replay_line(sim_states[sequence]) + "\n" for sequence in range(ticks)))
+    assert sorted(states) == list(range(ticks)), "lcm-logger missed simulator states; rerun the test"
+    replay = directory / "replay.txt"
+    replay.write_text("".join(_replay_line(states[sequence]) + "\n" for sequence in range(ticks)))
+    return SimulatorRun(ticks, states, tapes, summary, adapter_summary, replay, timeline)
 
-    fake = [str(build_dir / "fake_robot"), "--lcm-url", url, "--replay", str(replay)]
-    code, fake_output, fake_adapter_output = _run_against_adapter(url, fake, tmp_path / "fake.lcmlog", timeline)
+
+def _run_fake_robot(build_dir: pathlib.Path, run: SimulatorRun, log: pathlib.Path, mode: str):
+    """The fake robot replaying ``run`` against a fresh adapter: its summary and the adapter's."""
+    url = private_url()
+    fake = [str(build_dir / "fake_robot"), "--lcm-url", url, "--replay", str(run.replay), "--mode", mode]
+    code, fake_output, adapter_output = _run_against_adapter(url, fake, log, run.timeline)
     assert code == 0, fake_output[-3000:]
-    fake_summary = parse_summary(fake_output, FAKE_ROBOT_SUMMARY)
-    assert fake_summary is not None, fake_output[-3000:]
+    fake_summary, adapter_summary = parse_summary(fake_output, FAKE_ROBOT_SUMMARY), parse_adapter_summary(adapter_output)
+    assert fake_summary is not None and adapter_summary is not None, fake_output[-3000:] + adapter_output[-3000:]
+    assert fake_summary["ticks"] == run.ticks and fake_summary["bad_input"] == {}, fake_summary
+    assert adapter_summary["bad_total"] == 0 and adapter_summary["ticks"] == run.ticks // 10, adapter_summary
+    return fake_summary, adapter_summary
+
+
+def test_the_adapter_cannot_tell_the_fake_robot_from_the_simulator(build_dir: pathlib.Path, simulator_run: SimulatorRun,
+                                                                   tmp_path: pathlib.Path) -> None:
+    """The C++ fake robot replays the simulator run's estimates through the bridge, in lockstep,
+    against a fresh adapter. The adapter answers with the same tapes (all but their wall clock),
+    and the bridge publishes byte for byte the states the simulator published."""
+    run, ticks = simulator_run, simulator_run.ticks
+    fake_summary, fake_adapter = _run_fake_robot(build_dir, run, tmp_path / "fake.lcmlog", "lockstep")
     assert fake_summary["answered"] == ticks // 10 and fake_summary["misses"] == 0, fake_summary
-    assert fake_summary["bad_input"] == {}, fake_summary
     fake_states, fake_tapes = _read_log(tmp_path / "fake.lcmlog")
 
     assert sorted(fake_states) == list(range(ticks)), "lcm-logger missed fake robot states; rerun the test"
-    differing = [sequence for sequence in range(ticks) if fake_states[sequence] != sim_states[sequence]]
+    differing = [sequence for sequence in range(ticks) if fake_states[sequence] != run.states[sequence]]
     assert not differing, f"{len(differing)} states differ, first {differing[0]}"
-    assert sorted(fake_tapes) == sorted(sim_tapes) == list(range(0, ticks, 10))
-    for sequence, tape in sim_tapes.items():
+    assert sorted(fake_tapes) == sorted(run.tapes) == list(range(0, ticks, 10))
+    for sequence, tape in run.tapes.items():
         assert _tape_fields(fake_tapes[sequence]) == _tape_fields(tape), f"tape answering state {sequence} differs"
-    largest = max(abs(value) for tape in sim_tapes.values() for row in tape.delta_u for value in row)
+    largest = max(abs(value) for tape in run.tapes.values() for row in tape.delta_u for value in row)
     assert largest > 0.01, "the adapter only sent zero tapes: the comparison would prove little"
-    assert fake_summary["max_abs_delta_u"] == summary["max_abs_delta_u"]
-
-    sim_adapter, fake_adapter = parse_adapter_summary(sim_adapter_output), parse_adapter_summary(fake_adapter_output)
-    assert sim_adapter and fake_adapter, sim_adapter_output[-2000:] + fake_adapter_output[-2000:]
+    assert fake_summary["max_abs_delta_u"] == run.robot_summary["max_abs_delta_u"]
     for key in ("ticks", "restarts", "out_of_order", "sequence_gaps", "bad_total", "non_finite_tapes"):
-        assert fake_adapter[key] == sim_adapter[key], (key, fake_adapter[key], sim_adapter[key])
-    assert fake_adapter["bad_total"] == 0 and fake_adapter["ticks"] == ticks // 10
+        assert fake_adapter[key] == run.adapter_summary[key], (key, fake_adapter[key], run.adapter_summary[key])
+
+
+def _tapes_by_sequence(path: pathlib.Path) -> dict[int, command_tape_t]:
+    tapes = {}
+    for event in lcm.EventLog(str(path), "r"):
+        if event.channel == channels.ADAPTER_TAPE:
+            tape = command_tape_t.decode(event.data)
+            tapes.setdefault(tape.sequence, tape)
+    return tapes
+
+
+def test_the_fake_robot_in_real_time_plays_the_adapters_tapes_by_robot_time(
+        build_dir: pathlib.Path, simulator_run: SimulatorRun, tmp_path: pathlib.Path) -> None:
+    """Paced like hardware (no waiting for the adapter), the bridge takes tapes off the wire at each
+    tick. Every published state that plays a tape plays the step robot time has reached, and its
+    executed command is u + that step's delta_u exactly."""
+    fake_summary, _ = _run_fake_robot(build_dir, simulator_run, tmp_path / "realtime.lcmlog", "realtime")
+    assert fake_summary["outcomes"].get("accepted", 0) > simulator_run.ticks // 20, fake_summary
+    assert fake_summary["max_abs_delta_u"] > 0.01, fake_summary
+    states, _ = _read_log(tmp_path / "realtime.lcmlog")
+    tapes = _tapes_by_sequence(tmp_path / "realtime.lcmlog")
+    playing = 0
+    for data in states.values():
+        state = robot_state_t.decode(data)
+        assert state.clock_mode == robot_state_t.CLOCK_REAL_TIME and state.status == robot_state_t.STATUS_OK
+        if state.tape_sequence == robot_state_t.NO_TAPE:
+            assert list(state.command_total) == [u + 0.0 for u in state.command_operator]
+            continue
+        playing += 1
+        tape = tapes[state.tape_sequence]
+        assert state.tape_step == (state.utime - tape.answers_utime) // round(tape.step_s * 1e6)
+        expected = [u + du for u, du in zip(state.command_operator, tape.delta_u[state.tape_step])]
+        assert list(state.command_total) == expected, state.sequence
+    assert playing > simulator_run.ticks // 2, f"a tape played in only {playing} of {len(states)} states"
 
 
 def test_the_fake_robot_refuses_a_url_that_leaves_the_host(build_dir: pathlib.Path, tmp_path: pathlib.Path) -> None:

@@ -1,20 +1,25 @@
 // A fake robot: replays recorded estimator states through RobotBridge over LCM, as a
 // Cheetah-Software controller would call it, in lockstep with the adapter.
 //
-//   fake_robot --lcm-url URL --replay FILE [--ticks-per-answer 10] [--timeout-ms 100] [--resends 3]
-//              [--startup-wait-s 30] [--max-consecutive-misses 3]
+//   fake_robot --lcm-url URL --replay FILE [--mode lockstep|realtime] [--ticks-per-answer 10]
+//              [--timeout-ms 100] [--resends 3] [--startup-wait-s 30] [--max-consecutive-misses 3]
 //
 // FILE holds "tick" lines (tools/replay_format.hpp): the clock, estimate, contact phases and
 // operator command of each control tick, e.g. taken from a simulator run. The bridge computes the
 // executed command from the adapter's live tapes. Lockstep as robot_sim/robot_loop.py: at every
 // ticks-per-answer-th tick the replay waits for the tape answering that state, resends the state
 // (flagged RESENT) after each timeout, and counts a miss after the resends; after
-// max-consecutive-misses misses it stops waiting until a tape arrives again. Ends with a line
+// max-consecutive-misses misses it stops waiting until a tape arrives again. In realtime mode it
+// runs as on hardware instead: one tick per control period on steady-clock deadlines (the period
+// is the replay's utime step), the bridge handling received messages at the start of each tick,
+// a late tick flagged as a deadline overrun on the next, at most 10 ticks of catch-up, and no
+// waiting for the adapter. Ends with a line
 // "fake robot summary json: {...}". Exit status 0 replayed, 2 bad arguments or file, 3 LCM error.
 #include <chrono>
 #include <cmath>
 #include <fstream>
 #include <iostream>
+#include <thread>
 
 #include "replay_format.hpp"
 
@@ -26,6 +31,7 @@ namespace {
 struct Options {
   std::string lcm_url;
   std::string replay;
+  bool realtime = false;
   int64_t ticks_per_answer = 10;
   int timeout_ms = 100;
   int resends = 3;
@@ -33,8 +39,11 @@ struct Options {
   int max_consecutive_misses = 3;
 };
 
+constexpr int64_t kMaxCatchUpTicks = 10;
+
 struct Counts {
   int64_t ticks = 0, lockstep_points = 0, answered = 0, misses = 0, resends = 0, consecutive_misses = 0;
+  int64_t overruns = 0, dropped_ticks = 0;
   double max_abs_delta_u = 0.0;
 };
 
@@ -55,10 +64,13 @@ class Replay {
   Replay(const Options& options, RobotBridge& bridge) : options_(options), bridge_(bridge) {}
 
   void run(const std::vector<TickInput>& ticks) {
+    if (options_.realtime) {
+      run_realtime(ticks);
+      return;
+    }
     for (size_t tick = 0; tick < ticks.size(); ++tick) {
       const TickOutput out = bridge_.tick(ticks[tick]);
-      ++counts_.ticks;
-      for (double value : out.playback.delta_u) counts_.max_abs_delta_u = std::max(counts_.max_abs_delta_u, std::fabs(value));
+      note(out);
       if (static_cast<int64_t>(tick) % options_.ticks_per_answer == 0) lockstep_wait(out.sequence, tick == 0);
     }
   }
@@ -66,6 +78,34 @@ class Replay {
   const Counts& counts() const { return counts_; }
 
  private:
+  void note(const TickOutput& out) {
+    ++counts_.ticks;
+    for (double value : out.playback.delta_u) counts_.max_abs_delta_u = std::max(counts_.max_abs_delta_u, std::fabs(value));
+  }
+
+  // Deadlines one control period apart on the steady clock; late ticks flag the next one.
+  void run_realtime(std::vector<TickInput> ticks) {
+    const int64_t period_us = ticks.size() > 1 ? ticks[1].utime - ticks[0].utime : 2000;
+    if (period_us <= 0) throw std::runtime_error("the replay's utime must increase");
+    const auto period = std::chrono::microseconds(period_us);
+    Clock::time_point deadline = Clock::now() + period;
+    bool overran = false;
+    for (TickInput& input : ticks) {
+      input.deadline_overrun = overran;
+      note(bridge_.tick(input));
+      const Clock::time_point now = Clock::now();
+      overran = now > deadline;
+      counts_.overruns += overran ? 1 : 0;
+      if (now - deadline > kMaxCatchUpTicks * period) {
+        const int64_t dropped = (now - deadline) / period;
+        counts_.dropped_ticks += dropped;
+        deadline += dropped * period;
+      }
+      std::this_thread::sleep_until(deadline);
+      deadline += period;
+    }
+  }
+
   void lockstep_wait(int64_t sequence, bool first) {
     ++counts_.lockstep_points;
     if (absent_ && bridge_.core().latest_answer() > answer_when_absent_) absent_ = false;
@@ -126,6 +166,10 @@ Options parse(int argc, char** argv) {
     const std::string value = argv[++i];
     if (name == "--lcm-url") options.lcm_url = value;
     else if (name == "--replay") options.replay = value;
+    else if (name == "--mode") {
+      if (value != "lockstep" && value != "realtime") throw std::invalid_argument("--mode must be lockstep or realtime");
+      options.realtime = value == "realtime";
+    }
     else if (name == "--ticks-per-answer") options.ticks_per_answer = std::stoll(value);
     else if (name == "--timeout-ms") options.timeout_ms = std::stoi(value);
     else if (name == "--resends") options.resends = std::stoi(value);
@@ -146,7 +190,8 @@ void print_summary(const Counts& counts, const RobotBridge& bridge) {
   const auto& mux = bridge.core().safe_mux().mux();
   std::cout << "fake robot summary json: {\"ticks\": " << counts.ticks << ", \"lockstep_points\": "
             << counts.lockstep_points << ", \"answered\": " << counts.answered << ", \"misses\": " << counts.misses
-            << ", \"resends\": " << counts.resends << ", \"published\": " << bridge.published()
+            << ", \"resends\": " << counts.resends << ", \"overruns\": " << counts.overruns
+            << ", \"dropped_ticks\": " << counts.dropped_ticks << ", \"published\": " << bridge.published()
             << ", \"max_abs_delta_u\": " << number_text(counts.max_abs_delta_u) << ", \"expirations\": "
             << mux.expirations() << ", \"outcomes\": {";
   const char* separator = "";
@@ -178,8 +223,10 @@ int main(int argc, char** argv) {
   try {
     BridgeConfig config;
     config.lcm_url = options.lcm_url;
-    config.clock_mode = cheetah_lcm::robot_state_t::CLOCK_LOCKSTEP;
-    config.receive_every_tick = false;  // lockstep: messages are handled at lockstep points only
+    // lockstep: messages are handled at lockstep points only, as in the simulator's loop
+    config.clock_mode = options.realtime ? cheetah_lcm::robot_state_t::CLOCK_REAL_TIME
+                                         : cheetah_lcm::robot_state_t::CLOCK_LOCKSTEP;
+    config.receive_every_tick = options.realtime;
     RobotBridge bridge(config);
     Replay replay(options, bridge);
     replay.run(ticks);
