@@ -64,8 +64,8 @@ def build_dir(tmp_path_factory) -> pathlib.Path:
 
 
 def test_the_cpp_unit_tests_pass(build_dir: pathlib.Path) -> None:
-    result = subprocess.run(["ctest", "--test-dir", str(build_dir), "--output-on-failure"], capture_output=True,
-                            text=True, timeout=120)
+    result = subprocess.run(["ctest", "--output-on-failure"], cwd=build_dir, capture_output=True, text=True,
+                            timeout=120)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-2000:]
     assert "100% tests passed" in result.stdout
 

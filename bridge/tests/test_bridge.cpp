@@ -199,6 +199,13 @@ void test_core_refuses_bad_ticks() {
   CHECK(throws_invalid_argument([&] { core.tick(input, &message); }));
   input.command_operator[1] = 0.5;
   CHECK(core.tick(input, &message).sequence == 1);
+  input.utime = 6000;
+  input.estop = true;  // the controller's own e-stop latches like FLAG_ESTOP
+  CHECK(core.tick(input, &message).estop);
+  input.utime = 8000;
+  input.estop = false;
+  const TickOutput out = core.tick(input, &message);
+  CHECK(out.estop && out.command == Command{} && out.status == cheetah_lcm::robot_state_t::STATUS_ESTOP);
 }
 
 }  // namespace
