@@ -37,12 +37,20 @@ FAKE_ROBOT_SUMMARY = "fake robot summary json: "
 LOGGER_RECEIVE_BUFFER_BYTES = 4_194_304
 
 
+def _tool(name: str) -> str | None:
+    """The path of a program on PATH or in /usr/bin, or None."""
+    found = shutil.which(name)
+    if found is None and pathlib.Path("/usr/bin", name).exists():
+        found = str(pathlib.Path("/usr/bin", name))
+    return found
+
+
 def _missing_toolchain() -> str | None:
     """What is missing to build the bridge, or None."""
-    for tool in ("cmake", "lcm-gen"):
-        if shutil.which(tool) is None and not pathlib.Path("/usr/bin", tool).exists():
+    for tool in ("cmake", "ctest", "lcm-gen"):
+        if _tool(tool) is None:
             return tool
-    if shutil.which("c++") is None and shutil.which("g++") is None:
+    if _tool("c++") is None and _tool("g++") is None:
         return "a C++ compiler (g++)"
     if not any((directory / "lcm" / "lcm-cpp.hpp").exists() for directory in LCM_HEADER_DIRS):
         return "the LCM C++ header lcm/lcm-cpp.hpp (liblcm-dev)"
@@ -55,16 +63,16 @@ def build_dir(tmp_path_factory) -> pathlib.Path:
     missing = _missing_toolchain()
     if missing:
         pytest.skip(f"C++ bridge not built: {missing} is not installed; {INSTALL_HINT}")
-    build = tmp_path_factory.mktemp("bridge_build")
-    for argv in (["cmake", "-S", str(REPO_ROOT / "bridge"), "-B", str(build), "-DCMAKE_BUILD_TYPE=Release"],
-                 ["cmake", "--build", str(build), "-j", "2"]):
+    build, cmake = tmp_path_factory.mktemp("bridge_build"), _tool("cmake")
+    for argv in ([cmake, "-S", str(REPO_ROOT / "bridge"), "-B", str(build), "-DCMAKE_BUILD_TYPE=Release"],
+                 [cmake, "--build", str(build), "-j", "2"]):
         result = subprocess.run(argv, capture_output=True, text=True, timeout=BUILD_TIMEOUT_S)
         assert result.returncode == 0, f"{' '.join(argv)} failed:\n{result.stdout[-3000:]}\n{result.stderr[-3000:]}"
     return build
 
 
 def test_the_cpp_unit_tests_pass(build_dir: pathlib.Path) -> None:
-    result = subprocess.run(["ctest", "--output-on-failure"], cwd=build_dir, capture_output=True, text=True,
+    result = subprocess.run([_tool("ctest"), "--output-on-failure"], cwd=build_dir, capture_output=True, text=True,
                             timeout=120)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-2000:]
     assert "100% tests passed" in result.stdout
