@@ -323,13 +323,16 @@ class PythonRobotSide:
         if tick.utime != self.tick_index * CONTROL_DT_US:
             raise ValueError(f"the robot loop's clock is tick * {CONTROL_DT_US} us; got {tick.utime}")
         self.sim.prepare(tick)
-        message = self.loop._tick(self.tick_index, bool(tick.overrun))
+        published = self.loop._tick(self.tick_index, bool(tick.overrun))
+        # the published bytes (an encoded state, or a robot_state_t to encode), decoded again
+        data = published.data if hasattr(published, "data") else published.encode()
+        message = robot_state_t.decode(data)
         self.tick_index += 1
         total, delta = self.sim.executed[-1]
         estop = int(self.loop._estop)
         return " ".join(["tick", str(message.sequence), *map(_number, total), *map(_number, delta),
                          str(message.tape_sequence), str(message.tape_step), str(message.status), str(message.flags),
-                         str(estop), message.encode().hex()])
+                         str(estop), data.hex()])
 
     def counts(self) -> list[str]:
         mux = self.loop.mux
