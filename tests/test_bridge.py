@@ -1,0 +1,321 @@
+"""The C++ Cheetah-Software bridge (bridge/): build, unit tests, same commands as the Python robot, and a
+fake robot the adapter cannot tell from the simulator.
+
+Skipped, with the reason, only when cmake, a C++ compiler or Debian's LCM (liblcm-dev, liblcm-bin)
+is missing: ``.ci/run`` installs them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import pathlib
+import shutil
+import subprocess
+import time
+
+import lcm
+import pytest
+
+from lcm_types import channels, wire
+from lcm_types.cheetah_lcm import command_tape_t, robot_state_t
+from adapter.adapter_stats import parse_summary as parse_adapter_summary
+from common.link_profile import with_receive_buffer
+from common.summary import parse_summary
+from lcm_process_support import (REPO_ROOT, adapter_argv, private_url, process_group, require_multicast, robot_argv,
+                                 timeline_argv)
+from robot_sim.robot_loop_stats import parse_summary as parse_robot_summary
+from test_bridge_events import play_in_python, random_events, scripted_events
+from tools.process_group import wait_for_line
+
+LCM_HEADER_DIRS = (pathlib.Path("/usr/include"), pathlib.Path("/usr/local/include"))
+INSTALL_HINT = "sudo apt-get install -y liblcm-dev liblcm-bin g++ cmake (what .ci/run does)"
+BUILD_TIMEOUT_S = 600.0
+REPLAY_DURATION_S = 2.0
+PROCESS_TIMEOUT_S = 240.0  # generous for a loaded 2-core machine
+FAKE_ROBOT_SUMMARY = "fake robot summary json: "
+LOGGER_RECEIVE_BUFFER_BYTES = 4_194_304
+
+
+def _tool(name: str) -> str | None:
+    """The path of a program on PATH or in /usr/bin, or None."""
+    found = shutil.which(name)
+    if found is None and pathlib.Path("/usr/bin", name).exists():
+        found = str(pathlib.Path("/usr/bin", name))
+    return found
+
+
+def _missing_toolchain() -> str | None:
+    """What is missing to build the bridge, or None."""
+    for tool in ("cmake", "ctest", "lcm-gen"):
+        if _tool(tool) is None:
+            return tool
+    if _tool("c++") is None and _tool("g++") is None:
+        return "a C++ compiler (g++)"
+    if not any((directory / "lcm" / "lcm-cpp.hpp").exists() for directory in LCM_HEADER_DIRS):
+        return "the LCM C++ header lcm/lcm-cpp.hpp (liblcm-dev)"
+    return None
+
+
+@pytest.fixture(scope="module")
+def build_dir(tmp_path_factory) -> pathlib.Path:
+    """The bridge built with cmake in a fresh directory."""
+    missing = _missing_toolchain()
+    if missing:
+        pytest.skip(f"C++ bridge not built: {missing} is not installed; {INSTALL_HINT}")
+    build, cmake = tmp_path_factory.mktemp("bridge_build"), _tool("cmake")
+    for argv in ([cmake, "-S", str(REPO_ROOT / "bridge"), "-B", str(build), "-DCMAKE_BUILD_TYPE=Release"],
+                 [cmake, "--build", str(build), "-j", "2"]):
+        result = subprocess.run(argv, capture_output=True, text=True, timeout=BUILD_TIMEOUT_S)
+        assert result.returncode == 0, f"{' '.join(argv)} failed:\n{result.stdout[-3000:]}\n{result.stderr[-3000:]}"
+    return build
+
+
+def test_the_cpp_unit_tests_pass(build_dir: pathlib.Path) -> None:
+    result = subprocess.run([_tool("ctest"), "--output-on-failure"], cwd=build_dir, capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-2000:]
+    assert "100% tests passed" in result.stdout
+
+
+# ---- the same commands as the Python robot loop ----------------------------------------------
+
+def _play_in_cpp(build_dir: pathlib.Path, text: str) -> list[str]:
+    result = subprocess.run([str(build_dir / "mux_replay"), "-"], input=text, capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stderr[-2000:]
+    return result.stdout.splitlines()
+
+
+def _assert_same_lines(cpp: list[str], python: list[str]) -> None:
+    """Event lines equal one for one (numbers as floats, exactly); count lines equal as sets."""
+    cpp_events = [line for line in cpp if not line.startswith("count ")]
+    python_events = [line for line in python if not line.startswith("count ")]
+    assert len(cpp_events) == len(python_events)
+    for index, (ours, theirs) in enumerate(zip(cpp_events, python_events)):
+        if ours.startswith("tick "):
+            ours_fields, theirs_fields = ours.split(), theirs.split()
+            ours_numbers = [float(value) for value in ours_fields[2:8]]
+            theirs_numbers = [float(value) for value in theirs_fields[2:8]]
+            assert ours_numbers == theirs_numbers, f"event {index}: executed command differs\n{ours}\n{theirs}"
+            assert ours_fields[:2] + ours_fields[8:] == theirs_fields[:2] + theirs_fields[8:], (
+                f"event {index}: tape, status, flags or published state differ\n{ours[:200]}\n{theirs[:200]}")
+        else:
+            assert ours == theirs, f"event {index}: {ours!r} != {theirs!r}"
+    assert sorted(line for line in cpp if line.startswith("count ")) == sorted(
+        line for line in python if line.startswith("count "))
+
+
+def test_scripted_tapes_give_the_same_commands_in_cpp_and_python(build_dir: pathlib.Path) -> None:
+    """Late, expired, duplicate, stale, future, invalid and malformed tapes, fallbacks and an e-stop."""
+    text = scripted_events().text()
+    _assert_same_lines(_play_in_cpp(build_dir, text), play_in_python(text))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_random_tapes_give_the_same_commands_in_cpp_and_python(build_dir: pathlib.Path, seed: int) -> None:
+    text = random_events(seed).text()
+    _assert_same_lines(_play_in_cpp(build_dir, text), play_in_python(text))
+
+
+def test_the_comparison_sees_one_ulp(build_dir: pathlib.Path) -> None:
+    """The comparison can fail: one executed command moved by one ulp in the Python output is caught."""
+    text = scripted_events().text()
+    python = play_in_python(text)
+    index = next(i for i, line in enumerate(python) if line.startswith("tick ") and float(line.split()[3]) != 0.0)
+    fields = python[index].split()
+    fields[3] = repr(math.nextafter(float(fields[3]), math.inf))
+    python[index] = " ".join(fields)
+    with pytest.raises(AssertionError, match="executed command differs"):
+        _assert_same_lines(_play_in_cpp(build_dir, text), python)
+
+
+def test_mux_replay_names_a_bad_line(build_dir: pathlib.Path) -> None:
+    result = subprocess.run([str(build_dir / "mux_replay"), "-"], input="tick 0 0 0 0 1.0\n", capture_output=True,
+                            text=True, timeout=30)
+    assert result.returncode == 1 and "line 1: too few fields" in result.stderr
+
+
+# ---- the fake robot against the adapter -----------------------------------------------------
+
+TIMELINE = """\
+- {t: 0.0, command: [0.0, 0.5, 0.0], flags: [adaptation_enable]}
+- {t: 1.0, command: [0.2, 0.6, 0.0], flags: [adaptation_enable]}
+"""
+
+
+def _logger_argv(url: str, path: pathlib.Path) -> list[str]:
+    logger = "/usr/bin/lcm-logger" if pathlib.Path("/usr/bin/lcm-logger").exists() else "lcm-logger"
+    # the fake robot sends each lockstep period's 10 states back to back: give the logger room
+    return [logger, f"--lcm-url={with_receive_buffer(url, LOGGER_RECEIVE_BUFFER_BYTES)}", "--quiet", "--force",
+            str(path)]
+
+
+def _read_log(path: pathlib.Path) -> tuple[dict[int, bytes], dict[int, command_tape_t]]:
+    """States by sequence (RESENT flag cleared) and the first tape answering each state."""
+    states: dict[int, bytes] = {}
+    tapes: dict[int, command_tape_t] = {}
+    for event in lcm.EventLog(str(path), "r"):
+        if event.channel == channels.ADAPTER_STATE:
+            message, reason = wire.decode_or_none(robot_state_t, event.data)
+            assert message is not None, reason
+            message.flags &= ~robot_state_t.FLAG_RESENT
+            states.setdefault(message.sequence, message.encode())
+        elif event.channel == channels.ADAPTER_TAPE:
+            tape, reason = wire.decode_or_none(command_tape_t, event.data)
+            assert tape is not None, reason
+            tapes.setdefault(tape.answers_sequence, tape)
+    return states, tapes
+
+
+def _run_against_adapter(url: str, robot: list[str], log: pathlib.Path, timeline: pathlib.Path):
+    """Logger, adapter (mpc), operator timeline and a robot; the robot's and the adapter's output."""
+    with process_group() as group:
+        logger = group.start("logger", _logger_argv(url, log))
+        adapter = group.start("adapter", adapter_argv(url, "--sync-operator") + ["--policy", "mpc"])
+        assert wait_for_line(adapter, "waiting for robot states", 120.0), adapter.output[-2000:]
+        group.start("operator", timeline_argv(url, str(timeline)))
+        robot_child = group.start("robot", robot)
+        code = robot_child.wait(PROCESS_TIMEOUT_S)
+        _wait_until_written(log)
+        group.stop_all()
+    assert logger.returncode is not None
+    return code, robot_child.output, adapter.output
+
+
+def _wait_until_written(log: pathlib.Path, settle_s: float = 0.5, timeout_s: float = 20.0) -> None:
+    """Wait until lcm-logger has written what it received (the file stops growing)."""
+    deadline, size = time.monotonic() + timeout_s, -1
+    while time.monotonic() < deadline:
+        time.sleep(settle_s)
+        current = log.stat().st_size if log.exists() else -1
+        if current == size and current > 0:
+            return
+        size = current
+
+
+def _replay_line(state: bytes) -> str:
+    """The fake robot's input for one recorded state: clock, estimate, phases, operator command."""
+    message = robot_state_t.decode(state)
+    assert message.status == robot_state_t.STATUS_OK, f"state {message.sequence}: status {message.status}"
+    numbers = [*message.command_operator, *message.p, *message.vWorld, *message.vBody, *message.rpy,
+               *message.omegaBody, *message.omegaWorld, *message.quat, *message.contact_phase,
+               *message.stance_progress]
+    return " ".join(["tick", str(message.utime), "0", "0", "0", *(repr(float(value)) for value in numbers)])
+
+
+def _tape_fields(tape: command_tape_t) -> tuple:
+    """Everything in a tape but its utime (the adapter's wall clock)."""
+    return (tape.sequence, tape.answers_sequence, tape.answers_utime, tape.step_s, tape.policy, tape.num_steps,
+            [list(row) for row in tape.delta_u])
+
+
+@dataclasses.dataclass(frozen=True)
+class SimulatorRun:
+    """A recorded lockstep simulator run against the mpc adapter, and the replay file made from it."""
+
+    ticks: int
+    states: dict[int, bytes]
+    tapes: dict[int, command_tape_t]
+    robot_summary: dict
+    adapter_summary: dict
+    replay: pathlib.Path
+    timeline: pathlib.Path
+
+
+@pytest.fixture(scope="module")
+def simulator_run(build_dir: pathlib.Path, tmp_path_factory) -> SimulatorRun:
+    """The simulator, in lockstep with the adapter (mpc, synced operator), recorded by lcm-logger."""
+    url, directory = private_url(), tmp_path_factory.mktemp("simulator_run")
+    require_multicast(url)
+    timeline = directory / "timeline.yaml"
+    timeline.write_text(TIMELINE)
+    simulator = robot_argv(url, "lockstep", REPLAY_DURATION_S, "--seed", "3", "--sync-operator")
+    code, robot_output, adapter_output = _run_against_adapter(url, simulator, directory / "sim.lcmlog", timeline)
+    summary, adapter_summary = parse_robot_summary(robot_output), parse_adapter_summary(adapter_output)
+    assert code == 0 and summary is not None and summary["misses"] == 0, robot_output[-3000:]
+    assert adapter_summary is not None, adapter_output[-3000:]
+    states, tapes = _read_log(directory / "sim.lcmlog")
+    ticks = round(REPLAY_DURATION_S / 0.002)
+    assert sorted(states) == list(range(ticks)), "lcm-logger missed simulator states; rerun the test"
+    replay = directory / "replay.txt"
+    replay.write_text("".join(_replay_line(states[sequence]) + "\n" for sequence in range(ticks)))
+    return SimulatorRun(ticks, states, tapes, summary, adapter_summary, replay, timeline)
+
+
+def _run_fake_robot(build_dir: pathlib.Path, run: SimulatorRun, log: pathlib.Path, mode: str):
+    """The fake robot replaying ``run`` against a fresh adapter: its summary and the adapter's."""
+    url = private_url()
+    fake = [str(build_dir / "fake_robot"), "--lcm-url", url, "--replay", str(run.replay), "--mode", mode]
+    code, fake_output, adapter_output = _run_against_adapter(url, fake, log, run.timeline)
+    assert code == 0, fake_output[-3000:]
+    fake_summary, adapter_summary = parse_summary(fake_output, FAKE_ROBOT_SUMMARY), parse_adapter_summary(adapter_output)
+    assert fake_summary is not None and adapter_summary is not None, fake_output[-3000:] + adapter_output[-3000:]
+    assert fake_summary["ticks"] == run.ticks and fake_summary["bad_input"] == {}, fake_summary
+    assert adapter_summary["bad_total"] == 0 and adapter_summary["ticks"] == run.ticks // 10, adapter_summary
+    return fake_summary, adapter_summary
+
+
+def test_the_adapter_cannot_tell_the_fake_robot_from_the_simulator(build_dir: pathlib.Path, simulator_run: SimulatorRun,
+                                                                   tmp_path: pathlib.Path) -> None:
+    """The C++ fake robot replays the simulator run's estimates through the bridge, in lockstep,
+    against a fresh adapter. The adapter answers with the same tapes (all but their wall clock),
+    and the bridge publishes byte for byte the states the simulator published."""
+    run, ticks = simulator_run, simulator_run.ticks
+    fake_summary, fake_adapter = _run_fake_robot(build_dir, run, tmp_path / "fake.lcmlog", "lockstep")
+    assert fake_summary["answered"] == ticks // 10 and fake_summary["misses"] == 0, fake_summary
+    fake_states, fake_tapes = _read_log(tmp_path / "fake.lcmlog")
+
+    assert sorted(fake_states) == list(range(ticks)), "lcm-logger missed fake robot states; rerun the test"
+    differing = [sequence for sequence in range(ticks) if fake_states[sequence] != run.states[sequence]]
+    assert not differing, f"{len(differing)} states differ, first {differing[0]}"
+    assert sorted(fake_tapes) == sorted(run.tapes) == list(range(0, ticks, 10))
+    for sequence, tape in run.tapes.items():
+        assert _tape_fields(fake_tapes[sequence]) == _tape_fields(tape), f"tape answering state {sequence} differs"
+    largest = max(abs(value) for tape in run.tapes.values() for row in tape.delta_u for value in row)
+    assert largest > 0.01, "the adapter only sent zero tapes: the comparison would prove little"
+    assert fake_summary["max_abs_delta_u"] == run.robot_summary["max_abs_delta_u"]
+    for key in ("ticks", "restarts", "out_of_order", "sequence_gaps", "bad_total", "non_finite_tapes"):
+        assert fake_adapter[key] == run.adapter_summary[key], (key, fake_adapter[key], run.adapter_summary[key])
+
+
+def _tapes_by_sequence(path: pathlib.Path) -> dict[int, command_tape_t]:
+    tapes = {}
+    for event in lcm.EventLog(str(path), "r"):
+        if event.channel == channels.ADAPTER_TAPE:
+            tape = command_tape_t.decode(event.data)
+            tapes.setdefault(tape.sequence, tape)
+    return tapes
+
+
+def test_the_fake_robot_in_real_time_plays_the_adapters_tapes_by_robot_time(
+        build_dir: pathlib.Path, simulator_run: SimulatorRun, tmp_path: pathlib.Path) -> None:
+    """Paced like hardware (no waiting for the adapter), the bridge takes tapes off the wire at each
+    tick. Every published state that plays a tape plays the step robot time has reached, and its
+    executed command is u + that step's delta_u exactly."""
+    fake_summary, _ = _run_fake_robot(build_dir, simulator_run, tmp_path / "realtime.lcmlog", "realtime")
+    assert fake_summary["outcomes"].get("accepted", 0) > simulator_run.ticks // 20, fake_summary
+    assert fake_summary["max_abs_delta_u"] > 0.01, fake_summary
+    states, _ = _read_log(tmp_path / "realtime.lcmlog")
+    tapes = _tapes_by_sequence(tmp_path / "realtime.lcmlog")
+    playing = 0
+    for data in states.values():
+        state = robot_state_t.decode(data)
+        assert state.clock_mode == robot_state_t.CLOCK_REAL_TIME and state.status == robot_state_t.STATUS_OK
+        if state.tape_sequence == robot_state_t.NO_TAPE:
+            assert list(state.command_total) == [u + 0.0 for u in state.command_operator]
+            continue
+        playing += 1
+        tape = tapes[state.tape_sequence]
+        assert state.tape_step == (state.utime - tape.answers_utime) // round(tape.step_s * 1e6)
+        expected = [u + du for u, du in zip(state.command_operator, tape.delta_u[state.tape_step])]
+        assert list(state.command_total) == expected, state.sequence
+    assert playing > simulator_run.ticks // 2, f"a tape played in only {playing} of {len(states)} states"
+
+
+def test_the_fake_robot_refuses_a_url_that_leaves_the_host(build_dir: pathlib.Path, tmp_path: pathlib.Path) -> None:
+    replay = tmp_path / "replay.txt"
+    replay.write_text("tick 0 0 0 0" + " 0.0" * 34 + "\n")
+    result = subprocess.run([str(build_dir / "fake_robot"), "--lcm-url", "udpm://239.255.76.67:7667?ttl=1",
+                             "--replay", str(replay)], capture_output=True, text=True, timeout=30)
+    assert result.returncode == 2 and "ttl=0" in result.stderr
