@@ -1,18 +1,28 @@
 """The box of water on the robot's back, as an equivalent mechanical sloshing model.
 
 Water in a rectangular tank of length L (along the excitation) filled to depth h sloshes, in its
-first mode, like a mass m1 on a spring, with the rest of the water moving rigidly with the tank
-(the standard pendulum/spring equivalent of Abramson, NASA SP-106, and Ibrahim, "Liquid
-Sloshing Dynamics", 2005):
+first mode, like a mass m1 on a spring, with the rest of the water moving rigidly with the tank:
+the equivalent spring-mass (or pendulum) model of the first sloshing mode of linear potential-flow
+theory, as given for rectangular tanks in Abramson (ed.), "The Dynamic Behavior of Liquids in
+Moving Containers", NASA SP-106, 1966, and Ibrahim, "Liquid Sloshing Dynamics", Cambridge, 2005:
 
     omega1^2 = (pi g / L) tanh(pi h / L)
     m1 / m_water = 8 tanh(pi h / L) / (pi^3 h / L)
 
 Both are computed from the box dimensions for the x and y directions. The simulation carries one
-sloshing mass on two nested slide joints (x then y); its mass is the mean of the two directions'
-m1 and each joint gets the stiffness that gives that direction's frequency, k = m1 omega1^2, and
-the damping c = 2 zeta m1 omega1. Water in a plain plastic box damps lightly (zeta of a few
-percent); the default 0.03 also covers wall friction of a real container.
+sloshing mass on two nested slide joints (x then y), each with the stiffness k = m1 omega1^2 that
+gives its direction's frequency and the damping c = 2 zeta m1 omega1. One mass cannot carry both
+directions' m1, so it carries the lateral (y) one: the paper's Figure 7 pushes the robot
+sideways. Along x the sloshing mass is then off by the ratio of the two fractions
+(``SloshModel.x_mass_error``); a shallow fill keeps the two close. The mass sits at the still
+water's centroid (the equivalent model's mass sits near it at these depths; the height is not
+modelled further).
+
+Damping: water in a smooth tank without baffles damps its first mode lightly; the viscous
+dissipation happens in the Stokes boundary layers of thickness delta = sqrt(2 nu / omega) on the
+walls and bottom, so the damping ratio is of the order of delta over the tank's depth and
+half-width, a fraction of a percent to about a percent for tanks of a few tens of centimetres
+(the damping chapters of both references). ``stokes_layer_m`` gives delta for a box.
 """
 
 from __future__ import annotations
@@ -23,7 +33,7 @@ from dataclasses import dataclass
 from robot_sim.constants import GRAVITY_MPS2
 
 WATER_DENSITY_KG_M3 = 1000.0
-LITRE_M3 = 1e-3
+WATER_KINEMATIC_VISCOSITY_M2PS = 1.0e-6  # at 20 degrees C
 
 
 @dataclass(frozen=True)
@@ -31,12 +41,25 @@ class WaterBoxConfig:
     """Box of water strapped on the trunk's top plate."""
 
     enabled: bool = False
-    inner_length_m: float = 0.22  # along body x
-    inner_width_m: float = 0.15  # along body y
-    fill_depth_m: float = 0.06
-    wall_height_m: float = 0.10
-    container_mass_kg: float = 0.3
-    damping_ratio: float = 0.03  # of the first sloshing mode
+    inner_length_m: float = 0.24  # along body x
+    inner_width_m: float = 0.13  # along body y
+    fill_depth_m: float = 0.085
+    wall_height_m: float = 0.11
+    container_mass_kg: float = 0.3  # 2 mm polypropylene walls and bottom (0.2 kg), lid and straps
+    damping_ratio: float = 0.005  # of the first sloshing mode, both directions
+
+    def __post_init__(self):
+        sizes = {"inner_length_m": self.inner_length_m, "inner_width_m": self.inner_width_m,
+                 "fill_depth_m": self.fill_depth_m, "wall_height_m": self.wall_height_m}
+        bad = {name: value for name, value in sizes.items() if not value > 0}
+        if bad:
+            raise ValueError(f"water box sizes must be positive, got {bad}")
+        if self.fill_depth_m > self.wall_height_m:
+            raise ValueError(f"water box fill_depth_m {self.fill_depth_m} m is above its wall_height_m "
+                             f"{self.wall_height_m} m: lower the fill or raise the walls")
+        if self.container_mass_kg < 0 or not 0 <= self.damping_ratio < 1:
+            raise ValueError(f"water box container_mass_kg {self.container_mass_kg} must be >= 0 and "
+                             f"damping_ratio {self.damping_ratio} in [0, 1)")
 
 
 @dataclass(frozen=True)
@@ -70,19 +93,34 @@ class SloshModel:
     mode_x: SloshMode
     mode_y: SloshMode
 
+    @property
+    def x_mass_error(self) -> float:
+        """Simulated over theoretical sloshing mass along x (the simulated mass is the lateral one)."""
+        return self.mode_y.mass_fraction / self.mode_x.mass_fraction
+
 
 def slosh_model(config: WaterBoxConfig) -> SloshModel:
     """Spring-mass-damper numbers for the box in ``config``."""
     water = WATER_DENSITY_KG_M3 * config.inner_length_m * config.inner_width_m * config.fill_depth_m
     mode_x = slosh_mode(config.inner_length_m, config.fill_depth_m)
     mode_y = slosh_mode(config.inner_width_m, config.fill_depth_m)
-    slosh_mass = water * 0.5 * (mode_x.mass_fraction + mode_y.mass_fraction)
+    slosh_mass = water * mode_y.mass_fraction  # the lateral mode's: see the module docstring
     wx, wy = (2 * math.pi * m.frequency_hz for m in (mode_x, mode_y))
     zeta = config.damping_ratio
     return SloshModel(
         water, slosh_mass, slosh_mass * wx**2, slosh_mass * wy**2,
         2 * zeta * slosh_mass * wx, 2 * zeta * slosh_mass * wy, mode_x, mode_y,
     )
+
+
+def stokes_layer_m(frequency_hz: float) -> float:
+    """Thickness sqrt(2 nu / omega) of the oscillating viscous boundary layer of water at ``frequency_hz``."""
+    return math.sqrt(2 * WATER_KINEMATIC_VISCOSITY_M2PS / (2 * math.pi * frequency_hz))
+
+
+def payload_mass_kg(config: WaterBoxConfig) -> float:
+    """Water plus container."""
+    return slosh_model(config).water_mass_kg + config.container_mass_kg
 
 
 def water_box_mjcf(config: WaterBoxConfig, trunk_top_z_m: float) -> str:
@@ -114,3 +152,16 @@ def _box_inertia(mass: float, half_x: float, half_y: float, half_z: float) -> st
     iyy = mass * (half_x**2 + half_z**2) / 3
     izz = mass * (half_x**2 + half_y**2) / 3
     return f"{ixx:.6g} {iyy:.6g} {izz:.6g}"
+
+
+def box_alone_mjcf(config: WaterBoxConfig) -> str:
+    """A model of the box alone, fixed to the world, without gravity: free sloshing of the equivalent model."""
+    return f"""<mujoco model="water_box_alone">
+  <option timestep="0.001" integrator="implicitfast" gravity="0 0 0"/>
+  <default>
+    <geom contype="0" conaffinity="0"/>
+    <default class="visual"><geom contype="0" conaffinity="0" group="1" density="0"/></default>
+  </default>
+  <worldbody>{water_box_mjcf(config, 0.0)}
+  </worldbody>
+</mujoco>"""

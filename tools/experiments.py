@@ -25,7 +25,6 @@ from adapter.policy import OperatorSwitches, make_policy
 from robot_sim.scenario import load_scenario
 from robot_sim.batch import SimulationCache
 from tools import parallel
-from common.timing import ADAPTER_PERIOD_S
 from tools.closed_loop import CommandSchedule, constant_command, run_closed_loop
 
 RESULTS = pathlib.Path("results")
@@ -69,19 +68,6 @@ class GravitySchedule:
         """The command and switches at time t."""
         return np.array([0.0, 1.0, 0.0]), OperatorSwitches(adaptation_enable=t >= 20.0, mlp_finetune=t >= 10.0,
                                                            dmdc_finetune=t >= 20.0)
-
-
-@dataclass(frozen=True)
-class LateralPulses:
-    """Figure 7: a forward command with a 0.5 s lateral pulse at each kick time."""
-
-    forward_mps: float
-    pulse: tuple[float, float, float] = (0.0, 0.0, 0.4)
-
-    def __call__(self, t: float) -> tuple[np.ndarray, OperatorSwitches]:
-        """The command and switches at time t."""
-        in_pulse = any(k <= t < k + 0.5 for k in KICK_TIMES_S)
-        return np.array([0.0, self.forward_mps, 0.0]) + (np.array(self.pulse) if in_pulse else 0.0), OperatorSwitches()
 
 
 def run_experiment(run: ExperimentRun, simulations: SimulationCache | None = None) -> tuple[dict, bool]:
@@ -168,38 +154,11 @@ def gravity(seed: int = 0, workers: int | None = None, ray_address: str | None =
     return result
 
 
-WATER_CONDITIONS = {"standing": 0.0, "forward_0.8": 0.8}  # forward command, m/s
-
-
 def water(seed: int = 0, policy: str = "mpc", workers: int | None = None, ray_address: str | None = None) -> dict:
-    """Figure 7: box of water; sudden lateral command pulses at rest and at 0.8 m/s forward."""
-    cases = [(name, label) for name in WATER_CONDITIONS for label in WITHOUT_AND_WITH]
-    runs = [ExperimentRun(_policy_for(label, policy), LateralPulses(WATER_CONDITIONS[name]),
-                          24.0, seed, "config/scenarios/water_box.yaml") for name, label in cases]
-    outputs = dict(zip(cases, parallel.run_jobs(run_experiment_batch, runs, workers, ray_address)))
-    results, curves = {}, {}
-    for name in WATER_CONDITIONS:
-        row = {}
-        for label in WITHOUT_AND_WITH:
-            arrays, fell = outputs[(name, label)]
-            error = _moving_average(np.abs(arrays["true_vy"] - arrays["u_vy"]), 0.5)
-            settled = np.array([error[(arrays["time_s"] >= k + 0.5) & (arrays["time_s"] < k + 3.0)].mean()
-                                for k in KICK_TIMES_S])
-            row[label] = {"fell": fell, "mean_error_after_pulse": settled.tolist(), "mean": float(settled.mean())}
-            curves[(name, label)] = (arrays["time_s"], error)
-        row["reduction_of_mean_error"] = 1.0 - row["with"]["mean"] / row["without"]["mean"]
-        results[name] = row
-    _plot_grid(curves, ["standing", "forward_0.8"], "|v_y - u_y|, 0.5 s mean (m/s)",
-               "Box of water: without (top) and with (bottom) adaptation", RESULTS / "water.png")
-    return results
+    """Figure 7: box of water, lateral command pulses standing and at 0.8 m/s (tools/figure7.py, one seed)."""
+    from tools import figure7  # figure7 builds on this module's runs
 
-
-def _moving_average(values: np.ndarray, window_s: float) -> np.ndarray:
-    """Trailing moving average over ``window_s`` of a 50 Hz signal."""
-    width = max(1, int(round(window_s / ADAPTER_PERIOD_S)))
-    cumulative = np.concatenate([[0.0], np.cumsum(values)])
-    counts = np.minimum(np.arange(1, len(values) + 1), width)
-    return (cumulative[1:] - cumulative[np.maximum(np.arange(1, len(values) + 1) - width, 0)]) / counts
+    return figure7.run([seed], policy, workers=workers, ray_address=ray_address)
 
 
 def _plot_grid(curves: dict, columns: list[str], ylabel: str, title: str, path: pathlib.Path) -> None:

@@ -1,0 +1,62 @@
+"""Figure 7's sway numbers on a synthetic lateral error with a known decay, and its claims."""
+
+import math
+
+import numpy as np
+import pytest
+
+from common.timing import ADAPTER_PERIOD_S
+from tools import figure7
+
+FREQUENCY_HZ = 2.4
+AMPLITUDE_MPS = 0.04
+DECAY_S = 1.5
+
+
+def synthetic_error(amplitude: float = AMPLITUDE_MPS) -> tuple[np.ndarray, np.ndarray]:
+    """A decaying sway at FREQUENCY_HZ after each pulse's end, nothing else."""
+    t = np.arange(0.0, figure7.DURATION_S, ADAPTER_PERIOD_S)
+    error = np.zeros_like(t)
+    for start in figure7.PULSE_TIMES_S:
+        after = t - (start + figure7.PULSE_WIDTH_S)
+        ring = (after >= 0) & (t < start + 5.0)
+        error[ring] += amplitude * np.exp(-after[ring] / DECAY_S) * np.sin(2 * np.pi * FREQUENCY_HZ * after[ring])
+    return t, error
+
+
+def test_sway_decay_and_duration_of_a_known_decaying_oscillation():
+    t, error = synthetic_error()
+    threshold = 0.005
+    pulses = figure7.pulse_sway(t, figure7.sway_envelope(t, error, FREQUENCY_HZ), threshold)
+    assert len(pulses) == len(figure7.PULSE_TIMES_S)
+    expected_sway = DECAY_S * math.log(AMPLITUDE_MPS / threshold)  # 3.1 s
+    expected_amplitude = np.mean(AMPLITUDE_MPS * np.exp(-np.linspace(*figure7.AMPLITUDE_WINDOW_S, 100) / DECAY_S))
+    for pulse in pulses[:3]:
+        assert pulse["decay_time_constant_s"] == pytest.approx(DECAY_S, rel=0.15)
+        assert pulse["sway_s"] == pytest.approx(expected_sway, abs=0.25)
+        assert pulse["amplitude_mps"] == pytest.approx(expected_amplitude, rel=0.15)
+        assert not pulse["censored"]
+
+
+def test_claims_follow_the_numbers():
+    t, error = synthetic_error()
+    quiet_t, small = synthetic_error(amplitude=AMPLITUDE_MPS / 4)
+    base = {"time_s": t, "true_vy": error, "u_vy": np.zeros_like(t)}
+    adapted = {"time_s": quiet_t, "true_vy": small, "u_vy": np.zeros_like(t)}
+    scores = {label: [{"seed": 0, "fell": False, **figure7.score_run(arrays, FREQUENCY_HZ, 0.005)}]
+              for label, arrays in (("without", base), ("with", adapted))}
+    conditions = {"standing": {label: figure7._summary(scores[label], 0) for label in scores}}
+    by_name = {c["name"]: c for c in figure7._claims(conditions)}
+    sway = by_name["standing: sway lasts at least 2 s after a lateral pulse without adaptation"]
+    assert sway["holds"] and sway["ours"] > 2.0
+    ratio = by_name["standing: sway amplitude lower with adaptation"]
+    assert ratio["holds"] and ratio["ours"] == pytest.approx(0.25, rel=0.1)
+
+
+def test_a_pulse_does_not_leak_into_the_sway_before_it():
+    t = np.arange(0.0, figure7.DURATION_S, ADAPTER_PERIOD_S)
+    in_pulse = np.any([(t >= k) & (t < k + figure7.PULSE_WIDTH_S) for k in figure7.PULSE_TIMES_S], axis=0)
+    error = np.where(in_pulse, -0.3, 0.0)  # the robot lags the pulse, and nothing sways after it
+    pulses = figure7.pulse_sway(t, figure7.sway_envelope(t, error, FREQUENCY_HZ), 0.005)
+    assert [p["sway_s"] for p in pulses] == [figure7.RETURN_S] * len(pulses)
+    assert max(p["amplitude_mps"] for p in pulses) < 1e-6
