@@ -127,7 +127,13 @@ def _one_pulse(t: np.ndarray, envelope: np.ndarray, threshold: float, end: float
     return {"amplitude_mps": float(values[fit].mean()),
             "sway_s": float(times[above[-1]]) if above.size else RETURN_S,
             "censored": bool(above.size and above[-1] == len(values) - 1),
-            "decay_time_constant_s": float(-1.0 / slope) if slope < 0 else float("inf")}
+            "decay_time_constant_s": float(-1.0 / slope) if slope < 0 else None}  # None: no decay
+
+
+def _median_or_none(values: list) -> float | None:
+    """Median of the values that are not None; None when there are none."""
+    known = [v for v in values if v is not None]
+    return float(np.median(known)) if known else None
 
 
 def score_run(arrays: dict, frequency_hz: float, threshold: float) -> dict:
@@ -142,7 +148,7 @@ def score_run(arrays: dict, frequency_hz: float, threshold: float) -> dict:
         "pulses": pulses,
         "amplitude_mps": float(np.mean([p["amplitude_mps"] for p in pulses])),
         "sway_s": float(np.mean([p["sway_s"] for p in pulses])),
-        "decay_time_constant_s": float(np.median([p["decay_time_constant_s"] for p in pulses])),
+        "decay_time_constant_s": _median_or_none([p["decay_time_constant_s"] for p in pulses]),
         "censored_pulses": int(sum(p["censored"] for p in pulses)),
         "mean_error_after_pulse": float(np.mean(paper_curve)),
     }
@@ -162,7 +168,7 @@ def _summary(scores: list[dict], falls: int) -> dict:
     walked = [s for s in scores if not s["fell"]]
     summary = {"falls": falls, "runs": len(scores)}
     for key in ("amplitude_mps", "sway_s", "decay_time_constant_s", "mean_error_after_pulse"):
-        values = [s[key] for s in walked if np.isfinite(s[key])]
+        values = [s[key] for s in walked if s[key] is not None]
         summary[key] = over_seeds(values) if values else None
     return summary
 
@@ -180,8 +186,8 @@ def _claims(conditions: dict) -> list[dict]:
             f"{name}: sway lasts at least {CLAIM_SWAY_S:g} s after a lateral pulse without adaptation",
             "robot swayed back and forth after the perturbation (Fig. 7 a-c)", sway, sway >= CLAIM_SWAY_S,
             f"mean over seeds and pulses of the time the sway envelope stays above {THRESHOLD_OVER_FLOOR:g}x "
-            f"the undisturbed trot's (at least {THRESHOLD_MIN_MPS * 1000:g} mm/s); "
-            f"{without['falls']} of {without['runs']} runs fell"))
+            f"the undisturbed trot's (at least {THRESHOLD_MIN_MPS * 1000:g} mm/s; {RETURN_S:g} s: below it once "
+            f"the robot is back at the command); {without['falls']} of {without['runs']} runs fell"))
         ours = with_["amplitude_mps"]["mean"] / without["amplitude_mps"]["mean"]
         claims.append(claim(
             f"{name}: sway amplitude lower with adaptation", "oscillations smaller with adaptation (Fig. 7 d-f)",

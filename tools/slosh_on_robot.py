@@ -64,8 +64,9 @@ def water_decay(scenario_path: str, seed: int = 0, lateral_mps: float = PULSE_VY
     omega = 2 * math.pi * frequency
     peak = float(envelope[after >= 0].max())
     total_mass = float(np.sum(sim.plant.model.body_mass))
-    return {"slosh_y_hz": frequency, "decay_alone_s": 1.0 / (box.damping_ratio * omega) if box.damping_ratio else math.inf,
-            "decay_on_robot_s": float(-1.0 / slope) if slope < 0 else math.inf,
+    return {"slosh_y_hz": frequency,  # decay times: None when there is no decay
+            "decay_alone_s": 1.0 / (box.damping_ratio * omega) if box.damping_ratio else None,
+            "decay_on_robot_s": float(-1.0 / slope) if slope < 0 else None,
             "effective_damping_ratio_on_robot": float(-slope / omega),
             "peak_displacement_m": peak, "momentum_bound_sway_mps": model.slosh_mass_kg * omega * peak / total_mass}
 
