@@ -144,6 +144,9 @@ TIMELINE = """\
 """
 
 
+LOGGER_ATTEMPTS = 3
+
+
 def _logger_argv(url: str, path: pathlib.Path) -> list[str]:
     logger = "/usr/bin/lcm-logger" if pathlib.Path("/usr/bin/lcm-logger").exists() else "lcm-logger"
     # the fake robot sends each lockstep period's 10 states back to back: give the logger room
@@ -231,13 +234,16 @@ def simulator_run(build_dir: pathlib.Path, tmp_path_factory) -> SimulatorRun:
     timeline = directory / "timeline.yaml"
     timeline.write_text(TIMELINE)
     simulator = robot_argv(url, "lockstep", REPLAY_DURATION_S, "--seed", "3", "--sync-operator")
-    code, robot_output, adapter_output = _run_against_adapter(url, simulator, directory / "sim.lcmlog", timeline)
-    summary, adapter_summary = parse_robot_summary(robot_output), parse_adapter_summary(adapter_output)
-    assert code == 0 and summary is not None and summary["misses"] == 0, robot_output[-3000:]
-    assert adapter_summary is not None, adapter_output[-3000:]
-    states, tapes = _read_log(directory / "sim.lcmlog")
     ticks = round(REPLAY_DURATION_S / 0.002)
-    assert sorted(states) == list(range(ticks)), "lcm-logger missed simulator states; rerun the test"
+    for _ in range(LOGGER_ATTEMPTS):  # the logger is a UDP observer: on a loaded host it may drop
+        code, robot_output, adapter_output = _run_against_adapter(url, simulator, directory / "sim.lcmlog", timeline)
+        summary, adapter_summary = parse_robot_summary(robot_output), parse_adapter_summary(adapter_output)
+        assert code == 0 and summary is not None and summary["misses"] == 0, robot_output[-3000:]
+        assert adapter_summary is not None, adapter_output[-3000:]
+        states, tapes = _read_log(directory / "sim.lcmlog")
+        if sorted(states) == list(range(ticks)):
+            break
+    assert sorted(states) == list(range(ticks)), f"lcm-logger missed simulator states in {LOGGER_ATTEMPTS} runs"
     replay = directory / "replay.txt"
     replay.write_text("".join(_replay_line(states[sequence]) + "\n" for sequence in range(ticks)))
     return SimulatorRun(ticks, states, tapes, summary, adapter_summary, replay, timeline)
@@ -262,11 +268,13 @@ def test_the_adapter_cannot_tell_the_fake_robot_from_the_simulator(build_dir: pa
     against a fresh adapter. The adapter answers with the same tapes (all but their wall clock),
     and the bridge publishes byte for byte the states the simulator published."""
     run, ticks = simulator_run, simulator_run.ticks
-    fake_summary, fake_adapter = _run_fake_robot(build_dir, run, tmp_path / "fake.lcmlog", "lockstep")
-    assert fake_summary["answered"] == ticks // 10 and fake_summary["misses"] == 0, fake_summary
-    fake_states, fake_tapes = _read_log(tmp_path / "fake.lcmlog")
-
-    assert sorted(fake_states) == list(range(ticks)), "lcm-logger missed fake robot states; rerun the test"
+    for _ in range(LOGGER_ATTEMPTS):  # as in the simulator run: retried only when the logger dropped
+        fake_summary, fake_adapter = _run_fake_robot(build_dir, run, tmp_path / "fake.lcmlog", "lockstep")
+        assert fake_summary["answered"] == ticks // 10 and fake_summary["misses"] == 0, fake_summary
+        fake_states, fake_tapes = _read_log(tmp_path / "fake.lcmlog")
+        if sorted(fake_states) == list(range(ticks)):
+            break
+    assert sorted(fake_states) == list(range(ticks)), f"lcm-logger missed fake robot states in {LOGGER_ATTEMPTS} runs"
     differing = [sequence for sequence in range(ticks) if fake_states[sequence] != run.states[sequence]]
     assert not differing, f"{len(differing)} states differ, first {differing[0]}"
     assert sorted(fake_tapes) == sorted(run.tapes) == list(range(0, ticks, 10))
