@@ -27,7 +27,7 @@ from adapter.delay_embedding import DelayEmbedding
 from adapter.dmdc import load_dmdc, rls_initial_covariance, split_stacked_weights
 from adapter.dmdc_mpc import MpcConfig, MpcStatus, build_dmdc_mpc
 from adapter.harm_guard import GuardDecision, GuardReason, HarmGuard, HarmGuardConfig
-from adapter.mlp_finetune import FinetuneConfig, FinetunedSteadyStateEstimator
+from adapter.mlp_finetune import FinetuneConfig, FinetunedSteadyStateEstimator, SteadyCommandGate
 from adapter.mlp_windows import HistoryWindow
 from adapter.policy import (COMMAND_SIZE, AdapterMode, FilterFigures, Observation, PolicyOutput, PolicyStatus,
                             StatusFlag, TapeSource)
@@ -77,6 +77,7 @@ class FrameworkPolicy:
         network, meta = load_mlp(config.mlp_model)
         self.history_steps = network.config.history_steps
         self.mlp = FinetunedSteadyStateEstimator(MlpNumpy(network), config.mlp_filter)
+        self.steady_command = SteadyCommandGate(config.mlp_filter.settle_s)
         self.needs_dmdc = config.use_mpc or config.dmdc_finetune or config.follow_switches
         self.dmdc_model = load_dmdc(config.dmdc_model) if self.needs_dmdc else None
         n_delays = self._check_dmdc() if self.needs_dmdc else DEFAULT_DELAYS
@@ -105,6 +106,7 @@ class FrameworkPolicy:
     def reset(self) -> None:
         """Forget the run: histories, filters back to the shipped models."""
         self.mlp.filter.reset()
+        self.steady_command.reset()
         if self.needs_dmdc:
             self.dmdc_filter.reset()
             self.mpc.set_model(self.dmdc_model.A, self.dmdc_model.B)
@@ -135,7 +137,8 @@ class FrameworkPolicy:
         fault = self.safety.check({"error": error})
         if fault is not None:
             return self._freeze(fault)
-        flags = self._learn(observation, estimate, error, mlp_on, dmdc_on, learning=not (use_mpc and not self.guard.engaged))
+        flags = self._learn(observation, rows, estimate, error, mlp_on, dmdc_on,
+                            learning=not (use_mpc and not self.guard.engaged))
         tape, source, solve_ms = np.zeros((self.config.mpc.horizon_steps, COMMAND_SIZE)), TapeSource.ZERO, 0.0
         reason = self.frozen_reason
         if use_mpc and self.embedding.ready:
@@ -160,8 +163,8 @@ class FrameworkPolicy:
                               dmdc_gain, self._filter_figures(), reason)
         return PolicyOutput(tape, status, source)
 
-    def _learn(self, observation: Observation, estimate, error: np.ndarray, mlp_on: bool, dmdc_on: bool,
-               learning: bool) -> StatusFlag:
+    def _learn(self, observation: Observation, rows: np.ndarray, estimate, error: np.ndarray, mlp_on: bool,
+               dmdc_on: bool, learning: bool) -> StatusFlag:
         """Push the error into the embedding and run the finetuning that is on; return its flags."""
         history = observation.history
         # du that drove z_{t-1} -> z_t: the commands executed over the last adapter period; the state
@@ -171,8 +174,10 @@ class FrameworkPolicy:
         z = self.embedding.push(error)
         learning = learning and not self.frozen_reason
         flags = StatusFlag.NONE if learning else StatusFlag.LEARNING_FROZEN
+        steady = self.steady_command.steady(observation.time_s, observation.command_operator)
         if mlp_on and learning:
-            self.mlp.update(estimate, observation.velocity)
+            if steady:
+                self.mlp.update(self._regressor_estimate(history, rows, estimate), observation.velocity)
             flags |= StatusFlag.MLP_FINETUNE_ON
         if dmdc_on and self.embedding.ready and self.previous_z is not None and learning:
             if self.dmdc_filter.update(np.concatenate([self.previous_z, applied]), z):
@@ -181,6 +186,13 @@ class FrameworkPolicy:
             flags |= StatusFlag.DMDC_FINETUNE_ON
         self.previous_z = z if self.embedding.ready else None
         return flags
+
+    def _regressor_estimate(self, history, rows: np.ndarray, estimate):
+        """The MLP pass the update pairs with v: on the executed command u + du (default) or the operator's u."""
+        if self.config.mlp_filter.regressor == "operator":
+            return estimate
+        executed = history.command_total[rows]
+        return self.mlp.estimate(np.concatenate([executed.ravel(), history.contact_phase[rows].ravel()]))
 
     def _apply_guard(self, decision: GuardDecision, tape: np.ndarray, source: TapeSource,
                      flags: StatusFlag) -> tuple[np.ndarray, TapeSource, StatusFlag]:

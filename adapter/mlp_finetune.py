@@ -14,6 +14,19 @@ The bias feature (on by default) lets the filter learn a constant offset such as
 the steady-state speed; psi alone (16 LayerNorm outputs) cannot represent a constant exactly.
 Pairing: ``phi`` from the observation ``o_{t-H:t}`` with ``v_t``, the estimate at the same tick (the
 quantity the MLP was trained to predict).
+
+Identification outside the adapter's own loop (``regressor``). The MLP estimates the base
+controller's steady-state response to a command. Online, the robot executes ``u + du``, so ``v_t``
+already contains the DMDc-MPC's response to its own offset. Pairing it with features of the
+operator's ``u`` (``regressor: operator``, the first implementation) teaches the MLP that ``u`` gives
+``v(u + du)``: the estimate moves towards whatever the MPC produced, the MPC then regulates towards
+the moved estimate, and the pair has a neutral direction along which it drifts. A transient learnt
+once (the start-up acceleration) then stays: 0.92 m/s against 1 m/s commanded, with du at -0.05,
+after 20 s undisturbed. With ``regressor: executed`` (default) the update's features come from the
+command the robot actually executed, ``u + du``, so the learnt map is the base controller's own
+response, whatever the MPC plays; the estimate fed to the MPC is still computed from ``u``. And
+updates wait until the operator's command has been steady for ``settle_s`` (the offline data drop
+each episode's first seconds for the same reason: the MLP models steady state, not transients).
 """
 
 from __future__ import annotations
@@ -27,10 +40,13 @@ from adapter.rls import RecursiveLeastSquares, RlsConfig
 from adapter.steady_state_mlp import OUTPUT_DIM, MlpNumpy
 
 FinetuneForm = Literal["correction", "replace"]
+FinetuneRegressor = Literal["executed", "operator"]
 BIAS_FEATURE = 1.0  # constant appended to psi when use_bias_feature is on
 PAPER_INITIAL_VARIANCE = 100.0  # P0_MLP = 100 I (paper 3.4.2)
 PAPER_MLP_PROCESS_NOISE = 1e-3  # R1_MLP = 1e-3 I (paper 3.4.3)
 PAPER_MLP_MEASUREMENT_NOISE = 1e3  # R2_MLP = 1e3 (m/s)^2 (paper 3.4.3)
+DEFAULT_SETTLE_S = 1.0  # s after an operator command change before updates resume
+COMMAND_CHANGE_TOLERANCE = 0.01  # rad/s, m/s: a command component moving more than this is a change
 
 
 @dataclass(frozen=True)
@@ -44,6 +60,14 @@ class FinetuneConfig:
     measurement_noise: float = PAPER_MLP_MEASUREMENT_NOISE  # R2, (m/s)^2
     max_covariance_trace: float | None = None  # None: the RLS default cap (a multiple of trace(P0))
     frozen: bool = False  # start with updates off
+    regressor: FinetuneRegressor = "executed"  # command history of the update's features (module docstring)
+    settle_s: float = DEFAULT_SETTLE_S  # s of a steady operator command before updates run (0: always)
+
+    def __post_init__(self) -> None:
+        if self.regressor not in ("executed", "operator"):
+            raise ValueError(f"unknown finetune regressor '{self.regressor}', use 'executed' or 'operator'")
+        if self.settle_s < 0.0:
+            raise ValueError(f"settle_s must not be negative, got {self.settle_s}")
 
     def rls_config(self) -> RlsConfig:
         """The recursive least-squares settings of this finetuner."""
@@ -105,3 +129,23 @@ class FinetunedSteadyStateEstimator:
         if self.config.form == "correction":
             target = velocity_measured - estimate.pretrained_velocity
         return self.filter.update(estimate.features, target)
+
+
+class SteadyCommandGate:
+    """Says whether the operator's command has been steady for ``settle_s`` (finetuning on steady state only)."""
+
+    def __init__(self, settle_s: float, tolerance: float = COMMAND_CHANGE_TOLERANCE) -> None:
+        self.settle_s = settle_s
+        self.tolerance = tolerance
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the command: the next one starts a new settling period."""
+        self._command: np.ndarray | None = None
+        self._since_s = 0.0
+
+    def steady(self, time_s: float, command: np.ndarray) -> bool:
+        """Record the command at ``time_s``; True once it has stayed within tolerance for ``settle_s``."""
+        if self._command is None or np.any(np.abs(command - self._command) > self.tolerance):
+            self._command, self._since_s = np.array(command, dtype=float), time_s
+        return time_s - self._since_s >= self.settle_s

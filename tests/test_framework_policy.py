@@ -10,6 +10,7 @@ from adapter.artifact_io import ArtifactFileError
 from adapter.dmdc import DmdcModel, save_dmdc
 from adapter.framework_policy import FrameworkConfig, FrameworkPolicy
 from adapter.harm_guard import HarmGuardConfig
+from adapter.mlp_finetune import FinetuneConfig, FinetunedSteadyStateEstimator, SteadyCommandGate
 from adapter.policy import AdapterMode, Observation, OperatorSwitches, StateHistory, StatusFlag, make_policy
 from adapter.steady_state_mlp import MlpConfig, SteadyStateMlp, save_mlp
 
@@ -90,7 +91,7 @@ def test_nan_state_zeroes_the_tape_and_freezes_learning(models):
 
 
 def test_switches_turn_finetuning_and_mpc_on_during_a_run(models):
-    policy = _policy(models, follow_switches=True)
+    policy = _policy(models, follow_switches=True, mlp_filter=FinetuneConfig(settle_s=0.0))  # learn at once
     off = OperatorSwitches()
     for k in range(12):
         output = policy.act(_observation(1.0 + 0.02 * k, [0.0, 0.8, 0.0], off))
@@ -192,3 +193,54 @@ def test_out_of_range_state_zeroes_the_tape_and_freezes_learning(models):
     for k in range(12):
         policy.act(_observation(1.32 + 0.02 * k, [0.0, 0.9, 0.0]))
     assert np.array_equal(policy.dmdc_filter.weights, weights)
+
+
+def _observation_executing(t: float, velocity, offset, command=(0.0, 1.0, 0.0)) -> Observation:
+    """An observation whose robot executes ``command + offset`` (a tape playing) for the whole history."""
+    command, executed = np.asarray(command, float), np.asarray(command, float) + np.asarray(offset, float)
+    times = t - np.arange(HISTORY)[::-1] * 0.002
+    phases = (times[:, None] / 0.26 + np.array([0.25, 0.75, 0.75, 0.25])) % 1.0
+    history = StateHistory(times, np.tile(command, (HISTORY, 1)), np.tile(executed, (HISTORY, 1)), phases,
+                           np.tile(velocity, (HISTORY, 1)))
+    return Observation(t, int(t * 500), command, executed, phases[-1], np.asarray(velocity, float), np.zeros(3),
+                       OperatorSwitches(), True, history)
+
+
+@pytest.mark.parametrize("regressor", ["executed", "operator"])
+def test_mlp_update_pairs_v_with_the_configured_command_history(models, regressor):
+    filter_config = FinetuneConfig(regressor=regressor, settle_s=0.0)
+    policy = _policy(models, use_mpc=False, mlp_finetune=True, mlp_filter=filter_config)
+    reference = FinetunedSteadyStateEstimator(policy.mlp.network, filter_config)
+    velocity, offset = np.array([0.0, 0.8, 0.1]), np.array([0.0, 0.3, 0.0])
+    for k in range(5):
+        observation = _observation_executing(1.0 + 0.02 * k, velocity, offset)
+        policy.act(observation)
+        rows = slice(-1 - 5 * policy.history_steps, None, 5)  # the MLP's 100 Hz samples of the 500 Hz history
+        commands = observation.history.command_total if regressor == "executed" else observation.history.command_operator
+        regressor_input = np.concatenate([commands[rows].ravel(), observation.history.contact_phase[rows].ravel()])
+        reference.update(reference.estimate(regressor_input), velocity)
+    assert np.allclose(policy.mlp.filter.weights, reference.filter.weights, atol=1e-12)
+
+
+def test_mlp_updates_wait_until_the_operator_command_has_settled(models):
+    policy = _policy(models, use_mpc=False, mlp_finetune=True, mlp_filter=FinetuneConfig(settle_s=0.5))
+    times = 1.0 + 0.02 * np.arange(40)  # 0.8 s at 50 Hz
+    for t in times:
+        policy.act(_observation(t, [0.0, 0.9, 0.0]))
+    assert policy.mlp.filter.num_updates == np.sum(times - times[0] >= 0.5 - 1e-9)
+
+
+def test_steady_command_gate_restarts_on_a_command_change():
+    gate = SteadyCommandGate(settle_s=1.0)
+    assert not gate.steady(0.0, np.array([0.0, 1.0, 0.0]))
+    assert gate.steady(1.0, np.array([0.0, 1.005, 0.0]))  # within the tolerance: the same command
+    assert not gate.steady(1.2, np.array([0.0, 0.5, 0.0]))
+    assert not gate.steady(2.1, np.array([0.0, 0.5, 0.0]))
+    assert gate.steady(2.2, np.array([0.0, 0.5, 0.0]))
+
+
+def test_finetune_config_rejects_an_unknown_regressor_and_a_negative_settling_time():
+    with pytest.raises(ValueError, match="regressor 'measured'"):
+        FinetuneConfig(regressor="measured")
+    with pytest.raises(ValueError, match="settle_s"):
+        FinetuneConfig(settle_s=-1.0)
