@@ -18,6 +18,18 @@ Gain magnitude: ``last_gain_norm`` is the Euclidean norm ``||K||_2`` of the gain
 the figure the paper quotes (about 0.025 for the MLP filter and 0.0015 for DMDc). Its units are
 those of 1/psi; ``last_correction_fraction = psi^T K`` in [0, 1) is the dimensionless share of the
 residual removed at the sample.
+
+Steady state of the random-walk filter (what sets how fast it follows a changing target). Along a
+direction excited every update by features of energy ``|psi|^2``, write ``x = |psi|^2 P / R2`` for
+the covariance P before an update. Eq. 5 then adds R1 and removes ``P^2 |psi|^2 / (R2 + |psi|^2 P)``,
+and these balance when ``x^2 = q (1 + x)`` with the noise ratio on the feature scale
+``q = |psi|^2 R1 / R2``. The per-update correction is ``k = psi^T K = x / (1 + x)``, so
+``q = k^2 / (1 - k)``: k depends on R1, R2 and the feature scale only through q. Each update moves
+the estimate by k of the residual, a first-order low-pass ``H(w) = k / (1 - (1 - k) e^{-i w dt})``
+for updates every dt. To follow a fraction a of a sinusoid's amplitude at w, solve ``|H(w)| = a``
+for k (a quadratic in 1 - k) and set ``R2 = |psi|^2 R1 (1 - k) / k^2`` (``tracking_measurement_noise``).
+With the paper's R1 = 1e-3, R2 = 1e3 and features of energy 17 (the MLP's 16 LayerNorm outputs
+and the bias), q = 1.7e-5 and k = 0.004: a low-pass at 0.03 Hz, which keeps 10 % of a 0.33 Hz sway.
 """
 
 from __future__ import annotations
@@ -79,6 +91,7 @@ class RecursiveLeastSquares:
         self.num_trace_clips = 0
         self.last_gain_norm = 0.0
         self.last_correction_fraction = 0.0
+        self.last_feature_energy = 0.0
         self.last_skip_reason = ""
 
     @property
@@ -134,6 +147,7 @@ class RecursiveLeastSquares:
         self.num_updates += 1
         self.last_gain_norm = float(np.sqrt(gain @ gain))
         self.last_correction_fraction = float(features @ gain)
+        self.last_feature_energy = float(features @ features)
         return True
 
     def _bound_trace(self) -> None:
@@ -157,3 +171,29 @@ class RecursiveLeastSquares:
         self.num_skipped += 1
         self.last_skip_reason = reason
         return False
+
+
+def steady_state_correction(feature_energy: float, process_noise: float, measurement_noise: float) -> float:
+    """Per-update correction ``k = psi^T K`` of the filter in steady state (module docstring)."""
+    ratio = feature_energy * process_noise / measurement_noise  # q
+    x = 0.5 * (ratio + np.sqrt(ratio * ratio + 4.0 * ratio))  # root of x^2 = q (1 + x)
+    return float(x / (1.0 + x))
+
+
+def tracked_fraction(correction: float, frequency_hz: float, period_s: float) -> float:
+    """Amplitude share |H| of a sinusoid that an estimate corrected by ``correction`` per update follows."""
+    pole = 1.0 - correction
+    return float(correction / abs(1.0 - pole * np.exp(-2j * np.pi * frequency_hz * period_s)))
+
+
+def tracking_measurement_noise(feature_energy: float, process_noise: float, frequency_hz: float,
+                               period_s: float, fraction: float) -> float:
+    """R2 at which the steady-state filter follows ``fraction`` of a sinusoid at ``frequency_hz``."""
+    if not 0.0 < fraction < 1.0:
+        raise ValueError(f"tracked fraction must be in (0, 1), got {fraction}")
+    a2, cosine = fraction * fraction, np.cos(2.0 * np.pi * frequency_hz * period_s)
+    # |H| = a  <=>  (1 - a^2) m^2 - 2 (1 - a^2 cos) m + (1 - a^2) = 0 for the pole m = 1 - k; the root below 1
+    b = 1.0 - a2 * cosine
+    pole = (b - np.sqrt(b * b - (1.0 - a2) ** 2)) / (1.0 - a2)
+    correction = 1.0 - pole
+    return float(feature_energy * process_noise * pole / correction**2)

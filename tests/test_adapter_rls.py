@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from adapter.delay_embedding import Snapshots
 from adapter.dmdc import fit_dmdc, rls_initial_covariance, split_stacked_weights
-from adapter.rls import SKIP_NON_FINITE_INPUT, RecursiveLeastSquares, RlsConfig
+from adapter.rls import (SKIP_NON_FINITE_INPUT, RecursiveLeastSquares, RlsConfig, steady_state_correction,
+                         tracked_fraction, tracking_measurement_noise)
 
 NUM_FEATURES = 5
 NUM_OUTPUTS = 2
@@ -112,3 +114,33 @@ def test_recursive_dmdc_moves_a_pretrained_model_to_a_changed_system():
     state_rows, input_rows = split_stacked_weights(rls.weights, state_dim)
     assert np.max(np.abs(state_rows.T - new_a)) < 1e-3
     assert np.max(np.abs(input_rows.T - old_b)) < 1e-3
+
+
+def test_steady_state_theory_predicts_how_much_of_a_sinusoid_the_filter_follows():
+    """The project's filter on a sinusoidal target: measured correction and tracked share as derived."""
+    rng = np.random.default_rng(0)
+    direction = np.append(rng.normal(size=16), 1.0)
+    energy, period_s, frequency_hz = 17.0, 0.02, 1.0 / 3.0
+    features = direction * np.sqrt(energy / (direction @ direction))
+    for fraction in (0.5, 0.9):
+        noise = tracking_measurement_noise(energy, 1e-3, frequency_hz, period_s, fraction)
+        predicted_k = steady_state_correction(energy, 1e-3, noise)
+        assert tracked_fraction(predicted_k, frequency_hz, period_s) == pytest.approx(fraction, rel=1e-9)
+        rls = RecursiveLeastSquares(np.zeros((17, 1)), 100.0 * np.eye(17), RlsConfig(1e-3, noise, 1e9))
+        times = np.arange(3000) * period_s
+        predictions = []
+        for t in times:
+            predictions.append(rls.predict(features)[0])
+            rls.update(features, np.array([np.sin(2 * np.pi * frequency_hz * t)]))
+        tail = times > 30.0
+        basis = np.column_stack([np.cos(2 * np.pi * frequency_hz * times[tail]),
+                                 np.sin(2 * np.pi * frequency_hz * times[tail])])
+        amplitude = np.hypot(*np.linalg.lstsq(basis, np.array(predictions)[tail], rcond=None)[0])
+        assert rls.last_correction_fraction == pytest.approx(predicted_k, rel=0.02)
+        assert amplitude == pytest.approx(fraction, abs=0.03)
+
+
+def test_paper_noise_on_our_feature_scale_corrects_four_thousandths_per_update():
+    k = steady_state_correction(17.0, 1e-3, 1e3)
+    assert k == pytest.approx(0.0041, abs=2e-4)
+    assert tracked_fraction(k, 1.0 / 3.0, 0.02) == pytest.approx(0.10, abs=0.01)

@@ -142,30 +142,10 @@ def impulse(seed: int = 0, policy: str = "mpc", workers: int | None = None, ray_
 
 
 def gravity(seed: int = 0, workers: int | None = None, ray_address: str | None = None) -> dict:
-    """Figure 4: g_y = 1.5 sin(2 pi t / 3); MLP finetuning from 10 s, DMDc-MPC with DMDc updates from 20 s."""
-    run = ExperimentRun("mpc+finetune", GravitySchedule(), 40.0, seed, "config/scenarios/gravity_fig4.yaml",
-                        policy_config={"follow_switches": True})
-    [(arrays, fell)] = parallel.run_jobs(run_experiment_batch, [run], workers, ray_address)
-    t = arrays["time_s"]
+    """Figure 4 on one seed: literal and matched MLP filter (tools.figure4, which runs any seeds)."""
+    from tools import figure4  # figure4 builds on this module's runs and schedule
 
-    def rms(name, start, stop):
-        window = (t >= start) & (t < stop)
-        return float(np.sqrt(np.mean(arrays[name][window] ** 2)))
-
-    def estimate_error(start, stop):
-        window = (t >= start) & (t < stop)
-        return float(np.sqrt(np.mean((arrays["vss_vy"][window] - arrays["true_vy"][window]) ** 2)))
-
-    phases = {"base_only_5_10s": (5, 10), "mlp_finetune_15_20s": (15, 20), "adapting_30_40s": (30, 40)}
-    result = {
-        "fell": fell,
-        "lateral_velocity_rms": {k: rms("true_vy", *w) for k, w in phases.items()},
-        "steady_state_estimate_vs_true_vy_rms": {k: estimate_error(*w) for k, w in phases.items()},
-        "mlp_gain_final": float(arrays["mlp_gain"][-1]), "dmdc_gain_final": float(arrays["dmdc_gain"][-1]),
-        "paper_gains": {"mlp": 0.025, "dmdc": 0.0015},
-    }
-    _plot_gravity(arrays, RESULTS / "gravity.png")
-    return result
+    return figure4.run([seed], workers, ray_address, RESULTS)
 
 
 WATER_CONDITIONS = {"standing": 0.0, "forward_0.8": 0.8}  # forward command, m/s
@@ -219,32 +199,6 @@ def _plot_grid(curves: dict, columns: list[str], ylabel: str, title: str, path: 
     for r in range(2):
         axes[r, 0].set_ylabel(ylabel)
     figure.suptitle(title)
-    figure.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=100)
-
-
-def _plot_gravity(arrays: dict, path: pathlib.Path) -> None:
-    """Estimated steady-state and true lateral velocity, with the switch times marked."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    figure, axes = plt.subplots(2, 1, figsize=(11, 6), sharex=True)
-    t = arrays["time_s"]
-    axes[0].plot(t, arrays["true_vy"], color="tab:orange", lw=0.8, label="true v_y")
-    axes[0].plot(t, arrays["vss_vy"], color="tab:blue", lw=1.0, label="MLP steady-state estimate")
-    axes[0].set_ylabel("lateral velocity (m/s)")
-    axes[1].semilogy(t, np.maximum(arrays["mlp_gain"], 1e-6), label="|K| MLP filter")
-    axes[1].semilogy(t, np.maximum(arrays["dmdc_gain"], 1e-6), label="|K| DMDc filter")
-    axes[1].set_ylabel("Kalman gain norm")
-    axes[1].set_xlabel("time (s)")
-    for ax in axes:
-        for switch in (10.0, 20.0):
-            ax.axvline(switch, color="gray", ls="--", lw=0.8)
-        ax.legend(loc="upper right")
-        ax.grid(alpha=0.3)
-    figure.suptitle("Time-varying gravity: MLP finetuning from 10 s, DMDc-MPC and DMDc updates from 20 s")
     figure.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(path, dpi=100)
