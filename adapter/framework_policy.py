@@ -3,7 +3,8 @@
 Each 50 Hz tick: the MLP estimates the steady-state velocity v_ss from the operator command and
 contact-phase history (100 Hz, 100 ms); the error e = v_ss - v enters the delay embedding z; the
 DMDc model is finetuned on the transition (z_{t-1}, du_{t-1}) -> z_t (eqs. 3-5), the MLP's last
-layer on the measured velocity (eq. 6); the DMDc-MPC returns the du tape for the next H_mpc steps.
+layer on the measured velocity (eq. 6, paired with the executed command, once the operator command has
+settled: adapter.mlp_finetune); the DMDc-MPC returns the du tape for the next H_mpc steps.
 
 Three policies share this class: `mlp` (estimate only, zero tape), `mpc` (pretrained models) and
 `mpc+finetune`. With `follow_switches` the operator's switches turn the MPC and each finetuning on

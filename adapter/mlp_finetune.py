@@ -19,14 +19,15 @@ Identification outside the adapter's own loop (``regressor``). The MLP estimates
 controller's steady-state response to a command. Online, the robot executes ``u + du``, so ``v_t``
 already contains the DMDc-MPC's response to its own offset. Pairing it with features of the
 operator's ``u`` (``regressor: operator``, the first implementation) teaches the MLP that ``u`` gives
-``v(u + du)``: the estimate moves towards whatever the MPC produced, the MPC then regulates towards
-the moved estimate, and the pair has a neutral direction along which it drifts. A transient learnt
-once (the start-up acceleration) then stays: 0.92 m/s against 1 m/s commanded, with du at -0.05,
-after 20 s undisturbed. With ``regressor: executed`` (default) the update's features come from the
-command the robot actually executed, ``u + du``, so the learnt map is the base controller's own
-response, whatever the MPC plays; the estimate fed to the MPC is still computed from ``u``. And
-updates wait until the operator's command has been steady for ``settle_s`` (the offline data drop
-each episode's first seconds for the same reason: the MLP models steady state, not transients).
+``v(u + du)``: the estimate moves towards whatever the MPC produced, the MPC regulates towards the
+moved estimate, and only the MPC's du penalty slowly pulls the pair back. A transient learnt once
+(the start-up acceleration) then stays: undisturbed, 0.92 m/s on average over 20 s against 1 m/s
+commanded, du at -0.05, recovering over 30-40 s. With ``regressor: executed`` (default) the
+update's features come from the command the robot executed, ``u + du``, so the learnt map is the
+base controller's own response whatever the MPC plays; the estimate fed to the MPC is still
+computed from ``u``. And updates wait until the operator's command has been steady for
+``settle_s`` (the offline data drop each episode's first seconds for the same reason: the MLP
+models steady state, not transients). tools/finetune_check.py measures each part alone.
 """
 
 from __future__ import annotations

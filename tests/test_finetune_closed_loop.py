@@ -2,11 +2,10 @@
 
 The old pairing (features of the operator's command, updates from the first tick) learnt the
 start-up acceleration as the steady state and, identifying inside its own loop, kept it: with the
-harm guard off (so nothing hides it) the robot ran at 0.89 m/s over 4-8 s against 1 m/s commanded,
-du at -0.08. The guard is off here on purpose: the test is about the finetuning, not the guard.
+harm guard off (so nothing hides it) the robot ran at 0.90 m/s over 4-8 s against 1 m/s commanded,
+du at -0.07. The guard is off here on purpose: the test is about the finetuning, not the guard.
 """
 
-import numpy as np
 
 from adapter.policy import make_policy
 from robot_sim.scenario import load_scenario
@@ -15,8 +14,8 @@ from tools.closed_loop import constant_command, run_closed_loop
 
 DURATION_S = 8.0
 WINDOW_START_S = 4.0
-MAX_SPEED_ERROR_MPS = 0.05  # base controller alone: about 0.017 slow at 1 m/s; the old pairing: 0.11
-MAX_BRAKING_MPS = 0.03  # mean du_vx may not hold the robot back by more than this (old pairing: 0.077)
+MAX_SPEED_ERROR_MPS = 0.05  # base controller alone: about 0.017 slow at 1 m/s; the old pairing: 0.10
+MAX_BRAKING_MPS = 0.03  # mean du_vx may not hold the robot back by more than this (old pairing: 0.07)
 
 
 def test_finetuning_from_the_first_tick_keeps_the_trot_at_its_command():

@@ -12,7 +12,8 @@ energy |psi|^2 is measured in the literal runs), once with the default pairing o
 (executed command) and once with the paper's (operator command). A probe around the policy
 records, at every update, psi^T K (the share of the residual corrected) next to ||K||.
 
-Scores, over 25-40 s (the MPC on since 20 s, its switch-on transient past):
+Scores, over 25-40 s (the MPC on since 20 s, its switch-on transient past), and the tracking
+also over 15-20 s (finetuning alone, the MPC still off):
 - tracking: amplitude of the estimate's sway over that of the state estimate v_y (the MLP's target;
   a least-squares sinusoid at the sway frequency), and over that of the true v_y;
 - sway cut: 1 - RMS(true v_y) / RMS(true v_y of the base controller, same seed, same window).
@@ -125,8 +126,11 @@ def score(arrays: dict, base: dict) -> dict:
     """Tracking, sway cut and filter figures of one framework run against the base run of its seed."""
     start, stop = WINDOWS["adapting"]
     estimate = sway_phasor(arrays, "vss_vy", start, stop)
+    before = WINDOWS["mlp_finetune"]
     result = {
         "tracking_vs_state_estimate": abs(estimate) / abs(sway_phasor(arrays, "v_vy", start, stop)),
+        "tracking_before_mpc_vs_state_estimate": (abs(sway_phasor(arrays, "vss_vy", *before))
+                                                  / abs(sway_phasor(arrays, "v_vy", *before))),
         "tracking_vs_true": abs(estimate) / abs(sway_phasor(arrays, "true_vy", start, stop)),
         "sway_rms": _rms(arrays, "true_vy", start, stop),
         "base_sway_rms": _rms(base, "true_vy", start, stop),

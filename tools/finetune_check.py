@@ -5,10 +5,10 @@
 Runs `passthrough`, `mpc` and `mpc+finetune` (shipped models, default policy settings) for
 ``--duration`` s on each seed, undisturbed and with 2 kg added to the trunk (its CoM, so a steady
 load that the base controller's lumped 9 kg model does not know), and scores each run by its mean
-speed error |true v_x - u_x| after the start-up (t >= 2 s). A diagnosis pair shows the drift the
-finetuning had: `mpc+finetune` with the harm guard off (so its start-up hold does not hide it),
-the old pairing (features of the operator's command, learning from the first tick) against the
-default one. Writes `results/finetune.json` (with its `claims`) and `results/finetune.png`.
+speed error |true v_x - u_x| after the start-up (t >= 2 s). A diagnosis shows the drift the
+finetuning had and which part of the fix removes what: `mpc+finetune` with the harm guard off (so
+its start-up hold does not hide the drift) with the old finetuning (features of the operator's
+command, learning from the first tick), with each part of the fix alone, and with both. Writes `results/finetune.json` (with its `claims`) and `results/finetune.png`.
 """
 
 from __future__ import annotations
@@ -33,10 +33,15 @@ TRUNK_MASS_KG = 3.3  # config/robot.yaml body.mass_kg
 CONDITIONS = {"undisturbed": {}, "payload_2kg": {"robot": {"body": {"mass_kg": TRUNK_MASS_KG + PAYLOAD_KG}}}}
 POLICIES = ("passthrough", "mpc", "mpc+finetune")
 NO_HARM_MARGIN_MPS = 0.02  # issue 9: undisturbed mpc+finetune within this of passthrough
-DIAGNOSIS_S = 20.0
+DIAGNOSIS_S = 40.0
 GUARD_OFF = {"harm_guard": {"enabled": False}}
-DIAGNOSIS = {"old_pairing": {**GUARD_OFF, "mlp_filter": {"regressor": "operator", "settle_s": 0.0}},
-             "new_pairing": GUARD_OFF}
+DIAGNOSIS = {  # the two parts of the fix, each alone: the pairing (regressor) and the settling gate (settle_s)
+    "old": {**GUARD_OFF, "mlp_filter": {"regressor": "operator", "settle_s": 0.0}},
+    "executed_pairing_only": {**GUARD_OFF, "mlp_filter": {"regressor": "executed", "settle_s": 0.0}},
+    "settling_gate_only": {**GUARD_OFF, "mlp_filter": {"regressor": "operator"}},
+    "new": GUARD_OFF,
+}
+LATE_AFTER_S = 20.0  # s: the diagnosis also scores the late part, where a learnt transient has had time to decay
 
 
 LOAD_REASON = ("the finetuned MLP learns the loaded robot's steady state, which the DMDc-MPC then regulates to, "
@@ -47,7 +52,9 @@ def speed_error(arrays: dict) -> dict:
     """Mean |true v_x - u_x| and mean signed error after the start-up, and the mean du_x played."""
     settled = arrays["time_s"] >= SETTLED_AFTER_S
     error = arrays["true_vx"][settled] - arrays["u_vx"][settled]
+    late = arrays["time_s"][settled] >= LATE_AFTER_S
     return {"mean_abs": float(np.mean(np.abs(error))), "mean_signed": float(np.mean(error)),
+            "mean_abs_late": float(np.mean(np.abs(error[late]))) if late.any() else float("nan"),
             "mean_du_vx": float(np.mean(arrays["du_vx"][settled])),
             "mean_vss_vx": float(np.mean(arrays["vss_vx"][settled]))}
 
@@ -94,7 +101,8 @@ def run(seeds: list[int], duration_s: float = 60.0, workers: int | None = None,
             scores = [speed_error(outputs[(condition, name, seed)][0]) for seed in seeds]
             falls = sum(outputs[(condition, name, seed)][1] for seed in seeds)
             table[condition][name] = {"falls": falls, "per_seed": scores,
-                                      **{key: over_seeds([s[key] for s in scores]) for key in scores[0]}}
+                                      **{key: over_seeds([s[key] for s in scores]) for key in scores[0]
+                                         if np.isfinite(scores[0][key])}}
     result = {"command": list(COMMAND), "duration_s": duration_s, "diagnosis_duration_s": DIAGNOSIS_S,
               "payload_kg": PAYLOAD_KG, "seeds": list(seeds), "speed_error": table, "claims": _claims(table)}
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -130,7 +138,8 @@ def _plot(curves: dict, path: pathlib.Path) -> None:
 
 def _smooth(values: np.ndarray, width: int = 25) -> np.ndarray:
     """Centred 0.5 s moving mean of a 50 Hz signal (gait ripple removed for the plot)."""
-    return np.convolve(values, np.ones(width) / width, mode="same")
+    kernel = np.ones(width)
+    return np.convolve(values, kernel, mode="same") / np.convolve(np.ones_like(values), kernel, mode="same")
 
 
 def main(argv: list[str] | None = None) -> int:
