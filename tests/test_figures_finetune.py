@@ -1,7 +1,10 @@
 """Scoring of Figures 2 and 4 and of the finetuning check on small synthetic records."""
 
+import pathlib
+
 import numpy as np
 import pytest
+import yaml
 
 from tools import figure2, figure4, finetune_check
 from tools.claims import check_claims
@@ -77,3 +80,10 @@ def test_finetune_check_speed_error_skips_the_start_up():
     score = finetune_check.speed_error(arrays)
     assert score["mean_abs"] == pytest.approx(0.05) and score["mean_signed"] == pytest.approx(-0.05)
     assert score["mean_du_vx"] == pytest.approx(-0.05)
+
+
+def test_shipped_matched_policy_config_carries_the_derived_noise():
+    config = yaml.safe_load((pathlib.Path(__file__).parent.parent / "config" / "policies"
+                             / "gravity_fig4_matched.yaml").read_text())
+    derived = figure4.matched_setting(17.2)["measurement_noise_matched"]  # |psi|^2 measured in results/gravity.json
+    assert config["mlp_filter"]["measurement_noise"] == pytest.approx(derived, rel=0.01)
