@@ -16,16 +16,22 @@ from robot_sim.batch import SimulationCache
 
 @dataclass(frozen=True)
 class CommandDistribution:
-    """Gaussian over [wz rad/s, vx m/s, vy m/s] (paper section 3.1), clipped to the supported range."""
+    """Gaussian over [wz rad/s, vx m/s, vy m/s] (paper section 3.1), clipped to ``limit`` unless it is None.
+
+    The paper draws from the Gaussian unclipped and discards the episodes that fall
+    (``limit=None``); the default clips to the range the trot supports, as the walk check does.
+    """
 
     mean: tuple[float, float, float] = (0.0, 0.5, 0.0)
     variance: tuple[float, float, float] = (0.33, 0.5, 0.33)
     # The range the convex MPC trot supports on flat ground, checked by tools.walk_check.
-    limit: tuple[float, float, float] = (1.0, 1.5, 0.6)
+    limit: tuple[float, float, float] | None = (1.0, 1.5, 0.6)
 
     def sample(self, rng: np.random.Generator) -> np.ndarray:
-        """One command drawn and clipped."""
+        """One command drawn (and clipped when there is a limit)."""
         draw = rng.normal(self.mean, np.sqrt(self.variance))
+        if self.limit is None:
+            return draw
         return np.clip(draw, -np.array(self.limit), np.array(self.limit))
 
 
