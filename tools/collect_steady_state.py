@@ -216,7 +216,8 @@ def merge(out: str, episodes: int, seed: int, scenario: str | None = None,
     chain = shard_chain(shard_directory(out), shard_identity(seed, scenario, distribution, duration_s))
     arrays, record = merge_shards(chain, episodes)
     arrays["attempted_command"] = attempted_commands(seed, episodes, distribution)
-    meta = _dataset_meta(seed, scenario, distribution, episodes, int(arrays["episode_index"].size), record)
+    meta = _dataset_meta(seed, scenario, distribution, episodes, int(arrays["episode_index"].size), record,
+                         duration_s)
     save_dataset(out, arrays, meta)
     return meta
 
@@ -228,12 +229,12 @@ def shards_available(out: str, seed: int, scenario: str | None = None,
 
 
 def _dataset_meta(seed: int, scenario: str | None, distribution: str, attempted: int, kept: int,
-                  record: dict) -> dict:
+                  record: dict, episode_s: float = EPISODE_S) -> dict:
     """The provenance record of a merged dataset."""
     return provenance(
         kind="steady_state", seed=seed, scenario=scenario, episodes_attempted=attempted, episodes_kept=kept,
         falls=len(record["fall_episodes"]), fall_rate=len(record["fall_episodes"]) / max(attempted, 1), **record,
-        episode_s=EPISODE_S, transient_s=TRANSIENT_S, sample_hz=SAMPLE_HZ, distribution=distribution,
+        episode_s=episode_s, transient_s=TRANSIENT_S, sample_hz=SAMPLE_HZ, distribution=distribution,
         command_distribution=command_distribution(distribution).__dict__,
     )
 
