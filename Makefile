@@ -46,8 +46,10 @@ models: setup
 experiments: setup
 	$(PY) -m tools.experiments all
 
+## Tables 1 and 2 (paper distribution, 3 seeds): collects what is missing, resuming from data/shards/.
+## make tables TABLES_ARGS=--quick uses the data already on disk only; rows without data are marked missing.
 tables: setup
-	$(PY) -m tools.paper_tables
+	$(PY) -m tools.paper_tables $(TABLES_ARGS)
 
 clean:
 	rm -rf $(VENV) build out .pytest_cache

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from adapter.steady_state_mlp import OUTPUT_DIM, MlpConfig, SteadyStateMlp
+from adapter.steady_state_mlp import MIN_STANDARD_DEVIATION, OUTPUT_DIM, MlpConfig, SteadyStateMlp
 
 MIN_EPISODES = 3  # one each for train, validation and test
 
@@ -64,6 +64,39 @@ class TrainResult:
     test_report: MaeReport
     validation_history: list[tuple[int, float, float]]  # (iteration, validation loss, learning rate)
     best_iteration: int
+
+
+class LazyWindows:
+    """The rows of ``adapter.mlp_windows.episode_windows``, cut from the episode arrays only when indexed.
+
+    A 12,000-episode dataset holds 9.6 million windows (3 GB at H = 10, 5.6 GB at H = 20); this
+    keeps only the episodes and builds each minibatch's rows on demand, in the same layout.
+    """
+
+    def __init__(self, command: np.ndarray, contact: np.ndarray, first_target: int, history_steps: int):
+        self.command, self.contact = command, contact
+        self.first_target, self.offsets = first_target, np.arange(-history_steps, 1)
+        self.per_episode = command.shape[1] - first_target
+        self.shape = (command.shape[0] * self.per_episode, (history_steps + 1) * (command.shape[2] + contact.shape[2]))
+
+    def __len__(self) -> int:
+        return self.shape[0]
+
+    def __getitem__(self, rows: np.ndarray) -> np.ndarray:
+        """Observation rows (len(rows), input_dim) as float32."""
+        episode, step = np.divmod(np.asarray(rows), self.per_episode)
+        samples = (self.first_target + step)[:, None] + self.offsets
+        commands = self.command[episode[:, None], samples].reshape(len(episode), -1)
+        contacts = self.contact[episode[:, None], samples].reshape(len(episode), -1)
+        return np.concatenate([commands, contacts], axis=1).astype(np.float32, copy=False)
+
+
+def column_moments(observations, rows: np.ndarray, chunk: int = 200_000) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and standard deviation of each column over ``rows``, two passes in chunks (float64)."""
+    chunks = [rows[start:start + chunk] for start in range(0, rows.size, chunk)]
+    mean = sum(observations[part].astype(np.float64).sum(axis=0) for part in chunks) / rows.size
+    variance = sum(((observations[part] - mean) ** 2).sum(axis=0) for part in chunks) / rows.size
+    return mean, np.sqrt(variance)
 
 
 def split_episodes(
@@ -122,8 +155,7 @@ def train_steady_state_mlp(
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(config.seed)
         model = SteadyStateMlp(mlp_config)
-    model.set_normalisation(observations[train_rows], targets[train_rows])
-    train_inputs = torch.as_tensor(observations[train_rows], dtype=torch.float32)
+    _set_normalisation(model, observations, targets, train_rows)
     train_targets = model.standardise_targets(torch.as_tensor(targets[train_rows], dtype=torch.float32))
     validation_inputs = torch.as_tensor(observations[validation_rows], dtype=torch.float32)
     validation_targets = model.standardise_targets(torch.as_tensor(targets[validation_rows], dtype=torch.float32))
@@ -141,8 +173,9 @@ def train_steady_state_mlp(
     best_loss, best_iteration, best_state = np.inf, 0, _copy_state(model)
     batches = _batch_indices(train_rows.size, config.batch_size, rng)
     for iteration in range(1, config.iterations + 1):
-        batch = torch.as_tensor(next(batches))
-        loss = torch.mean((model.forward_standardised(train_inputs[batch]) - train_targets[batch]) ** 2)
+        batch = next(batches)
+        inputs = torch.as_tensor(observations[train_rows[batch]], dtype=torch.float32)  # rows cut per batch
+        loss = torch.mean((model.forward_standardised(inputs) - train_targets[torch.as_tensor(batch)]) ** 2)
         optimiser.zero_grad(set_to_none=True)
         loss.backward()
         optimiser.step()
@@ -156,6 +189,17 @@ def train_steady_state_mlp(
     model.eval()
     report = episode_mae_report(model, observations[test_rows], targets[test_rows], episode_id[test_rows])
     return TrainResult(model, split, report, history, best_iteration)
+
+
+def _set_normalisation(model: SteadyStateMlp, observations, targets: np.ndarray, train_rows: np.ndarray) -> None:
+    """Normalise by the training rows: directly for an array, in chunks for ``LazyWindows``."""
+    if isinstance(observations, np.ndarray):
+        model.set_normalisation(observations[train_rows], targets[train_rows])
+        return
+    for prefix, (mean, scale) in (("input", column_moments(observations, train_rows)),
+                                  ("output", column_moments(targets, train_rows))):
+        getattr(model, f"{prefix}_mean").copy_(torch.as_tensor(mean))
+        getattr(model, f"{prefix}_scale").copy_(torch.as_tensor(np.maximum(scale, MIN_STANDARD_DEVIATION)))
 
 
 def _batch_indices(num_rows: int, batch_size: int, rng: np.random.Generator):

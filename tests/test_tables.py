@@ -1,0 +1,114 @@
+"""Tables 1 and 2: the row and document builder, its claims, lazy training windows, fall regions."""
+
+import numpy as np
+import pytest
+import torch
+
+from adapter.mlp_windows import episode_windows
+from adapter.steady_state_mlp import MlpConfig
+from adapter.train_mlp import LazyWindows, TrainConfig, column_moments, train_steady_state_mlp
+from tools.fall_regions import fall_regions
+from tools.table_rows import ROW_KEYS, build_tables, missing_row, row_from_seeds
+
+COMMANDS = np.array([[0.0, 0.5, 0.0], [1.0, -1.3, -0.6], [0.2, 1.0, 0.1], [0.0, 0.0, 0.3]])
+
+
+def _seed(seed: int, worst_scale: float) -> dict:
+    """Per-episode MAE of 4 test episodes; episode 1 is the worst by ``worst_scale``."""
+    mae = np.full((4, 3), 0.01 * (seed + 1))
+    mae[1] *= worst_scale
+    return {"seed": seed, "episode_mae": mae, "parameters": 3587}
+
+
+def test_row_reports_max_p95_median_spread_and_the_worst_command():
+    row = row_from_seeds([_seed(0, 10.0), _seed(1, 10.0)], COMMANDS, np.array([3, 5, 8, 9]), 0.0429, 0.25)
+    assert row["ours"] == pytest.approx(np.mean([0.1, 0.2]))  # max per seed, mean over seeds
+    assert row["median"] == pytest.approx(np.mean([0.01, 0.02]))
+    assert row["p95"] == pytest.approx(np.mean([np.percentile([0.01, 0.1, 0.01, 0.01], 95),
+                                                np.percentile([0.02, 0.2, 0.02, 0.02], 95)]))
+    assert row["seeds"]["max"]["n"] == 2 and row["seeds"]["max"]["std"] == pytest.approx(np.std([0.1, 0.2], ddof=1))
+    assert row["worst_episode_command"] == COMMANDS[1].tolist() and row["worst_episodes"][0]["test_episode"] == 5
+    assert row["seeds"]["per_seed"][1]["worst_command"] == COMMANDS[1].tolist()
+    assert row["fall_rate"] == 0.25 and row["beats_paper"] is False
+
+
+def test_row_refuses_errors_of_another_test_set():
+    with pytest.raises(ValueError, match="do not match"):
+        row_from_seeds([_seed(0, 1.0)], COMMANDS[:3], np.arange(3), 0.1, 0.0)
+
+
+def _tables(large: dict) -> dict:
+    good = row_from_seeds([_seed(0, 1.0), _seed(1, 1.0)], COMMANDS, np.arange(4), 0.1301, 0.1)
+    worse = row_from_seeds([_seed(2, 3.0)], COMMANDS, np.arange(4), 0.0429, 0.1)
+    table1 = {"100": worse, "1000": good, "12000": large}
+    table2 = {"1": large, "10": large, "20": large}
+    return build_tables(table1, table2, {"distribution": "paper"})
+
+
+def test_document_has_the_tables_shape_and_missing_rows_make_claims_that_do_not_hold():
+    document = _tables(missing_row(0.0211, "300 of 12000 training episodes collected"))
+    assert set(document["table1"]) == {"100", "1000", "12000"} and set(document["table2"]) == {"1", "10", "20"}
+    for table in ("table1", "table2"):
+        for row in document[table].values():
+            assert set(ROW_KEYS) <= set(row)
+    claims = {c["name"]: c for c in document["claims"]}
+    assert claims["Table 1 row 100: max test MAE at or below the paper's"]["holds"] is False  # 0.09 > ... no
+    assert claims["Table 1 row 100: max test MAE at or below the paper's"]["ours"] == pytest.approx(0.09)
+    assert claims["Table 1 row 1000: max test MAE at or below the paper's"]["ours"] == pytest.approx(0.015)
+    missing = claims["Table 1 row 12000: max test MAE at or below the paper's"]
+    assert missing["ours"] == "missing" and missing["holds"] is False and "300 of 12000" in missing["detail"]
+    assert all(c["holds"] is False for c in document["claims"] if "trend" in c["name"] or "H = 10" in c["name"])
+
+
+def test_trend_claim_is_computed_from_the_rows():
+    large = row_from_seeds([_seed(0, 0.5)], COMMANDS, np.arange(4), 0.0211, 0.1)
+    claims = {c["name"]: c for c in _tables(large)["claims"]}
+    trend = claims["Table 1: more training episodes, lower max test MAE (100 > 1,000 > 12,000)"]
+    assert trend["holds"] is True and trend["ours"] == "0.0900 / 0.0150 / 0.0100"
+    assert claims["Table 2: H = 10 beats both H = 1 and H = 20"]["holds"] is False  # all three rows equal
+
+
+def test_document_refuses_a_table_without_its_rows():
+    row = missing_row(0.1, "none")
+    with pytest.raises(ValueError, match="needs"):
+        build_tables({"100": row, "1000": row}, {"1": row, "10": row, "20": row}, {})
+
+
+def _episodes(rng, episodes=5, samples=40):
+    command = rng.normal(size=(episodes, samples, 3)).astype(np.float32)
+    contact = rng.uniform(size=(episodes, samples, 4)).astype(np.float32)
+    velocity = rng.normal(size=(episodes, samples, 3)).astype(np.float32)
+    return command, contact, velocity, np.arange(samples) * 0.01
+
+
+def test_lazy_windows_equal_the_materialised_windows():
+    command, contact, velocity, time_s = _episodes(np.random.default_rng(0))
+    observations, _, _ = episode_windows(command, contact, velocity, time_s, 4, 0.2)
+    lazy = LazyWindows(command, contact, 20, 4)
+    rows = np.array([0, 7, 19, 20, 99, len(observations) - 1])
+    assert lazy.shape == observations.shape
+    np.testing.assert_array_equal(lazy[rows], observations[rows])
+    mean, scale = column_moments(lazy, np.arange(len(lazy)), chunk=13)
+    np.testing.assert_allclose(mean, observations.mean(axis=0), atol=1e-6)
+    np.testing.assert_allclose(scale, observations.std(axis=0), atol=1e-6)
+
+
+def test_training_on_lazy_windows_gives_the_same_model_as_on_arrays():
+    command, contact, velocity, time_s = _episodes(np.random.default_rng(1), episodes=6)
+    observations, targets, episode_id = episode_windows(command, contact, velocity, time_s, 2, 0.1)
+    config, train = MlpConfig(history_steps=2), TrainConfig(iterations=40, evaluation_interval=20, seed=3)
+    eager = train_steady_state_mlp(observations, targets, episode_id, config, train)
+    lazy = train_steady_state_mlp(LazyWindows(command, contact, 10, 2), targets, episode_id, config, train)
+    for name, value in eager.model.state_dict().items():
+        torch.testing.assert_close(lazy.model.state_dict()[name], value, atol=1e-5, rtol=1e-4)
+
+
+def test_fall_regions_count_falls_per_bin_and_against_the_clip_box():
+    commands = np.array([[0.0, 0.5, 0.0], [0.0, 0.5, 1.5], [1.8, 0.5, 0.0], [0.0, 2.5, 0.0]])
+    regions = fall_regions(commands, np.array([False, True, True, False]))
+    assert regions["fall_rate"] == 0.5 and regions["inside_clip_box"] == {"attempted": 1, "fall_rate": 0.0}
+    assert regions["outside_clip_box"]["fall_rate"] == pytest.approx(2 / 3)
+    vy = {b["low"]: b for b in regions["bins"]["abs_vy_mps"]}
+    assert (vy[1.2]["attempted"], vy[1.2]["falls"]) == (1, 1) and vy[0.0]["fall_rate"] == pytest.approx(1 / 3)
+    assert sum(b["attempted"] for b in regions["bins"]["vx_mps"]) == 4
+    assert {b["low"]: b for b in regions["bins"]["abs_wz_rps"]}[0.5]["fall_rate"] is None
