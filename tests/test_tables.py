@@ -112,3 +112,52 @@ def test_fall_regions_count_falls_per_bin_and_against_the_clip_box():
     assert (vy[1.2]["attempted"], vy[1.2]["falls"]) == (1, 1) and vy[0.0]["fall_rate"] == pytest.approx(1 / 3)
     assert sum(b["attempted"] for b in regions["bins"]["vx_mps"]) == 4
     assert {b["low"]: b for b in regions["bins"]["abs_wz_rps"]}[0.5]["fall_rate"] is None
+
+
+def test_quick_preparation_uses_the_shard_prefix_on_disk_and_never_collects(tmp_path, monkeypatch):
+    from tools import collect_steady_state as collect, paper_tables
+    from tools.datasets import load_dataset, shard_directory
+
+    path = str(tmp_path / "train.npz")
+    writer = collect._ShardWriter(shard_directory(path), 0, 10, 4, collect.shard_identity(0, None, "paper"))
+    for index in range(10):
+        writer(index, {"fall_reason": "fake", "fall_time_s": 0.1} if index == 2 else
+               {"time_s": np.arange(3) * 0.01, "command": np.zeros((3, 3)), "contact_phase": np.zeros((3, 4)),
+                "velocity": np.zeros((3, 3))})
+    monkeypatch.setattr(collect, "collect", lambda *args, **kwargs: pytest.fail("quick mode collected"))
+    assert paper_tables.prepare(path, 8, 0, "paper", collect=False) == 8
+    assert load_dataset(path).meta["episodes_attempted"] == 8 and paper_tables.fall_rate(path, 8) == 1 / 8
+    assert paper_tables.prepare(path, 100, 0, "paper", collect=False) == 10
+    with pytest.raises(ValueError, match="other settings"):  # a file's shards belong to one distribution
+        paper_tables.prepare(path, 100, 0, "clipped", collect=False)
+
+
+def _synthetic_shards(path: str, seed: int, episodes: int) -> None:
+    from tools import collect_steady_state as collect
+    from tools.datasets import shard_directory
+
+    rng = np.random.default_rng(seed)
+    writer = collect._ShardWriter(shard_directory(path), 0, episodes, 4, collect.shard_identity(seed, None, "paper"))
+    for index in range(episodes):
+        writer(index, {"time_s": np.arange(300) * 0.01, "command": rng.normal(size=(300, 3)),
+                       "contact_phase": rng.uniform(size=(300, 4)), "velocity": rng.normal(size=(300, 3))})
+
+
+def test_tool_runs_quick_and_marks_the_rows_it_has_no_data_for(tmp_path):
+    import json
+    import os
+    import subprocess
+    import sys
+
+    train, test, out = str(tmp_path / "train.npz"), str(tmp_path / "test.npz"), tmp_path / "tables.json"
+    _synthetic_shards(train, 0, 6)
+    _synthetic_shards(test, 1, 5)
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    result = subprocess.run([sys.executable, "-m", "tools.paper_tables", "--quick", "--data", train, "--test-data",
+                             test, "--test-episodes", "5", "--out", str(out)], cwd=root, capture_output=True,
+                            text=True, timeout=300, env=dict(os.environ, PYTHONPATH=root, OMP_NUM_THREADS="1"))
+    assert result.returncode == 0, result.stderr[-2000:]
+    document = json.loads(out.read_text())
+    assert document["table1"]["100"]["missing"].startswith("6 of 100 training episodes")
+    assert all(claim["holds"] is False for claim in document["claims"])
+    assert document["metadata"]["test_episodes"] == 5 and (tmp_path / "tables_falls.png").is_file()

@@ -45,28 +45,27 @@ DATA = {  # (training file, held-out test file) per distribution
 }
 
 
-def _have(path: str, seed: int, distribution: str) -> int:
-    """Episodes attempted in the dataset file, or held by its shards, whichever is more."""
-    in_file = 0
-    if pathlib.Path(path).is_file():
-        meta = load_dataset(path).meta
-        same = (meta["seed"], meta.get("distribution", "clipped")) == (seed, distribution)
-        in_file = int(meta["episodes_attempted"]) if same else 0
-    return max(in_file, collect_steady_state.shards_available(path, seed, None, distribution))
+def _in_file(path: str, seed: int, distribution: str) -> int:
+    """Episodes attempted in the dataset file (0 if absent or made with another seed or distribution)."""
+    if not pathlib.Path(path).is_file():
+        return 0
+    meta = load_dataset(path).meta
+    same = (meta["seed"], meta.get("distribution", "clipped")) == (seed, distribution)
+    return int(meta["episodes_attempted"]) if same else 0
 
 
 def prepare(path: str, episodes: int, seed: int, distribution: str, collect: bool) -> int:
     """Make ``path`` hold the first ``episodes`` episodes (collecting when allowed); return how many it holds."""
-    if collect:
-        have = _have(path, seed, distribution)
-        if have < episodes or not pathlib.Path(path).is_file():
-            collect_steady_state.run(episodes, seed, path, distribution=distribution)
+    in_file = _in_file(path, seed, distribution)
+    if in_file >= episodes:
         return episodes
-    have = collect_steady_state.shards_available(path, seed, None, distribution)
-    in_file = _have(path, seed, distribution)
-    if have > in_file:  # shards of a run still going or stopped: use the prefix they cover
-        collect_steady_state.merge(path, min(have, episodes), seed, distribution=distribution)
-    return min(_have(path, seed, distribution), episodes)
+    if collect:
+        collect_steady_state.run(episodes, seed, path, distribution=distribution)  # resumes from the shards
+        return episodes
+    in_shards = collect_steady_state.shards_available(path, seed, None, distribution)
+    if in_shards > in_file:  # shards of a run still going or stopped: use the prefix they cover
+        collect_steady_state.merge(path, min(in_shards, episodes), seed, distribution=distribution)
+    return min(_in_file(path, seed, distribution), episodes)
 
 
 def windows(path: str, history_steps: int, episodes: int | None = None, lazy: bool = False):
@@ -138,16 +137,17 @@ def _row(data: str, test: str, test_windows, history: int, episodes: int, availa
 
 
 def run(distribution: str = "paper", quick: bool = False, iterations: int = 15_000, seeds=SEEDS,
-        out: str = "results/tables.json", data: str | None = None, test: str | None = None) -> dict:
+        out: str = "results/tables.json", data: str | None = None, test: str | None = None,
+        test_episodes: int = TEST_EPISODES) -> dict:
     """Build both tables (collecting first unless ``quick``) and write them with their claims."""
     data, test = data or DATA[distribution][0], test or DATA[distribution][1]
     resume = f"python -m tools.collect_steady_state --episodes {TABLE2_EPISODES} --seed 0 --out {data} " \
              f"--distribution {distribution}"
     available = prepare(data, max(TABLE1_EPISODES), 0, distribution, collect=not quick)
-    test_available = prepare(test, TEST_EPISODES, 1, distribution, collect=not quick)
-    if test_available < TEST_EPISODES:
-        raise SystemExit(f"{test}: {test_available} of {TEST_EPISODES} held-out episodes on disk; collect them: "
-                         f"python -m tools.collect_steady_state --episodes {TEST_EPISODES} --seed 1 --out {test} "
+    test_available = prepare(test, test_episodes, 1, distribution, collect=not quick)
+    if test_available < test_episodes:
+        raise SystemExit(f"{test}: {test_available} of {test_episodes} held-out episodes on disk; collect them: "
+                         f"python -m tools.collect_steady_state --episodes {test_episodes} --seed 1 --out {test} "
                          f"--distribution {distribution}")
     rows = {}
     for history in sorted(set(TABLE2_HISTORY) | {TABLE1_HISTORY}):
@@ -189,9 +189,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS))
     parser.add_argument("--data", default=None, help="training dataset (default: by distribution)")
     parser.add_argument("--test-data", default=None, help="held-out dataset (default: by distribution)")
+    parser.add_argument("--test-episodes", type=int, default=TEST_EPISODES, help="held-out episodes attempted")
     parser.add_argument("--out", default="results/tables.json")
     args = parser.parse_args(argv)
-    run(args.distribution, args.quick, args.iterations, tuple(args.seeds), args.out, args.data, args.test_data)
+    run(args.distribution, args.quick, args.iterations, tuple(args.seeds), args.out, args.data, args.test_data,
+        args.test_episodes)
     return 0
 
 
