@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from adapter.mlp_windows import episode_windows
-from adapter.steady_state_mlp import MlpConfig
+from adapter.steady_state_mlp import MlpConfig, load_mlp
 from adapter.train_mlp import LazyWindows, TrainConfig, episode_mae_report, train_steady_state_mlp
 from tools import collect_steady_state, fall_regions
 from tools.datasets import load_dataset
@@ -39,6 +39,7 @@ TABLE2_EPISODES = 12000
 TABLE1_HISTORY = 10
 SEEDS = (0, 1, 2)
 TEST_EPISODES = 100
+SHIPPED_MLP = "adapter/models/mlp_h10.npz"  # the adapter's model, evaluated on the same held-out episodes
 DATA = {  # (training file, held-out test file) per distribution
     "paper": ("data/steady_state_paper_train.npz", "data/steady_state_paper_test.npz"),
     "clipped": ("data/steady_state_train.npz", "data/steady_state_test.npz"),
@@ -114,6 +115,17 @@ def _median_velocity_sd(path: str) -> dict:
     return dict(zip(("wz", "vx", "vy"), map(float, spread)))
 
 
+def shipped_model_on_test(test: str, model_path: str = SHIPPED_MLP) -> dict:
+    """The shipped MLP's max, p95 and median per-episode MAE on the held-out episodes, and its worst command."""
+    model, meta = load_mlp(model_path)
+    test_obs, test_targets, test_ids = windows(test, model.config.history_steps)
+    per_episode = episode_mae_report(model, test_obs.astype(np.float32), test_targets, test_ids).episode_mae.mean(1)
+    worst = int(np.argmax(per_episode))
+    return {"model": model_path, "trained_on": meta.get("data"), "max": float(per_episode.max()),
+            "p95": float(np.percentile(per_episode, 95)), "median": float(np.median(per_episode)),
+            "worst_command": [float(v) for v in load_dataset(test).arrays["episode_command"][worst]]}
+
+
 def fall_rate(path: str, episodes: int) -> float:
     """Share of the first ``episodes`` attempted episodes of a dataset that fell."""
     falls = load_dataset(path).meta["fall_episodes"]
@@ -173,6 +185,7 @@ def run(distribution: str = "paper", quick: bool = False, iterations: int = 15_0
         "table2_train_episodes": TABLE2_EPISODES, "quick": quick,
     }
     result = build_tables(table1, table2, metadata, regions)
+    result["shipped_model_on_test"] = shipped_model_on_test(test)
     pathlib.Path(out).parent.mkdir(parents=True, exist_ok=True)
     pathlib.Path(out).write_text(json.dumps(result, indent=2) + "\n")
     fall_regions.plot(regions, str(pathlib.Path(out).with_name("tables_falls.png")), distribution)
