@@ -120,10 +120,14 @@ def shipped_model_on_test(test: str, model_path: str = SHIPPED_MLP) -> dict:
     model, meta = load_mlp(model_path)
     test_obs, test_targets, test_ids = windows(test, model.config.history_steps)
     per_episode = episode_mae_report(model, test_obs.astype(np.float32), test_targets, test_ids).episode_mae.mean(1)
-    worst = int(np.argmax(per_episode))
+    commands = load_dataset(test).arrays["episode_command"]
+    inside = np.all(np.abs(commands) <= fall_regions.CLIP_BOX, axis=1)  # the range it was trained on, if clipped
     return {"model": model_path, "trained_on": meta.get("data"), "max": float(per_episode.max()),
             "p95": float(np.percentile(per_episode, 95)), "median": float(np.median(per_episode)),
-            "worst_command": [float(v) for v in load_dataset(test).arrays["episode_command"][worst]]}
+            "worst_command": [float(v) for v in commands[int(np.argmax(per_episode))]],
+            **{f"{name}_clip_box": {"episodes": int(mask.sum()), "max": float(per_episode[mask].max()),
+                                    "median": float(np.median(per_episode[mask]))}
+               for name, mask in (("inside", inside), ("outside", ~inside)) if mask.any()}}
 
 
 def fall_rate(path: str, episodes: int) -> float:
