@@ -43,7 +43,8 @@ class _TimedPolicy:
 def bench_collection() -> dict:
     """Episodes per minute of the parallel collector."""
     workers = os.cpu_count() or 1
-    result = collect_steady_state.collect(EPISODES_PER_CORE * workers, seed=12345, quiet=True)
+    result = collect_steady_state.collect(EPISODES_PER_CORE * workers, seed=12345, quiet=True,
+                                          distribution="clipped")  # as in earlier runs: no falls shorten episodes
     return {"collect_episodes_per_min": round(EPISODES_PER_CORE * workers / result["wall_s"] * 60.0, 1),
             "collect_workers": workers}
 

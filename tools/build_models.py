@@ -21,15 +21,20 @@ from tools.datasets import load_dataset, provenance
 MODELS = pathlib.Path(__file__).resolve().parent.parent / "adapter" / "models"
 
 
+# The shipped models were made from clipped commands; `make models` keeps that recipe until they
+# are retrained on the paper's distribution (README, Tables 1 and 2).
+SHIPPED_DISTRIBUTION = "clipped"
+
+
 def run(episodes: int = 1000, seed: int = 0, data: str = "data/steady_state_train.npz",
         test_data: str | None = "data/steady_state_test.npz", test_episodes: int = 100,
         iterations: int = 15_000, models_dir: pathlib.Path = MODELS) -> dict:
     """Run the whole offline pipeline; return the manifest."""
     have = load_dataset(data).meta["episodes_attempted"] if os.path.exists(data) else 0
     if have < episodes:
-        collect_steady_state.run(episodes - have, seed, data, grow=have > 0)
+        collect_steady_state.run(episodes - have, seed, data, grow=have > 0, distribution=SHIPPED_DISTRIBUTION)
     if test_data and not os.path.exists(test_data):
-        collect_steady_state.run(test_episodes, seed + 1, test_data)
+        collect_steady_state.run(test_episodes, seed + 1, test_data, distribution=SHIPPED_DISTRIBUTION)
     models_dir.mkdir(parents=True, exist_ok=True)
     mlp_path, dmdc_path = str(models_dir / "mlp_h10.npz"), str(models_dir / "dmdc.npz")
     mlp = train_steady_state.run(data, mlp_path, 10, episodes, iterations, seed, test_data)
