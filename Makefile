@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 
-.PHONY: setup test bench soak demo watch walk-check models experiments tables clean
+.PHONY: setup test bench soak demo watch walk-check models experiments report tables clean
 
 setup: $(STAMP)
 
@@ -43,8 +43,13 @@ walk-check: setup
 models: setup
 	$(PY) -m tools.build_models
 
+## Every figure over 3 seeds (tools/figures.py): results/<figure>.json with claims and panels, then the report.
 experiments: setup
-	$(PY) -m tools.experiments all
+	$(PY) -m tools.experiments all --seeds 0 1 2
+
+## results/REPORT.md and README's results section, rebuilt from results/*.json alone.
+report: setup
+	$(PY) -m tools.report
 
 tables: setup
 	$(PY) -m tools.paper_tables

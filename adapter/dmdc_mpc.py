@@ -4,7 +4,13 @@ Problem, with the tape ``du_0 .. du_{H-1}`` applied at ticks t, t+1, ... (``du_i
 
     min  sum_{i=1..H} z_i^T Q z_i + sum_{i=0..H-1} du_i^T R du_i
     s.t. z_{i+1} = A z_i + B du_i,  z_0 = z_t,  |du_i| <= du_max (elementwise),
-         optionally |du_i - du_{i-1}| <= rate dt, with du_{-1} the offset the robot is playing now.
+         optionally |du_i - du_{i-1}| <= rate dt, with du_{-1} the offset the robot is playing now,
+         optionally du_0 = du_t, the offset the robot is playing now (the paper's form, ``fix_first_step``).
+
+(The paper fixes ``du_0 = du_t``: the robot keeps playing the offset it has while the new tape travels,
+so the MPC plans only the steps the tape can still change and accounts for the link latency. The free
+form, the default of ``MpcConfig``, lets ``du_0`` move too; with zero latency, as in process, it acts
+one step earlier. Fixing ``du_0`` is done through the bounds: its box rows get ``l = u = du_t``.)
 
 (The rate limit is ours, not the paper's: without it the box QP may answer a bad measurement with a
 bang-bang tape, +du_max to -du_max within a few steps.)
@@ -59,6 +65,7 @@ class MpcConfig:
     max_offset: tuple[float, float, float] = (0.5, 0.5, 0.5)  # |du| bound: rad/s, m/s, m/s
     # |du_i - du_{i-1}| / step_s bound: rad/s^2, m/s^2, m/s^2; None: no rate limit (the paper's problem)
     max_offset_rate: tuple[float, float, float] | None = None
+    fix_first_step: bool = False  # True: du_0 = the offset playing now (the paper's constraint du_0 = du_t)
     absolute_tolerance: float = 1e-6  # OSQP eps_abs
     relative_tolerance: float = 1e-6  # OSQP eps_rel
     max_iterations: int = 4000  # OSQP max_iter
@@ -151,6 +158,11 @@ class DmdcMpc:
         """Whether the problem bounds the change of du between steps."""
         return self._rate_step is not None
 
+    @property
+    def _bounds_move(self) -> bool:
+        """Whether the constraint bounds depend on the playing offset (rate limit or fixed du_0)."""
+        return self.rate_limited or self.config.fix_first_step
+
     def _constraint_rows(self, num_variables: int) -> tuple[np.ndarray, np.ndarray | None]:
         """C of ``l <= C U <= u``: the box rows I, then (rate limit) the step differences; and rate dt."""
         if self.config.max_offset_rate is None:
@@ -162,14 +174,19 @@ class DmdcMpc:
         return np.vstack([np.eye(num_variables), difference]), rate * self.config.step_s
 
     def _bounds(self, playing: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Lower and upper bounds of the constraint rows; the first rate rows are relative to ``playing``."""
-        box = self._stacked_bound
+        """Lower and upper bounds of the constraint rows; the first rate rows are relative to ``playing``.
+
+        With ``fix_first_step`` the box rows of du_0 are the equality ``du_0 = playing``.
+        """
+        lower, upper = -self._stacked_bound, self._stacked_bound.copy()
+        if self.config.fix_first_step:
+            lower[: self.input_dim] = upper[: self.input_dim] = playing
         if self._rate_step is None:
-            return -box, box
+            return lower, upper
         rate = np.tile(self._rate_step, self.horizon)
         start = np.zeros_like(rate)
         start[: self.input_dim] = playing
-        return np.concatenate([-box, start - rate]), np.concatenate([box, start + rate])
+        return np.concatenate([lower, start - rate]), np.concatenate([upper, start + rate])
 
     def set_model(self, A: np.ndarray, B: np.ndarray) -> None:
         """Use new A, B (e.g. after a recursive DMDc update): rebuild G, F and update OSQP in place."""
@@ -181,15 +198,15 @@ class DmdcMpc:
     def solve(self, initial_state: np.ndarray, playing: np.ndarray | None = None) -> MpcResult:
         """Solve from ``z_0``; a zero tape and a status flag on failure.
 
-        ``playing`` (m,) is the offset the robot plays now, which du_0 replaces; the rate limit starts
-        from it (zero if None). Without a rate limit it is not used.
+        ``playing`` (m,) is the offset the robot plays now (zero if None), clipped to the box: the
+        rate limit starts from it, and with ``fix_first_step`` du_0 equals it. Otherwise it is not used.
         """
         playing = np.zeros(self.input_dim) if playing is None else np.asarray(playing, dtype=np.float64)
         if not (np.isfinite(initial_state).all() and np.isfinite(playing).all()):
             return self._zero_result(MpcStatus.INVALID_STATE, "not run", 0, 0.0)
         linear_term = self._linear_map @ initial_state
         lower, upper = self._bounds(np.clip(playing, -self.max_offset, self.max_offset))
-        if self.rate_limited:
+        if self._bounds_move:
             self._solver.update(q=linear_term, l=lower, u=upper)
         else:
             self._solver.update(q=linear_term)
@@ -203,7 +220,7 @@ class DmdcMpc:
         self._last_primal[:] = result.x
         self._last_dual[:] = result.y
         primal, refined = result.x, False
-        if self.config.refine_active_set and self.rate_limited:
+        if self.config.refine_active_set and self._bounds_move:
             primal, refined = self._refine_general(primal, linear_term, lower, upper)
         elif self.config.refine_active_set:
             primal, refined = self._refine(primal, linear_term)
@@ -250,11 +267,15 @@ class DmdcMpc:
 
     def _refine_general(self, primal: np.ndarray, linear_term: np.ndarray, lower: np.ndarray,
                         upper: np.ndarray) -> tuple[np.ndarray, bool]:
-        """Exact solution on OSQP's active rows of ``l <= C U <= u`` (box and rate) if it passes KKT checks."""
+        """Exact solution on OSQP's active rows of ``l <= C U <= u`` (box and rate) if it passes KKT checks.
+
+        An equality row (``l = u``, the fixed du_0) is always active and its multiplier may have either sign.
+        """
         rows, width = self._constraints @ primal, upper - lower
-        at_upper = rows >= upper - ACTIVE_BOUND_TOLERANCE * width
-        at_lower = ~at_upper & (rows <= lower + ACTIVE_BOUND_TOLERANCE * width)
-        active = at_upper | at_lower
+        equality = width <= 0.0
+        at_upper = ~equality & (rows >= upper - ACTIVE_BOUND_TOLERANCE * width)
+        at_lower = ~equality & ~at_upper & (rows <= lower + ACTIVE_BOUND_TOLERANCE * width)
+        active = at_upper | at_lower | equality
         active_rows = self._constraints[active]
         size, count = len(primal), int(active.sum())
         kkt = np.zeros((size + count, size + count))

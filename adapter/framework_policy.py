@@ -246,8 +246,15 @@ class FrameworkPolicy:
 
 
 def _build(raw: Mapping[str, Any], **defaults: Any) -> FrameworkPolicy:
-    """A framework policy from a config mapping over the given defaults."""
-    base = from_mapping(FrameworkConfig, dict(raw), source="adapter policy config")
+    """A framework policy from a config mapping over the given defaults.
+
+    An ``mpc`` section changes only the keys it names: the framework's own MPC bounds and rate
+    limit stay unless it sets them (a bare ``MpcConfig`` would drop them).
+    """
+    raw = dict(raw)
+    if isinstance(raw.get("mpc"), Mapping):
+        raw["mpc"] = {**dataclasses.asdict(FrameworkConfig().mpc), **raw["mpc"]}
+    base = from_mapping(FrameworkConfig, raw, source="adapter policy config")
     overrides = {key: value for key, value in defaults.items() if key not in raw}
     return FrameworkPolicy(dataclasses.replace(base, **overrides))
 

@@ -48,9 +48,9 @@ def test_rate_limited_mpc_alone_does_not_fall_after_the_first_kick_at_friction_0
     """The case the rate limit fixed, with the robot-side checker off so only the adapter's fix acts:
     without the rate limit the MPC's bang-bang tape tipped the robot over by 5.7 s (seed 0)."""
     from tools.closed_loop import constant_command
-    from tools.experiments import ExperimentRun, _impulses, run_experiment
+    from tools.experiments import ExperimentRun, impulse_schedule, run_experiment
 
-    overrides = {"disturbances": {"impulses": _impulses("vx")}, "robot": {"ground_friction": 0.25},
+    overrides = {"disturbances": {"impulses": impulse_schedule("vx")}, "robot": {"ground_friction": 0.25},
                  "safety": {"enabled": False}}
     _, fell = run_experiment(ExperimentRun("mpc", constant_command((0.0, 0.0, 0.33)), 8.0, 0,
                                            scenario_overrides=overrides))

@@ -7,7 +7,9 @@ record says what the paper reports, what this project measured, and whether the 
 
 from __future__ import annotations
 
+import json
 import math
+import pathlib
 from collections.abc import Iterable, Sequence
 
 import numpy as np
@@ -59,3 +61,21 @@ def over_seeds(values: Sequence[float]) -> dict:
         "max": float(array.max()),
         "n": int(array.size),
     }
+
+
+def claim_lines(claims: Iterable[dict]) -> list[str]:
+    """One printable line per claim: HOLDS or FAILS, the name, the measured value and how it was computed."""
+    lines = []
+    for record in claims:
+        ours = record["ours"]
+        value = f"{ours:.4g}" if isinstance(ours, float) else str(ours)
+        lines.append(f"{'HOLDS' if record['holds'] else 'FAILS'}  {record['name']}: {value}  {record.get('detail', '')}")
+    return lines
+
+
+def write_result(result: dict, path: pathlib.Path) -> None:
+    """Write one figure's result JSON after checking its claims, and print the claims."""
+    check_claims(result.get("claims", []), str(path))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(result, indent=2) + "\n")
+    print("\n".join(claim_lines(result.get("claims", []))))

@@ -1,11 +1,14 @@
 """The paper's experiments in simulation, with numbers and plots (in process, lockstep-equivalent).
 
-    python -m tools.experiments impulse    # Figure 6: impulse rejection, without and with adaptation
-    python -m tools.experiments gravity    # Figure 4: time-varying gravity, finetuning switched on at 10 s and 20 s
-    python -m tools.experiments water      # Figure 7: box of water, sudden lateral commands
-    python -m tools.experiments all
+    python -m tools.experiments all [--seeds 0 1 2]   # every figure of tools.figures, then results/REPORT.md
+    python -m tools.experiments impulse              # Figure 6 (tools.figure6): impulse rejection
+    python -m tools.experiments gravity              # Figure 4: time-varying gravity
+    python -m tools.experiments water                # Figure 7: box of water, sudden lateral commands
 
-Each writes `results/<name>.json` and `results/<name>.png`. The policies are the adapter's own
+Each figure is a function ``run(seeds, ...) -> dict`` named in ``tools.figures``; the runner writes its
+result to `results/<name>.json` (with its ``claims`` list) and rebuilds `results/REPORT.md`
+(``tools.report``). A figure whose function is missing, or still takes a single seed, is reported as
+missing, and the others run. The policies are the adapter's own
 (`passthrough`, `mpc`, `mpc+finetune`) with the shipped models; the robot runs through the same
 command mux as the robot process. An experiment's runs are independent and run in worker
 processes, or on a Ray cluster with `--ray ADDRESS` (`--ray local` starts one here).
@@ -20,13 +23,15 @@ import sys
 from dataclasses import dataclass, field
 
 import numpy as np
+from tqdm import tqdm
 
 from adapter.policy import OperatorSwitches, make_policy
 from robot_sim.scenario import load_scenario
 from robot_sim.batch import SimulationCache
-from tools import parallel
+from tools import figures, parallel, report
+from tools.claims import check_claims
 from common.timing import ADAPTER_PERIOD_S
-from tools.closed_loop import CommandSchedule, constant_command, run_closed_loop
+from tools.closed_loop import CommandSchedule, run_closed_loop
 
 RESULTS = pathlib.Path("results")
 KICK_TIMES_S = (5.0, 10.0, 15.0, 20.0)
@@ -40,7 +45,7 @@ OPERATING_POINTS = {
 }
 
 
-def _impulses(axis: str) -> list[dict]:
+def impulse_schedule(axis: str) -> list[dict]:
     """The paper's kicks: +J at 5 and 10 s, -J at 15 and 20 s, along the robot's x or y."""
     direction = np.array([1.0, 0.0, 0.0]) if axis == "vx" else np.array([0.0, 1.0, 0.0])
     signs = (1.0, 1.0, -1.0, -1.0)
@@ -118,27 +123,6 @@ WITHOUT_AND_WITH = ("without", "with")
 def _policy_for(label: str, policy: str) -> str:
     """The base controller alone for "without", the given policy for "with"."""
     return "passthrough" if label == "without" else policy
-
-
-def impulse(seed: int = 0, policy: str = "mpc", workers: int | None = None, ray_address: str | None = None) -> dict:
-    """Figure 6: tracking error along the kick, base controller alone vs with the framework."""
-    cases = [(name, label) for name in OPERATING_POINTS for label in WITHOUT_AND_WITH]
-    runs = [ExperimentRun(_policy_for(label, policy), constant_command(OPERATING_POINTS[name][0]), 24.0, seed,
-                          scenario_overrides={"disturbances": {"impulses": _impulses(OPERATING_POINTS[name][1])}})
-            for name, label in cases]
-    outputs = dict(zip(cases, parallel.run_jobs(run_experiment_batch, runs, workers, ray_address)))
-    results, curves = {}, {}
-    for name, (command, axis) in OPERATING_POINTS.items():
-        row = {}
-        for label in WITHOUT_AND_WITH:
-            arrays, fell = outputs[(name, label)]
-            row[label] = {"fell": fell, **kick_response(arrays, axis)}
-            curves[(name, label)] = (arrays["time_s"], np.abs(arrays[f"true_{axis}"] - arrays[f"u_{axis}"]))
-        row["reduction_of_mean_error"] = 1.0 - row["with"]["mean_avg"] / row["without"]["mean_avg"]
-        results[name] = {"command": command, "axis": axis, **row}
-    _plot_grid(curves, list(OPERATING_POINTS), "error along the kick (m/s)",
-               "Impulse rejection: without (top) and with (bottom) adaptation", RESULTS / "impulse.png")
-    return results
 
 
 def gravity(seed: int = 0, workers: int | None = None, ray_address: str | None = None) -> dict:
@@ -250,23 +234,47 @@ def _plot_gravity(arrays: dict, path: pathlib.Path) -> None:
     figure.savefig(path, dpi=100)
 
 
-EXPERIMENTS = {"impulse": impulse, "gravity": gravity, "water": water}
+def run_figures(names: list[str], seeds: list[int], workers: int | None = None, ray_address: str | None = None,
+                results: pathlib.Path = RESULTS) -> dict[str, str]:
+    """Run each named figure over ``seeds`` and write ``results/<name>.json``; the outcome of each by name."""
+    outcomes = {}
+    for name in tqdm(names, desc="figures", unit="figure", file=sys.stderr):
+        figure = figures.BY_NAME[name]
+        try:
+            function = figures.resolve(figure)
+        except figures.FigureUnavailable as reason:
+            outcomes[name] = f"missing: {reason}"
+            print(f"[experiments] {outcomes[name]}", file=sys.stderr, flush=True)
+            continue
+        result = figures.call(function, seeds=seeds, workers=workers, ray_address=ray_address)
+        check_claims(result.get("claims", []), f"{figure.function}")
+        if not result.get("claims"):
+            outcomes[name] = f"ran, but {figure.function} returned no claims"
+        else:
+            held = sum(record["holds"] for record in result["claims"])
+            outcomes[name] = f"ran: {held} of {len(result['claims'])} claims hold"
+        results.mkdir(parents=True, exist_ok=True)
+        (results / f"{name}.json").write_text(json.dumps(result, indent=2) + "\n")
+        print(f"[experiments] {figure.label}: {outcomes[name]}", file=sys.stderr, flush=True)
+    return outcomes
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Command-line entry point."""
+    """Command-line entry point: run the figures, then rebuild results/REPORT.md from the JSON."""
+    runnable = [figure.name for figure in figures.FIGURES if figure.function is not None]
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("experiment", choices=[*EXPERIMENTS, "all"])
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("experiment", nargs="+", choices=[*runnable, "all"])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--no-report", action="store_true", help="do not rebuild results/REPORT.md")
     parallel.add_arguments(parser, chunk_size=False)
     args = parser.parse_args(argv)
-    names = list(EXPERIMENTS) if args.experiment == "all" else [args.experiment]
+    names = runnable if "all" in args.experiment else list(dict.fromkeys(args.experiment))
     with parallel.ray_connection(args.ray, args.workers):  # one Ray connection for all the experiments
-        for name in names:
-            result = EXPERIMENTS[name](seed=args.seed, workers=args.workers, ray_address=args.ray)
-            RESULTS.mkdir(exist_ok=True)
-            (RESULTS / f"{name}.json").write_text(json.dumps(result, indent=2) + "\n")
-            print(name, json.dumps(result))
+        outcomes = run_figures(names, args.seeds, args.workers, args.ray)
+    if not args.no_report:
+        report.run(results_dir=str(RESULTS), run_log=outcomes)
+    for name, outcome in outcomes.items():
+        print(f"{figures.BY_NAME[name].label}: {outcome}")
     return 0
 
 

@@ -97,32 +97,47 @@ def fit(segments: list[dict]) -> tuple[object, dict, dict]:
     keep = [s["time_s"] >= SETTLE_S for s in segments]
     errors = np.concatenate([s["error"][k] for s, k in zip(segments, keep)])
     delta = np.concatenate([s["delta_u"][k] for s, k in zip(segments, keep)])
+    times = np.concatenate([s["time_s"][k] for s, k in zip(segments, keep)])
     ids = np.concatenate([np.full(k.sum(), s["index"]) for s, k in zip(segments, keep)])
     z, du, z_ids = embed_segments(errors, delta, ids, N_DELAYS)
     snapshots = snapshot_matrices(z, du, z_ids)
     model = fit_dmdc(snapshots, metadata={"n_delays": N_DELAYS, "base_commands": BASE_COMMANDS})
     residual = one_step_residuals(model, snapshots)[:, :3]  # newest error block
     next_error = snapshots.next_states[:3].T
+    persistence = next_error - snapshots.inputs[:3].T  # predicting e_{t+1} = e_t, the baseline a fit must beat
+    z_times, _, _ = embed_segments(times[:, None], delta, ids, N_DELAYS)
+    same_segment = z_ids[1:] == z_ids[:-1]
+    residual_time = z_times[1:, 0][same_segment]  # interval time of each predicted sample
     multi = multi_step_errors(model, z, du, z_ids, PREDICTION_HORIZON)[:, :, :3]
     metrics = {
         "transitions": int(snapshots.inputs.shape[1]),
         "one_step_rmse": np.sqrt(np.mean(residual**2, axis=0)).tolist(),
         "error_rms": np.sqrt(np.mean(next_error**2, axis=0)).tolist(),
+        "persistence_rmse": np.sqrt(np.mean(persistence**2, axis=0)).tolist(),
         "multi_step_rmse_by_step": np.sqrt(np.mean(multi**2, axis=(0, 2))).tolist(),
         "spectral_radius_A": float(np.max(np.abs(np.linalg.eigvals(model.A)))),
     }
-    plot = {"error": errors, "delta_u": delta, "ids": ids, "residual": residual, "z_ids": z_ids}
+    plot = {"error": errors, "delta_u": delta, "ids": ids, "residual": residual, "z_ids": z_ids,
+            "residual_time_s": residual_time}
     return model, metrics, plot
 
 
-def plot_figure3(plot: dict, path: str) -> None:
-    """Training data (e and du) and one-step fitting error per component, as the paper's Figure 3."""
+def time_since_kick(interval_time_s: np.ndarray) -> np.ndarray:
+    """Seconds since the latest kick of the interval's schedule (kicks every KICK_PERIOD_S from SETTLE_S)."""
+    return np.mod(np.asarray(interval_time_s) - SETTLE_S, KICK_PERIOD_S)
+
+
+def plot_figure3(plot: dict, path: str, numbers: list[str] | None = None, title: str | None = None) -> None:
+    """Training data (e and du) and one-step fitting error per component, as the paper's Figure 3.
+
+    ``numbers`` (one text per component) is written into the fitting-error panels.
+    """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     names = ("yaw rate (rad/s)", "v_x (m/s)", "v_y (m/s)")
-    figure, axes = plt.subplots(2, 3, figsize=(14, 6), sharex="col")
+    figure, axes = plt.subplots(2, 3, figsize=(14, 6.5), sharex="col")
     t = np.arange(len(plot["error"])) * ADAPTER_PERIOD_S
     t_residual = np.arange(len(plot["residual"])) * ADAPTER_PERIOD_S
     for c in range(3):
@@ -131,13 +146,17 @@ def plot_figure3(plot: dict, path: str) -> None:
         axes[0, c].set_title(names[c])
         axes[1, c].plot(t_residual, plot["residual"][:, c], lw=0.6, color="tab:red")
         axes[1, c].set_xlabel("time in the concatenated intervals (s)")
+        if numbers:
+            axes[1, c].text(0.02, 0.97, numbers[c], transform=axes[1, c].transAxes, va="top", fontsize=8,
+                            bbox={"facecolor": "white", "alpha": 0.85, "edgecolor": "0.7"})
     axes[0, 0].legend(loc="upper right")
     axes[0, 0].set_ylabel("training data")
     axes[1, 0].set_ylabel("one-step fitting error")
-    figure.suptitle("DMDc training data (8 base commands with decaying kicks) and fitting error")
+    figure.suptitle(title or "DMDc training data (8 base commands with decaying kicks) and fitting error")
     figure.tight_layout()
     pathlib.Path(path).parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(path, dpi=100)
+    plt.close(figure)
 
 
 def run(mlp: str, out: str, seed: int = 0, interval_s: float = INTERVAL_S, workers: int | None = None,

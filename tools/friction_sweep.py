@@ -24,7 +24,8 @@ import numpy as np
 from robot_sim.batch import SimulationCache
 from tools import parallel
 from tools.closed_loop import constant_command
-from tools.experiments import OPERATING_POINTS, RESULTS, ExperimentRun, _impulses, kick_response, run_experiment
+from tools.experiments import (OPERATING_POINTS, RESULTS, ExperimentRun, impulse_schedule, kick_response,
+                               run_experiment)
 
 FRICTIONS = (0.25, 0.3, 0.35, 0.4, 0.5)
 SWEEP_POINTS = ("forward_trot", "lateral_trot")
@@ -42,7 +43,7 @@ def run_one(job: SweepJob, simulations: SimulationCache | None = None) -> dict:
     """One run of the sweep: falls and post-kick error (over the kicks inside the run)."""
     friction, point, policy, seed, duration_s = job
     command, axis = OPERATING_POINTS[point]
-    overrides = {"disturbances": {"impulses": _impulses(axis)}, "robot": {"ground_friction": friction}}
+    overrides = {"disturbances": {"impulses": impulse_schedule(axis)}, "robot": {"ground_friction": friction}}
     experiment = ExperimentRun(policy, constant_command(command), duration_s, seed, scenario_overrides=overrides)
     arrays, fell = run_experiment(experiment, simulations)
     error = kick_response(arrays, axis)["mean_avg"] if not fell else None

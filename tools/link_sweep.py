@@ -21,17 +21,13 @@ import pathlib
 import random
 import sys
 import tempfile
-import threading
 
-import lcm
 import numpy as np
 import yaml
 
-from lcm_types import channels, wire
-from lcm_types.cheetah_lcm import ground_truth_t, robot_state_t
-from lcm_types.receiving import handle_pending
 from robot_sim.robot_loop_stats import parse_summary as parse_robot_summary
 from tools.experiments import KICK_TIMES_S, RESPONSE_WINDOW_S
+from tools.impulse_wire import TruthRecorder
 from tools.link_emulator import parse_summary as parse_link_summary
 from tools.process_group import ProcessGroup, python_module
 from common.stop_flag import SINGLE_THREAD_ENVIRONMENT
@@ -41,46 +37,7 @@ SCENARIO = "config/scenarios/impulses_fig6.yaml"
 TIMELINE = "config/timelines/forward_1ms.yaml"
 LOSSES_PERCENT = (0.0, 5.0, 10.0, 20.0, 40.0)
 DELAYS_MS = (0.0, 20.0, 40.0, 80.0)
-MICROSECONDS_PER_SECOND = 1_000_000
-LATERAL = 2  # index of v_y in [omega_z, v_x, v_y]
 WALL_TIMEOUT_FACTOR = 8.0  # a run may take this many times its robot time before it is given up
-
-
-class Recorder:
-    """Records true lateral body velocity and the operator's v_y on the robot side, by robot time."""
-
-    def __init__(self, url: str):
-        self.true_vy: dict[int, float] = {}
-        self.command_vy: dict[int, float] = {}
-        self._lcm = lcm.LCM(url)
-        self._lcm.subscribe(channels.GROUND_TRUTH, self._truth)
-        self._lcm.subscribe(channels.ADAPTER_STATE, self._state)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._serve, name="sweep-recorder", daemon=True)
-        self._thread.start()
-
-    def _truth(self, _channel: str, data: bytes) -> None:
-        message, _ = wire.decode_or_none(ground_truth_t, data)
-        if message is not None:
-            self.true_vy[message.utime] = message.velocity_body[1]
-
-    def _state(self, _channel: str, data: bytes) -> None:
-        message, _ = wire.decode_or_none(robot_state_t, data)
-        if message is not None:
-            self.command_vy[message.utime] = message.command_operator[LATERAL]
-
-    def _serve(self) -> None:
-        while not self._stop.is_set():
-            handle_pending(self._lcm, 0.05)
-
-    def close(self) -> dict[str, np.ndarray]:
-        """Stop and return ``time_s``, ``true_vy``, ``u_vy`` on the ticks both channels were seen."""
-        self._stop.set()
-        self._thread.join(timeout=2.0)
-        ticks = sorted(set(self.true_vy) & set(self.command_vy))
-        return {"time_s": np.array(ticks, dtype=float) / MICROSECONDS_PER_SECOND,
-                "true_vy": np.array([self.true_vy[t] for t in ticks]),
-                "u_vy": np.array([self.command_vy[t] for t in ticks])}
 
 
 def _fault_file(directory: pathlib.Path, loss_percent: float, delay_ms: float) -> pathlib.Path:
@@ -98,7 +55,7 @@ def run_cell(*, policy: str, mode: str, duration_s: float, seed: int, fault_file
     argv = python_module("tools.launch", "--lcm-url", url, "--timeline", TIMELINE, "--scenario", SCENARIO,
                          "--mode", mode, "--duration", str(duration_s), "--policy", policy, "--seed", str(seed),
                          "--ground-truth", *(["--link-faults", str(fault_file)] if fault_file else []))
-    recorder = Recorder(url)
+    recorder = TruthRecorder(url)
     try:
         with ProcessGroup(cwd=REPO_ROOT, env={**SINGLE_THREAD_ENVIRONMENT, **os.environ}) as group:
             launch = group.start("launch", argv)

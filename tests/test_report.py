@@ -1,0 +1,159 @@
+"""The experiment runner, the figure claims on small synthetic results, and the report built from JSON."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from tools import experiments, figure3, figure6, figures, report
+from tools.claims import claim
+from tools.figures import Figure, FigureUnavailable
+from tools.fit_dmdc import KICK_PERIOD_S, SETTLE_S
+from tools.impulse_wire import at_adapter_ticks
+
+POINTS = list(experiments.OPERATING_POINTS)
+
+
+def synthetic_scores(errors: dict[str, list[float]]) -> dict:
+    """Figure 6 scores: the post-kick error of each case per seed, the same at every operating point."""
+    return {(point, case, seed): {"fell": False, "mean_avg": value}
+            for point in POINTS for case, values in errors.items() for seed, value in enumerate(values)}
+
+
+def test_figure6_adaptation_claim_holds_only_when_every_point_improves():
+    scores = synthetic_scores({"without": [0.10, 0.11, 0.12], "free": [0.07, 0.08, 0.09], "paper": [0.12, 0.13, 0.14]})
+    table = figure6.summarise(scores, [0, 1, 2])
+    assert table["forward_trot"]["free"]["post_kick_error"]["mean"] == pytest.approx(0.08)
+    free = figure6.adaptation_claim(table, "in_process", "free")
+    assert free["holds"] and free["ours"] == pytest.approx(1 - 0.08 / 0.11)
+    paper = figure6.adaptation_claim(table, "in_process", "paper")
+    assert not paper["holds"] and paper["ours"] < 0
+    form = figure6.form_claim(table, "in_process")
+    assert not form["holds"] and form["ours"] == pytest.approx(0.13 / 0.08)
+
+
+def test_figure6_a_fallen_seed_makes_the_claim_fail_with_the_reason():
+    scores = synthetic_scores({"without": [0.10, 0.11, 0.12], "free": [0.07, 0.08, 0.09], "paper": [0.07, 0.08, 0.09]})
+    scores[("turn", "free", 1)]["fell"] = True
+    table = figure6.summarise(scores, [0, 1, 2])
+    record = figure6.adaptation_claim(table, "wire", "free")
+    assert not record["holds"] and "fell" in record["ours"]
+
+
+def test_figure6_agreement_within_seed_noise_and_not_beyond():
+    base = {"without": [0.10, 0.11, 0.12], "free": [0.07, 0.08, 0.09], "paper": [0.075, 0.085, 0.095]}
+    near = {case: [v + 0.002 for v in values] for case, values in base.items()}
+    far = {case: [v + 0.05 for v in values] for case, values in base.items()}
+    local = figure6.summarise(synthetic_scores(base), [0, 1, 2])
+    agree = figure6.agreement_claim({"in_process": local, "wire": figure6.summarise(synthetic_scores(near), [0, 1, 2])})
+    assert agree["holds"] and agree["ours"] < 1.0
+    differ = figure6.agreement_claim({"in_process": local, "wire": figure6.summarise(synthetic_scores(far), [0, 1, 2])})
+    assert not differ["holds"] and differ["ours"] > 1.0
+
+
+def synthetic_fit(seed: int, spikes_at_kicks: bool) -> tuple[dict, dict]:
+    """Metrics and plot arrays of a fake DMDc fit: small noise residuals, spikes right after kicks or anywhere."""
+    rng = np.random.default_rng(seed)
+    times = SETTLE_S + np.arange(0.0, 60.0, 0.02)
+    residual = rng.normal(0.0, 0.01, (times.size, 3))
+    since_kick = np.mod(times - SETTLE_S, KICK_PERIOD_S)
+    where = since_kick < 0.05 if spikes_at_kicks else rng.random(times.size) < 0.02
+    residual[where] += 0.2
+    metrics = {"one_step_rmse": np.sqrt(np.mean(residual**2, axis=0)).tolist(), "error_rms": [0.2, 0.2, 0.2],
+               "persistence_rmse": [0.1, 0.1, 0.1]}
+    return metrics, {"residual": residual, "residual_time_s": times}
+
+
+@pytest.mark.parametrize("spikes_at_kicks", [True, False])
+def test_figure3_claims_on_a_synthetic_fit(spikes_at_kicks):
+    per_seed = [{**m, **figure3.seed_figures(m, p)} for m, p in (synthetic_fit(s, spikes_at_kicks) for s in range(3))]
+    summaries = {key: figure3.summary(per_seed, key)
+                 for key in ("variance_explained", "rmse_over_persistence", "spike_enrichment_near_kicks")}
+    records = {r["name"]: r for r in figure3.claims(summaries)}
+    spikes = records["figure 3: the fit's spikes come near the peaks of the perturbations"]
+    assert spikes["holds"] is spikes_at_kicks
+    assert records["figure 3: A and B achieve a tight one-step fit"]["holds"]  # RMSE 0.03 at most, error RMS 0.2
+    assert all(row["share_of_samples_near_kicks"] == pytest.approx(0.2 / KICK_PERIOD_S, abs=0.01) for row in per_seed)
+
+
+def test_wire_scores_use_the_50_hz_instants():
+    t = np.arange(0, 100) * 0.002
+    kept = at_adapter_ticks({"time_s": t, "true_vy": t * 2})
+    np.testing.assert_allclose(kept["time_s"], np.arange(0, 10) * 0.02)
+    np.testing.assert_allclose(kept["true_vy"], kept["time_s"] * 2)
+
+
+def test_resolve_names_why_a_figure_cannot_run():
+    with pytest.raises(FigureUnavailable, match="not found"):
+        figures.resolve(Figure("x", "Figure X", "t", "tools.no_such_module:run", "c"))
+    with pytest.raises(FigureUnavailable, match="takes no `seeds`"):
+        figures.resolve(Figure("x", "Figure X", "t", "tools.claims:over_seeds", "c"))
+    with pytest.raises(FigureUnavailable, match="made by `make tables`"):
+        figures.resolve(figures.BY_NAME["tables"])
+
+
+def test_runner_writes_each_figure_and_goes_on_past_a_missing_one(tmp_path, monkeypatch):
+    def fake_run(seeds, workers=None):
+        return {"seeds": list(seeds), "claims": [claim("fake claim", "p", float(len(seeds)), True)]}
+
+    def fake_resolve(figure):
+        if figure.name == "figure2":
+            raise FigureUnavailable("Figure 2: module tools.figure2 not found")
+        return fake_run
+
+    monkeypatch.setattr(figures, "resolve", fake_resolve)
+    outcomes = experiments.run_figures(["figure2", "impulse"], [0, 1], results=tmp_path)
+    assert outcomes["figure2"].startswith("missing: Figure 2")
+    assert outcomes["impulse"] == "ran: 1 of 1 claims hold"
+    assert json.loads((tmp_path / "impulse.json").read_text())["seeds"] == [0, 1]
+    assert not (tmp_path / "figure2.json").exists()
+
+
+def write_results(directory):
+    """A results folder: Figure 6 with claims and a panel, Figure 4 in the old form, an extra result."""
+    (directory / "impulse.json").write_text(json.dumps({"seeds": [0, 1, 2], "panels": ["impulse.png"], "claims": [
+        claim("lower with adaptation", "smaller error", 0.2, True, "detail a|b"),
+        claim("agree over the wire", "(not in the paper)", 3.1, False)]}))
+    (directory / "impulse.png").write_bytes(b"")
+    (directory / "gravity.json").write_text(json.dumps({"fell": False}))
+    (directory / "friction_sweep.json").write_text(json.dumps({"claims": [claim("never falls", "-", "yes", True)]}))
+
+
+def test_report_lists_claims_panels_and_what_is_missing(tmp_path):
+    write_results(tmp_path)
+    readme = tmp_path / "README.md"
+    readme.write_text(f"intro\n{report.START}\nPREVIOUS-BLOCK\n{report.END}\nrest\n")
+    text = report.run(str(tmp_path), str(readme))
+    assert "| Figure 6 | lower with adaptation | smaller error | 0.2 | yes | detail a\\|b |" in text
+    assert "| agree over the wire | (not in the paper) | 3.1 | **no** |" in text
+    assert "![Figure 6](impulse.png)" in text
+    assert "**missing claims**: results/gravity.json" in text
+    assert "**missing**: no results/figure2.json" in text
+    assert "**missing**: no results/tables.json (`make tables`)" in text
+    assert "never falls" in text  # a result outside the registry that has claims is included
+    assert (tmp_path / "REPORT.md").read_text().endswith(text)
+    updated = readme.read_text()
+    assert updated.startswith("intro\n") and updated.endswith(f"{report.END}\nrest\n") and "PREVIOUS-BLOCK" not in updated
+    assert f"![Figure 6]({tmp_path}/impulse.png)" in updated
+
+
+def test_report_refuses_a_readme_without_markers_and_a_bad_claim(tmp_path):
+    write_results(tmp_path)
+    (tmp_path / "README.md").write_text("no markers\n")
+    with pytest.raises(SystemExit, match="markers"):
+        report.run(str(tmp_path), str(tmp_path / "README.md"))
+    (tmp_path / "impulse.json").write_text(json.dumps({"claims": [{"name": "x", "paper": "y", "ours": 1.0}]}))
+    with pytest.raises(ValueError, match="lacks"):
+        report.run(str(tmp_path), None)
+
+
+def test_report_command_line(tmp_path):
+    write_results(tmp_path)
+    done = subprocess.run([sys.executable, "-m", "tools.report", "--results", str(tmp_path), "--readme", ""],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert "lower with adaptation" in done.stdout and (tmp_path / "REPORT.md").exists()

@@ -1,0 +1,155 @@
+"""Figure 6 over the wire: one ``tools.launch`` run (robot and adapter as two LCM processes) per case.
+
+    python -m tools.impulse_wire --point forward_trot --policy mpc --form paper --seed 0 [--mode realtime]
+
+The robot publishes ground truth (``--ground-truth``); a recorder on the robot side of the wire keeps
+the true body velocity and the operator command by robot time, and the run is scored as the in-process
+one (``tools.experiments.kick_response``): mean |true - commanded| along the kick over the 2 s after
+each kick. The robot's own counters (overruns in real-time mode, tapes, expirations) go with the score,
+so a run on a loaded host says how loaded it was. Scores use the samples at whole adapter periods
+(50 Hz), the instants an in-process run records.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pathlib
+import random
+import sys
+import tempfile
+import threading
+
+import lcm
+import numpy as np
+import yaml
+
+from common.stop_flag import SINGLE_THREAD_ENVIRONMENT
+from common.timing import ADAPTER_PERIOD_S
+from lcm_types import channels, wire
+from lcm_types.cheetah_lcm import ground_truth_t, robot_state_t
+from lcm_types.receiving import handle_pending
+from robot_sim.robot_loop_stats import parse_summary as parse_robot_summary
+from tools.process_group import ProcessGroup, python_module
+
+REPO_ROOT = pathlib.Path(__file__).resolve().parent.parent
+MICROSECONDS_PER_SECOND = 1_000_000
+WALL_TIMEOUT_FACTOR = 8.0  # a run may take this many times its robot time before it is given up
+STARTUP_ALLOWANCE_S = 90.0  # wall time for the parts to load before the robot's clock starts
+ROBOT_COUNTERS = ("overruns", "tapes_accepted", "tape_expirations", "expired_ticks", "misses", "resends",
+                  "realtime_factor", "max_abs_delta_u", "roundtrip_ms_p50", "safety_fallbacks")
+
+
+class TruthRecorder:
+    """True [wz, vx, vy] (``ground_truth``) and the operator command (``adapter_state``) by robot time."""
+
+    def __init__(self, url: str):
+        self.truth: dict[int, tuple[float, float, float]] = {}
+        self.command: dict[int, tuple[float, float, float]] = {}
+        self._lcm = lcm.LCM(url)
+        self._lcm.subscribe(channels.GROUND_TRUTH, self._on_truth)
+        self._lcm.subscribe(channels.ADAPTER_STATE, self._on_state)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._serve, name="impulse-recorder", daemon=True)
+        self._thread.start()
+
+    def _on_truth(self, _channel: str, data: bytes) -> None:
+        message, _ = wire.decode_or_none(ground_truth_t, data)
+        if message is not None:
+            vx, vy = message.velocity_body[0], message.velocity_body[1]
+            self.truth[message.utime] = (message.angular_velocity_world[2], vx, vy)
+
+    def _on_state(self, _channel: str, data: bytes) -> None:
+        message, _ = wire.decode_or_none(robot_state_t, data)
+        if message is not None:
+            self.command[message.utime] = tuple(message.command_operator)
+
+    def _serve(self) -> None:
+        while not self._stop.is_set():
+            handle_pending(self._lcm, 0.05)
+
+    def close(self) -> dict[str, np.ndarray]:
+        """Stop; ``time_s``, ``true_*`` and ``u_*`` on the ticks both channels were seen."""
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        ticks = sorted(set(self.truth) & set(self.command))
+        truth = np.array([self.truth[t] for t in ticks]).reshape(-1, 3)
+        command = np.array([self.command[t] for t in ticks]).reshape(-1, 3)
+        arrays = {"time_s": np.array(ticks, dtype=float) / MICROSECONDS_PER_SECOND}
+        for index, name in enumerate(("wz", "vx", "vy")):
+            arrays[f"true_{name}"], arrays[f"u_{name}"] = truth[:, index], command[:, index]
+        return arrays
+
+
+def at_adapter_ticks(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The samples at whole adapter periods (50 Hz), the instants an in-process run records.
+
+    Scoring both paths on the same instants matters: over 2 s the 500 Hz and the 50 Hz mean of the
+    post-kick error differ by a few percent (the gait's 0.26 s cycle is in the signal).
+    """
+    period_us = int(round(ADAPTER_PERIOD_S * MICROSECONDS_PER_SECOND))
+    ticks = np.round(arrays["time_s"] * MICROSECONDS_PER_SECOND).astype(np.int64)
+    keep = ticks % period_us == 0
+    return {name: values[keep] for name, values in arrays.items()}
+
+
+def write_case_files(directory: pathlib.Path, command: tuple, impulses: list[dict],
+                     policy_config: dict | None) -> dict[str, str | None]:
+    """Timeline, scenario and policy config YAML files for one case."""
+    files = {"timeline": directory / "timeline.yaml", "scenario": directory / "scenario.yaml"}
+    files["timeline"].write_text(yaml.safe_dump([{"t": 0.0, "command": list(command)}]))
+    files["scenario"].write_text(yaml.safe_dump({"disturbances": {"impulses": impulses}}))
+    paths = {key: str(path) for key, path in files.items()}
+    paths["policy_config"] = None
+    if policy_config is not None:
+        (directory / "policy.yaml").write_text(yaml.safe_dump(policy_config))
+        paths["policy_config"] = str(directory / "policy.yaml")
+    return paths
+
+
+def run_case(*, command: tuple, impulses: list[dict], policy: str, policy_config: dict | None, seed: int,
+             duration_s: float, mode: str = "realtime") -> tuple[dict, dict]:
+    """One two-process run; the recorded arrays and the robot's summary counters (with the exit status)."""
+    url = f"udpm://239.255.76.67:{random.SystemRandom().randrange(20_000, 60_000, 2)}?ttl=0"
+    with tempfile.TemporaryDirectory(prefix="impulse_wire_") as directory:
+        files = write_case_files(pathlib.Path(directory), command, impulses, policy_config)
+        argv = python_module("tools.launch", "--lcm-url", url, "--timeline", files["timeline"],
+                             "--scenario", files["scenario"], "--mode", mode, "--duration", str(duration_s),
+                             "--policy", policy, "--seed", str(seed), "--ground-truth",
+                             *(["--policy-config", files["policy_config"]] if files["policy_config"] else []))
+        recorder = TruthRecorder(url)
+        try:
+            with ProcessGroup(cwd=REPO_ROOT, env={**SINGLE_THREAD_ENVIRONMENT, **os.environ}) as group:
+                launch = group.start("launch", argv)
+                code = launch.wait(STARTUP_ALLOWANCE_S + WALL_TIMEOUT_FACTOR * duration_s)
+        finally:
+            arrays = recorder.close()
+    robot = parse_robot_summary(launch.output) or {}
+    counters = {key: robot.get(key) for key in ROBOT_COUNTERS}
+    return arrays, {"exit_status": code, "fell": robot.get("fell"), "samples": int(arrays["time_s"].size),
+                    **counters}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run one case and print its score and counters."""
+    from tools.experiments import OPERATING_POINTS, impulse_schedule, kick_response
+    from tools.figure6 import PAPER_FORMS
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--point", choices=list(OPERATING_POINTS), default="forward_trot")
+    parser.add_argument("--policy", default="mpc")
+    parser.add_argument("--form", choices=list(PAPER_FORMS), default="paper")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--duration", type=float, default=24.0)
+    parser.add_argument("--mode", choices=("realtime", "lockstep", "fast"), default="realtime")
+    args = parser.parse_args(argv)
+    command, axis = OPERATING_POINTS[args.point]
+    arrays, counters = run_case(command=command, impulses=impulse_schedule(axis), policy=args.policy,
+                                policy_config=PAPER_FORMS[args.form], seed=args.seed, duration_s=args.duration,
+                                mode=args.mode)
+    print(json.dumps({**counters, **kick_response(at_adapter_ticks(arrays), axis)}))
+    return 0 if counters["exit_status"] == 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
