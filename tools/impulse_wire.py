@@ -109,9 +109,12 @@ def write_case_files(directory: pathlib.Path, command: tuple, impulses: list[dic
 
 
 def run_case(*, command: tuple, impulses: list[dict], policy: str, policy_config: dict | None, seed: int,
-             duration_s: float, mode: str = "realtime") -> tuple[dict, dict]:
-    """One two-process run; the recorded arrays and the robot's summary counters (with the exit status)."""
-    url = f"udpm://239.255.76.67:{random.SystemRandom().randrange(20_000, 60_000, 2)}?ttl=0"
+             duration_s: float, mode: str = "realtime", url: str | None = None) -> tuple[dict, dict]:
+    """One two-process run; the recorded arrays and the robot's summary counters (with the exit status).
+
+    ``url`` defaults to a udpm URL with ttl=0 on a random port of its own.
+    """
+    url = url or f"udpm://239.255.76.67:{random.SystemRandom().randrange(20_000, 60_000, 2)}?ttl=0"
     with tempfile.TemporaryDirectory(prefix="impulse_wire_") as directory:
         files = write_case_files(pathlib.Path(directory), command, impulses, policy_config)
         argv = python_module("tools.launch", "--lcm-url", url, "--timeline", files["timeline"],
