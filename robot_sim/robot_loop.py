@@ -151,9 +151,9 @@ class RobotLoop:
         playback = self.safety.command(operator, self._now_us, estimate)
         if self.safety.fallback != was_fallback:
             self._log_fallback()
-        truth = self.sim.ground_truth() if self.ground_truth else None
         with self._shield():
             state = self.sim.step(operator, playback.delta_u)
+        truth = self.sim.ground_truth() if self.ground_truth else None  # at the state's time, as its utime says
         utime = round(state.time_s * MICROSECONDS_PER_SECOND)
         if utime != self._now_us:
             raise RuntimeError(f"simulation time {state.time_s} s does not match tick {tick} ({self._now_us} us)")

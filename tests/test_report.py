@@ -157,3 +157,14 @@ def test_report_command_line(tmp_path):
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
     assert "lower with adaptation" in done.stdout and (tmp_path / "REPORT.md").exists()
+
+
+def test_figure6_latency_claim_compares_the_forms_with_late_tapes(monkeypatch):
+    def fake_wire(cases, policy, mode, cache=None, delay_ms=0.0):
+        assert delay_ms == figure6.LATENCY_DELAY_MS and {case for _, case, _ in cases} == {"free", "paper"}
+        return {"scores": {(p, c, s): {"fell": False, "mean_avg": (0.08 if c == "paper" else 0.10) + 0.001 * s}
+                           for p, c, s in cases}}
+
+    monkeypatch.setattr(figure6, "run_over_wire", fake_wire)
+    study = figure6.latency_study([0, 1, 2])
+    assert study["claim"]["holds"] and study["claim"]["ours"] == pytest.approx(0.081 / 0.101)

@@ -14,11 +14,14 @@ on its mean over seeds. Writes ``results/impulse.json`` and ``results/impulse.pn
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import pathlib
 import sys
+import tempfile
 
 import numpy as np
+import yaml
 from tqdm import tqdm
 
 from tools import parallel
@@ -34,6 +37,8 @@ PAPER_FORMS = {"free": {"mpc": {"fix_first_step": False}}, "paper": {"mpc": {"fi
 PATHS = ("in_process", "wire")
 AGREEMENT_STANDARD_ERRORS = 2.0  # in-process and wire means agree when closer than this many standard errors
 FIGURE_PATH = RESULTS / "impulse.png"
+LATENCY_POINT = "forward_trot"  # where both forms also run with late tapes
+LATENCY_DELAY_MS = 20.0  # one adapter period: the new tape's step 0 is over before it arrives
 WIRE_CACHE = pathlib.Path("out") / "impulse_wire_cases.jsonl"  # finished LCM runs, so a long run can resume
 
 
@@ -66,23 +71,28 @@ def run_in_process(cases, policy: str, workers=None, ray_address=None) -> dict:
     return {"scores": scores, "curves": curves}
 
 
-def run_over_wire(cases, policy: str, mode: str, cache: pathlib.Path | None = WIRE_CACHE) -> dict:
+def run_over_wire(cases, policy: str, mode: str, cache: pathlib.Path | None = WIRE_CACHE,
+                  delay_ms: float = 0.0) -> dict:
     """Scores and robot counters of every case through ``tools.launch``, one after another.
 
     Each finished case is appended to ``cache`` (JSON lines) and a case found there is not run again,
-    so an interrupted run resumes; delete the file to measure afresh.
+    so an interrupted run resumes; delete the file to measure afresh. ``delay_ms`` > 0 puts the link
+    emulator between the processes, delaying every message from adapter to robot by that much.
     """
     from tools.impulse_wire import at_adapter_ticks, run_case
-    done = _read_cache(cache, policy, mode)
+    done = _read_cache(cache, policy, mode, delay_ms)
     scores = {}
-    for point, case, seed in tqdm(cases, desc=f"figure 6 over LCM ({mode})", unit="run", file=sys.stderr):
+    label = f"figure 6 over LCM ({mode}{f', tapes {delay_ms:g} ms late' if delay_ms else ''})"
+    for point, case, seed in tqdm(cases, desc=label, unit="run", file=sys.stderr):
         if (point, case, seed) in done:
             scores[(point, case, seed)] = done[(point, case, seed)]
             continue
         command, axis = OPERATING_POINTS[point]
         name, config = _policy(case, policy)
-        arrays, counters = run_case(command=command, impulses=impulse_schedule(axis), policy=name,
-                                    policy_config=config, seed=seed, duration_s=DURATION_S, mode=mode)
+        with _delay_file(delay_ms) as link_faults:
+            arrays, counters = run_case(command=command, impulses=impulse_schedule(axis), policy=name,
+                                        policy_config=config, seed=seed, duration_s=DURATION_S, mode=mode,
+                                        link_faults=link_faults)
         arrays = at_adapter_ticks(arrays)
         response = kick_response(arrays, axis) if arrays["time_s"].size else {"mean_avg": None}
         scores[(point, case, seed)] = {**counters, **response}
@@ -90,18 +100,33 @@ def run_over_wire(cases, policy: str, mode: str, cache: pathlib.Path | None = WI
             cache.parent.mkdir(parents=True, exist_ok=True)
             with cache.open("a") as handle:
                 handle.write(json.dumps({"key": [point, case, seed], "policy": policy, "mode": mode,
-                                         "duration_s": DURATION_S, "score": scores[(point, case, seed)]}) + "\n")
+                                         "duration_s": DURATION_S, "delay_ms": delay_ms,
+                                         "score": scores[(point, case, seed)]}) + "\n")
     return {"scores": scores}
 
 
-def _read_cache(cache: pathlib.Path | None, policy: str, mode: str) -> dict:
-    """Finished wire cases of the same policy, mode and duration, by (point, case, seed)."""
+@contextlib.contextmanager
+def _delay_file(delay_ms: float):
+    """A link fault file delaying every adapter-to-robot message by ``delay_ms`` (None for no emulator)."""
+    if not delay_ms:
+        yield None
+        return
+    with tempfile.TemporaryDirectory(prefix="figure6_delay_") as directory:
+        path = pathlib.Path(directory) / "delay.yaml"
+        path.write_text(yaml.safe_dump({"description": f"tapes {delay_ms:g} ms late", "seed": 0,
+                                        "adapter_to_robot": {"default": {"delay_ms": float(delay_ms)}}}))
+        yield str(path)
+
+
+def _read_cache(cache: pathlib.Path | None, policy: str, mode: str, delay_ms: float = 0.0) -> dict:
+    """Finished wire cases of the same policy, mode, duration and delay, by (point, case, seed)."""
     if cache is None or not cache.exists():
         return {}
     done = {}
     for line in cache.read_text().splitlines():
         record = json.loads(line)
-        if (record["policy"], record["mode"], record["duration_s"]) == (policy, mode, DURATION_S):
+        key = (record["policy"], record["mode"], record["duration_s"], record.get("delay_ms", 0.0))
+        if key == (policy, mode, DURATION_S, delay_ms):
             point, case, seed = record["key"]
             done[(point, case, int(seed))] = record["score"]
     return done
@@ -109,15 +134,15 @@ def _read_cache(cache: pathlib.Path | None, policy: str, mode: str) -> dict:
 
 def summarise(scores: dict, seeds) -> dict:
     """Per operating point and case: each seed's score and the summary over seeds (None if any run failed)."""
-    table = {}
-    for point in OPERATING_POINTS:
-        table[point] = {}
-        for case in CASES:
-            per_seed = {str(seed): scores[(point, case, seed)] for seed in seeds}
-            values = [row["mean_avg"] for row in per_seed.values()]
-            usable = all(v is not None for v in values) and not any(row["fell"] for row in per_seed.values())
-            table[point][case] = {"seeds": per_seed, "post_kick_error": over_seeds(values) if usable else None}
-    return table
+    return {point: {case: case_summary(scores, point, case, seeds) for case in CASES} for point in OPERATING_POINTS}
+
+
+def case_summary(scores: dict, point: str, case: str, seeds) -> dict:
+    """One case's score per seed, and its post-kick error over seeds (None when a run fell or failed)."""
+    per_seed = {str(seed): scores[(point, case, seed)] for seed in seeds}
+    values = [row["mean_avg"] for row in per_seed.values()]
+    usable = all(v is not None for v in values) and not any(row["fell"] for row in per_seed.values())
+    return {"seeds": per_seed, "post_kick_error": over_seeds(values) if usable else None}
 
 
 def _mean(table: dict, point: str, case: str) -> float:
@@ -169,6 +194,21 @@ def form_claim(table: dict, path: str) -> dict:
                  + ", ".join(f"{p} {r:.3f}" for p, r in zip(OPERATING_POINTS, ratios)))
 
 
+def latency_study(seeds, policy: str = "mpc", mode: str = "realtime", delay_ms: float = LATENCY_DELAY_MS) -> dict:
+    """Both forms at one operating point over the wire with tapes ``delay_ms`` late; the table and its claim."""
+    cases = [(LATENCY_POINT, case, seed) for case in PAPER_FORMS for seed in seeds]
+    scores = run_over_wire(cases, policy, mode, delay_ms=delay_ms)["scores"]
+    table = {case: case_summary(scores, LATENCY_POINT, case, seeds) for case in PAPER_FORMS}
+    means = [table[case]["post_kick_error"] for case in ("paper", "free")]
+    ratio = means[0]["mean"] / means[1]["mean"] if all(means) else float("nan")
+    record = claim(f"figure 6 (wire, tapes {delay_ms:g} ms late, {LATENCY_POINT}): the paper's form is no worse "
+                   "than the free form", "the paper's DMDc-MPC fixes du_0 = du_t to account for latency",
+                   ratio if np.isfinite(ratio) else "a case fell or did not run", bool(ratio <= 1.0),
+                   "paper / free post-kick error, mean over seeds; means: "
+                   + "; ".join(f"{case} {m['mean']:.4f}" for case, m in zip(("paper", "free"), means) if m))
+    return {"point": LATENCY_POINT, "delay_ms": delay_ms, "mode": mode, **table, "claim": record}
+
+
 def run(seeds=SEEDS, policy: str = "mpc", wire: bool = True, mode: str = "realtime", workers=None,
         ray_address=None) -> dict:
     """Figure 6 over ``seeds``: results with claims; writes the plot."""
@@ -180,14 +220,17 @@ def run(seeds=SEEDS, policy: str = "mpc", wire: bool = True, mode: str = "realti
         tables["wire"] = summarise(run_over_wire(cases, policy, mode)["scores"], seeds)
     claims = [adaptation_claim(tables[path], path, form) for path in tables for form in PAPER_FORMS]
     claims += [form_claim(tables[path], path) for path in tables]
+    latency = None
     if wire:
         claims.append(agreement_claim(tables))
+        latency = latency_study(seeds, policy, mode)
+        claims.append(latency["claim"])
     plot(local["curves"], tables, seeds[0], FIGURE_PATH)
     return {"figure": "Figure 6", "seeds": seeds, "policy": policy, "wire_mode": mode if wire else None,
             "duration_s": DURATION_S, "operating_points": {p: {"command": c, "axis": a}
                                                            for p, (c, a) in OPERATING_POINTS.items()},
             "score": "mean |true - commanded| along the kick over the 2 s after each kick, m/s, mean of 4 kicks",
-            **tables, "claims": claims, "panels": [FIGURE_PATH.name]}
+            **tables, "latency_study": latency, "claims": claims, "panels": [FIGURE_PATH.name]}
 
 
 def plot(curves: dict, tables: dict, seed: int, path: pathlib.Path) -> None:

@@ -109,10 +109,12 @@ def write_case_files(directory: pathlib.Path, command: tuple, impulses: list[dic
 
 
 def run_case(*, command: tuple, impulses: list[dict], policy: str, policy_config: dict | None, seed: int,
-             duration_s: float, mode: str = "realtime", url: str | None = None) -> tuple[dict, dict]:
+             duration_s: float, mode: str = "realtime", url: str | None = None,
+             link_faults: str | None = None) -> tuple[dict, dict]:
     """One two-process run; the recorded arrays and the robot's summary counters (with the exit status).
 
-    ``url`` defaults to a udpm URL with ttl=0 on a random port of its own.
+    ``url`` defaults to a udpm URL with ttl=0 on a random port of its own; ``link_faults`` (a fault
+    YAML) puts ``tools.link_emulator`` between robot and adapter.
     """
     url = url or f"udpm://239.255.76.67:{random.SystemRandom().randrange(20_000, 60_000, 2)}?ttl=0"
     with tempfile.TemporaryDirectory(prefix="impulse_wire_") as directory:
@@ -120,7 +122,8 @@ def run_case(*, command: tuple, impulses: list[dict], policy: str, policy_config
         argv = python_module("tools.launch", "--lcm-url", url, "--timeline", files["timeline"],
                              "--scenario", files["scenario"], "--mode", mode, "--duration", str(duration_s),
                              "--policy", policy, "--seed", str(seed), "--ground-truth",
-                             *(["--policy-config", files["policy_config"]] if files["policy_config"] else []))
+                             *(["--policy-config", files["policy_config"]] if files["policy_config"] else []),
+                             *(["--link-faults", link_faults] if link_faults else []))
         recorder = TruthRecorder(url)
         try:
             with ProcessGroup(cwd=REPO_ROOT, env={**SINGLE_THREAD_ENVIRONMENT, **os.environ}) as group:
@@ -145,11 +148,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--duration", type=float, default=24.0)
     parser.add_argument("--mode", choices=("realtime", "lockstep", "fast"), default="realtime")
+    parser.add_argument("--link-faults", default=None, help="fault YAML for tools.link_emulator between the two")
     args = parser.parse_args(argv)
     command, axis = OPERATING_POINTS[args.point]
     arrays, counters = run_case(command=command, impulses=impulse_schedule(axis), policy=args.policy,
                                 policy_config=PAPER_FORMS[args.form], seed=args.seed, duration_s=args.duration,
-                                mode=args.mode)
+                                mode=args.mode, link_faults=args.link_faults)
     print(json.dumps({**counters, **kick_response(at_adapter_ticks(arrays), axis)}))
     return 0 if counters["exit_status"] == 0 else 1
 

@@ -100,7 +100,7 @@ def render(results: dict[str, dict], results_dir: pathlib.Path, link_prefix: str
              "| figure | what | status |", "|---|---|---|", *status_lines, ""]
     if run_log:
         lines += ["Last `make experiments`: " + "; ".join(f"{name}: {text}" for name, text in run_log.items()), ""]
-    lines += ["### Claims", "", *claims_table(rows), "", *sections]
+    lines += ["### Claims", "", *claims_table(rows), "", "\n\n".join(sections)]
     return "\n".join(lines).rstrip() + "\n"
 
 
