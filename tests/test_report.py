@@ -168,3 +168,12 @@ def test_figure6_latency_claim_compares_the_forms_with_late_tapes(monkeypatch):
     monkeypatch.setattr(figure6, "run_over_wire", fake_wire)
     study = figure6.latency_study([0, 1, 2])
     assert study["claim"]["holds"] and study["claim"]["ours"] == pytest.approx(0.081 / 0.101)
+
+
+def test_kick_windows_hold_the_sample_at_the_kick_on_summed_float_times():
+    times = np.cumsum(np.full(1200, 0.02)) - 0.02  # as an in-process run counts time: 9.999999999999876 for 10 s
+    assert times[500] < 10.0
+    error = np.zeros(times.size)
+    error[[int(round(kick / 0.02)) for kick in experiments.KICK_TIMES_S]] = 1.0  # a spike at each kick instant
+    response = experiments.kick_response({"time_s": times, "true_vx": error, "u_vx": np.zeros(times.size)}, "vx")
+    assert response["peak"] == [1.0] * 4 and response["mean"] == pytest.approx([0.01] * 4)

@@ -37,6 +37,7 @@ RESULTS = pathlib.Path("results")
 KICK_TIMES_S = (5.0, 10.0, 15.0, 20.0)
 KICK_NS = 4.5
 RESPONSE_WINDOW_S = 2.0  # after each kick: peak and mean tracking error
+TIME_DECIMALS = 6  # times are compared to the microsecond, the robot clock's unit
 # Figure 6 operating points: command [wz, vx, vy] and the axis the impulse pushes along.
 OPERATING_POINTS = {
     "lateral_trot": ((0.0, 0.0, 0.33), "vx"),
@@ -104,8 +105,12 @@ def run_experiment_batch(runs: list[ExperimentRun]) -> list[tuple[dict, bool]]:
 
 
 def kick_response(arrays: dict, axis: str) -> dict:
-    """Peak and mean absolute tracking error along ``axis`` in the window after each kick inside the run."""
-    t = arrays["time_s"]
+    """Peak and mean absolute tracking error along ``axis`` in the window after each kick inside the run.
+
+    The window is [kick, kick + 2 s) on times rounded to the microsecond: an in-process run's times are
+    sums of float steps (9.999999999998 for 10 s), which would drop the sample at the kick itself.
+    """
+    t = np.round(arrays["time_s"], TIME_DECIMALS)
     error = np.abs(arrays[f"true_{axis}"] - arrays[f"u_{axis}"])
     peaks, means = [], []
     for kick in KICK_TIMES_S:
