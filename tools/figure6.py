@@ -81,6 +81,10 @@ def run_over_wire(cases, policy: str, mode: str, cache: pathlib.Path | None = WI
     """
     from tools.impulse_wire import at_adapter_ticks, run_case
     done = _read_cache(cache, policy, mode, delay_ms)
+    reused = sum(key in done for key in cases)
+    if reused:
+        print(f"[figure6] reusing {reused} finished LCM runs from {cache} (delete it to measure afresh)",
+              file=sys.stderr, flush=True)
     scores = {}
     label = f"figure 6 over LCM ({mode}{f', tapes {delay_ms:g} ms late' if delay_ms else ''})"
     for point, case, seed in tqdm(cases, desc=label, unit="run", file=sys.stderr):
@@ -216,8 +220,10 @@ def run(seeds=SEEDS, policy: str = "mpc", wire: bool = True, mode: str = "realti
     cases = case_list(seeds)
     local = run_in_process(cases, policy, workers, ray_address)
     tables = {"in_process": summarise(local["scores"], seeds)}
+    reused = 0
     if wire:
-        tables["wire"] = summarise(run_over_wire(cases, policy, mode)["scores"], seeds)
+        wire_runs = run_over_wire(cases, policy, mode)
+        tables["wire"], reused = summarise(wire_runs["scores"], seeds), wire_runs["reused"]
     claims = [adaptation_claim(tables[path], path, form) for path in tables for form in PAPER_FORMS]
     claims += [form_claim(tables[path], path) for path in tables]
     latency = None
@@ -230,7 +236,8 @@ def run(seeds=SEEDS, policy: str = "mpc", wire: bool = True, mode: str = "realti
             "duration_s": DURATION_S, "operating_points": {p: {"command": c, "axis": a}
                                                            for p, (c, a) in OPERATING_POINTS.items()},
             "score": "mean |true - commanded| along the kick over the 2 s after each kick, m/s, mean of 4 kicks",
-            **tables, "latency_study": latency, "claims": claims, "panels": [FIGURE_PATH.name]}
+            "wire_runs_reused_from_cache": reused, **tables, "latency_study": latency, "claims": claims,
+            "panels": [FIGURE_PATH.name]}
 
 
 def plot(curves: dict, tables: dict, seed: int, path: pathlib.Path) -> None:
