@@ -152,9 +152,11 @@ class RobotLoop:
         playback = self.safety.command(operator, self._now_us, estimate)
         if self.safety.fallback != was_fallback:
             self._log_fallback()
-        truth = self.sim.ground_truth() if self.ground_truth else None
         with self._shield():
             state = self.sim.step(operator, playback.delta_u)
+        # Sampled after the tick's physics, as the in-process records are (tools.closed_loop), so both paths
+        # score the same samples: the true state 2 ms after the estimate under the same utime.
+        truth = self.sim.ground_truth() if self.ground_truth else None
         utime = round(state.time_s * MICROSECONDS_PER_SECOND)
         if utime != self._now_us:
             raise RuntimeError(f"simulation time {state.time_s} s does not match tick {tick} ({self._now_us} us)")
