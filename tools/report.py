@@ -73,7 +73,8 @@ def _entry_status(figure: Figure, data: dict | None) -> str:
         return (f"**missing claims**: results/{figure.name}.json is in the old form without a `claims` list "
                 f"(`{figure.command}` rewrites it)")
     held = sum(record["holds"] for record in data["claims"])
-    return f"{held} of {len(data['claims'])} claims hold; seeds {data.get('seeds', 'not recorded')}"
+    seeds = data.get("seeds", data.get("metadata", {}).get("seeds", "not recorded"))
+    return f"{held} of {len(data['claims'])} claims hold; seeds {seeds}"
 
 
 def render(results: dict[str, dict], results_dir: pathlib.Path, link_prefix: str = "",
