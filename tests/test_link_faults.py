@@ -140,7 +140,11 @@ def test_duplicated_and_reordered_messages_are_recognised_and_counted() -> None:
     reordered_tapes = run.link_count(ADAPTER_TO_ROBOT, channels.ADAPTER_TAPE, "reordered")
     duplicated_tapes = run.link_count(ADAPTER_TO_ROBOT, channels.ADAPTER_TAPE, "duplicated")
     stale = run.robot["tape_rejections"].get("stale", 0)
-    assert reordered_tapes > 0 and abs(stale - reordered_tapes) <= 2, (run.robot, run.link)
+    # An overtaken tape is refused: stale, or a duplicate when the overtaken copy was a link duplicate or an
+    # adapter repeat (same sequence). Which copies those were is not counted, so the bound takes all duplicates.
+    assert reordered_tapes > 0 and stale > 0, (run.robot, run.link)
+    assert stale <= reordered_tapes + 2, (run.robot, run.link)
+    assert reordered_tapes <= stale + run.robot["tape_duplicates"] + 2, (run.robot, run.link)
     assert 0 < run.robot["tape_duplicates"] <= duplicated_tapes + run.adapter["repeats"]
     reordered_states = run.link_count(ROBOT_TO_ADAPTER, channels.ADAPTER_STATE, "reordered")
     duplicated_states = run.link_count(ROBOT_TO_ADAPTER, channels.ADAPTER_STATE, "duplicated")
