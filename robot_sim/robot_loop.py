@@ -54,10 +54,6 @@ class RobotLoopConfig:
     # answer costs this VM more than the poll (two-process lockstep 1.9x -> 2.5x real time when
     # the host is idle, no gain when it is loaded); 0 always sleeps.
     lockstep_poll_s: float = 0.001
-    # Real time only: after a state the adapter answers, poll without blocking this long (or until the
-    # answer is in) before sleeping to the next deadline, so the answer does not have to wake an idle
-    # CPU; 0 always sleeps.
-    realtime_answer_poll_s: float = 0.0
     lockstep_resends: int = 3  # resends of one state before counting a miss
     max_consecutive_misses: int = 3  # then the adapter is taken as gone until a tape arrives
     startup_wait_s: float = 30.0  # lockstep: how long the first state waits for the adapter
@@ -199,11 +195,6 @@ class RobotLoop:
         if self.mode is not ClockMode.REALTIME:
             return False
         start_next_s, overran = pacer.finish_tick(time.monotonic(), started_s)
-        if self.config.realtime_answer_poll_s > 0.0 and tick % self.ticks_per_answer == 0:
-            poll_until_s = min(start_next_s, time.monotonic() + self.config.realtime_answer_poll_s)
-            sequence = message.sequence
-            while self._latest_answer < sequence and time.monotonic() < poll_until_s and not self._stop_requested():
-                self.link.handle(0.0)
         self._wait_until(start_next_s)
         return overran
 
