@@ -20,7 +20,7 @@ import pytest
 from lcm_types import channels, wire
 from lcm_types.cheetah_lcm import command_tape_t, robot_state_t
 from adapter.adapter_stats import parse_summary as parse_adapter_summary
-from common.link_profile import with_receive_buffer
+from common.link_profile import load_profile, with_receive_buffer
 from common.summary import parse_summary
 from lcm_process_support import (REPO_ROOT, adapter_argv, private_url, process_group, require_multicast, robot_argv,
                                  timeline_argv)
@@ -324,6 +324,8 @@ def test_the_fake_robot_in_real_time_plays_the_adapters_tapes_by_robot_time(
 def test_the_fake_robot_refuses_a_url_that_leaves_the_host(build_dir: pathlib.Path, tmp_path: pathlib.Path) -> None:
     replay = tmp_path / "replay.txt"
     replay.write_text("tick 0 0 0 0" + " 0.0" * 34 + "\n")
-    result = subprocess.run([str(build_dir / "fake_robot"), "--lcm-url", "udpm://239.255.76.67:7667?ttl=1",
+    leaves_the_host = load_profile(REPO_ROOT / "config" / "real_robot.yaml").lcm_url  # the robot network's URL
+    assert "ttl=0" not in leaves_the_host
+    result = subprocess.run([str(build_dir / "fake_robot"), "--lcm-url", leaves_the_host,
                              "--replay", str(replay)], capture_output=True, text=True, timeout=30)
     assert result.returncode == 2 and "ttl=0" in result.stderr
