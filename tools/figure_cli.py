@@ -6,6 +6,7 @@ import argparse
 from collections.abc import Callable
 
 from tools import parallel
+from tools.claims import claim_lines
 
 DEFAULT_SEEDS = (0, 1, 2)
 
@@ -17,7 +18,5 @@ def figure_main(description: str, run: Callable[..., dict], argv: list[str] | No
     parallel.add_arguments(parser, chunk_size=False)
     args = parser.parse_args(argv)
     result = run(args.seeds, args.workers, args.ray)
-    for record in result["claims"]:
-        ours = f"{record['ours']:.4g}" if isinstance(record["ours"], float) else record["ours"]
-        print(f"{record['name']}: {ours} (paper: {record['paper']}) holds={record['holds']}")
+    print("\n".join(claim_lines(result["claims"])))
     return 0
