@@ -6,7 +6,9 @@ Cases per operating point and seed: ``without`` (the base controller alone, ``pa
 (the DMDc-MPC whose first step may move) and ``paper`` (the paper's form, du_0 fixed to the offset
 playing now). Each case runs in process (``tools.closed_loop``, workers in parallel) and through the two
 LCM processes (``tools.impulse_wire``, one at a time, real time by default, the robot's overrun count
-kept with each run). The score is the mean |true - commanded| velocity along the kick over the 2 s
+kept with each run). Each seed delays the four kicks by its own part of a gait cycle
+(``tools.experiments.kick_times``), so the seeds sample where in the stride a push lands, and not
+only the sensor noise; both paths of a seed get the same kicks. The score is the mean |true - commanded| velocity along the kick over the 2 s
 after each kick (``tools.experiments.kick_response``), averaged over the four kicks; claims are computed
 on its mean over seeds. Writes ``results/impulse.json`` and ``results/impulse.png``.
 """
@@ -27,7 +29,7 @@ from tqdm import tqdm
 from tools import parallel
 from tools.claims import claim, over_seeds, write_result
 from tools.closed_loop import constant_command
-from tools.experiments import (OPERATING_POINTS, RESULTS, ExperimentRun, impulse_schedule, kick_response,
+from tools.experiments import (OPERATING_POINTS, RESULTS, ExperimentRun, impulse_schedule, kick_response, kick_times,
                                run_experiment_batch)
 
 SEEDS = (0, 1, 2)
@@ -59,14 +61,14 @@ def run_in_process(cases, policy: str, workers=None, ray_address=None) -> dict:
         command, axis = OPERATING_POINTS[point]
         name, config = _policy(case, policy)
         runs.append(ExperimentRun(name, constant_command(command), DURATION_S, seed, policy_config=config,
-                                  scenario_overrides={"disturbances": {"impulses": impulse_schedule(axis)}}))
+                                  scenario_overrides={"disturbances": {"impulses": impulse_schedule(axis, seed)}}))
     with tqdm(total=len(runs), desc="figure 6 in process", unit="run", file=sys.stderr) as bar:
         outputs = parallel.run_jobs(run_experiment_batch, runs, workers, ray_address,
                                     on_result=lambda _index, _result: bar.update())
     scores, curves = {}, {}
     for (point, case, seed), (arrays, fell) in zip(cases, outputs):
         axis = OPERATING_POINTS[point][1]
-        scores[(point, case, seed)] = {"fell": fell, **kick_response(arrays, axis)}
+        scores[(point, case, seed)] = {"fell": fell, **kick_response(arrays, axis, kick_times(seed))}
         curves[(point, case, seed)] = (arrays["time_s"], np.abs(arrays[f"true_{axis}"] - arrays[f"u_{axis}"]))
     return {"scores": scores, "curves": curves}
 
@@ -94,19 +96,20 @@ def run_over_wire(cases, policy: str, mode: str, cache: pathlib.Path | None = WI
         command, axis = OPERATING_POINTS[point]
         name, config = _policy(case, policy)
         with _delay_file(delay_ms) as link_faults:
-            arrays, counters = run_case(command=command, impulses=impulse_schedule(axis), policy=name,
+            arrays, counters = run_case(command=command, impulses=impulse_schedule(axis, seed), policy=name,
                                         policy_config=config, seed=seed, duration_s=DURATION_S, mode=mode,
                                         link_faults=link_faults)
         arrays = at_adapter_ticks(arrays)
-        response = kick_response(arrays, axis) if arrays["time_s"].size else {"mean_avg": None}
+        response = kick_response(arrays, axis, kick_times(seed)) if arrays["time_s"].size else {"mean_avg": None}
         scores[(point, case, seed)] = {**counters, **response}
         if cache is not None:
             cache.parent.mkdir(parents=True, exist_ok=True)
             with cache.open("a") as handle:
                 handle.write(json.dumps({"key": [point, case, seed], "policy": policy, "mode": mode,
                                          "duration_s": DURATION_S, "delay_ms": delay_ms,
+                                         "kicks_s": list(kick_times(seed)),
                                          "score": scores[(point, case, seed)]}) + "\n")
-    return {"scores": scores}
+    return {"scores": scores, "reused": reused}
 
 
 @contextlib.contextmanager
@@ -123,15 +126,15 @@ def _delay_file(delay_ms: float):
 
 
 def _read_cache(cache: pathlib.Path | None, policy: str, mode: str, delay_ms: float = 0.0) -> dict:
-    """Finished wire cases of the same policy, mode, duration and delay, by (point, case, seed)."""
+    """Finished wire cases of the same policy, mode, duration, delay and kick times, by (point, case, seed)."""
     if cache is None or not cache.exists():
         return {}
     done = {}
     for line in cache.read_text().splitlines():
         record = json.loads(line)
         key = (record["policy"], record["mode"], record["duration_s"], record.get("delay_ms", 0.0))
-        if key == (policy, mode, DURATION_S, delay_ms):
-            point, case, seed = record["key"]
+        point, case, seed = record["key"]
+        if key == (policy, mode, DURATION_S, delay_ms) and record.get("kicks_s") == list(kick_times(int(seed))):
             done[(point, case, int(seed))] = record["score"]
     return done
 
@@ -236,6 +239,7 @@ def run(seeds=SEEDS, policy: str = "mpc", wire: bool = True, mode: str = "realti
             "duration_s": DURATION_S, "operating_points": {p: {"command": c, "axis": a}
                                                            for p, (c, a) in OPERATING_POINTS.items()},
             "score": "mean |true - commanded| along the kick over the 2 s after each kick, m/s, mean of 4 kicks",
+            "kick_times_s": {str(seed): list(kick_times(seed)) for seed in seeds},
             "wire_runs_reused_from_cache": reused, **tables, "latency_study": latency, "claims": claims,
             "panels": [FIGURE_PATH.name]}
 

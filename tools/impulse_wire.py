@@ -139,7 +139,7 @@ def run_case(*, command: tuple, impulses: list[dict], policy: str, policy_config
 
 def main(argv: list[str] | None = None) -> int:
     """Run one case and print its score and counters."""
-    from tools.experiments import OPERATING_POINTS, impulse_schedule, kick_response
+    from tools.experiments import OPERATING_POINTS, impulse_schedule, kick_response, kick_times
     from tools.figure6 import PAPER_FORMS
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--point", choices=list(OPERATING_POINTS), default="forward_trot")
@@ -151,10 +151,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--link-faults", default=None, help="fault YAML for tools.link_emulator between the two")
     args = parser.parse_args(argv)
     command, axis = OPERATING_POINTS[args.point]
-    arrays, counters = run_case(command=command, impulses=impulse_schedule(axis), policy=args.policy,
+    arrays, counters = run_case(command=command, impulses=impulse_schedule(axis, args.seed), policy=args.policy,
                                 policy_config=PAPER_FORMS[args.form], seed=args.seed, duration_s=args.duration,
                                 mode=args.mode, link_faults=args.link_faults)
-    print(json.dumps({**counters, **kick_response(at_adapter_ticks(arrays), axis)}))
+    print(json.dumps({**counters, **kick_response(at_adapter_ticks(arrays), axis, kick_times(args.seed))}))
     return 0 if counters["exit_status"] == 0 else 1
 
 
