@@ -12,6 +12,14 @@ so the MPC plans only the steps the tape can still change and accounts for the l
 form, the default of ``MpcConfig``, lets ``du_0`` move too; with zero latency, as in process, it acts
 one step earlier. Fixing ``du_0`` is done through the bounds: its box rows get ``l = u = du_t``.)
 
+(The command-change rate limit is ours too. The MLP's estimate takes a step of the operator command in
+0.1 s, so right after one the error is the base controller's own lag behind the new command, and the
+MPC answers it with a 0.2 s burst of du at the box bound: a command step sharper than the base
+controller's. That burst's energy around 2-3 Hz sets a lightly damped payload mode (the box of water,
+2.4 Hz) sloshing at 2.5 times the amplitude the base controller alone leaves (README, Figure 7). So
+while the command is changing (``command_change_hold_s`` after each change), du may slew only at
+``command_change_offset_rate``; disturbances under a steady command keep the full rate.)
+
 (The rate limit is ours, not the paper's: without it the box QP may answer a bad measurement with a
 bang-bang tape, +du_max to -du_max within a few steps.)
 
@@ -65,6 +73,10 @@ class MpcConfig:
     max_offset: tuple[float, float, float] = (0.5, 0.5, 0.5)  # |du| bound: rad/s, m/s, m/s
     # |du_i - du_{i-1}| / step_s bound: rad/s^2, m/s^2, m/s^2; None: no rate limit (the paper's problem)
     max_offset_rate: tuple[float, float, float] | None = None
+    # the rate limit while the operator command is changing (``solve(..., command_changing=True)``), same units;
+    # None: max_offset_rate throughout. Needs max_offset_rate.
+    command_change_offset_rate: tuple[float, float, float] | None = None
+    command_change_hold_s: float = 1.0  # s after the operator command last changed that it counts as changing
     fix_first_step: bool = False  # True: du_0 = the offset playing now (the paper's constraint du_0 = du_t)
     absolute_tolerance: float = 1e-6  # OSQP eps_abs
     relative_tolerance: float = 1e-6  # OSQP eps_rel
@@ -148,6 +160,7 @@ class DmdcMpc:
         self._upper_cols, self._upper_rows = np.tril_indices(num_variables)  # CSC order of the upper triangle
         self._stacked_bound = np.tile(self.max_offset, self.horizon)
         self._constraints, self._rate_step = self._constraint_rows(num_variables)
+        self._change_step = self._command_change_step()
         self._build_condensed(A, B)
         self._solver = self._setup_solver(num_variables)
         self._last_primal = np.zeros(num_variables)
@@ -167,23 +180,40 @@ class DmdcMpc:
         """C of ``l <= C U <= u``: the box rows I, then (rate limit) the step differences; and rate dt."""
         if self.config.max_offset_rate is None:
             return np.eye(num_variables), None
-        rate = np.asarray(self.config.max_offset_rate, dtype=np.float64)
-        if rate.shape != (self.input_dim,) or np.any(rate <= 0.0):
-            raise ValueError(f"max_offset_rate must be {self.input_dim} positive rates, got {rate.tolist()}")
+        rate = self._checked_rate("max_offset_rate", self.config.max_offset_rate)
         difference = np.eye(num_variables) - np.eye(num_variables, k=-self.input_dim)  # du_i - du_{i-1}
         return np.vstack([np.eye(num_variables), difference]), rate * self.config.step_s
 
-    def _bounds(self, playing: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _checked_rate(self, name: str, value) -> np.ndarray:
+        """A rate option as (m,) positive floats, or a ValueError naming it."""
+        rate = np.asarray(value, dtype=np.float64)
+        if rate.shape != (self.input_dim,) or np.any(rate <= 0.0):
+            raise ValueError(f"{name} must be {self.input_dim} positive rates, got {rate.tolist()}")
+        return rate
+
+    def _command_change_step(self) -> np.ndarray | None:
+        """Largest du change per step while the operator command is changing, or None when not set."""
+        if self.config.command_change_offset_rate is None:
+            return None
+        if self.config.max_offset_rate is None:
+            raise ValueError("command_change_offset_rate needs max_offset_rate (the rate rows it tightens); "
+                             "set max_offset_rate too, or drop command_change_offset_rate")
+        rate = self._checked_rate("command_change_offset_rate", self.config.command_change_offset_rate)
+        return np.minimum(rate * self.config.step_s, self._rate_step)
+
+    def _bounds(self, playing: np.ndarray, command_changing: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper bounds of the constraint rows; the first rate rows are relative to ``playing``.
 
-        With ``fix_first_step`` the box rows of du_0 are the equality ``du_0 = playing``.
+        With ``fix_first_step`` the box rows of du_0 are the equality ``du_0 = playing``; with
+        ``command_changing`` (and ``command_change_offset_rate`` set) the rate rows use that rate.
         """
         lower, upper = -self._stacked_bound, self._stacked_bound.copy()
         if self.config.fix_first_step:
             lower[: self.input_dim] = upper[: self.input_dim] = playing
         if self._rate_step is None:
             return lower, upper
-        rate = np.tile(self._rate_step, self.horizon)
+        step = self._change_step if command_changing and self._change_step is not None else self._rate_step
+        rate = np.tile(step, self.horizon)
         start = np.zeros_like(rate)
         start[: self.input_dim] = playing
         return np.concatenate([lower, start - rate]), np.concatenate([upper, start + rate])
@@ -195,17 +225,21 @@ class DmdcMpc:
         self._build_condensed(A, B)
         self._solver.update(Px=self._hessian[self._upper_rows, self._upper_cols])
 
-    def solve(self, initial_state: np.ndarray, playing: np.ndarray | None = None) -> MpcResult:
+    def solve(self, initial_state: np.ndarray, playing: np.ndarray | None = None,
+              command_changing: bool = False) -> MpcResult:
         """Solve from ``z_0``; a zero tape and a status flag on failure.
 
         ``playing`` (m,) is the offset the robot plays now (zero if None), clipped to the box: the
-        rate limit starts from it, and with ``fix_first_step`` du_0 equals it. Otherwise it is not used.
+        rate limit starts from it, and with ``fix_first_step`` du_0 equals it.
+        Otherwise it is not used. ``command_changing``: the operator command changed within
+        ``command_change_hold_s``; the rate rows then use ``command_change_offset_rate`` if set.
         """
         playing = np.zeros(self.input_dim) if playing is None else np.asarray(playing, dtype=np.float64)
         if not (np.isfinite(initial_state).all() and np.isfinite(playing).all()):
             return self._zero_result(MpcStatus.INVALID_STATE, "not run", 0, 0.0)
+        playing = np.clip(playing, -self.max_offset, self.max_offset)
         linear_term = self._linear_map @ initial_state
-        lower, upper = self._bounds(np.clip(playing, -self.max_offset, self.max_offset))
+        lower, upper = self._bounds(playing, command_changing)
         if self._bounds_move:
             self._solver.update(q=linear_term, l=lower, u=upper)
         else:

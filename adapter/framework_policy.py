@@ -62,8 +62,11 @@ class FrameworkConfig:
     # Rate limit on du: 2 m/s^2 is below mu g = 2.45 m/s^2 on the slipperiest ground of the friction sweep
     # (mu = 0.25), so a tape never asks for a faster velocity change than the feet can give; yaw: the same
     # acceleration at the feet's ~0.25 m lever arm, 8 rad/s^2.
+    # While the operator command changes, 0.5 m/s^2 (yaw: 2 rad/s^2 at the same lever arm), so the tape does
+    # not sharpen a command step into a payload-shaking burst (adapter.dmdc_mpc; README, Figure 7).
     mpc: MpcConfig = field(default_factory=lambda: MpcConfig(max_offset=(0.5, 0.5, 0.4),
-                                                             max_offset_rate=(8.0, 2.0, 2.0)))
+                                                             max_offset_rate=(8.0, 2.0, 2.0),
+                                                             command_change_offset_rate=(2.0, 0.5, 0.5)))
     mlp_filter: FinetuneConfig = field(default_factory=FinetuneConfig)
     dmdc_filter: RlsConfig = field(default_factory=RlsConfig)  # paper: R1 = 1e-3 I, R2 = 1e5
     dmdc_covariance_scale: float = 1.0  # P0 = scale Z Z^T (paper)
@@ -79,6 +82,7 @@ class FrameworkPolicy:
         self.history_steps = network.config.history_steps
         self.mlp = FinetunedSteadyStateEstimator(MlpNumpy(network), config.mlp_filter)
         self.steady_command = SteadyCommandGate(config.mlp_filter.settle_s)
+        self.command_change = SteadyCommandGate(config.mpc.command_change_hold_s)  # MPC's command-change rate
         self.needs_dmdc = config.use_mpc or config.dmdc_finetune or config.follow_switches
         self.dmdc_model = load_dmdc(config.dmdc_model) if self.needs_dmdc else None
         n_delays = self._check_dmdc() if self.needs_dmdc else DEFAULT_DELAYS
@@ -108,6 +112,7 @@ class FrameworkPolicy:
         """Forget the run: histories, filters back to the shipped models."""
         self.mlp.filter.reset()
         self.steady_command.reset()
+        self.command_change.reset()
         if self.needs_dmdc:
             self.dmdc_filter.reset()
             self.mpc.set_model(self.dmdc_model.A, self.dmdc_model.B)
@@ -144,7 +149,8 @@ class FrameworkPolicy:
         reason = self.frozen_reason
         if use_mpc and self.embedding.ready:
             playing = history.command_total[-1] - history.command_operator[-1]  # du_0 replaces it one tick on
-            result = self.mpc.solve(self.previous_z, playing)
+            changing = not self.command_change.steady(observation.time_s, observation.command_operator)
+            result = self.mpc.solve(self.previous_z, playing, changing)
             solve_ms = result.solve_time_s * 1e3
             if result.status == MpcStatus.SOLVED:
                 tape, source = result.tape, TapeSource.DMDC_MPC

@@ -1,12 +1,16 @@
-"""Figure 7's sway numbers on a synthetic lateral error with a known decay, and its claims."""
+"""Figure 7's sway numbers on a synthetic lateral error with a known decay, its claims, and one short closed loop."""
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
 
+from adapter.policy import OperatorSwitches
 from common.timing import ADAPTER_PERIOD_S
 from tools import figure7
+from tools.experiments import ExperimentRun, run_experiment
+from tools.slosh_on_robot import band_envelope
 
 FREQUENCY_HZ = 2.4
 AMPLITUDE_MPS = 0.04
@@ -60,3 +64,38 @@ def test_a_pulse_does_not_leak_into_the_sway_before_it():
     pulses = figure7.pulse_sway(t, figure7.sway_envelope(t, error, FREQUENCY_HZ), 0.005)
     assert [p["sway_s"] for p in pulses] == [figure7.RETURN_S] * len(pulses)
     assert max(p["amplitude_mps"] for p in pulses) < 1e-6
+
+
+@dataclass(frozen=True)
+class OnePulse:
+    """Trot in place with one lateral command pulse of Figure 7's size and width at PULSE_AT_S."""
+
+    def __call__(self, t: float) -> tuple[np.ndarray, OperatorSwitches]:
+        """The command and switches at time t."""
+        in_pulse = PULSE_AT_S <= t < PULSE_AT_S + figure7.PULSE_WIDTH_S
+        return np.array([0.0, 0.0, figure7.PULSE_VY_MPS if in_pulse else 0.0]), OperatorSwitches()
+
+
+PULSE_AT_S = 2.0  # after the harm guard's settling (1 s hold, 0.5 s fade-in)
+SCORED_S = (1.0, 2.0)  # after the pulse's end: the first half of Figure 7's amplitude window
+
+
+def _sway_after_pulse(policy: str, policy_config: dict | None = None) -> float:
+    """Mean envelope of the lateral sway (Figure 7's band) 1-3 s after the pulse, m/s."""
+    end = PULSE_AT_S + figure7.PULSE_WIDTH_S
+    run = ExperimentRun(policy, OnePulse(), end + SCORED_S[1], 0, figure7.SCENARIO, policy_config=policy_config)
+    arrays, fell = run_experiment(run)
+    assert not fell
+    after = arrays["time_s"] >= end
+    t, error = arrays["time_s"][after] - end, (arrays["true_vy"] - arrays["u_vy"])[after]
+    envelope = band_envelope(error, figure7.sloshing_frequency_hz(), 1.0 / ADAPTER_PERIOD_S)
+    return float(envelope[(t >= SCORED_S[0]) & (t < SCORED_S[1])].mean())
+
+
+def test_adaptation_no_longer_sets_the_water_sloshing_after_a_command_pulse():
+    """The old MPC (full rate through command changes) doubles the sway; the default lowers it."""
+    without = _sway_after_pulse("passthrough")
+    old = _sway_after_pulse("mpc", {"mpc": {"command_change_offset_rate": None}})
+    new = _sway_after_pulse("mpc")
+    assert old > 1.5 * without  # the defect this guards against is still reproduced by the old path
+    assert new < without

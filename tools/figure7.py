@@ -10,8 +10,12 @@ the box of water of ``config/scenarios/water_box.yaml``; a 0.5 s lateral command
 - the sway: e band-passed around the box's lateral sloshing frequency, its envelope (Hilbert), and
   per pulse, from 1 s after the pulse ends (when the robot is back at the command): the sway
   amplitude (mean envelope 1-3 s after the pulse ends), how long after the pulse the envelope stays
-  above a threshold (twice the envelope of the undisturbed trot of the run without adaptation,
-  measured before the first pulse, and at least 5 mm/s) and the envelope's decay time constant (log-linear fit, 1-3 s).
+  above a threshold (twice the envelope of the undisturbed trot, and at least 5 mm/s) and the
+  envelope's decay time constant (log-linear fit, 1-3 s). The undisturbed trot is a third run per seed
+  and condition, without pulses, scored over the same times (``floor="undisturbed_run"``): before the
+  first pulse the water still sloshes from the start (the robot accelerating to 0.8 m/s), which made
+  the earlier floor (``floor="before_first_pulse"``, 2-4 s of the run without adaptation) 3x too high.
+  ``--measure previous`` gives the earlier measure (that floor and the wider band, BAND_WIDE).
 
 Claims (tools/claims.py), per condition, on the mean over seeds and pulses: without adaptation the
 sway lasts at least 2 s after a pulse; with adaptation its amplitude is lower; with adaptation the
@@ -36,7 +40,7 @@ from robot_sim.scenario import load_scenario
 from tools import parallel
 from tools.claims import claim, over_seeds
 from tools.experiments import ExperimentRun, run_experiment_batch
-from tools.slosh_on_robot import band_envelope, water_decay
+from tools.slosh_on_robot import BAND_HALF_WIDTH, BAND_ORDER, BAND_WIDE, band_envelope, water_decay
 
 SCENARIO = "config/scenarios/water_box.yaml"
 RESULTS = pathlib.Path("results")
@@ -46,6 +50,9 @@ PULSE_VY_MPS = 0.4
 DURATION_S = 25.0  # the last pulse ends at 20.5 s; 4.5 s of sway after it, as after the others
 CONDITIONS = {"standing": 0.0, "forward_0.8": 0.8}  # forward command, m/s
 LABELS = ("without", "with")
+UNDISTURBED = "undisturbed"  # the base controller alone, no pulses: the trot's own level in the band
+MEASURES = {"current": ("undisturbed_run", (BAND_HALF_WIDTH, BAND_ORDER)),  # floor source, (band half width, order)
+            "previous": ("before_first_pulse", BAND_WIDE)}
 AVERAGING_WINDOW_S = 0.5  # the paper's filter of the plotted tracking error
 FLOOR_WINDOW_S = (2.0, 4.0)  # undisturbed trot with the box, before the first pulse
 THRESHOLD_OVER_FLOOR = 2.0
@@ -54,6 +61,7 @@ RETURN_S = 1.0  # after a pulse ends the robot takes about 1 s back to the comma
 GUARD_S = 0.5  # and up to this long before the next pulse (edge of the filtered stretch)
 AMPLITUDE_WINDOW_S = (RETURN_S, 3.0)  # after the pulse ends: sway amplitude and decay fit
 CLAIM_SWAY_S = 2.0
+FLOOR_TEXT = {"undisturbed_run": "a run without pulses, same times", "before_first_pulse": "2-4 s, before the first pulse"}
 
 
 @dataclass(frozen=True)
@@ -77,7 +85,8 @@ def sloshing_frequency_hz(scenario_path: str = SCENARIO) -> float:
     return slosh_model(box).mode_y.frequency_hz
 
 
-def sway_envelope(t: np.ndarray, error: np.ndarray, frequency_hz: float) -> np.ndarray:
+def sway_envelope(t: np.ndarray, error: np.ndarray, frequency_hz: float,
+                  band: tuple[float, int] = (BAND_HALF_WIDTH, BAND_ORDER)) -> np.ndarray:
     """Envelope of ``error`` (50 Hz) band-passed around ``frequency_hz``, zero phase, piece by piece.
 
     Each stretch between a pulse's start and end and the next is filtered on its own, so a pulse
@@ -88,7 +97,7 @@ def sway_envelope(t: np.ndarray, error: np.ndarray, frequency_hz: float) -> np.n
     envelope = np.empty_like(error)
     for index in np.unique(piece):
         mask = piece == index
-        envelope[mask] = band_envelope(error[mask], frequency_hz, 1.0 / ADAPTER_PERIOD_S)
+        envelope[mask] = band_envelope(error[mask], frequency_hz, 1.0 / ADAPTER_PERIOD_S, *band)
     return envelope
 
 
@@ -100,10 +109,21 @@ def trailing_mean(values: np.ndarray, window_s: float) -> np.ndarray:
     return (cumulative[index] - cumulative[np.maximum(index - width, 0)]) / np.minimum(index, width)
 
 
-def undisturbed_level(t: np.ndarray, envelope: np.ndarray) -> float:
-    """Median sway envelope of the trot before the first pulse."""
-    window = (t >= FLOOR_WINDOW_S[0]) & (t < FLOOR_WINDOW_S[1])
+def undisturbed_level(t: np.ndarray, envelope: np.ndarray, window_s: tuple[float, float] = FLOOR_WINDOW_S) -> float:
+    """Median sway envelope over ``window_s`` (default: the trot before the first pulse)."""
+    window = (t >= window_s[0]) & (t < window_s[1])
     return float(np.median(envelope[window]))
+
+
+def sway_threshold(outputs: dict, seed: int, name: str, frequency_hz: float, measure: str) -> float:
+    """Twice the undisturbed trot's envelope (at least THRESHOLD_MIN_MPS), from the floor source of ``measure``."""
+    floor_source, band = MEASURES[measure]
+    if floor_source == "undisturbed_run":
+        arrays, window = outputs[(seed, name, UNDISTURBED)][0], (PULSE_TIMES_S[0], DURATION_S)
+    else:
+        arrays, window = outputs[(seed, name, "without")][0], FLOOR_WINDOW_S
+    envelope = sway_envelope(arrays["time_s"], arrays["true_vy"] - arrays["u_vy"], frequency_hz, band)
+    return max(THRESHOLD_OVER_FLOOR * undisturbed_level(arrays["time_s"], envelope, window), THRESHOLD_MIN_MPS)
 
 
 def pulse_sway(t: np.ndarray, envelope: np.ndarray, threshold: float) -> list[dict]:
@@ -136,10 +156,11 @@ def _median_or_none(values: list) -> float | None:
     return float(np.median(known)) if known else None
 
 
-def score_run(arrays: dict, frequency_hz: float, threshold: float) -> dict:
+def score_run(arrays: dict, frequency_hz: float, threshold: float,
+              band: tuple[float, int] = (BAND_HALF_WIDTH, BAND_ORDER)) -> dict:
     """Everything Figure 7 reports about one run."""
     t, error = arrays["time_s"], arrays["true_vy"] - arrays["u_vy"]
-    envelope = sway_envelope(t, error, frequency_hz)
+    envelope = sway_envelope(t, error, frequency_hz, band)
     averaged = trailing_mean(np.abs(error), AVERAGING_WINDOW_S)
     pulses = pulse_sway(t, envelope, threshold)
     paper_curve = [float(averaged[(t >= k + PULSE_WIDTH_S) & (t < k + 3.0)].mean()) for k in PULSE_TIMES_S]
@@ -156,9 +177,10 @@ def score_run(arrays: dict, frequency_hz: float, threshold: float) -> dict:
 
 def _runs(seeds: list[int], policy: str, scenario_path: str, lateral_mps: float) -> list[tuple]:
     """(seed, condition, label) keys and their runs, in one order."""
-    keys = [(seed, name, label) for seed in seeds for name in CONDITIONS for label in LABELS]
-    runs = [ExperimentRun("passthrough" if label == "without" else policy,
-                          LateralPulses(CONDITIONS[name], lateral_mps), DURATION_S, seed, scenario_path)
+    keys = [(seed, name, label) for seed in seeds for name in CONDITIONS for label in (*LABELS, UNDISTURBED)]
+    runs = [ExperimentRun(policy if label == "with" else "passthrough",
+                          LateralPulses(CONDITIONS[name], 0.0 if label == UNDISTURBED else lateral_mps),
+                          DURATION_S, seed, scenario_path)
             for seed, name, label in keys]
     return list(zip(keys, runs))
 
@@ -173,7 +195,7 @@ def _summary(scores: list[dict], falls: int) -> dict:
     return summary
 
 
-def _claims(conditions: dict) -> list[dict]:
+def _claims(conditions: dict, floor_source: str = "undisturbed_run") -> list[dict]:
     """The paper's two Figure 7 statements, per condition, computed from the summaries."""
     claims = []
     for name, row in conditions.items():
@@ -186,8 +208,9 @@ def _claims(conditions: dict) -> list[dict]:
             f"{name}: sway lasts at least {CLAIM_SWAY_S:g} s after a lateral pulse without adaptation",
             "robot swayed back and forth after the perturbation (Fig. 7 a-c)", sway, sway >= CLAIM_SWAY_S,
             f"mean over seeds and pulses of the time the sway envelope stays above {THRESHOLD_OVER_FLOOR:g}x "
-            f"the undisturbed trot's (at least {THRESHOLD_MIN_MPS * 1000:g} mm/s; {RETURN_S:g} s: below it once "
-            f"the robot is back at the command); {without['falls']} of {without['runs']} runs fell"))
+            f"the undisturbed trot's ({FLOOR_TEXT[floor_source]}; at least {THRESHOLD_MIN_MPS * 1000:g} mm/s; "
+            f"{RETURN_S:g} s: below it once the robot is back at the command); "
+            f"{without['falls']} of {without['runs']} runs fell"))
         ours = with_["amplitude_mps"]["mean"] / without["amplitude_mps"]["mean"]
         claims.append(claim(
             f"{name}: sway amplitude lower with adaptation", "oscillations smaller with adaptation (Fig. 7 d-f)",
@@ -202,10 +225,13 @@ def _claims(conditions: dict) -> list[dict]:
 
 def run(seeds: list[int], policy: str = "mpc", scenario_path: str = SCENARIO, lateral_mps: float = PULSE_VY_MPS,
         workers: int | None = None, ray_address: str | None = None,
-        plot_path: pathlib.Path | None = RESULTS / "water.png") -> dict:
+        plot_path: pathlib.Path | None = RESULTS / "water.png", measure: str = "current") -> dict:
     """Figure 7 over ``seeds``: scores per run, summaries over seeds, claims; draws ``plot_path``."""
     if not seeds:
         raise ValueError("Figure 7 needs at least one seed, e.g. --seeds 0 1 2")
+    if measure not in MEASURES:
+        raise ValueError(f"unknown sway measure {measure!r}; known: {', '.join(MEASURES)}")
+    band = MEASURES[measure][1]
     frequency = sloshing_frequency_hz(scenario_path)
     keyed = _runs(list(seeds), policy, scenario_path, lateral_mps)
     outputs = dict(zip([k for k, _ in keyed], parallel.run_jobs(run_experiment_batch, [r for _, r in keyed],
@@ -214,22 +240,23 @@ def run(seeds: list[int], policy: str = "mpc", scenario_path: str = SCENARIO, la
     for name in CONDITIONS:
         scores = {label: [] for label in LABELS}
         for seed in seeds:
-            base_arrays, _ = outputs[(seed, name, "without")]
-            base_envelope = sway_envelope(base_arrays["time_s"], base_arrays["true_vy"] - base_arrays["u_vy"], frequency)
-            threshold = max(THRESHOLD_OVER_FLOOR * undisturbed_level(base_arrays["time_s"], base_envelope),
-                            THRESHOLD_MIN_MPS)
+            threshold = sway_threshold(outputs, seed, name, frequency, measure)
             for label in LABELS:
                 arrays, fell = outputs[(seed, name, label)]
                 scores[label].append({"seed": seed, "fell": fell, "threshold_mps": threshold,
-                                      **score_run(arrays, frequency, threshold)})
+                                      **score_run(arrays, frequency, threshold, band)})
                 curves.setdefault((name, label), (arrays, threshold))
         conditions[name] = {label: {**_summary(scores[label], sum(s["fell"] for s in scores[label])),
                                     "per_seed": scores[label]} for label in LABELS}
     result = {"figure": "Figure 7: box of water", "policy": policy, "seeds": list(seeds),
-              "setup": _setup(scenario_path, lateral_mps), "conditions": conditions, "claims": _claims(conditions),
+              "setup": {**_setup(scenario_path, lateral_mps), "sway_measure": measure,
+                        "sway_floor": MEASURES[measure][0],
+                        "sway_band_hz": [(1 - band[0]) * frequency, (1 + band[0]) * frequency],
+                        "sway_band_order": band[1]},
+              "conditions": conditions, "claims": _claims(conditions, MEASURES[measure][0]),
               "water_on_robot": water_decay(scenario_path, seeds[0], lateral_mps)}
     if plot_path is not None:
-        _plot(curves, frequency, plot_path)
+        _plot(curves, frequency, plot_path, band)
     return result
 
 
@@ -245,7 +272,7 @@ def _setup(scenario_path: str, lateral_mps: float) -> dict:
             "damping_ratio": box.damping_ratio}
 
 
-def _plot(curves: dict, frequency_hz: float, path: pathlib.Path) -> None:
+def _plot(curves: dict, frequency_hz: float, path: pathlib.Path, band: tuple[float, int]) -> None:
     """Rows without / with adaptation, a column per condition: the paper's averaged error, the sway, the command."""
     import matplotlib
     matplotlib.use("Agg")
@@ -261,8 +288,8 @@ def _plot(curves: dict, frequency_hz: float, path: pathlib.Path) -> None:
             ax.set_ylim(1e-3, 0.5)
             ax.plot(t, trailing_mean(np.abs(error), AVERAGING_WINDOW_S), color="tab:blue", lw=0.9,
                     label="|v_y - u_y|, 0.5 s mean")
-            ax.plot(t, sway_envelope(t, error, frequency_hz), color="tab:green", lw=0.9,
-                    label=f"sway envelope ({frequency_hz:.2f} Hz band)")
+            ax.plot(t, sway_envelope(t, error, frequency_hz, band), color="tab:green", lw=0.9,
+                    label=f"sway envelope ({(1 - band[0]) * frequency_hz:.1f}-{(1 + band[0]) * frequency_hz:.1f} Hz)")
             ax.axhline(threshold, color="gray", ls="--", lw=0.8, label="sway threshold")
             command = ax.twinx()
             command.plot(t, arrays["u_vy"], color="tab:orange", lw=0.8)
@@ -289,10 +316,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenario", default=SCENARIO)
     parser.add_argument("--pulse", type=float, default=PULSE_VY_MPS, help="lateral pulse, m/s")
     parser.add_argument("--output", type=pathlib.Path, default=RESULTS / "water.json")
+    parser.add_argument("--measure", choices=sorted(MEASURES), default="current",
+                        help="sway floor and band: current (undisturbed run, narrow band) or previous")
     parallel.add_arguments(parser, chunk_size=False)
     args = parser.parse_args(argv)
     result = run(args.seeds, args.policy, args.scenario, args.pulse, args.workers, args.ray,
-                 args.output.with_suffix(".png"))
+                 args.output.with_suffix(".png"), args.measure)
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text(json.dumps(result, indent=2) + "\n")
     for record in result["claims"]:

@@ -29,14 +29,22 @@ PULSE_WIDTH_S = 0.5
 PULSE_VY_MPS = 0.4
 DURATION_S = 8.0
 FIT_WINDOW_S = (1.0, 4.0)  # after the pulse ends
-BAND_HALF_WIDTH = 0.4
+# Band of the sway: [0.75, 1.25] x the sloshing frequency (1.8-3.0 Hz for the shipped box), 4th-order
+# Butterworth edges. It holds the coupled robot-water mode (2.4-2.7 Hz) and keeps out the trot's own
+# lateral line at its step frequency (3.7-4 Hz, 18 mm/s at 0.8 m/s), which the earlier band
+# ([0.6, 1.4] x, 2nd order; BAND_WIDE) let through at about half its size.
+BAND_HALF_WIDTH = 0.25
+BAND_ORDER = 4
+BAND_WIDE = (0.4, 2)  # (half width, order) of the earlier band, kept as an option
 
 
-def band_envelope(values: np.ndarray, frequency_hz: float, sample_rate_hz: float) -> np.ndarray:
-    """Envelope (Hilbert) of ``values`` band-passed zero-phase at [0.6, 1.4] x ``frequency_hz``."""
-    band = [(1 - BAND_HALF_WIDTH) * frequency_hz, (1 + BAND_HALF_WIDTH) * frequency_hz]
-    sos = signal.butter(2, band, btype="bandpass", fs=sample_rate_hz, output="sos")
-    return np.abs(signal.hilbert(signal.sosfiltfilt(sos, values)))
+def band_envelope(values: np.ndarray, frequency_hz: float, sample_rate_hz: float,
+                  half_width: float = BAND_HALF_WIDTH, order: int = BAND_ORDER) -> np.ndarray:
+    """Envelope (Hilbert) of ``values`` band-passed zero-phase at [1 - w, 1 + w] x ``frequency_hz``."""
+    band = [(1 - half_width) * frequency_hz, (1 + half_width) * frequency_hz]
+    sos = signal.butter(order, band, btype="bandpass", fs=sample_rate_hz, output="sos")
+    pad = min(len(values) - 1, 3 * (2 * len(sos) + 1))  # scipy's default pad, shortened for short pieces
+    return np.abs(signal.hilbert(signal.sosfiltfilt(sos, values, padlen=pad)))
 
 
 def water_decay(scenario_path: str, seed: int = 0, lateral_mps: float = PULSE_VY_MPS) -> dict:
