@@ -26,9 +26,10 @@ import numpy as np
 
 from adapter.delay_embedding import DelayEmbedding
 from adapter.dmdc import load_dmdc, rls_initial_covariance, split_stacked_weights
-from adapter.dmdc_mpc import MpcConfig, MpcStatus, build_dmdc_mpc
+from adapter.dmdc_mpc import CommandChangeWatch, MpcConfig, MpcStatus, build_dmdc_mpc
 from adapter.harm_guard import GuardDecision, GuardReason, HarmGuard, HarmGuardConfig
-from adapter.mlp_finetune import FinetuneConfig, FinetunedSteadyStateEstimator, SteadyCommandGate
+from adapter.mlp_finetune import (COMMAND_CHANGE_TOLERANCE, FinetuneConfig, FinetunedSteadyStateEstimator,
+                                  SteadyCommandGate)
 from adapter.mlp_windows import HistoryWindow
 from adapter.policy import (COMMAND_SIZE, AdapterMode, FilterFigures, Observation, PolicyOutput, PolicyStatus,
                             StatusFlag, TapeSource)
@@ -82,7 +83,7 @@ class FrameworkPolicy:
         self.history_steps = network.config.history_steps
         self.mlp = FinetunedSteadyStateEstimator(MlpNumpy(network), config.mlp_filter)
         self.steady_command = SteadyCommandGate(config.mlp_filter.settle_s)
-        self.command_change = SteadyCommandGate(config.mpc.command_change_hold_s)  # MPC's command-change rate
+        self.command_change = CommandChangeWatch(config.mpc.command_change_hold_s, COMMAND_CHANGE_TOLERANCE)
         self.needs_dmdc = config.use_mpc or config.dmdc_finetune or config.follow_switches
         self.dmdc_model = load_dmdc(config.dmdc_model) if self.needs_dmdc else None
         n_delays = self._check_dmdc() if self.needs_dmdc else DEFAULT_DELAYS
@@ -149,7 +150,7 @@ class FrameworkPolicy:
         reason = self.frozen_reason
         if use_mpc and self.embedding.ready:
             playing = history.command_total[-1] - history.command_operator[-1]  # du_0 replaces it one tick on
-            changing = not self.command_change.steady(observation.time_s, observation.command_operator)
+            changing = self.command_change.changing(observation.time_s, observation.command_operator)
             result = self.mpc.solve(self.previous_z, playing, changing)
             solve_ms = result.solve_time_s * 1e3
             if result.status == MpcStatus.SOLVED:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from adapter.dmdc_mpc import DmdcMpc, MpcConfig, MpcStatus
+from adapter.dmdc_mpc import CommandChangeWatch, DmdcMpc, MpcConfig, MpcStatus
 from adapter.policy import make_policy
 
 BOUND, STEP_S = 0.5, 0.02
@@ -57,3 +57,14 @@ def test_the_framework_default_slows_command_changes_and_the_old_path_stays_an_o
     old = make_policy("mpc", {"mpc": {"command_change_offset_rate": None}})
     assert old.config.mpc.command_change_offset_rate is None
     assert old.config.mpc.max_offset_rate == (8.0, 2.0, 2.0)
+
+
+def test_a_command_counts_as_changing_for_the_hold_after_it_moves_but_the_first_one_does_not():
+    watch = CommandChangeWatch(hold_s=1.0, tolerance=0.01)
+    assert not watch.changing(0.0, np.array([0.0, 0.5, 0.0]))  # the run starts on it
+    assert not watch.changing(0.5, np.array([0.0, 0.505, 0.0]))  # within tolerance
+    assert watch.changing(1.0, np.array([0.0, 0.5, 0.4]))
+    assert watch.changing(1.98, np.array([0.0, 0.5, 0.4]))
+    assert not watch.changing(2.0, np.array([0.0, 0.5, 0.4]))
+    watch.reset()
+    assert not watch.changing(3.0, np.array([0.0, 0.0, 0.0]))

@@ -99,3 +99,18 @@ def test_adaptation_no_longer_sets_the_water_sloshing_after_a_command_pulse():
     new = _sway_after_pulse("mpc")
     assert old > 1.5 * without  # the defect this guards against is still reproduced by the old path
     assert new < without
+
+
+def test_the_threshold_comes_from_the_undisturbed_run_and_the_previous_measure_stays_an_option():
+    t, sway = synthetic_error()
+    start_up = np.where(t < 4.5, 0.03 * np.sin(2 * np.pi * FREQUENCY_HZ * t), 0.0)  # water still sloshing early
+    quiet = 0.004 * np.sin(2 * np.pi * FREQUENCY_HZ * t)  # the undisturbed trot's own level in the band
+    runs = {"without": sway + start_up + quiet, figure7.UNDISTURBED: start_up + quiet}
+    outputs = {(0, "standing", label): ({"time_s": t, "true_vy": v, "u_vy": np.zeros_like(t)}, False)
+               for label, v in runs.items()}
+    current = figure7.sway_threshold(outputs, 0, "standing", FREQUENCY_HZ, "current")
+    previous = figure7.sway_threshold(outputs, 0, "standing", FREQUENCY_HZ, "previous")
+    assert current == pytest.approx(2 * 0.004, rel=0.1)  # twice the quiet level, the start-up left out
+    assert previous > 5 * current  # the earlier floor window (2-4 s) sees the start-up's sloshing
+    with pytest.raises(ValueError, match="unknown sway measure"):
+        figure7.run([0], measure="newest", plot_path=None)

@@ -14,7 +14,7 @@ the box of water of ``config/scenarios/water_box.yaml``; a 0.5 s lateral command
   envelope's decay time constant (log-linear fit, 1-3 s). The undisturbed trot is a third run per seed
   and condition, without pulses, scored over the same times (``floor="undisturbed_run"``): before the
   first pulse the water still sloshes from the start (the robot accelerating to 0.8 m/s), which made
-  the earlier floor (``floor="before_first_pulse"``, 2-4 s of the run without adaptation) 3x too high.
+  the earlier floor (``floor="before_first_pulse"``, 2-4 s of the run without adaptation) over 3x too high.
   ``--measure previous`` gives the earlier measure (that floor and the wider band, BAND_WIDE).
 
 Claims (tools/claims.py), per condition, on the mean over seeds and pulses: without adaptation the
