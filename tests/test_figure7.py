@@ -1,12 +1,16 @@
-"""Figure 7's sway numbers on a synthetic lateral error with a known decay, and its claims."""
+"""Figure 7's sway numbers on a synthetic lateral error with a known decay, its claims, and one short closed loop."""
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
 
+from adapter.policy import OperatorSwitches
 from common.timing import ADAPTER_PERIOD_S
 from tools import figure7
+from tools.experiments import ExperimentRun, run_experiment
+from tools.slosh_on_robot import band_envelope
 
 FREQUENCY_HZ = 2.4
 AMPLITUDE_MPS = 0.04
@@ -60,3 +64,53 @@ def test_a_pulse_does_not_leak_into_the_sway_before_it():
     pulses = figure7.pulse_sway(t, figure7.sway_envelope(t, error, FREQUENCY_HZ), 0.005)
     assert [p["sway_s"] for p in pulses] == [figure7.RETURN_S] * len(pulses)
     assert max(p["amplitude_mps"] for p in pulses) < 1e-6
+
+
+@dataclass(frozen=True)
+class OnePulse:
+    """Trot in place with one lateral command pulse of Figure 7's size and width at PULSE_AT_S."""
+
+    def __call__(self, t: float) -> tuple[np.ndarray, OperatorSwitches]:
+        """The command and switches at time t."""
+        in_pulse = PULSE_AT_S <= t < PULSE_AT_S + figure7.PULSE_WIDTH_S
+        return np.array([0.0, 0.0, figure7.PULSE_VY_MPS if in_pulse else 0.0]), OperatorSwitches()
+
+
+PULSE_AT_S = 2.0  # after the harm guard's settling (1 s hold, 0.5 s fade-in)
+SCORED_S = (1.0, 2.0)  # after the pulse's end: the first half of Figure 7's amplitude window
+
+
+def _sway_after_pulse(policy: str, policy_config: dict | None = None) -> float:
+    """Mean envelope of the lateral sway (Figure 7's band) 1-3 s after the pulse, m/s."""
+    end = PULSE_AT_S + figure7.PULSE_WIDTH_S
+    run = ExperimentRun(policy, OnePulse(), end + SCORED_S[1], 0, figure7.SCENARIO, policy_config=policy_config)
+    arrays, fell = run_experiment(run)
+    assert not fell
+    after = arrays["time_s"] >= end
+    t, error = arrays["time_s"][after] - end, (arrays["true_vy"] - arrays["u_vy"])[after]
+    envelope = band_envelope(error, figure7.sloshing_frequency_hz(), 1.0 / ADAPTER_PERIOD_S)
+    return float(envelope[(t >= SCORED_S[0]) & (t < SCORED_S[1])].mean())
+
+
+def test_adaptation_no_longer_sets_the_water_sloshing_after_a_command_pulse():
+    """The old MPC (full rate through command changes) doubles the sway; the default lowers it."""
+    without = _sway_after_pulse("passthrough")
+    old = _sway_after_pulse("mpc", {"mpc": {"command_change_offset_rate": None}})
+    new = _sway_after_pulse("mpc")
+    assert old > 1.5 * without  # the defect this guards against is still reproduced by the old path
+    assert new < without
+
+
+def test_the_threshold_comes_from_the_undisturbed_run_and_the_previous_measure_stays_an_option():
+    t, sway = synthetic_error()
+    start_up = np.where(t < 4.5, 0.03 * np.sin(2 * np.pi * FREQUENCY_HZ * t), 0.0)  # water still sloshing early
+    quiet = 0.004 * np.sin(2 * np.pi * FREQUENCY_HZ * t)  # the undisturbed trot's own level in the band
+    runs = {"without": sway + start_up + quiet, figure7.UNDISTURBED: start_up + quiet}
+    outputs = {(0, "standing", label): ({"time_s": t, "true_vy": v, "u_vy": np.zeros_like(t)}, False)
+               for label, v in runs.items()}
+    current = figure7.sway_threshold(outputs, 0, "standing", FREQUENCY_HZ, "current")
+    previous = figure7.sway_threshold(outputs, 0, "standing", FREQUENCY_HZ, "previous")
+    assert current == pytest.approx(2 * 0.004, rel=0.1)  # twice the quiet level, the start-up left out
+    assert previous > 5 * current  # the earlier floor window (2-4 s) sees the start-up's sloshing
+    with pytest.raises(ValueError, match="unknown sway measure"):
+        figure7.run([0], measure="newest", plot_path=None)
