@@ -1,13 +1,15 @@
 """The adapter process: the laptop side, answering the robot's states with a policy's tapes.
 
     python -m adapter.adapter_process --policy passthrough [--policy-config FILE] [--lcm-url URL] \
-        [--config PROFILE] [--sync-operator] [--duration WALL_S]
+        [--config PROFILE] [--sync-operator] [--duration WALL_S] [--rt-priority [N]] [--cpus LIST]
     python -m adapter.adapter_process --offline LOG --policy NAME [--out OUT.lcm|OUT.npz] [--plot PNG]
 
 Listens to ``adapter_state`` and ``operator_command`` (never ``ground_truth``), publishes
 ``adapter_tape`` and ``adapter_status``. Runs until SIGINT/SIGTERM (or ``--duration`` seconds of
 wall time), then prints a summary and a JSON line. Exit status: 0 after a clean stop, 2 start-up
-failure (multicast, config, unknown policy, a ``file://`` URL), 3 error during the run.
+failure (multicast, config, unknown policy, a ``file://`` URL, real-time scheduling refused), 3
+error during the run. ``--rt-priority`` runs it under SCHED_FIFO, below the robot's default
+priority, and ``--cpus`` pins it (``common/realtime.py``).
 
 ``--offline LOG`` runs the policy over a recorded log's states and operator commands instead
 (``adapter.offline``): nothing is published, the log is read as fast as possible, and the new
@@ -29,10 +31,13 @@ from common.lcm_url import add_lcm_url_argument, resolve_lcm_url
 from common.link_profile import load_profile
 from common.process_main import (EXIT_OK, EXIT_RUN_FAILED, EXIT_STARTUP_FAILED, checked_url, configure_logging,
                                  installed_stop_flag, run_loop, say)
+from common.realtime import (RealtimeRefused, RealtimeRequest, add_realtime_arguments, apply_realtime,
+                             request_from_arguments)
 from common.stop_flag import limit_native_threads
 from common.typed_config import ConfigError
 
 PROFILE_SECTION = "adapter_process"
+DEFAULT_RT_PRIORITY = 40  # below the robot's 50: a long policy solve never holds up the robot's tick
 
 
 def _policy_config(path: str | None) -> dict:
@@ -90,7 +95,8 @@ def run_offline(*, log_path: pathlib.Path, policy: str, out_path: pathlib.Path |
 
 
 def run(*, policy: str, lcm_url: str | None, policy_config: str | None = None, profile: str | None = None,
-        sync_operator: bool = False, duration_s: float | None = None) -> int:
+        sync_operator: bool = False, duration_s: float | None = None,
+        realtime: RealtimeRequest = RealtimeRequest()) -> int:
     """Build, self-test and serve; returns the exit status."""
     # numpy and the policies are imported here, after main() limited the native threads.
     from adapter.adapter_loop import AdapterLoop
@@ -116,6 +122,13 @@ def run(*, policy: str, lcm_url: str | None, policy_config: str | None = None, p
     except ValueError as error:
         say(f"adapter: configuration error: {error}")
         return EXIT_STARTUP_FAILED
+    if realtime.wanted:
+        try:
+            say(f"adapter: {apply_realtime(realtime)}")  # after the link, so LCM's thread gets it too
+        except RealtimeRefused as error:
+            say(f"adapter: {error}")
+            loop.link.close()
+            return EXIT_STARTUP_FAILED
     say(f"adapter: policy {policy}, LCM {url}; waiting for robot states")
     stats = run_loop("adapter", loop, duration_s, stop, lambda stats: stats.report())
     return EXIT_RUN_FAILED if stats is None else EXIT_OK
@@ -138,6 +151,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="--offline output: LCM log, or NPZ when it ends in .npz (default LOG.offline.lcm)")
     parser.add_argument("--plot", type=pathlib.Path, default=None,
                         help="--offline plot of v, v_ss and the tape (default OUT.png)")
+    add_realtime_arguments(parser, DEFAULT_RT_PRIORITY)
     return parser
 
 
@@ -149,8 +163,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.offline is not None:
         return run_offline(log_path=args.offline, policy=args.policy, out_path=args.out, plot_path=args.plot,
                            policy_config=args.policy_config, profile=args.config)
+    try:
+        realtime = request_from_arguments(args.rt_priority, args.cpus)
+    except RealtimeRefused as error:
+        say(f"adapter: {error}")
+        return EXIT_STARTUP_FAILED
     return run(policy=args.policy, lcm_url=args.lcm_url, policy_config=args.policy_config, profile=args.config,
-               sync_operator=args.sync_operator, duration_s=args.duration)
+               sync_operator=args.sync_operator, duration_s=args.duration, realtime=realtime)
 
 
 if __name__ == "__main__":

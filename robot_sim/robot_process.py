@@ -1,12 +1,14 @@
 """The robot process: the simulated Mini Cheetah on LCM, as the real robot would be.
 
     python -m robot_sim.robot_process --scenario config/scenarios/x.yaml --seed 0 --mode lockstep \
-        --duration 10 [--lcm-url URL] [--config PROFILE] [--ground-truth] [--sync-operator] [--viewer]
+        --duration 10 [--lcm-url URL] [--config PROFILE] [--ground-truth] [--sync-operator] [--viewer] \
+        [--rt-priority [N]] [--cpus LIST]
 
 Stands the robot up, then publishes robot_state_t on ``adapter_state`` every control tick
 (500 Hz of robot time) and listens to ``operator_command`` and ``adapter_tape``; ground truth goes
 on ``ground_truth`` only with ``--ground-truth``. ``--viewer`` opens MuJoCo's viewer on the
-simulation (needs a display; ``robot_sim/viewer.py``). Prints a summary (and a JSON line) at the end.
+simulation (needs a display; ``robot_sim/viewer.py``). ``--rt-priority`` runs the process under
+SCHED_FIFO, as a real robot's controller runs (``common/realtime.py``), ``--cpus`` pins it. Prints a summary (and a JSON line) at the end.
 Exit status: 0 walked, 1 fell, 2 start-up failure (multicast, config), 3 error during the run.
 SIGINT and SIGTERM end the run cleanly after the current tick.
 """
@@ -20,18 +22,21 @@ import traceback
 
 from common.lcm_url import add_lcm_url_argument
 from common.link_profile import load_profile
+from common.realtime import (RealtimeRefused, RealtimeRequest, add_realtime_arguments, apply_realtime,
+                             request_from_arguments)
 from common.process_main import (EXIT_FELL, EXIT_OK, EXIT_RUN_FAILED, EXIT_STARTUP_FAILED, checked_url,
                                  configure_logging, installed_stop_flag, run_loop, say)
 from common.stop_flag import limit_native_threads
 from common.typed_config import ConfigError
 
+DEFAULT_RT_PRIORITY = 50  # above the adapter's, so the 500 Hz tick is never held up by a policy solve
 MODES = ("realtime", "fast", "lockstep")  # names of lcm_bridge.ClockMode members, lower case
 PROFILE_SECTION = "robot_process"
 
 
 def run(*, scenario: str | None, seed: int, mode: str, duration_s: float, lcm_url: str | None,
         profile: str | None = None, ground_truth: bool = False, sync_operator: bool = False,
-        viewer: bool = False) -> int:
+        viewer: bool = False, realtime: RealtimeRequest = RealtimeRequest()) -> int:
     """Build, self-test, stand up and run the robot; returns the exit status."""
     # numpy and the simulation are imported here, after main() limited the native threads.
     from robot_sim.lcm_bridge import ClockMode, RobotLink
@@ -68,6 +73,8 @@ def run(*, scenario: str | None, seed: int, mode: str, duration_s: float, lcm_ur
     loop = RobotLoop(sim, link_factory, clock_mode, loop_config, ground_truth=ground_truth,
                      sync_operator=sync_operator, stop_requested=stop, log=say, shield=stop.deferred)
     try:
+        if not _scheduled(realtime, loop):
+            return EXIT_STARTUP_FAILED
         stats = run_loop("robot", loop, duration_s, stop, lambda stats: stats.report(mode))
     finally:
         if window is not None:
@@ -75,6 +82,19 @@ def run(*, scenario: str | None, seed: int, mode: str, duration_s: float, lcm_ur
     if stats is None:
         return EXIT_RUN_FAILED
     return EXIT_FELL if stats.fell else EXIT_OK
+
+
+def _scheduled(realtime: RealtimeRequest, loop) -> bool:
+    """Apply the requested real-time scheduling (after the link, so LCM's thread gets it too); says why not."""
+    if not realtime.wanted:
+        return True
+    try:
+        say(f"robot: {apply_realtime(realtime)}")
+    except RealtimeRefused as error:
+        say(f"robot: {error}")
+        loop.link.close()
+        return False
+    return True
 
 
 def _display_ok() -> bool:
@@ -114,6 +134,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="lockstep: also wait for an operator command stamped with robot time")
     parser.add_argument("--viewer", action="store_true",
                         help="open MuJoCo's viewer on the simulation (needs a display; synced at 30 Hz of wall time)")
+    add_realtime_arguments(parser, DEFAULT_RT_PRIORITY)
     return parser
 
 
@@ -122,9 +143,14 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     limit_native_threads()
     configure_logging("robot")
+    try:
+        realtime = request_from_arguments(args.rt_priority, args.cpus)
+    except RealtimeRefused as error:
+        say(f"robot: {error}")
+        return EXIT_STARTUP_FAILED
     return run(scenario=args.scenario, seed=args.seed, mode=args.mode, duration_s=args.duration,
                lcm_url=args.lcm_url, profile=args.config, ground_truth=args.ground_truth,
-               sync_operator=args.sync_operator, viewer=args.viewer)
+               sync_operator=args.sync_operator, viewer=args.viewer, realtime=realtime)
 
 
 if __name__ == "__main__":

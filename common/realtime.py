@@ -1,0 +1,117 @@
+"""Opt-in real-time scheduling for a process loop: SCHED_FIFO priority and CPU affinity, as robot controllers run.
+
+Linux schedules a ``SCHED_FIFO`` thread ahead of every ordinary (``SCHED_OTHER``) thread: when
+its socket wakes it, it runs at once instead of waiting for its turn behind other work on the
+core. ``apply_realtime`` sets the policy on every thread the process has (LCM's receive thread
+included; threads started later inherit it) and, optionally, pins the process to CPUs. It
+needs root or ``CAP_SYS_NICE``; when the OS refuses, ``RealtimeRefused`` says so and what to do.
+The kernel's real-time throttling (``/proc/sys/kernel/sched_rt_runtime_us``, 95 % by default)
+keeps a runaway real-time loop from locking the machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from dataclasses import dataclass
+
+TASKS_FOLDER = "/proc/self/task"
+
+
+class RealtimeRefused(RuntimeError):
+    """The OS did not grant the requested scheduling (or the request was out of range)."""
+
+
+@dataclass(frozen=True)
+class RealtimeRequest:
+    """What a process asks for: a SCHED_FIFO priority (None: unchanged) and CPUs (None: unchanged)."""
+
+    priority: int | None = None
+    cpus: frozenset[int] | None = None
+
+    @property
+    def wanted(self) -> bool:
+        """Whether anything is asked for."""
+        return self.priority is not None or self.cpus is not None
+
+
+def add_realtime_arguments(parser: argparse.ArgumentParser, default_priority: int) -> None:
+    """``--rt-priority [N]`` and ``--cpus LIST`` on a process's command line."""
+    low, high = os.sched_get_priority_min(os.SCHED_FIFO), os.sched_get_priority_max(os.SCHED_FIFO)
+    parser.add_argument("--rt-priority", type=int, nargs="?", const=default_priority, default=None, metavar="N",
+                        help=f"run under SCHED_FIFO priority N ({low}-{high}; {default_priority} when N is left "
+                             f"out); needs root or CAP_SYS_NICE")
+    parser.add_argument("--cpus", default=None, metavar="LIST",
+                        help="pin the process to these CPUs, e.g. 1 or 0,1 (os.sched_setaffinity)")
+
+
+def request_from_arguments(priority: int | None, cpus: str | None) -> RealtimeRequest:
+    """The request of parsed ``--rt-priority`` and ``--cpus`` values, checked at once (the OS is asked
+    and the calling thread put back); RealtimeRefused says what is wrong and what to do."""
+    request = RealtimeRequest(priority, None if cpus is None else _parsed_cpus(cpus))
+    if priority is not None:
+        _set_fifo([0], priority)
+        _undo([0])
+    return request
+
+
+def _parsed_cpus(text: str) -> frozenset[int]:
+    """CPU numbers of a comma-separated list, each one the process may use."""
+    try:
+        cpus = frozenset(int(part) for part in text.split(",") if part.strip())
+    except ValueError:
+        raise RealtimeRefused(f"--cpus {text!r} is not a comma-separated list of CPU numbers, e.g. 1 or 0,1") from None
+    allowed = os.sched_getaffinity(0)
+    if not cpus or not cpus <= allowed:
+        raise RealtimeRefused(f"--cpus {text!r}: this process may run on CPUs {sorted(allowed)} only")
+    return cpus
+
+
+def apply_realtime(request: RealtimeRequest) -> str:
+    """Apply ``request`` to every thread of this process; returns a one-line description.
+
+    Raises RealtimeRefused, with what to do, when the priority is out of range or the OS refuses.
+    """
+    threads = sorted(int(name) for name in os.listdir(TASKS_FOLDER))
+    if request.cpus is not None:
+        for thread in threads:
+            _for_live_thread(os.sched_setaffinity, thread, request.cpus)
+    if request.priority is None:
+        return "" if request.cpus is None else f"pinned to CPUs {sorted(request.cpus)}"
+    _set_fifo(threads, request.priority)
+    pinned = "" if request.cpus is None else f", pinned to CPUs {sorted(request.cpus)}"
+    return f"SCHED_FIFO priority {request.priority} on {len(threads)} thread(s){pinned}"
+
+
+def _set_fifo(threads: list[int], priority: int) -> None:
+    """SCHED_FIFO at ``priority`` for each thread (0: the calling one), or RealtimeRefused after undoing it."""
+    low, high = os.sched_get_priority_min(os.SCHED_FIFO), os.sched_get_priority_max(os.SCHED_FIFO)
+    if not low <= priority <= high:
+        raise RealtimeRefused(f"--rt-priority {priority} is out of range: SCHED_FIFO priorities are {low} to {high}")
+    try:
+        for thread in threads:
+            _for_live_thread(os.sched_setscheduler, thread, os.SCHED_FIFO, os.sched_param(priority))
+    except PermissionError as error:
+        _undo(threads)
+        raise RealtimeRefused(
+            f"the OS refused SCHED_FIFO priority {priority} ({error.strerror}): run as root or give the "
+            f"interpreter CAP_SYS_NICE (sudo setcap cap_sys_nice+ep $(readlink -f $(which python))), "
+            f"or run without --rt-priority") from None
+
+
+def _for_live_thread(call, thread: int, *args) -> None:
+    """``call(thread, *args)``, skipping a thread that ended since it was listed."""
+    try:
+        call(thread, *args)
+    except ProcessLookupError:
+        pass
+
+
+def _undo(threads: list[int]) -> None:
+    """Put threads back under the ordinary policy after a partial failure."""
+    for thread in threads:
+        try:
+            os.sched_setscheduler(thread, os.SCHED_OTHER, os.sched_param(0))
+        except OSError:
+            pass
+

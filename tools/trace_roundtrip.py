@@ -1,0 +1,224 @@
+"""Where the robot -> adapter -> robot round trip goes: stage times of real-time two-process runs.
+
+    python -m tools.trace_roundtrip [--duration 10] [--repeats 2] [--variants default,rt] [--policy passthrough]
+
+Starts the adapter, an operator timeline and a real-time robot on a private ttl=0 URL, each
+process under a thin wrapper (``--child``) that stamps ``time.perf_counter`` (CLOCK_MONOTONIC,
+shared by the processes of one host) at fixed points of the unchanged code:
+
+- robot: start and end of each ``publish_state`` call; entry of its wait after the tick; entry
+  of the tape decoder (the LCM handler of the answer);
+- adapter: entry of the state decoder (its LCM handler); entry of ``_answer``; start and end of
+  each ``publish_tape`` call.
+
+Per answered state the stages between consecutive stamps are printed as medians, per variant.
+Variants (robot and adapter options) alternate run by run, so host load hits them alike; the
+last line gives each variant's round trip p50 and overruns per second from the robot's summary.
+"""
+
+from __future__ import annotations
+
+import argparse
+import atexit
+import json
+import os
+import pathlib
+import statistics
+import sys
+import tempfile
+import time
+from typing import Any
+
+from common.stop_flag import SINGLE_THREAD_ENVIRONMENT
+
+REPO_ROOT = pathlib.Path(__file__).resolve().parent.parent
+TIMELINE = str(REPO_ROOT / "config" / "timelines" / "forward_1ms.yaml")
+STARTUP_TIMEOUT_S = 60.0
+WALL_TIMEOUT_FACTOR = 10.0
+ENVIRONMENT = {**os.environ, **SINGLE_THREAD_ENVIRONMENT}
+MS_PER_S = 1000.0
+# Options each variant gives to (robot, adapter).
+VARIANTS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    "default": ((), ()),
+    "rt": (("--rt-priority",), ("--rt-priority",)),
+}
+# (stage name, stamp it starts at, stamp it ends at)
+STAGES = (
+    ("robot publish call", "robot_publish_start", "robot_publish_end"),
+    ("wire to adapter handler", "robot_publish_end", "adapter_state_handler"),
+    ("adapter handler to answer", "adapter_state_handler", "adapter_answer_start"),
+    ("answer to tape publish", "adapter_answer_start", "adapter_tape_publish_start"),
+    ("adapter publish call", "adapter_tape_publish_start", "adapter_tape_publish_end"),
+    ("wire to robot handler", "adapter_tape_publish_end", "robot_tape_handler"),
+    ("total (publish start to handler)", "robot_publish_start", "robot_tape_handler"),
+)
+
+
+# ---- the wrappers inside the child processes ---------------------------------------------------
+def _stamp_robot(stamps: dict[str, dict[int, float]]) -> None:
+    """Wrap the robot's publish, wait and tape decoder to record perf_counter stamps."""
+    from robot_sim import lcm_bridge, robot_loop
+
+    publish, wait_until, decode_tape = lcm_bridge.RobotLink.publish_state, robot_loop.RobotLoop._wait_until, \
+        lcm_bridge.decode_tape
+
+    def publish_state(link, message):
+        started = time.perf_counter()
+        publish(link, message)
+        if message.sequence not in stamps["robot_publish_end"]:
+            stamps["robot_publish_start"][message.sequence] = started
+            stamps["robot_publish_end"][message.sequence] = time.perf_counter()
+
+    def wait(loop, monotonic_s):
+        stamps["robot_wait_start"][loop._now_us // loop.dt_us] = time.perf_counter()
+        return wait_until(loop, monotonic_s)
+
+    def decode(message):
+        stamps["robot_tape_handler"].setdefault(int(message.answers_sequence), time.perf_counter())
+        return decode_tape(message)
+
+    lcm_bridge.RobotLink.publish_state, robot_loop.RobotLoop._wait_until = publish_state, wait
+    lcm_bridge.decode_tape = decode  # looked up when RobotLink subscribes
+
+
+def _stamp_adapter(stamps: dict[str, dict[int, float]]) -> None:
+    """Wrap the adapter's state decoder, answer and tape publish to record perf_counter stamps."""
+    from adapter import adapter_loop, lcm_bridge
+    from lcm_types.cheetah_lcm import command_tape_t
+
+    state_from_values, answer, publish = lcm_bridge.state_from_values, adapter_loop.AdapterLoop._answer, \
+        lcm_bridge.AdapterLink.publish_tape
+    sequence_index = lcm_bridge.STATE_LAYOUT.fields["sequence"]
+
+    def decode(values):
+        stamps["adapter_state_handler"].setdefault(int(values[sequence_index]), time.perf_counter())
+        return state_from_values(values)
+
+    def answered(loop, sample, *args, **kwargs):
+        stamps["adapter_answer_start"].setdefault(sample.sequence, time.perf_counter())
+        return answer(loop, sample, *args, **kwargs)
+
+    def publish_tape(link, data):
+        started = time.perf_counter()
+        publish(link, data)
+        ended = time.perf_counter()
+        sequence = int(command_tape_t.decode(data).answers_sequence)
+        if sequence not in stamps["adapter_tape_publish_end"]:
+            stamps["adapter_tape_publish_start"][sequence], stamps["adapter_tape_publish_end"][sequence] = \
+                started, ended
+
+    lcm_bridge.state_from_values = decode  # looked up when AdapterLink subscribes
+    adapter_loop.AdapterLoop._answer, lcm_bridge.AdapterLink.publish_tape = answered, publish_tape
+
+
+def child_main(role: str, stamps_path: str, argv: list[str]) -> int:
+    """Run the robot or adapter process's own ``main`` with stamps, written to ``stamps_path`` at exit."""
+    stamps: dict[str, dict[int, float]] = {name: {} for _, start, end in STAGES for name in (start, end)}
+    stamps["robot_wait_start"] = {}
+    atexit.register(lambda: pathlib.Path(stamps_path).write_text(json.dumps(stamps)))
+    if role == "robot":
+        _stamp_robot(stamps)
+        from robot_sim.robot_process import main
+    else:
+        _stamp_adapter(stamps)
+        from adapter.adapter_process import main
+    return main(argv)
+
+
+# ---- the parent: runs, stages, variants --------------------------------------------------------
+def stage_times_ms(stamps: dict[str, dict[str, float]]) -> dict[str, list[float]]:
+    """Per stage, the times of the states that have every stamp, ms (JSON keys are strings)."""
+    complete = set.intersection(*(set(stamps[name]) for _, start, end in STAGES for name in (start, end)))
+    times = {name: [(stamps[end][key] - stamps[start][key]) * MS_PER_S for key in sorted(complete, key=int)]
+             for name, start, end in STAGES}
+    busy = [key for key in complete if key in stamps["robot_wait_start"]
+            and stamps["robot_tape_handler"][key] < stamps["robot_wait_start"][key]]
+    times["robot still in its tick when the tape came (count)"] = [float(len(busy))]
+    return times
+
+
+def _traced(role: str, stamps_path: str, module_args: list[str]) -> list[str]:
+    """argv of a child process under the stamping wrapper."""
+    from tools.process_group import python_module
+
+    return python_module("tools.trace_roundtrip", "--child", role, "--stamps", stamps_path, "--", *module_args)
+
+
+def traced_run(duration_s: float, robot_options: tuple[str, ...], adapter_options: tuple[str, ...],
+               policy: str = "passthrough", seed: int = 0) -> tuple[dict[str, Any], dict[str, list[float]]]:
+    """One real-time run with stamps; returns (robot summary, stage times)."""
+    from robot_sim.robot_loop_stats import parse_summary
+    from tools.bench_lcm import _private_url as private_url
+    from tools.process_group import ProcessGroup, python_module, wait_for_line
+
+    url = private_url()
+    with tempfile.TemporaryDirectory() as folder, ProcessGroup(cwd=REPO_ROOT, env=ENVIRONMENT) as group:
+        paths = {role: str(pathlib.Path(folder) / f"{role}.json") for role in ("robot", "adapter")}
+        adapter = group.start("adapter", _traced("adapter", paths["adapter"], [
+            "--lcm-url", url, "--policy", policy, *adapter_options]))
+        group.start("operator", python_module("tools.operator_timeline", "--lcm-url", url, "--timeline", TIMELINE))
+        if not wait_for_line(adapter, "waiting for robot states", STARTUP_TIMEOUT_S):
+            raise RuntimeError(f"adapter did not start:\n{adapter.output[-2000:]}")
+        robot = group.start("robot", _traced("robot", paths["robot"], [
+            "--lcm-url", url, "--mode", "realtime", "--duration", str(duration_s), "--seed", str(seed),
+            *robot_options]))
+        code = robot.wait(STARTUP_TIMEOUT_S + WALL_TIMEOUT_FACTOR * duration_s)
+        group.stop_all()
+        summary = parse_summary(robot.output)
+        if code != 0 or summary is None or not all(pathlib.Path(path).exists() for path in paths.values()):
+            raise RuntimeError(f"traced run failed (status {code}):\n{robot.output[-2000:]}\n{adapter.output[-2000:]}")
+        stamps = {**json.loads(pathlib.Path(paths["robot"]).read_text()),
+                  **{name: values for name, values in json.loads(pathlib.Path(paths["adapter"]).read_text()).items()
+                     if name.startswith("adapter")}}
+    return summary, stage_times_ms(stamps)
+
+
+def run(duration_s: float = 10.0, repeats: int = 2, variants: tuple[str, ...] = ("default",),
+        policy: str = "passthrough") -> dict[str, dict[str, float]]:
+    """Alternate the variants ``repeats`` times; per variant, stage medians and the robot's figures."""
+    pooled: dict[str, dict[str, list[float]]] = {name: {} for name in variants}
+    figures: dict[str, dict[str, list[float]]] = {name: {"roundtrip_ms_p50": [], "overruns_per_s": []}
+                                                  for name in variants}
+    for _ in range(repeats):
+        for name in variants:
+            summary, times = traced_run(duration_s, *VARIANTS[name], policy=policy)
+            for stage, values in times.items():
+                pooled[name].setdefault(stage, []).extend(values)
+            figures[name]["roundtrip_ms_p50"].append(summary["roundtrip_ms_p50"])
+            figures[name]["overruns_per_s"].append(summary["overruns"] / summary["robot_time_s"])
+    return {name: {**{stage: round(statistics.median(values) if not stage.endswith("(count)") else sum(values), 4)
+                      for stage, values in pooled[name].items()},
+                   **{f"run {key} (median of runs)": round(statistics.median(values), 4)
+                      for key, values in figures[name].items()},
+                   "runs": repeats}
+            for name in variants}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Parse arguments; run the traced variants (or, with ``--child``, be one traced process)."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=10.0, help="robot time of each real-time run, s")
+    parser.add_argument("--repeats", type=int, default=2, help="runs of each variant (alternating)")
+    parser.add_argument("--variants", default="default", help=f"comma-separated, of {', '.join(VARIANTS)}")
+    parser.add_argument("--policy", default="passthrough")
+    parser.add_argument("--child", choices=("robot", "adapter"), default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--stamps", default=None, help=argparse.SUPPRESS)
+    parser.add_argument("child_args", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.child:
+        return child_main(args.child, args.stamps, [arg for arg in args.child_args if arg != "--"])
+    variants = tuple(name.strip() for name in args.variants.split(",") if name.strip())
+    unknown = [name for name in variants if name not in VARIANTS]
+    if unknown or not variants:
+        parser.error(f"unknown variant(s) {unknown}; choose from {', '.join(VARIANTS)}")
+    results = run(args.duration, args.repeats, variants, args.policy)
+    for name, stages in results.items():
+        print(f"== {name}")
+        for stage, value in stages.items():
+            print(f"  {stage:52s} {value}")
+    print(json.dumps(results))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
