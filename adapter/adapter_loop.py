@@ -15,6 +15,7 @@ from __future__ import annotations
 import collections
 import contextlib
 import dataclasses
+import math
 import time
 from collections.abc import Callable
 from typing import ContextManager
@@ -148,7 +149,7 @@ class AdapterLoop:
         tape = np.asarray(output.tape, dtype=float)
         if tape.ndim != 2 or tape.shape[1] != COMMAND_SIZE:
             raise ValueError(f"policy tape must have shape (H, {COMMAND_SIZE}), got {tape.shape}")
-        if np.all(np.isfinite(tape)):
+        if math.isfinite(tape.sum()) or np.isfinite(tape).all():  # a finite sum: all finite (one numpy call)
             return output
         self.stats.non_finite_tapes += 1
         self._log("policy returned a non-finite tape: zero tape sent")

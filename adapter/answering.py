@@ -78,18 +78,22 @@ class AnswerSchedule:
         self._last_sequence, self._last_utime = sample.sequence, sample.utime
 
 
-class HistoryBuffer:
-    """The last ``capacity`` states in ring arrays, turned into a ``StateHistory`` on demand."""
+class ReferenceHistoryBuffer:
+    """The last ``capacity`` states in modulo-indexed ring arrays: the reference ``HistoryBuffer`` is tested against."""
+
+    rows_per_capacity = 1  # array rows allocated per kept state
 
     def __init__(self, capacity: int):
         if capacity < 1:
             raise ValueError(f"history capacity must be at least 1, got {capacity}")
         self.capacity = capacity
-        self._time_s = np.zeros(capacity)
-        self._command_operator = np.zeros((capacity, COMMAND_SIZE))
-        self._command_total = np.zeros((capacity, COMMAND_SIZE))
-        self._contact_phase = np.zeros((capacity, NUM_LEGS))
-        self._velocity = np.zeros((capacity, COMMAND_SIZE))
+        rows = self.rows_per_capacity * capacity
+        self._time_s = np.zeros(rows)
+        self._command_operator = np.zeros((rows, COMMAND_SIZE))
+        self._command_total = np.zeros((rows, COMMAND_SIZE))
+        self._contact_phase = np.zeros((rows, NUM_LEGS))
+        self._velocity = np.zeros((rows, COMMAND_SIZE))
+        self._fields = (self._time_s, self._command_operator, self._command_total, self._contact_phase, self._velocity)
         self.clear()
 
     def clear(self) -> None:
@@ -97,19 +101,49 @@ class HistoryBuffer:
         self._count = 0
         self._next = 0
 
-    def append(self, sample: RobotStateSample) -> None:
-        """Add the newest state (overwriting the oldest when full)."""
-        index = self._next
+    def _write(self, index: int, sample: RobotStateSample) -> None:
+        """Put ``sample`` in row ``index``."""
         self._time_s[index] = sample.utime / MICROSECONDS_PER_SECOND
         self._command_operator[index] = sample.command_operator
         self._command_total[index] = sample.command_total
         self._contact_phase[index] = sample.contact_phase
         self._velocity[index] = sample.velocity
-        self._next = (index + 1) % self.capacity
+
+    def append(self, sample: RobotStateSample) -> None:
+        """Add the newest state (overwriting the oldest when full)."""
+        self._write(self._next, sample)
+        self._next = (self._next + 1) % self.capacity
         self._count = min(self._count + 1, self.capacity)
 
     def history(self) -> StateHistory:
         """Copies of the kept states, oldest first."""
         order = (np.arange(self._count) + self._next - self._count) % self.capacity
-        return StateHistory(self._time_s[order], self._command_operator[order], self._command_total[order],
-                            self._contact_phase[order], self._velocity[order])
+        return StateHistory(*(values[order] for values in self._fields))
+
+
+class HistoryBuffer(ReferenceHistoryBuffer):
+    """The last ``capacity`` states, turned into a ``StateHistory`` on demand (one slice copy per field).
+
+    The states are written one after another into arrays twice the capacity long; when the end
+    is reached the newest ``capacity - 1`` rows move to the front (once every ``capacity + 1``
+    states), so the kept states are always one contiguous slice. Same histories as
+    ``ReferenceHistoryBuffer``, without its index arithmetic and fancy indexing on the answer path.
+    """
+
+    rows_per_capacity = 2
+
+    def append(self, sample: RobotStateSample) -> None:
+        """Add the newest state (dropping the oldest when full)."""
+        if self._next == len(self._time_s):
+            kept = self.capacity - 1
+            for values in self._fields:
+                values[:kept] = values[self._next - kept:self._next]
+            self._next, self._count = kept, min(self._count, kept)
+        self._write(self._next, sample)
+        self._next += 1
+        self._count = min(self._count + 1, self.capacity)
+
+    def history(self) -> StateHistory:
+        """Copies of the kept states, oldest first."""
+        kept = slice(self._next - self._count, self._next)
+        return StateHistory(*(values[kept].copy() for values in self._fields))

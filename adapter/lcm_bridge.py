@@ -3,12 +3,16 @@
 Incoming: robot_state_t on ``adapter_state`` becomes ``RobotStateSample`` and velocity_command_t
 on ``operator_command`` becomes ``OperatorSample`` (plain values, handed to callbacks). The adapter
 never subscribes to ``ground_truth``. Outgoing: ``encode_tape`` and ``encode_status`` build the
-command_tape_t and adapter_status_t bytes that ``AdapterLink`` publishes. Bad packets are counted
+command_tape_t and adapter_status_t bytes that ``AdapterLink`` publishes; ``encode_tape`` packs
+with one ``struct`` per tape length, and ``encode_tape_message`` (the generated class) stays as
+its byte-equal reference. Bad packets are counted
 per channel and reason in ``AdapterLink.bad_input`` and logged rate-limited; they never raise.
 """
 
 from __future__ import annotations
 
+import functools
+import struct
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -16,13 +20,15 @@ import lcm
 import numpy as np
 
 from adapter.policy import FilterFigures
-from lcm_types import channels
+from lcm_types import channels, wire
 from lcm_types.cheetah_lcm import adapter_status_t, command_tape_t, robot_state_t, velocity_command_t
 from lcm_types.fixed_layout import FixedLayout
 from lcm_types.receiving import REJECTED, BadInputLog, DecodingSubscriptions, handle_pending
 
 REPEATED_STATE_FLAG = adapter_status_t.FLAG_REPEATED_STATE
 MAX_TAPE_STEPS = command_tape_t.MAX_STEPS
+TAPE_FINGERPRINT = wire.fingerprint(command_tape_t)
+TAPE_HEADER_FORMAT = ">qqqqdbi"  # utime, sequence, answers_sequence, answers_utime, step_s, policy, num_steps
 
 
 @dataclass(frozen=True)
@@ -124,10 +130,31 @@ def decode_operator(message: velocity_command_t) -> OperatorSample:
 
 def encode_tape(utime: int, sequence: int, answers: RobotStateSample, step_s: float, delta_u: np.ndarray,
                 source: int) -> bytes:
-    """command_tape_t bytes answering state ``answers``."""
+    """command_tape_t bytes answering state ``answers``, equal to ``encode_tape_message``'s."""
+    delta_u = _tape_rows(delta_u)
+    return TAPE_FINGERPRINT + _tape_struct(len(delta_u)).pack(
+        int(utime), int(sequence), int(answers.sequence), int(answers.utime), float(step_s), int(source),
+        len(delta_u), *delta_u.ravel().tolist())
+
+
+@functools.lru_cache(maxsize=None)
+def _tape_struct(steps: int) -> struct.Struct:
+    """The packed layout of a command_tape_t of ``steps`` steps (after its fingerprint)."""
+    return struct.Struct(f"{TAPE_HEADER_FORMAT}{steps * command_tape_t.COMMAND_SIZE}d")
+
+
+def _tape_rows(delta_u: np.ndarray) -> np.ndarray:
+    """delta_u as (steps, 3) floats; ValueError when longer than a tape holds."""
     delta_u = np.asarray(delta_u, dtype=float).reshape(-1, command_tape_t.COMMAND_SIZE)
     if len(delta_u) > MAX_TAPE_STEPS:
         raise ValueError(f"a tape holds at most {MAX_TAPE_STEPS} steps, got {len(delta_u)}")
+    return delta_u
+
+
+def encode_tape_message(utime: int, sequence: int, answers: RobotStateSample, step_s: float, delta_u: np.ndarray,
+                        source: int) -> bytes:
+    """command_tape_t bytes through the generated class (the reference for ``encode_tape``)."""
+    delta_u = _tape_rows(delta_u)
     message = command_tape_t()
     message.utime, message.sequence = int(utime), int(sequence)
     message.answers_sequence, message.answers_utime = answers.sequence, answers.utime

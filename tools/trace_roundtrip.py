@@ -27,6 +27,7 @@ import statistics
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from typing import Any
 
 from common.stop_flag import SINGLE_THREAD_ENVIRONMENT
@@ -37,10 +38,24 @@ STARTUP_TIMEOUT_S = 60.0
 WALL_TIMEOUT_FACTOR = 10.0
 ENVIRONMENT = {**os.environ, **SINGLE_THREAD_ENVIRONMENT}
 MS_PER_S = 1000.0
-# Options each variant gives to (robot, adapter).
-VARIANTS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
-    "default": ((), ()),
-    "rt": (("--rt-priority",), ("--rt-priority",)),
+RT = ("--rt-priority",)
+
+
+@dataclass(frozen=True)
+class Variant:
+    """Options of the robot and adapter processes, and whether the adapter answers on its reference path."""
+
+    robot: tuple[str, ...] = ()
+    adapter: tuple[str, ...] = ()
+    reference_answer: bool = False  # ReferenceHistoryBuffer and encode_tape_message, the kept old path
+
+
+VARIANTS = {
+    "default": Variant(),
+    "reference": Variant(reference_answer=True),
+    "rt": Variant(RT, RT),
+    "rt_reference": Variant(RT, RT, reference_answer=True),
+    "rt_pinned": Variant((*RT, "--cpus", "1"), (*RT, "--cpus", "0")),
 }
 # (stage name, stamp it starts at, stamp it ends at)
 STAGES = (
@@ -81,10 +96,14 @@ def _stamp_robot(stamps: dict[str, dict[int, float]]) -> None:
     lcm_bridge.decode_tape = decode  # looked up when RobotLink subscribes
 
 
-def _stamp_adapter(stamps: dict[str, dict[int, float]]) -> None:
+def _stamp_adapter(stamps: dict[str, dict[int, float]], reference_answer: bool) -> None:
     """Wrap the adapter's state decoder, answer and tape publish to record perf_counter stamps."""
-    from adapter import adapter_loop, lcm_bridge
+    from adapter import adapter_loop, answering, lcm_bridge
     from lcm_types.cheetah_lcm import command_tape_t
+
+    if reference_answer:
+        adapter_loop.HistoryBuffer, adapter_loop.encode_tape = answering.ReferenceHistoryBuffer, \
+            lcm_bridge.encode_tape_message
 
     state_from_values, answer, publish = lcm_bridge.state_from_values, adapter_loop.AdapterLoop._answer, \
         lcm_bridge.AdapterLink.publish_tape
@@ -111,7 +130,7 @@ def _stamp_adapter(stamps: dict[str, dict[int, float]]) -> None:
     adapter_loop.AdapterLoop._answer, lcm_bridge.AdapterLink.publish_tape = answered, publish_tape
 
 
-def child_main(role: str, stamps_path: str, argv: list[str]) -> int:
+def child_main(role: str, stamps_path: str, argv: list[str], reference_answer: bool = False) -> int:
     """Run the robot or adapter process's own ``main`` with stamps, written to ``stamps_path`` at exit."""
     stamps: dict[str, dict[int, float]] = {name: {} for _, start, end in STAGES for name in (start, end)}
     stamps["robot_wait_start"] = {}
@@ -120,7 +139,7 @@ def child_main(role: str, stamps_path: str, argv: list[str]) -> int:
         _stamp_robot(stamps)
         from robot_sim.robot_process import main
     else:
-        _stamp_adapter(stamps)
+        _stamp_adapter(stamps, reference_answer)
         from adapter.adapter_process import main
     return main(argv)
 
@@ -137,15 +156,15 @@ def stage_times_ms(stamps: dict[str, dict[str, float]]) -> dict[str, list[float]
     return times
 
 
-def _traced(role: str, stamps_path: str, module_args: list[str]) -> list[str]:
+def _traced(role: str, stamps_path: str, module_args: list[str], reference_answer: bool = False) -> list[str]:
     """argv of a child process under the stamping wrapper."""
     from tools.process_group import python_module
 
-    return python_module("tools.trace_roundtrip", "--child", role, "--stamps", stamps_path, "--", *module_args)
+    return python_module("tools.trace_roundtrip", "--child", role, "--stamps", stamps_path,
+                         *(["--reference-answer"] if reference_answer else []), "--", *module_args)
 
 
-def traced_run(duration_s: float, robot_options: tuple[str, ...], adapter_options: tuple[str, ...],
-               policy: str = "passthrough", seed: int = 0) -> tuple[dict[str, Any], dict[str, list[float]]]:
+def traced_run(duration_s: float, variant: Variant, policy: str = "passthrough", seed: int = 0) -> tuple[dict[str, Any], dict[str, list[float]]]:
     """One real-time run with stamps; returns (robot summary, stage times)."""
     from robot_sim.robot_loop_stats import parse_summary
     from tools.bench_lcm import _private_url as private_url
@@ -155,13 +174,13 @@ def traced_run(duration_s: float, robot_options: tuple[str, ...], adapter_option
     with tempfile.TemporaryDirectory() as folder, ProcessGroup(cwd=REPO_ROOT, env=ENVIRONMENT) as group:
         paths = {role: str(pathlib.Path(folder) / f"{role}.json") for role in ("robot", "adapter")}
         adapter = group.start("adapter", _traced("adapter", paths["adapter"], [
-            "--lcm-url", url, "--policy", policy, *adapter_options]))
+            "--lcm-url", url, "--policy", policy, *variant.adapter], variant.reference_answer))
         group.start("operator", python_module("tools.operator_timeline", "--lcm-url", url, "--timeline", TIMELINE))
         if not wait_for_line(adapter, "waiting for robot states", STARTUP_TIMEOUT_S):
             raise RuntimeError(f"adapter did not start:\n{adapter.output[-2000:]}")
         robot = group.start("robot", _traced("robot", paths["robot"], [
             "--lcm-url", url, "--mode", "realtime", "--duration", str(duration_s), "--seed", str(seed),
-            *robot_options]))
+            *variant.robot]))
         code = robot.wait(STARTUP_TIMEOUT_S + WALL_TIMEOUT_FACTOR * duration_s)
         group.stop_all()
         summary = parse_summary(robot.output)
@@ -181,7 +200,7 @@ def run(duration_s: float = 10.0, repeats: int = 2, variants: tuple[str, ...] = 
                                                   for name in variants}
     for _ in range(repeats):
         for name in variants:
-            summary, times = traced_run(duration_s, *VARIANTS[name], policy=policy)
+            summary, times = traced_run(duration_s, VARIANTS[name], policy=policy)
             for stage, values in times.items():
                 pooled[name].setdefault(stage, []).extend(values)
             figures[name]["roundtrip_ms_p50"].append(summary["roundtrip_ms_p50"])
@@ -203,10 +222,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--policy", default="passthrough")
     parser.add_argument("--child", choices=("robot", "adapter"), default=None, help=argparse.SUPPRESS)
     parser.add_argument("--stamps", default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--reference-answer", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("child_args", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
-        return child_main(args.child, args.stamps, [arg for arg in args.child_args if arg != "--"])
+        return child_main(args.child, args.stamps, [arg for arg in args.child_args if arg != "--"],
+                          args.reference_answer)
     variants = tuple(name.strip() for name in args.variants.split(",") if name.strip())
     unknown = [name for name in variants if name not in VARIANTS]
     if unknown or not variants:

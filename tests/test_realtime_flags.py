@@ -1,0 +1,90 @@
+"""--rt-priority and --cpus of the robot and adapter processes: granted, and refused with what to do."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from common.realtime import RealtimeRefused, RealtimeRequest, apply_realtime, request_from_arguments
+from lcm_process_support import (REPO_ROOT, TEST_ENVIRONMENT, adapter_argv, private_url, require_multicast,
+                                 robot_argv)
+
+RUN_TIMEOUT_S = 60
+
+
+def _run(argv: list[str], prefix: tuple[str, ...] = ()) -> subprocess.CompletedProcess:
+    return subprocess.run([*prefix, *argv], cwd=REPO_ROOT, env=TEST_ENVIRONMENT, capture_output=True, text=True,
+                          timeout=RUN_TIMEOUT_S)
+
+
+def test_a_priority_out_of_range_is_refused_naming_the_range() -> None:
+    with pytest.raises(RealtimeRefused, match="--rt-priority 100 is out of range: SCHED_FIFO priorities are 1 to 99"):
+        request_from_arguments(100, None)
+
+
+@pytest.mark.parametrize("cpus, words", [("x", "not a comma-separated list"), ("4096", "may run on CPUs")])
+def test_bad_cpu_lists_are_refused_with_the_allowed_ones(cpus: str, words: str) -> None:
+    with pytest.raises(RealtimeRefused, match=words):
+        request_from_arguments(None, cpus)
+
+
+def test_no_request_changes_nothing() -> None:
+    before = (os.sched_getscheduler(0), os.sched_getaffinity(0))
+    assert apply_realtime(RealtimeRequest()) == "" and not RealtimeRequest().wanted
+    assert (os.sched_getscheduler(0), os.sched_getaffinity(0)) == before
+
+
+@pytest.mark.skipif(os.geteuid() != 0 or shutil.which("setpriv") is None,
+                    reason="needs root and setpriv to take CAP_SYS_NICE away from a child")
+@pytest.mark.parametrize("process", ["robot", "adapter"])
+def test_the_os_refusing_fifo_ends_start_up_with_the_fix(process: str) -> None:
+    url = private_url()
+    argv = robot_argv(url, "realtime", 0.2, "--rt-priority") if process == "robot" else adapter_argv(
+        url, "--rt-priority", "--duration", "0.2")
+    result = _run(argv, ("setpriv", "--inh-caps=-sys_nice", "--bounding-set=-sys_nice"))
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert "the OS refused SCHED_FIFO priority" in result.stdout and "CAP_SYS_NICE" in result.stdout
+
+
+def _fifo_granted() -> bool:
+    try:
+        request_from_arguments(1, None)
+    except RealtimeRefused:
+        return False
+    return True
+
+
+@pytest.mark.skipif(not _fifo_granted(), reason="this host does not grant SCHED_FIFO to the test process")
+def test_every_thread_of_a_process_with_an_lcm_receiver_gets_fifo_and_the_cpus() -> None:
+    url = private_url()
+    script = textwrap.dedent(f"""
+        import os, lcm
+        from common.realtime import RealtimeRequest, apply_realtime
+        handle = lcm.LCM({url!r})
+        handle.subscribe("X", lambda channel, data: None)  # starts LCM's receive thread
+        print(apply_realtime(RealtimeRequest(7, frozenset({{0}}))))
+        threads = [int(name) for name in os.listdir("/proc/self/task")]
+        print(len(threads), {{(os.sched_getscheduler(t), os.sched_getparam(t).sched_priority) for t in threads}},
+              {{frozenset(os.sched_getaffinity(t)) for t in threads}})
+    """)
+    result = _run([sys.executable, "-c", script])
+    assert result.returncode == 0, result.stderr
+    described, threads = result.stdout.splitlines()
+    assert described.startswith("SCHED_FIFO priority 7 on 2 thread(s), pinned to CPUs [0]")
+    assert threads == f"2 {{({os.SCHED_FIFO}, 7)}} {{frozenset({{0}})}}"
+
+
+@pytest.mark.skipif(not _fifo_granted(), reason="this host does not grant SCHED_FIFO to the test process")
+def test_robot_and_adapter_run_under_fifo_when_asked() -> None:
+    url = private_url()
+    require_multicast(url)
+    robot = _run(robot_argv(url, "realtime", 0.2, "--rt-priority", "--cpus", "0"))
+    adapter = _run(adapter_argv(url, "--rt-priority", "30", "--duration", "0.3"))
+    assert robot.returncode == 0 and adapter.returncode == 0, robot.stdout[-2000:] + adapter.stdout[-2000:]
+    assert "robot: SCHED_FIFO priority 50 on" in robot.stdout and "pinned to CPUs [0]" in robot.stdout
+    assert "adapter: SCHED_FIFO priority 30 on" in adapter.stdout
