@@ -1,14 +1,22 @@
 """LCM benchmarks of the two-process stack: round trip, adapter period jitter, lockstep speed.
 
-    python -m tools.bench_lcm [--realtime-s 8] [--lockstep-s 10] [--repeats 1]
+    python -m tools.bench_lcm [--realtime-s 8] [--lockstep-s 10] [--repeats 1] [--no-rt]
 
 ``run()`` returns
 - ``lcm_roundtrip_ms_p50`` / ``_p99``: robot publishes a state, the adapter's tape answering it is
   received by the robot (real-time mode, robot and adapter processes, passthrough policy);
+- ``realtime_overruns_per_s`` (and late events, runtime overruns) of that run, and
+  ``realtime_overruns_per_s_floor``: the robot's pacer around an empty tick, same scheduling;
 - ``adapter_period_jitter_ms_p99``: |interval between the adapter's tapes - 20 ms|, same run;
 - ``lockstep_realtime_factor``: robot time / wall time of a lockstep run (full controller);
 plus ``lcm_pingpong_ms_p50``, the round trip of a bare message to an echoing process (what LCM
-itself costs here), and a few counters that say whether the runs were healthy. With ``repeats`` > 1 each figure is
+itself costs here), and a few counters that say whether the runs were healthy.
+
+The real-time figures come from two runs, interleaved: robot and adapter under ``SCHED_FIFO``
+and pinned to a CPU each (``REALTIME_SCHEDULING``, as a robot controller runs; the headline keys),
+and under the ordinary scheduler (the same keys ending in ``_without_rt``). ``realtime_scheduling``
+says which the headline is: where the OS refuses real-time scheduling, or with ``--no-rt``, the
+headline is the ordinary run and no ``_without_rt`` keys are written. With ``repeats`` > 1 each figure is
 the median over the repeats. The VM this runs on stalls at random, so the medians are the
 figures to quote; p99 values measure the host as much as the code.
 """
@@ -32,6 +40,7 @@ from robot_sim.robot_loop_stats import parse_summary as parse_robot_summary
 from lcm_types.receiving import handle_pending
 from robot_sim.pacing import DeadlinePacer
 from common.lcm_url import multicast_self_test
+from common.realtime import RealtimeRefused, RealtimeRequest, apply_realtime, request_from_arguments
 from tools.process_group import ProcessGroup, python_module, wait_for_line
 from common.stop_flag import SINGLE_THREAD_ENVIRONMENT
 
@@ -48,6 +57,12 @@ ECHO_LIFETIME_S = 60.0  # the echo child stops by itself if nobody stops it
 ENVIRONMENT = {**os.environ, **SINGLE_THREAD_ENVIRONMENT}
 CONTROL_PERIOD_S = 0.002  # the robot's 500 Hz tick
 FLOOR_MAX_CATCH_UP_TICKS = 10  # as RobotLoopConfig.max_catch_up_ticks
+ROBOT_RT_PRIORITY, ADAPTER_RT_PRIORITY = 50, 40  # the processes' own --rt-priority defaults
+ROBOT_CPU, ADAPTER_CPU = "1", "0"
+# (robot options, adapter options) of the real-time scheduling the headline figures use
+REALTIME_SCHEDULING = (("--rt-priority", str(ROBOT_RT_PRIORITY), "--cpus", ROBOT_CPU),
+                       ("--rt-priority", str(ADAPTER_RT_PRIORITY), "--cpus", ADAPTER_CPU))
+ORDINARY_SCHEDULING: tuple[tuple[str, ...], tuple[str, ...]] = ((), ())
 
 
 class BenchError(RuntimeError):
@@ -59,16 +74,20 @@ def _private_url() -> str:
     return f"udpm://239.255.76.67:{random.SystemRandom().randrange(20_000, 60_000)}?ttl=0"
 
 
-def _two_process_run(mode: str, duration_s: float, seed: int) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Robot (``mode``) + adapter + timeline; returns (robot summary, adapter summary)."""
+def _two_process_run(mode: str, duration_s: float, seed: int,
+                     scheduling: tuple[tuple[str, ...], tuple[str, ...]] = ORDINARY_SCHEDULING,
+                     ) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Robot (``mode``) + adapter + timeline, with (robot, adapter) scheduling options; returns their summaries."""
     url = _private_url()
+    robot_options, adapter_options = scheduling
     with ProcessGroup(cwd=REPO_ROOT, env=ENVIRONMENT) as group:
-        adapter = group.start("adapter", python_module("adapter.adapter_process", "--lcm-url", url))
+        adapter = group.start("adapter", python_module("adapter.adapter_process", "--lcm-url", url, *adapter_options))
         group.start("operator", python_module("tools.operator_timeline", "--lcm-url", url, "--timeline", TIMELINE))
         if not wait_for_line(adapter, "waiting for robot states", STARTUP_TIMEOUT_S):
             raise BenchError(f"adapter did not start:\n{adapter.output[-2000:]}")
         robot = group.start("robot", python_module("robot_sim.robot_process", "--lcm-url", url, "--mode", mode,
-                                                   "--duration", str(duration_s), "--seed", str(seed)))
+                                                   "--duration", str(duration_s), "--seed", str(seed),
+                                                   *robot_options))
         code = robot.wait(STARTUP_TIMEOUT_S + WALL_TIMEOUT_FACTOR * duration_s)
         group.stop_all()
     robot_summary, adapter_summary = parse_robot_summary(robot.output), parse_adapter_summary(adapter.output)
@@ -119,7 +138,7 @@ def empty_tick_overruns_per_s(duration_s: float, period_s: float = CONTROL_PERIO
     """Overruns and late events per second of the robot's pacer around an empty tick: the host's own floor.
 
     The same `DeadlinePacer` and the same wait (select on an LCM handle until the next deadline)
-    as the robot loop in real-time mode, with nothing to compute.
+    as the robot loop in real-time mode, with nothing to compute, under this process's scheduling.
     """
     handle = lcm.LCM(_private_url())
     pacer = DeadlinePacer(period_s, FLOOR_MAX_CATCH_UP_TICKS)
@@ -132,39 +151,94 @@ def empty_tick_overruns_per_s(duration_s: float, period_s: float = CONTROL_PERIO
     return pacer.stats.overruns / duration_s, pacer.stats.late_events / duration_s
 
 
+def floor_in_child(duration_s: float, robot_options: tuple[str, ...]) -> tuple[float, float]:
+    """``empty_tick_overruns_per_s`` in a child process under the robot's scheduling options."""
+    with ProcessGroup(cwd=REPO_ROOT, env=ENVIRONMENT) as group:
+        child = group.start("floor", python_module("tools.bench_lcm", "--floor-s", str(duration_s), *robot_options))
+        code = child.wait(STARTUP_TIMEOUT_S + 2 * duration_s)
+    lines = child.output.splitlines()
+    if code != 0 or not lines:
+        raise BenchError(f"empty-tick floor run failed (status {code}):\n{child.output[-2000:]}")
+    overruns, late_events = json.loads(lines[-1])
+    return overruns, late_events
+
+
+def _floor_main(duration_s: float, priority: int | None, cpus: str | None) -> int:
+    """The floor child: apply the scheduling, run the empty-tick pacer, print [overruns/s, late events/s]."""
+    try:
+        apply_realtime(request_from_arguments(priority, cpus))
+    except RealtimeRefused as error:
+        print(f"bench_lcm: {error}", file=sys.stderr)
+        return 2
+    print(json.dumps(list(empty_tick_overruns_per_s(duration_s))))
+    return 0
+
+
+def realtime_refusal() -> str | None:
+    """Why this host will not run the headline's real-time scheduling, or None when it will."""
+    try:
+        request_from_arguments(ROBOT_RT_PRIORITY, ",".join((ROBOT_CPU, ADAPTER_CPU)))
+    except RealtimeRefused as error:
+        return str(error)
+    return None
+
+
 def _median(values: list[float | None]) -> float | None:
     """Median of the values that are not None."""
     present = [v for v in values if v is not None]
     return round(statistics.median(present), 4) if present else None
 
 
-def run(realtime_s: float = 60.0, lockstep_s: float = 10.0, repeats: int = 1, seed: int = 0) -> dict[str, Any]:
-    """Measure the LCM figures (medians over ``repeats`` runs of each kind)."""
+def _realtime_figures(runs: list[tuple[dict[str, Any], dict[str, Any]]], floors: list[tuple[float, float]],
+                      suffix: str = "") -> dict[str, Any]:
+    """The real-time run's figures (medians over repeats), each key ending in ``suffix``."""
+    figures = {
+        "lcm_roundtrip_ms_p50": _median([robot["roundtrip_ms_p50"] for robot, _ in runs]),
+        "lcm_roundtrip_ms_p99": _median([robot["roundtrip_ms_p99"] for robot, _ in runs]),
+        "adapter_period_jitter_ms_p99": _median([adapter["period_jitter_ms_p99"] for _, adapter in runs]),
+        "adapter_period_jitter_ms_p50": _median([adapter["period_jitter_ms_p50"] for _, adapter in runs]),
+        "adapter_tick_ms_p50": _median([adapter["tick_ms_p50"] for _, adapter in runs]),
+        "realtime_overruns_per_s": _median([robot["overruns"] / robot["robot_time_s"] for robot, _ in runs]),
+        "realtime_overruns_per_s_floor": _median([overruns for overruns, _ in floors]),
+        "realtime_late_events_per_s": _median([robot["late_events"] / robot["robot_time_s"] for robot, _ in runs]),
+        "realtime_late_events_per_s_floor": _median([events for _, events in floors]),
+        "realtime_runtime_overruns": sum(robot["runtime_overruns"] for robot, _ in runs),
+        "realtime_worst_tick_runtime_ms": max(robot["worst_tick_runtime_ms"] for robot, _ in runs),
+    }
+    return {f"{key}{suffix}": value for key, value in figures.items()}
+
+
+def run(realtime_s: float = 60.0, lockstep_s: float = 10.0, repeats: int = 1, seed: int = 0,
+        rt: bool = True) -> dict[str, Any]:
+    """Measure the LCM figures (medians over ``repeats`` runs of each kind); real time with and without rt."""
     ok, message = multicast_self_test(_private_url())
     if not ok:
         raise BenchError(message)
+    refusal = realtime_refusal() if rt else "not asked for (--no-rt)"
+    schedulings = {"": ORDINARY_SCHEDULING} if refusal else {"": REALTIME_SCHEDULING,
+                                                             "_without_rt": ORDINARY_SCHEDULING}
     pingpong = [statistics.median(lcm_pingpong_ms()) for _ in range(repeats)]
-    realtime = [_two_process_run("realtime", realtime_s, seed) for _ in range(repeats)]
-    floor = [empty_tick_overruns_per_s(realtime_s) for _ in range(repeats)]
+    realtime: dict[str, list] = {suffix: [] for suffix in schedulings}
+    floors: dict[str, list] = {suffix: [] for suffix in schedulings}
+    for _ in range(repeats):  # the schedulings alternate, so host load hits them alike
+        for suffix, scheduling in schedulings.items():
+            realtime[suffix].append(_two_process_run("realtime", realtime_s, seed, scheduling))
+        for suffix, (robot_options, _) in schedulings.items():
+            floors[suffix].append(floor_in_child(realtime_s, robot_options))
     lockstep = [_two_process_run("lockstep", lockstep_s, seed) for _ in range(repeats)]
-    return {
-        "lcm_pingpong_ms_p50": _median(pingpong),
-        "lcm_roundtrip_ms_p50": _median([robot["roundtrip_ms_p50"] for robot, _ in realtime]),
-        "lcm_roundtrip_ms_p99": _median([robot["roundtrip_ms_p99"] for robot, _ in realtime]),
-        "adapter_period_jitter_ms_p99": _median([adapter["period_jitter_ms_p99"] for _, adapter in realtime]),
-        "adapter_period_jitter_ms_p50": _median([adapter["period_jitter_ms_p50"] for _, adapter in realtime]),
-        "adapter_tick_ms_p50": _median([adapter["tick_ms_p50"] for _, adapter in realtime]),
-        "realtime_overruns_per_s": _median([robot["overruns"] / robot["robot_time_s"] for robot, _ in realtime]),
-        "realtime_overruns_per_s_floor": _median([overruns for overruns, _ in floor]),
-        "realtime_late_events_per_s": _median([robot["late_events"] / robot["robot_time_s"] for robot, _ in realtime]),
-        "realtime_late_events_per_s_floor": _median([events for _, events in floor]),
-        "realtime_runtime_overruns": sum(robot["runtime_overruns"] for robot, _ in realtime),
-        "realtime_worst_tick_runtime_ms": max(robot["worst_tick_runtime_ms"] for robot, _ in realtime),
+    results: dict[str, Any] = {"lcm_pingpong_ms_p50": _median(pingpong)}
+    for suffix in schedulings:
+        results.update(_realtime_figures(realtime[suffix], floors[suffix], suffix))
+    results["realtime_scheduling"] = (f"ordinary scheduler; real-time scheduling {refusal}" if refusal else
+                                      f"SCHED_FIFO robot {ROBOT_RT_PRIORITY} on CPU {ROBOT_CPU}, adapter "
+                                      f"{ADAPTER_RT_PRIORITY} on CPU {ADAPTER_CPU} (_without_rt: ordinary scheduler)")
+    results.update({
         "realtime_run_s": realtime_s,
         "lockstep_realtime_factor": _median([robot["realtime_factor"] for robot, _ in lockstep]),
         "lockstep_misses": sum(robot["misses"] for robot, _ in lockstep),
         "lockstep_resends": sum(robot["resends"] for robot, _ in lockstep),
-    }
+    })
+    return results
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -174,13 +248,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--lockstep-s", type=float, default=10.0, help="robot time of the lockstep run, s")
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--no-rt", action="store_true",
+                        help="real-time run under the ordinary scheduler only (the bench before SCHED_FIFO)")
     parser.add_argument("--echo", metavar="URL", default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--floor-s", type=float, default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--rt-priority", type=int, default=None, help=argparse.SUPPRESS)  # floor child only
+    parser.add_argument("--cpus", default=None, help=argparse.SUPPRESS)  # floor child only
     args = parser.parse_args(argv)
     if args.echo:
         print("echoing", flush=True)
         return _echo(args.echo, ECHO_LIFETIME_S)
+    if args.floor_s is not None:
+        return _floor_main(args.floor_s, args.rt_priority, args.cpus)
     try:
-        results = run(args.realtime_s, args.lockstep_s, args.repeats, args.seed)
+        results = run(args.realtime_s, args.lockstep_s, args.repeats, args.seed, rt=not args.no_rt)
     except BenchError as error:
         print(f"bench_lcm: {error}", file=sys.stderr)
         return 1
