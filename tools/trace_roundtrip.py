@@ -7,7 +7,7 @@ process under a thin wrapper (``--child``) that stamps ``time.perf_counter`` (CL
 shared by the processes of one host) at fixed points of the unchanged code:
 
 - robot: start and end of each ``publish_state`` call; entry of its wait after the tick; entry
-  of the tape decoder (the LCM handler of the answer);
+  of ``tape_from_values`` (the LCM handler of the answer, after the bytes are unpacked);
 - adapter: entry of the state decoder (its LCM handler); entry of ``_answer``; start and end of
   each ``publish_tape`` call.
 
@@ -47,7 +47,8 @@ class Variant:
 
     robot: tuple[str, ...] = ()
     adapter: tuple[str, ...] = ()
-    reference_answer: bool = False  # ReferenceHistoryBuffer and encode_tape_message, the kept old path
+    # the kept old path: ReferenceHistoryBuffer and encode_tape_message (adapter), the generated tape decoder (robot)
+    reference_answer: bool = False
 
 
 VARIANTS = {
@@ -56,6 +57,7 @@ VARIANTS = {
     "rt": Variant(RT, RT),
     "rt_reference": Variant(RT, RT, reference_answer=True),
     "rt_pinned": Variant((*RT, "--cpus", "1"), (*RT, "--cpus", "0")),
+    "rt_pinned_reference": Variant((*RT, "--cpus", "1"), (*RT, "--cpus", "0"), reference_answer=True),
 }
 # (stage name, stamp it starts at, stamp it ends at)
 STAGES = (
@@ -70,12 +72,14 @@ STAGES = (
 
 
 # ---- the wrappers inside the child processes ---------------------------------------------------
-def _stamp_robot(stamps: dict[str, dict[int, float]]) -> None:
-    """Wrap the robot's publish, wait and tape decoder to record perf_counter stamps."""
+def _stamp_robot(stamps: dict[str, dict[int, float]], reference_answer: bool) -> None:
+    """Wrap the robot's publish, wait and tape conversion to record perf_counter stamps."""
     from robot_sim import lcm_bridge, robot_loop
 
-    publish, wait_until, decode_tape = lcm_bridge.RobotLink.publish_state, robot_loop.RobotLoop._wait_until, \
-        lcm_bridge.decode_tape
+    if reference_answer:
+        lcm_bridge.TAPE_LAYOUT = _generated_decoder_only()
+    publish, wait_until, tape_from_values = lcm_bridge.RobotLink.publish_state, robot_loop.RobotLoop._wait_until, \
+        lcm_bridge.tape_from_values
 
     def publish_state(link, message):
         started = time.perf_counter()
@@ -88,12 +92,23 @@ def _stamp_robot(stamps: dict[str, dict[int, float]]) -> None:
         stamps["robot_wait_start"][loop._now_us // loop.dt_us] = time.perf_counter()
         return wait_until(loop, monotonic_s)
 
-    def decode(message):
-        stamps["robot_tape_handler"].setdefault(int(message.answers_sequence), time.perf_counter())
-        return decode_tape(message)
+    def converted(values):
+        stamps["robot_tape_handler"].setdefault(int(values[2]), time.perf_counter())  # answers_sequence
+        return tape_from_values(values)
 
     lcm_bridge.RobotLink.publish_state, robot_loop.RobotLoop._wait_until = publish_state, wait
-    lcm_bridge.decode_tape = decode  # looked up when RobotLink subscribes
+    lcm_bridge.tape_from_values = converted  # looked up when RobotLink subscribes
+
+
+def _generated_decoder_only():
+    """A tape layout whose fast path always declines, so every tape goes through the generated decoder."""
+    from robot_sim.lcm_bridge import TapeLayout
+
+    class GeneratedDecoderOnly(TapeLayout):
+        def unpack(self, data: bytes) -> None:
+            return None
+
+    return GeneratedDecoderOnly()
 
 
 def _stamp_adapter(stamps: dict[str, dict[int, float]], reference_answer: bool) -> None:
@@ -136,7 +151,7 @@ def child_main(role: str, stamps_path: str, argv: list[str], reference_answer: b
     stamps["robot_wait_start"] = {}
     atexit.register(lambda: pathlib.Path(stamps_path).write_text(json.dumps(stamps)))
     if role == "robot":
-        _stamp_robot(stamps)
+        _stamp_robot(stamps, reference_answer)
         from robot_sim.robot_process import main
     else:
         _stamp_adapter(stamps, reference_answer)
@@ -180,7 +195,7 @@ def traced_run(duration_s: float, variant: Variant, policy: str = "passthrough",
             raise RuntimeError(f"adapter did not start:\n{adapter.output[-2000:]}")
         robot = group.start("robot", _traced("robot", paths["robot"], [
             "--lcm-url", url, "--mode", "realtime", "--duration", str(duration_s), "--seed", str(seed),
-            *variant.robot]))
+            *variant.robot], variant.reference_answer))
         code = robot.wait(STARTUP_TIMEOUT_S + WALL_TIMEOUT_FACTOR * duration_s)
         group.stop_all()
         summary = parse_summary(robot.output)
