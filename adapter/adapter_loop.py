@@ -149,7 +149,7 @@ class AdapterLoop:
         tape = np.asarray(output.tape, dtype=float)
         if tape.ndim != 2 or tape.shape[1] != COMMAND_SIZE:
             raise ValueError(f"policy tape must have shape (H, {COMMAND_SIZE}), got {tape.shape}")
-        if math.isfinite(tape.sum()) or np.isfinite(tape).all():  # a finite sum: all finite (one numpy call)
+        if math.isfinite(sum(tape.ravel().tolist())) or np.isfinite(tape).all():  # finite sum: all finite
             return output
         self.stats.non_finite_tapes += 1
         self._log("policy returned a non-finite tape: zero tape sent")

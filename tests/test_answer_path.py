@@ -1,13 +1,19 @@
-"""The adapter's fast answer path against the kept reference path: same histories, same tape bytes."""
+"""The adapter's fast answer path against the kept reference path: same histories, same tape bytes, same checks."""
 
 from __future__ import annotations
 
+import math
+
+import lcm
 import numpy as np
 import pytest
 
+from adapter.adapter_loop import AdapterLoop, AdapterLoopConfig
 from adapter.answering import HistoryBuffer, ReferenceHistoryBuffer
-from adapter.lcm_bridge import RobotStateSample, encode_tape, encode_tape_message
-from lcm_types.cheetah_lcm import command_tape_t
+from adapter.lcm_bridge import AdapterLink, RobotStateSample, encode_tape, encode_tape_message
+from adapter.policy import Observation, PolicyOutput, PolicyStatus, TapeSource
+from lcm_types import channels
+from lcm_types.cheetah_lcm import adapter_status_t, command_tape_t, robot_state_t
 
 
 def random_sample(random: np.random.Generator, sequence: int) -> RobotStateSample:
@@ -67,3 +73,48 @@ def test_a_too_long_tape_is_refused_by_both_encoders() -> None:
     for encoder in (encode_tape, encode_tape_message):
         with pytest.raises(ValueError, match=f"at most {command_tape_t.MAX_STEPS} steps"):
             encoder(0, 1, answered, 0.02, np.zeros((command_tape_t.MAX_STEPS + 1, 3)), 0)
+
+
+class FixedTapePolicy:
+    """Answers every state with the same tape."""
+
+    def __init__(self, tape: np.ndarray) -> None:
+        self.tape = tape
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, observation: Observation) -> PolicyOutput:
+        return PolicyOutput(self.tape.copy(), PolicyStatus(), TapeSource.DMDC_MPC)
+
+
+def _tape_sent_for(tape: np.ndarray) -> tuple[command_tape_t, adapter_status_t, int]:
+    """The tape and status the loop publishes for one answered state, and its count of non-finite tapes."""
+    memq = lcm.LCM("memq://")
+    sent: list = []
+    memq.subscribe(channels.ADAPTER_TAPE, lambda _c, data: sent.append(command_tape_t.decode(data)))
+    memq.subscribe(channels.ADAPTER_STATUS, lambda _c, data: sent.append(adapter_status_t.decode(data)))
+    loop = AdapterLoop(FixedTapePolicy(tape), lambda **callbacks: AdapterLink("memq://", lcm_handle=memq, **callbacks),
+                       AdapterLoopConfig(), log=lambda _: None)
+    memq.publish(channels.ADAPTER_STATE, robot_state_t().encode())
+    loop.serve_once(0.1)
+    while memq.handle_timeout(0):
+        pass
+    tape_message, status = sent
+    return tape_message, status, loop.stats.non_finite_tapes
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_a_non_finite_tape_goes_out_as_zeros_flagged_nan_seen(bad: float) -> None:
+    tape = np.full((10, 3), 0.1)
+    tape[4, 2] = bad
+    sent, status, non_finite = _tape_sent_for(tape)
+    assert np.array_equal(sent.delta_u, np.zeros((10, 3))) and sent.policy == command_tape_t.POLICY_ZERO
+    assert status.flags & adapter_status_t.FLAG_NAN_SEEN and non_finite == 1
+
+
+def test_a_finite_tape_whose_sum_overflows_goes_out_unchanged() -> None:
+    tape = np.full((10, 3), 1e308)
+    sent, status, non_finite = _tape_sent_for(tape)
+    assert np.array_equal(sent.delta_u, tape) and sent.policy == command_tape_t.POLICY_DMDC_MPC
+    assert not status.flags & adapter_status_t.FLAG_NAN_SEEN and non_finite == 0

@@ -57,6 +57,7 @@ VARIANTS = {
     "rt": Variant(RT, RT),
     "rt_reference": Variant(RT, RT, reference_answer=True),
     "rt_pinned": Variant((*RT, "--cpus", "1"), (*RT, "--cpus", "0")),
+    "rt_pinned_swapped": Variant((*RT, "--cpus", "0"), (*RT, "--cpus", "1")),
     "rt_pinned_reference": Variant((*RT, "--cpus", "1"), (*RT, "--cpus", "0"), reference_answer=True),
 }
 # (stage name, stamp it starts at, stamp it ends at)
@@ -65,6 +66,9 @@ STAGES = (
     ("wire to adapter handler", "robot_publish_end", "adapter_state_handler"),
     ("adapter handler to answer", "adapter_state_handler", "adapter_answer_start"),
     ("answer to tape publish", "adapter_answer_start", "adapter_tape_publish_start"),
+    ("  of which the observation", "adapter_answer_start", "adapter_observation_end"),
+    ("  of which the policy call", "adapter_observation_end", "adapter_policy_end"),
+    ("  of which the check and encoding", "adapter_policy_end", "adapter_tape_publish_start"),
     ("adapter publish call", "adapter_tape_publish_start", "adapter_tape_publish_end"),
     ("wire to robot handler", "adapter_tape_publish_end", "robot_tape_handler"),
     ("total (publish start to handler)", "robot_publish_start", "robot_tape_handler"),
@@ -128,9 +132,22 @@ def _stamp_adapter(stamps: dict[str, dict[int, float]], reference_answer: bool) 
         stamps["adapter_state_handler"].setdefault(int(values[sequence_index]), time.perf_counter())
         return state_from_values(values)
 
+    observation, checked = adapter_loop.AdapterLoop._observation, adapter_loop.AdapterLoop._checked
+    answering_now: list[int] = [-1]  # the sequence being answered
+
     def answered(loop, sample, *args, **kwargs):
         stamps["adapter_answer_start"].setdefault(sample.sequence, time.perf_counter())
+        answering_now[0] = sample.sequence
         return answer(loop, sample, *args, **kwargs)
+
+    def observed(loop, sample):
+        result = observation(loop, sample)
+        stamps["adapter_observation_end"].setdefault(sample.sequence, time.perf_counter())
+        return result
+
+    def check(loop, output):
+        stamps["adapter_policy_end"].setdefault(answering_now[0], time.perf_counter())
+        return checked(loop, output)
 
     def publish_tape(link, data):
         started = time.perf_counter()
@@ -143,6 +160,7 @@ def _stamp_adapter(stamps: dict[str, dict[int, float]], reference_answer: bool) 
 
     lcm_bridge.state_from_values = decode  # looked up when AdapterLink subscribes
     adapter_loop.AdapterLoop._answer, lcm_bridge.AdapterLink.publish_tape = answered, publish_tape
+    adapter_loop.AdapterLoop._observation, adapter_loop.AdapterLoop._checked = observed, check
 
 
 def child_main(role: str, stamps_path: str, argv: list[str], reference_answer: bool = False) -> int:
