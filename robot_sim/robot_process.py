@@ -143,6 +143,10 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     limit_native_threads()
     configure_logging("robot")
+    if args.rt_priority is not None and args.mode == "fast":
+        say("robot: --rt-priority is for --mode realtime or lockstep: a fast-mode loop never sleeps, so under "
+            "SCHED_FIFO it would hold a CPU to itself; leave --rt-priority out in fast mode")
+        return EXIT_STARTUP_FAILED
     try:
         realtime = request_from_arguments(args.rt_priority, args.cpus)
     except RealtimeRefused as error:

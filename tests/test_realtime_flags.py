@@ -33,6 +33,11 @@ def test_bad_cpu_lists_are_refused_with_the_allowed_ones(cpus: str, words: str) 
         request_from_arguments(None, cpus)
 
 
+def test_fifo_is_refused_for_a_fast_mode_robot_that_never_sleeps() -> None:
+    result = _run(robot_argv(private_url(), "fast", 0.2, "--rt-priority"))
+    assert result.returncode == 2 and "--rt-priority is for --mode realtime or lockstep" in result.stdout
+
+
 def test_no_request_changes_nothing() -> None:
     before = (os.sched_getscheduler(0), os.sched_getaffinity(0))
     assert apply_realtime(RealtimeRequest()) == "" and not RealtimeRequest().wanted
