@@ -8,8 +8,9 @@ Stands the robot up, then publishes robot_state_t on ``adapter_state`` every con
 (500 Hz of robot time) and listens to ``operator_command`` and ``adapter_tape``; ground truth goes
 on ``ground_truth`` only with ``--ground-truth``. ``--viewer`` opens MuJoCo's viewer on the
 simulation (needs a display; ``robot_sim/viewer.py``). ``--rt-priority`` runs the process under
-SCHED_FIFO, as a real robot's controller runs (``common/realtime.py``), ``--cpus`` pins it. Prints a summary (and a JSON line) at the end.
-Exit status: 0 walked, 1 fell, 2 start-up failure (multicast, config), 3 error during the run.
+SCHED_FIFO, as a real robot's controller runs (``common/realtime.py``), and ``--cpus`` pins it.
+Prints a summary (and a JSON line) at the end. Exit status: 0 walked, 1 fell, 2 start-up failure
+(multicast, config, real-time scheduling refused), 3 error during the run.
 SIGINT and SIGTERM end the run cleanly after the current tick.
 """
 
