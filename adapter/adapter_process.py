@@ -31,13 +31,13 @@ from common.lcm_url import add_lcm_url_argument, resolve_lcm_url
 from common.link_profile import load_profile
 from common.process_main import (EXIT_OK, EXIT_RUN_FAILED, EXIT_STARTUP_FAILED, checked_url, configure_logging,
                                  installed_stop_flag, run_loop, say)
-from common.realtime import (RealtimeRefused, RealtimeRequest, add_realtime_arguments, apply_realtime,
-                             request_from_arguments)
+from common.realtime import (ADAPTER_RT_PRIORITY, RealtimeRefused, RealtimeRequest, add_realtime_arguments,
+                             apply_realtime, request_from_arguments)
 from common.stop_flag import limit_native_threads
 from common.typed_config import ConfigError
 
 PROFILE_SECTION = "adapter_process"
-DEFAULT_RT_PRIORITY = 40  # below the robot's 50: a long policy solve never holds up the robot's tick
+DEFAULT_RT_PRIORITY = ADAPTER_RT_PRIORITY  # common.realtime: the robot above the adapter
 
 
 def _policy_config(path: str | None) -> dict:

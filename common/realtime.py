@@ -16,6 +16,8 @@ import os
 from dataclasses import dataclass
 
 TASKS_FOLDER = "/proc/self/task"
+# --rt-priority defaults: the robot above the adapter, so a long policy solve never holds up the 500 Hz tick
+ROBOT_RT_PRIORITY, ADAPTER_RT_PRIORITY = 50, 40
 
 
 class RealtimeRefused(RuntimeError):
@@ -115,3 +117,14 @@ def _undo(threads: list[int]) -> None:
         except OSError:
             pass
 
+
+
+def two_process_options(robot_priority: int, adapter_priority: int) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(robot, adapter) command-line options that run both under SCHED_FIFO, each pinned to a CPU of its own.
+
+    The robot takes the last CPU this process may use and the adapter the first, so neither waits for
+    the other's solve; on a one-CPU host both share it (priorities still order them).
+    """
+    allowed = sorted(os.sched_getaffinity(0))
+    return (("--rt-priority", str(robot_priority), "--cpus", str(allowed[-1])),
+            ("--rt-priority", str(adapter_priority), "--cpus", str(allowed[0])))

@@ -23,14 +23,14 @@ import traceback
 
 from common.lcm_url import add_lcm_url_argument
 from common.link_profile import load_profile
-from common.realtime import (RealtimeRefused, RealtimeRequest, add_realtime_arguments, apply_realtime,
-                             request_from_arguments)
+from common.realtime import (ROBOT_RT_PRIORITY, RealtimeRefused, RealtimeRequest, add_realtime_arguments,
+                             apply_realtime, request_from_arguments)
 from common.process_main import (EXIT_FELL, EXIT_OK, EXIT_RUN_FAILED, EXIT_STARTUP_FAILED, checked_url,
                                  configure_logging, installed_stop_flag, run_loop, say)
 from common.stop_flag import limit_native_threads
 from common.typed_config import ConfigError
 
-DEFAULT_RT_PRIORITY = 50  # above the adapter's, so the 500 Hz tick is never held up by a policy solve
+DEFAULT_RT_PRIORITY = ROBOT_RT_PRIORITY  # common.realtime: the robot above the adapter
 MODES = ("realtime", "fast", "lockstep")  # names of lcm_bridge.ClockMode members, lower case
 PROFILE_SECTION = "robot_process"
 

@@ -54,3 +54,14 @@ def test_the_wire_cache_reuses_only_runs_made_with_the_same_kicks(tmp_path):
     cache.write_text("\n".join(json.dumps(record) for record in records) + "\n")
     done = figure6._read_cache(cache, "mpc", "realtime")
     assert list(done) == [("forward_trot", "free", 0)]
+
+
+def test_the_wire_cache_keeps_runs_of_the_two_schedulers_apart(tmp_path):
+    cache = tmp_path / "cases.jsonl"
+    record = {"key": ["turn", "without", 0], "kicks_s": list(kick_times(0)), "policy": "mpc", "mode": "realtime",
+              "duration_s": figure6.DURATION_S, "delay_ms": 0.0, "realtime_scheduling": True,
+              "score": {"mean_avg": 0.1}}
+    cache.write_text(json.dumps(record) + "\n")
+    assert list(figure6._read_cache(cache, "mpc", "realtime", realtime_scheduling=True)) == [("turn", "without", 0)]
+    assert figure6._read_cache(cache, "mpc", "realtime", realtime_scheduling=False) == {}
+    assert figure6.wire_scheduling("lockstep") is False  # only real time takes SCHED_FIFO

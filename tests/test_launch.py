@@ -70,3 +70,26 @@ def test_spy_sees_every_channel_of_a_live_launch_and_ctrl_c_stops_every_part() -
     assert set(rates) == set(ALL_CHANNELS), rates
     assert all(rate > 0.0 for _, rate in rates.values()), rates
     assert rates["adapter_state"][0] == "robot_state_t" and rates["adapter_tape"][0] == "command_tape_t"
+
+
+def test_realtime_scheduling_gives_robot_and_adapter_fifo_on_a_cpu_each_and_is_refused_for_lockstep() -> None:
+    import os
+
+    import pytest
+
+    from tools import launch
+    parts = dict(timeline=str(SHORT_TIMELINE), mode="realtime", duration_s=1.0, lcm_url=private_url(),
+                 policy="passthrough", policy_config=None, scenario=None, seed=0, profile=None, ground_truth=False,
+                 adapter=True)
+    plain = launch.part_commands(**parts)
+    fifo = launch.part_commands(**parts, realtime_scheduling=True)
+    assert "--rt-priority" not in plain["robot"] + plain["adapter"]
+    cpus = sorted(os.sched_getaffinity(0))
+    for name, priority, cpu in (("robot", "50", cpus[-1]), ("adapter", "40", cpus[0])):
+        argv = fifo[name]
+        assert argv[argv.index("--rt-priority") + 1] == priority
+        assert argv[argv.index("--cpus") + 1] == str(cpu)
+    assert "--rt-priority" not in fifo["operator"]
+    with pytest.raises(SystemExit) as refused:
+        launch.main(["--mode", "lockstep", "--realtime-scheduling", "--lcm-url", private_url()])
+    assert refused.value.code == 2

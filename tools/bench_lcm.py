@@ -40,7 +40,8 @@ from robot_sim.robot_loop_stats import parse_summary as parse_robot_summary
 from lcm_types.receiving import handle_pending
 from robot_sim.pacing import DeadlinePacer
 from common.lcm_url import multicast_self_test
-from common.realtime import RealtimeRefused, RealtimeRequest, apply_realtime, request_from_arguments
+from common.realtime import (ADAPTER_RT_PRIORITY, ROBOT_RT_PRIORITY, RealtimeRefused, RealtimeRequest, apply_realtime,
+                             request_from_arguments, two_process_options)
 from tools.process_group import ProcessGroup, python_module, wait_for_line
 from common.stop_flag import SINGLE_THREAD_ENVIRONMENT
 
@@ -57,11 +58,10 @@ ECHO_LIFETIME_S = 60.0  # the echo child stops by itself if nobody stops it
 ENVIRONMENT = {**os.environ, **SINGLE_THREAD_ENVIRONMENT}
 CONTROL_PERIOD_S = 0.002  # the robot's 500 Hz tick
 FLOOR_MAX_CATCH_UP_TICKS = 10  # as RobotLoopConfig.max_catch_up_ticks
-ROBOT_RT_PRIORITY, ADAPTER_RT_PRIORITY = 50, 40  # the processes' own --rt-priority defaults
-ROBOT_CPU, ADAPTER_CPU = "1", "0"
-# (robot options, adapter options) of the real-time scheduling the headline figures use
-REALTIME_SCHEDULING = (("--rt-priority", str(ROBOT_RT_PRIORITY), "--cpus", ROBOT_CPU),
-                       ("--rt-priority", str(ADAPTER_RT_PRIORITY), "--cpus", ADAPTER_CPU))
+# (robot options, adapter options) of the real-time scheduling the headline figures use: the processes'
+# own --rt-priority defaults, robot on the last CPU, adapter on the first (as tools.launch --realtime-scheduling)
+REALTIME_SCHEDULING = two_process_options(ROBOT_RT_PRIORITY, ADAPTER_RT_PRIORITY)
+ROBOT_CPU, ADAPTER_CPU = REALTIME_SCHEDULING[0][-1], REALTIME_SCHEDULING[1][-1]
 ORDINARY_SCHEDULING: tuple[tuple[str, ...], tuple[str, ...]] = ((), ())
 
 

@@ -8,7 +8,8 @@ playing now). Each case runs in process (``tools.closed_loop``, workers in paral
 LCM processes (``tools.impulse_wire``, one at a time, real time by default, the robot's overrun count
 kept with each run). Each seed delays the four kicks by its own part of a gait cycle
 (``tools.experiments.kick_times``), so the seeds sample where in the stride a push lands, and not
-only the sensor noise; both paths of a seed get the same kicks. The score is the mean |true - commanded| velocity along the kick over the 2 s
+only the sensor noise; both paths of a seed get the same kicks. The score is the mean |true -
+commanded| velocity along the kick over the 2 s
 after each kick (``tools.experiments.kick_response``), averaged over the four kicks; claims are computed
 on its mean over seeds. Writes ``results/impulse.json`` and ``results/impulse.png``.
 """
@@ -74,15 +75,16 @@ def run_in_process(cases, policy: str, workers=None, ray_address=None) -> dict:
 
 
 def run_over_wire(cases, policy: str, mode: str, cache: pathlib.Path | None = WIRE_CACHE,
-                  delay_ms: float = 0.0) -> dict:
+                  delay_ms: float = 0.0, realtime_scheduling: bool = False) -> dict:
     """Scores and robot counters of every case through ``tools.launch``, one after another.
 
     Each finished case is appended to ``cache`` (JSON lines) and a case found there is not run again,
     so an interrupted run resumes; delete the file to measure afresh. ``delay_ms`` > 0 puts the link
-    emulator between the processes, delaying every message from adapter to robot by that much.
+    emulator between the processes, delaying every message from adapter to robot by that much;
+    ``realtime_scheduling`` runs robot and adapter under SCHED_FIFO on a CPU each.
     """
     from tools.impulse_wire import at_adapter_ticks, run_case
-    done = _read_cache(cache, policy, mode, delay_ms)
+    done = _read_cache(cache, policy, mode, delay_ms, realtime_scheduling)
     reused = sum(key in done for key in cases)
     if reused:
         print(f"[figure6] reusing {reused} finished LCM runs from {cache} (delete it to measure afresh)",
@@ -98,7 +100,7 @@ def run_over_wire(cases, policy: str, mode: str, cache: pathlib.Path | None = WI
         with _delay_file(delay_ms) as link_faults:
             arrays, counters = run_case(command=command, impulses=impulse_schedule(axis, seed), policy=name,
                                         policy_config=config, seed=seed, duration_s=DURATION_S, mode=mode,
-                                        link_faults=link_faults)
+                                        link_faults=link_faults, realtime_scheduling=realtime_scheduling)
         arrays = at_adapter_ticks(arrays)
         response = kick_response(arrays, axis, kick_times(seed)) if arrays["time_s"].size else {"mean_avg": None}
         scores[(point, case, seed)] = {**counters, **response}
@@ -108,6 +110,7 @@ def run_over_wire(cases, policy: str, mode: str, cache: pathlib.Path | None = WI
                 handle.write(json.dumps({"key": [point, case, seed], "policy": policy, "mode": mode,
                                          "duration_s": DURATION_S, "delay_ms": delay_ms,
                                          "kicks_s": list(kick_times(seed)),
+                                         "realtime_scheduling": realtime_scheduling,
                                          "score": scores[(point, case, seed)]}) + "\n")
     return {"scores": scores, "reused": reused}
 
@@ -125,16 +128,20 @@ def _delay_file(delay_ms: float):
         yield str(path)
 
 
-def _read_cache(cache: pathlib.Path | None, policy: str, mode: str, delay_ms: float = 0.0) -> dict:
-    """Finished wire cases of the same policy, mode, duration, delay and kick times, by (point, case, seed)."""
+def _read_cache(cache: pathlib.Path | None, policy: str, mode: str, delay_ms: float = 0.0,
+                realtime_scheduling: bool = False) -> dict:
+    """Finished wire cases of the same policy, mode, duration, delay, scheduling and kick times, by (point, case,
+    seed)."""
     if cache is None or not cache.exists():
         return {}
     done = {}
     for line in cache.read_text().splitlines():
         record = json.loads(line)
-        key = (record["policy"], record["mode"], record["duration_s"], record.get("delay_ms", 0.0))
+        key = (record["policy"], record["mode"], record["duration_s"], record.get("delay_ms", 0.0),
+               record.get("realtime_scheduling", False))
         point, case, seed = record["key"]
-        if key == (policy, mode, DURATION_S, delay_ms) and record.get("kicks_s") == list(kick_times(int(seed))):
+        same_kicks = record.get("kicks_s") == list(kick_times(int(seed)))
+        if key == (policy, mode, DURATION_S, delay_ms, realtime_scheduling) and same_kicks:
             done[(point, case, int(seed))] = record["score"]
     return done
 
@@ -201,10 +208,11 @@ def form_claim(table: dict, path: str) -> dict:
                  + ", ".join(f"{p} {r:.3f}" for p, r in zip(OPERATING_POINTS, ratios)))
 
 
-def latency_study(seeds, policy: str = "mpc", mode: str = "realtime", delay_ms: float = LATENCY_DELAY_MS) -> dict:
+def latency_study(seeds, policy: str = "mpc", mode: str = "realtime", delay_ms: float = LATENCY_DELAY_MS,
+                  realtime_scheduling: bool = False) -> dict:
     """Both forms at one operating point over the wire with tapes ``delay_ms`` late; the table and its claim."""
     cases = [(LATENCY_POINT, case, seed) for case in PAPER_FORMS for seed in seeds]
-    scores = run_over_wire(cases, policy, mode, delay_ms=delay_ms)["scores"]
+    scores = run_over_wire(cases, policy, mode, delay_ms=delay_ms, realtime_scheduling=realtime_scheduling)["scores"]
     table = {case: case_summary(scores, LATENCY_POINT, case, seeds) for case in PAPER_FORMS}
     means = [table[case]["post_kick_error"] for case in ("paper", "free")]
     ratio = means[0]["mean"] / means[1]["mean"] if all(means) else float("nan")
@@ -216,26 +224,45 @@ def latency_study(seeds, policy: str = "mpc", mode: str = "realtime", delay_ms: 
     return {"point": LATENCY_POINT, "delay_ms": delay_ms, "mode": mode, **table, "claim": record}
 
 
+def wire_scheduling(mode: str, wanted: bool = True) -> bool:
+    """Whether the real-time LCM runs use SCHED_FIFO: wanted, real time, and granted by the OS (else a note)."""
+    if not wanted or mode != "realtime":
+        return False
+    from common.realtime import ROBOT_RT_PRIORITY, RealtimeRefused, request_from_arguments
+    try:
+        request_from_arguments(ROBOT_RT_PRIORITY, None)
+    except RealtimeRefused as refusal:
+        print(f"[figure6] LCM runs under the ordinary scheduler: {refusal}", file=sys.stderr, flush=True)
+        return False
+    return True
+
+
 def run(seeds=SEEDS, policy: str = "mpc", wire: bool = True, mode: str = "realtime", workers=None,
-        ray_address=None) -> dict:
-    """Figure 6 over ``seeds``: results with claims; writes the plot."""
+        ray_address=None, realtime_scheduling: bool = True) -> dict:
+    """Figure 6 over ``seeds``: results with claims; writes the plot.
+
+    Over LCM in real time, robot and adapter run under SCHED_FIFO on a CPU each where the OS grants it
+    (``realtime_scheduling``), as a robot's controller runs; the JSON says which scheduling was used.
+    """
     seeds = list(seeds)
+    scheduling = wire and wire_scheduling(mode, realtime_scheduling)
     cases = case_list(seeds)
     local = run_in_process(cases, policy, workers, ray_address)
     tables = {"in_process": summarise(local["scores"], seeds)}
     reused = 0
     if wire:
-        wire_runs = run_over_wire(cases, policy, mode)
+        wire_runs = run_over_wire(cases, policy, mode, realtime_scheduling=scheduling)
         tables["wire"], reused = summarise(wire_runs["scores"], seeds), wire_runs["reused"]
     claims = [adaptation_claim(tables[path], path, form) for path in tables for form in PAPER_FORMS]
     claims += [form_claim(tables[path], path) for path in tables]
     latency = None
     if wire:
         claims.append(agreement_claim(tables))
-        latency = latency_study(seeds, policy, mode)
+        latency = latency_study(seeds, policy, mode, realtime_scheduling=scheduling)
         claims.append(latency["claim"])
     plot(local["curves"], tables, seeds[0], FIGURE_PATH)
     return {"figure": "Figure 6", "seeds": seeds, "policy": policy, "wire_mode": mode if wire else None,
+            "wire_realtime_scheduling": scheduling,
             "duration_s": DURATION_S, "operating_points": {p: {"command": c, "axis": a}
                                                            for p, (c, a) in OPERATING_POINTS.items()},
             "score": "mean |true - commanded| along the kick over the 2 s after each kick, m/s, mean of 4 kicks",
@@ -298,9 +325,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--policy", default="mpc")
     parser.add_argument("--no-wire", action="store_true", help="in process only (no LCM runs)")
     parser.add_argument("--mode", choices=("realtime", "lockstep"), default="realtime")
+    parser.add_argument("--ordinary-scheduling", action="store_true",
+                        help="LCM runs without SCHED_FIFO (by default robot and adapter take it where the OS "
+                             "grants it)")
     parallel.add_arguments(parser, chunk_size=False)
     args = parser.parse_args(argv)
-    result = run(args.seeds, args.policy, not args.no_wire, args.mode, args.workers, args.ray)
+    result = run(args.seeds, args.policy, not args.no_wire, args.mode, args.workers, args.ray,
+                 not args.ordinary_scheduling)
     write_result(result, RESULTS / "impulse.json")
     return 0
 

@@ -110,11 +110,12 @@ def write_case_files(directory: pathlib.Path, command: tuple, impulses: list[dic
 
 def run_case(*, command: tuple, impulses: list[dict], policy: str, policy_config: dict | None, seed: int,
              duration_s: float, mode: str = "realtime", url: str | None = None,
-             link_faults: str | None = None) -> tuple[dict, dict]:
+             link_faults: str | None = None, realtime_scheduling: bool = False) -> tuple[dict, dict]:
     """One two-process run; the recorded arrays and the robot's summary counters (with the exit status).
 
     ``url`` defaults to a udpm URL with ttl=0 on a random port of its own; ``link_faults`` (a fault
-    YAML) puts ``tools.link_emulator`` between robot and adapter.
+    YAML) puts ``tools.link_emulator`` between robot and adapter; ``realtime_scheduling`` runs robot and
+    adapter under SCHED_FIFO on a CPU each (``tools.launch --realtime-scheduling``).
     """
     url = url or f"udpm://239.255.76.67:{random.SystemRandom().randrange(20_000, 60_000, 2)}?ttl=0"
     with tempfile.TemporaryDirectory(prefix="impulse_wire_") as directory:
@@ -123,7 +124,8 @@ def run_case(*, command: tuple, impulses: list[dict], policy: str, policy_config
                              "--scenario", files["scenario"], "--mode", mode, "--duration", str(duration_s),
                              "--policy", policy, "--seed", str(seed), "--ground-truth",
                              *(["--policy-config", files["policy_config"]] if files["policy_config"] else []),
-                             *(["--link-faults", link_faults] if link_faults else []))
+                             *(["--link-faults", link_faults] if link_faults else []),
+                             *(["--realtime-scheduling"] if realtime_scheduling else []))
         recorder = TruthRecorder(url)
         try:
             with ProcessGroup(cwd=REPO_ROOT, env={**SINGLE_THREAD_ENVIRONMENT, **os.environ}) as group:

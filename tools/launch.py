@@ -28,6 +28,7 @@ import time
 
 from common.lcm_url import add_lcm_url_argument, multicast_self_test, resolve_lcm_url
 from common.link_profile import load_profile
+from common.realtime import ADAPTER_RT_PRIORITY, ROBOT_RT_PRIORITY, two_process_options
 from common.stop_flag import SINGLE_THREAD_ENVIRONMENT, StopFlag
 from tools.link_emulator import READY_LINE, adapter_side_url
 from tools.link_faults import load_link_faults
@@ -44,8 +45,14 @@ EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 def part_commands(*, timeline: str, mode: str, duration_s: float, lcm_url: str, policy: str,
                   policy_config: str | None, scenario: str | None, seed: int, profile: str | None,
                   ground_truth: bool, adapter: bool, link_faults: str | None = None,
-                  viewer: bool = False) -> dict[str, list[str]]:
-    """argv of each part, in start order."""
+                  viewer: bool = False, realtime_scheduling: bool = False) -> dict[str, list[str]]:
+    """argv of each part, in start order.
+
+    ``realtime_scheduling``: robot and adapter run under SCHED_FIFO, each pinned to a CPU of its own
+    (``common.realtime.two_process_options``, the processes' own default priorities).
+    """
+    robot_rt, adapter_rt = (two_process_options(ROBOT_RT_PRIORITY, ADAPTER_RT_PRIORITY) if realtime_scheduling
+                            else ((), ()))
     common = ["--lcm-url", lcm_url] + (["--config", profile] if profile else [])
     sync = ["--sync-operator"] if mode == "lockstep" else []
     commands = {}
@@ -57,10 +64,11 @@ def part_commands(*, timeline: str, mode: str, duration_s: float, lcm_url: str, 
     if adapter:
         adapter_common = ["--lcm-url", adapter_url] + (["--config", profile] if profile else [])
         commands["adapter"] = python_module("adapter.adapter_process", "--policy", policy, *adapter_common, *sync,
+                                            *adapter_rt,
                                             *(["--policy-config", policy_config] if policy_config else []))
     commands["operator"] = python_module("tools.operator_timeline", "--timeline", timeline, *common)
     commands["robot"] = python_module("robot_sim.robot_process", "--mode", mode, "--duration", str(duration_s),
-                                      "--seed", str(seed), *common, *sync,
+                                      "--seed", str(seed), *common, *sync, *robot_rt,
                                       *(["--scenario", scenario] if scenario else []),
                                       *(["--ground-truth"] if ground_truth else []),
                                       *(["--viewer"] if viewer else []))
@@ -135,6 +143,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-adapter", action="store_true", help="robot and timeline only")
     parser.add_argument("--viewer", action="store_true", help="the robot opens MuJoCo's viewer (needs a display)")
     parser.add_argument("--timeout", type=float, default=None, help="give up after this many wall seconds")
+    parser.add_argument("--realtime-scheduling", action="store_true",
+                        help="robot and adapter under SCHED_FIFO, each pinned to a CPU (needs root or CAP_SYS_NICE; "
+                             "--mode realtime only)")
     parser.add_argument("--link-faults", default=None,
                         help="link fault YAML: put tools.link_emulator between robot and adapter")
     args = parser.parse_args(argv)
@@ -142,11 +153,14 @@ def main(argv: list[str] | None = None) -> int:
         load_link_faults(args.link_faults)  # a bad file fails here, naming the key, before anything starts
     if args.no_adapter and args.mode == "lockstep":
         parser.error("lockstep needs the adapter; use --mode fast or realtime with --no-adapter")
+    if args.realtime_scheduling and args.mode != "realtime":
+        parser.error(f"--realtime-scheduling is for --mode realtime (the {args.mode} loop never sleeps, so it "
+                     "would hold a CPU to itself); drop it or use --mode realtime")
     url = resolve_lcm_url(args.lcm_url, load_profile(args.config).lcm_url)
     return run(timeout_s=args.timeout, timeline=args.timeline, mode=args.mode, duration_s=args.duration,
                lcm_url=url, policy=args.policy, policy_config=args.policy_config, scenario=args.scenario,
                seed=args.seed, profile=args.config, ground_truth=args.ground_truth, adapter=not args.no_adapter,
-               link_faults=args.link_faults, viewer=args.viewer)
+               link_faults=args.link_faults, viewer=args.viewer, realtime_scheduling=args.realtime_scheduling)
 
 
 if __name__ == "__main__":
