@@ -6,6 +6,18 @@ DMDc model is finetuned on the transition (z_{t-1}, du_{t-1}) -> z_t (eqs. 3-5),
 layer on the measured velocity (eq. 6, paired with the executed command, once the operator command has
 settled: adapter.mlp_finetune); the DMDc-MPC returns the du tape for the next H_mpc steps.
 
+What the DMDc-MPC regulates to once the MLP is finetuned (``reference``). The finetuned MLP is a
+model of the plant: the steady state the robot now reaches for an executed command. ``nominal``
+(default) keeps it as that model and regulates to the steady state the operator's command gives on
+the nominal robot (the pretrained estimate): it inverts the learned map for the steady-state
+offset du_ss with v_ss_learned(u + du_ss) = v_ss_pretrained(u), and the MPC regulates the error
+about that operating point, e = v_ss_learned(u + du_ss) - v, in the input du - du_ss (the DMDc
+model is linear, so the equilibrium shift changes neither A nor B). Under a load du_ss undoes the
+learnt slow-down; under a swaying disturbance it counteracts the learnt sway. ``learned`` (the
+first implementation) regulates to the learned steady state of the operator's command,
+e = v_ss_learned(u) - v: it stabilises the robot about whatever the MLP has learnt, a load's
+slow-down included. Before any MLP update both are the same policy, bit for bit.
+
 Three policies share this class: `mlp` (estimate only, zero tape), `mpc` (pretrained models) and
 `mpc+finetune`. With `follow_switches` the operator's switches turn the MPC and each finetuning on
 and off during a run (the paper's Figure 4 run). Safety: a NaN or infinity anywhere, or an error
@@ -20,7 +32,7 @@ import dataclasses
 import pathlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -45,6 +57,20 @@ TIME_TOLERANCE_S = 1e-4  # robot time stamps closer than this are the same insta
 GUARD_FLAGS = {GuardReason.SETTLING: StatusFlag.GUARD_SETTLING, GuardReason.CHATTER: StatusFlag.GUARD_CHATTER,
                GuardReason.ERROR_GROWTH: StatusFlag.GUARD_ERROR_GROWTH, GuardReason.ATTITUDE: StatusFlag.GUARD_ATTITUDE,
                GuardReason.SLIP: StatusFlag.GUARD_SLIP}
+SteadyStateReference = Literal["nominal", "learned"]
+REFERENCE_ITERATIONS = 2  # Gauss-Newton steps per tick for du_ss, warm-started from the last tick's
+
+
+@dataclass(frozen=True)
+class SteadyStateEstimates:
+    """The MLP's estimates at one tick: for the operator's command, the executed one and the MPC's reference."""
+
+    operator: np.ndarray  # v_ss_learned(u)
+    executed: np.ndarray  # v_ss_learned(u + du executed), what the update with the executed pairing fits
+    reference: np.ndarray  # v_ss_learned(u + du_ss), what the MPC regulates to
+    offset: np.ndarray  # du_ss, the steady-state offset (zero with reference: learned)
+    fitted: np.ndarray  # the estimate the MLP update fits (operator's or executed command's, by the pairing)
+    fit_target: np.ndarray  # what the update fits it to: v, less the tape's pretrained effect when compensated
 
 
 @dataclass(frozen=True)
@@ -68,6 +94,15 @@ class FrameworkConfig:
     dmdc_filter: RlsConfig = field(default_factory=RlsConfig)  # paper: R1 = 1e-3 I, R2 = 1e5
     dmdc_covariance_scale: float = 1.0  # P0 = scale Z Z^T (paper)
     harm_guard: HarmGuardConfig = field(default_factory=HarmGuardConfig)  # do-no-harm guard on the tape
+    reference: SteadyStateReference = "nominal"  # what the MPC regulates to once the MLP learns (module docstring)
+    reference_iterations: int = REFERENCE_ITERATIONS  # Gauss-Newton steps per tick inverting the learned map
+
+    def __post_init__(self) -> None:
+        if self.reference not in ("nominal", "learned"):
+            raise ValueError(f"unknown reference '{self.reference}': use 'nominal' (regulate to the pretrained "
+                             "steady state of u, the default) or 'learned' (to the finetuned one)")
+        if self.reference_iterations < 1:
+            raise ValueError(f"reference_iterations must be at least 1, got {self.reference_iterations}")
 
 
 class FrameworkPolicy:
@@ -116,6 +151,8 @@ class FrameworkPolicy:
         self.previous_z: np.ndarray | None = None
         self.previous_time_s: float | None = None
         self.frozen_reason = ""
+        self.offset = np.zeros(COMMAND_SIZE)  # du_ss of this tick
+        self.previous_offset = np.zeros(COMMAND_SIZE)  # du_ss of the tape that drove the last transition
 
     # ---- one tick --------------------------------------------------------------------------
     def act(self, observation: Observation) -> PolicyOutput:
@@ -134,7 +171,8 @@ class FrameworkPolicy:
         if fault is not None:
             return self._freeze(fault)
         estimate = self.mlp.estimate(np.concatenate([commands.ravel(), contacts.ravel()]))
-        error = estimate.velocity - velocity
+        reference = self._reference(commands, contacts, estimate)
+        error = reference.velocity - velocity
         fault = self.safety.check({"error": error})
         if fault is not None:
             return self._freeze(fault)
@@ -144,10 +182,11 @@ class FrameworkPolicy:
         reason = self.frozen_reason
         if use_mpc and self.embedding.ready:
             playing = history.command_total[-1] - history.command_operator[-1]  # du_0 replaces it one tick on
-            result = self.mpc.solve(self.previous_z, playing)
+            result = self.mpc.solve(self.previous_z, playing - self.offset)  # in the input du - du_ss
             solve_ms = result.solve_time_s * 1e3
             if result.status == MpcStatus.SOLVED:
-                tape, source = result.tape, TapeSource.DMDC_MPC
+                bound = np.asarray(self.config.mpc.max_offset)
+                tape, source = np.clip(result.tape + self.offset, -bound, bound), TapeSource.DMDC_MPC
             else:
                 flags |= StatusFlag.SOLVER_FAILED
         if self.needs_dmdc:  # the guard watches even while the MPC is switched off
@@ -160,7 +199,7 @@ class FrameworkPolicy:
         if use_mpc and not self.guard.engaged and source == TapeSource.ZERO:
             mode = AdapterMode.SAFETY_HOLD
         dmdc_gain = self.dmdc_filter.last_gain_norm if self.needs_dmdc else 0.0
-        status = PolicyStatus(mode, flags, estimate.velocity, error, solve_ms, self.mlp.filter.last_gain_norm,
+        status = PolicyStatus(mode, flags, reference.velocity, error, solve_ms, self.mlp.filter.last_gain_norm,
                               dmdc_gain, self._filter_figures(), reason)
         return PolicyOutput(tape, status, source)
 
@@ -181,19 +220,49 @@ class FrameworkPolicy:
                 self.mlp.update(self._regressor_estimate(history, rows, estimate), observation.velocity)
             flags |= StatusFlag.MLP_FINETUNE_ON
         if dmdc_on and self.embedding.ready and self.previous_z is not None and learning:
-            if self.dmdc_filter.update(np.concatenate([self.previous_z, applied]), z):
+            if self.dmdc_filter.update(np.concatenate([self.previous_z, applied - self.previous_offset]), z):
                 a_t, b_t = split_stacked_weights(self.dmdc_filter.weights, self.dmdc_model.state_dim)
                 self.mpc.set_model(a_t.T, b_t.T)
             flags |= StatusFlag.DMDC_FINETUNE_ON
         self.previous_z = z if self.embedding.ready else None
+        self.previous_offset = self.offset
         return flags
+
+    def _reference(self, commands: np.ndarray, contacts: np.ndarray, estimate):
+        """The estimate the MPC regulates to; sets du_ss (``reference``, module docstring)."""
+        if self.config.reference == "learned" or self.mlp.filter.num_updates == 0:
+            self.offset = np.zeros(COMMAND_SIZE)
+            return estimate
+        self.offset = self.mlp.command_offset_for(commands, contacts, estimate.pretrained_velocity, self.offset,
+                                                  np.asarray(self.config.mpc.max_offset),
+                                                  self.config.reference_iterations)
+        return self.mlp.estimate_for(commands + self.offset, contacts)
+
+    def steady_state_estimates(self, observation: Observation) -> SteadyStateEstimates | None:
+        """The MLP's estimates for ``observation`` without learning or acting (None while histories fill)."""
+        history = observation.history
+        rows = self._mlp_rows(history.time_s, observation.time_s)
+        if rows is None:
+            return None
+        contacts = history.contact_phase[rows]
+        operator = self.mlp.estimate_for(history.command_operator[rows], contacts)
+        executed = self.mlp.estimate_for(history.command_total[rows], contacts)
+        reference = self.mlp.estimate_for(history.command_operator[rows] + self.offset, contacts).velocity
+        pairing = self.config.mlp_filter.regressor
+        fitted = executed.velocity if pairing == "executed" else operator.velocity
+        target = observation.velocity.copy()
+        if pairing == "compensated":
+            target += operator.pretrained_velocity - executed.pretrained_velocity
+        return SteadyStateEstimates(operator.velocity, executed.velocity, reference, self.offset.copy(), fitted, target)
 
     def _regressor_estimate(self, history, rows: np.ndarray, estimate):
         """The MLP pass the update pairs with v: on the executed command u + du (default) or the operator's u."""
         if self.config.mlp_filter.regressor == "operator":
             return estimate
-        executed = history.command_total[rows]
-        return self.mlp.estimate(np.concatenate([executed.ravel(), history.contact_phase[rows].ravel()]))
+        executed = self.mlp.estimate_for(history.command_total[rows], history.contact_phase[rows])
+        if self.config.mlp_filter.regressor == "compensated":  # operator's features, the tape's effect removed
+            return dataclasses.replace(estimate, pretrained_velocity=executed.pretrained_velocity)
+        return executed
 
     def _apply_guard(self, decision: GuardDecision, tape: np.ndarray, source: TapeSource,
                      flags: StatusFlag) -> tuple[np.ndarray, TapeSource, StatusFlag]:

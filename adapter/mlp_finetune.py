@@ -25,9 +25,22 @@ moved estimate, and only the MPC's du penalty slowly pulls the pair back. A tran
 commanded, du at -0.05, recovering over 30-40 s. With ``regressor: executed`` (default) the
 update's features come from the command the robot executed, ``u + du``, so the learnt map is the
 base controller's own response whatever the MPC plays; the estimate fed to the MPC is still
-computed from ``u``. And updates wait until the operator's command has been steady for
-``settle_s`` (the offline data drop each episode's first seconds for the same reason: the MLP
+computed from ``u``. With the tape moving with a disturbance (a sway the MPC answers), the
+executed-command features carry the disturbance too, and the filter explains it through their
+du-dependent directions: the estimate at ``u`` then hardly shows it (Figure 4: 0.05 of the base
+controller's sway). ``regressor: compensated`` (default) takes the features of ``u``, which do not
+move with the tape, and removes the tape's effect from the target with the pretrained map:
+the update fits ``v_ss_hat(u)`` to ``v - (v_ss_pre(u + du) - v_ss_pre(u))``, so the learnt
+correction is the disturbance's effect on the steady state at ``u`` (a disturbance observer on the
+steady state). What the pretrained map mispredicts of the tape's effect (the robot's lag behind a
+changing tape included) is learnt as disturbance. And updates wait until the operator's command
+has been steady for ``settle_s`` (the offline data drop each episode's first seconds for the same reason: the MLP
 models steady state, not transients). tools/finetune_check.py measures each part alone.
+
+Inverting the learned steady-state map (``command_offset_for``): the offset du for which the
+finetuned estimate of the executed command u + du equals a target velocity (the pretrained estimate
+for u, what the operator's command gives on the nominal robot). The framework policy uses it as the
+steady-state offset its DMDc-MPC regulates about (adapter.framework_policy, ``reference: nominal``).
 """
 
 from __future__ import annotations
@@ -41,13 +54,15 @@ from adapter.rls import RecursiveLeastSquares, RlsConfig
 from adapter.steady_state_mlp import OUTPUT_DIM, MlpNumpy
 
 FinetuneForm = Literal["correction", "replace"]
-FinetuneRegressor = Literal["executed", "operator"]
+FinetuneRegressor = Literal["executed", "operator", "compensated"]
 BIAS_FEATURE = 1.0  # constant appended to psi when use_bias_feature is on
 PAPER_INITIAL_VARIANCE = 100.0  # P0_MLP = 100 I (paper 3.4.2)
 PAPER_MLP_PROCESS_NOISE = 1e-3  # R1_MLP = 1e-3 I (paper 3.4.3)
 PAPER_MLP_MEASUREMENT_NOISE = 1e3  # R2_MLP = 1e3 (m/s)^2 (paper 3.4.3)
 DEFAULT_SETTLE_S = 1.0  # s after an operator command change before updates resume
 COMMAND_CHANGE_TOLERANCE = 0.01  # rad/s, m/s: a command component moving more than this is a change
+JACOBIAN_STEP = 0.01  # rad/s, m/s: finite-difference step of d v_ss_hat / d u (the MLP is piecewise linear)
+INVERSION_DAMPING = 1e-3  # Tikhonov term of the Gauss-Newton step, so a flat direction does not blow du up
 
 
 @dataclass(frozen=True)
@@ -61,12 +76,13 @@ class FinetuneConfig:
     measurement_noise: float = PAPER_MLP_MEASUREMENT_NOISE  # R2, (m/s)^2
     max_covariance_trace: float | None = None  # None: the RLS default cap (a multiple of trace(P0))
     frozen: bool = False  # start with updates off
-    regressor: FinetuneRegressor = "executed"  # command history of the update's features (module docstring)
+    regressor: FinetuneRegressor = "compensated"  # command history of the update's features (module docstring)
     settle_s: float = DEFAULT_SETTLE_S  # s of a steady operator command before updates run (0: always)
 
     def __post_init__(self) -> None:
-        if self.regressor not in ("executed", "operator"):
-            raise ValueError(f"unknown finetune regressor '{self.regressor}', use 'executed' or 'operator'")
+        if self.regressor not in ("executed", "operator", "compensated"):
+            raise ValueError(f"unknown finetune regressor '{self.regressor}', use 'executed', 'operator' or "
+                             "'compensated'")
         if self.settle_s < 0.0:
             raise ValueError(f"settle_s must not be negative, got {self.settle_s}")
 
@@ -123,6 +139,26 @@ class FinetunedSteadyStateEstimator:
         learned = self.filter.predict(features)
         velocity = pretrained + learned if self.config.form == "correction" else learned
         return SteadyStateEstimate(velocity=velocity, pretrained_velocity=pretrained, features=features)
+
+    def estimate_for(self, commands: np.ndarray, contacts: np.ndarray) -> SteadyStateEstimate:
+        """``estimate`` on a command history (H+1, 3) and contact-phase history (H+1, 4)."""
+        return self.estimate(np.concatenate([commands.ravel(), contacts.ravel()]))
+
+    def command_offset_for(self, commands: np.ndarray, contacts: np.ndarray, target: np.ndarray,
+                           start: np.ndarray, limit: np.ndarray, iterations: int) -> np.ndarray:
+        """du in [-limit, limit] with finetuned v_ss_hat(commands + du) = ``target``: damped Gauss-Newton from ``start``.
+
+        The Jacobian is taken by finite differences of a constant shift of the whole command history.
+        """
+        offset = np.clip(np.asarray(start, dtype=float), -limit, limit)
+        for _ in range(iterations):
+            current = self.estimate_for(commands + offset, contacts).velocity
+            jacobian = np.column_stack([
+                (self.estimate_for(commands + offset + step, contacts).velocity - current) / JACOBIAN_STEP
+                for step in JACOBIAN_STEP * np.eye(len(offset))])
+            normal = jacobian.T @ jacobian + INVERSION_DAMPING * np.eye(len(offset))
+            offset = np.clip(offset + np.linalg.solve(normal, jacobian.T @ (target - current)), -limit, limit)
+        return offset
 
     def update(self, estimate: SteadyStateEstimate, velocity_measured: np.ndarray) -> bool:
         """One eq. 6 update pairing ``estimate``'s features with the measured ``v``; False if frozen/skipped."""

@@ -55,11 +55,14 @@ def test_figure4_phasor_and_scores_of_a_known_sway():
     sway = np.sin(2 * np.pi * figure4.SWAY_HZ * t)
     zeros = np.zeros_like(t)
     base = {"time_s": t, "true_vy": 0.5 * sway, "v_vy": 0.3 * sway}
-    arrays = {"time_s": t, "true_vy": 0.25 * sway, "v_vy": 0.2 * sway, "vss_vy": 0.16 * np.roll(sway, 5),
+    arrays = {"time_s": t, "true_vy": 0.25 * sway, "v_vy": 0.2 * sway, "vss_fitted_vy": 0.16 * np.roll(sway, 5),
+              "fit_target_vy": 0.4 * sway, "vss_operator_vy": 0.3 * sway,
               "mlp_gain": zeros + 0.3, "dmdc_gain": zeros, "mlp_correction": zeros + 0.1, "dmdc_correction": zeros}
     assert abs(figure4.sway_phasor(base, "true_vy", 25.0, 40.0)) == pytest.approx(0.5, rel=1e-3)
     score = figure4.score(arrays, base)
-    assert score["tracking_vs_state_estimate"] == pytest.approx(0.8, rel=1e-2)
+    assert score["tracking_vs_fit_target"] == pytest.approx(0.4, rel=1e-2)  # 0.16 of the target's 0.4
+    assert score["fitted_estimate_tracking_vs_state_estimate"] == pytest.approx(0.8, rel=1e-2)
+    assert score["operator_estimate_over_base_state_estimate_sway"] == pytest.approx(1.0, rel=1e-2)
     assert score["tracking_vs_true"] == pytest.approx(0.64, rel=1e-2)
     assert score["sway_cut"] == pytest.approx(0.5, rel=1e-2)
     assert score["state_estimate_over_true_sway_base"] == pytest.approx(0.6, rel=1e-2)

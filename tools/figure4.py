@@ -4,18 +4,19 @@
     python -m tools.figure4 --seeds 0 1 2        # every seed, with the claims
 
 g = [0, 1.5 sin(2 pi t / 3), -9.81] m/s^2, forward 1 m/s; MLP finetuning from 10 s, DMDc-MPC with
-DMDc updates from 20 s (`tools.experiments.GravitySchedule`). Per seed four runs: the base
-controller alone (`passthrough`), `mpc+finetune` at the paper's R1 = 1e-3, R2 = 1e3 ("literal"),
-and `mpc+finetune` with R2 chosen so that the steady-state filter follows ``MATCHED_FRACTION`` of
-the sway on our feature scale ("matched", `adapter.rls.tracking_measurement_noise`; the feature
-energy |psi|^2 is measured in the literal runs), once with the default pairing of the MLP update
-(executed command) and once with the paper's (operator command). A probe around the policy
-records, at every update, psi^T K (the share of the residual corrected) next to ||K||.
+DMDc updates from 20 s (`tools.experiments.GravitySchedule`). Per seed five runs: the base
+controller alone (`passthrough`), `mpc+finetune` at the paper's R1 = 1e-3, R2 = 1e3 ("literal")
+and with R2 chosen so that the steady-state filter follows ``MATCHED_FRACTION`` of the sway on our
+feature scale ("matched", `adapter.rls.tracking_measurement_noise`; the feature energy |psi|^2 is
+measured in the literal runs), both with the default pairing and reference (compensated, nominal);
+and two matched variants: the paper's pairing (operator command), and the previous default
+(executed pairing, learned reference). A probe around the policy records, at every update, psi^T K
+(the share of the residual corrected) next to ||K||, and the MLP's lateral estimates and du_ss.
 
 Scores, over 25-40 s (the MPC on since 20 s, its switch-on transient past), and the tracking
 also over 15-20 s (finetuning alone, the MPC still off):
-- tracking: amplitude of the estimate's sway over that of the state estimate v_y (the MLP's target;
-  a least-squares sinusoid at the sway frequency), and over that of the true v_y;
+- tracking: amplitude of the sway of the estimate the MLP update fits over that of what it fits it
+  to (`score`; a least-squares sinusoid at the sway frequency), and over that of the true v_y;
 - sway cut: 1 - RMS(true v_y) / RMS(true v_y of the base controller, same seed, same window).
 """
 
@@ -43,20 +44,30 @@ RESULTS = pathlib.Path("results")
 SCENARIO = "config/scenarios/gravity_fig4.yaml"
 DURATION_S = 40.0
 SWAY_HZ = 1.0 / 3.0  # g_y period 3 s
+LATERAL = 2  # index of v_y in [omega_z, v_x, v_y]
 MATCHED_FRACTION = 0.9  # share of the sway the matched filter follows in steady state (the paper's figure)
 CLAIM_TRACKING, CLAIM_SWAY_CUT = 0.7, 0.4  # issue 9: the matched run follows >= 70 %, cuts the sway >= 40 %
 WINDOWS = {"base_only": (5.0, 10.0), "mlp_finetune": (15.0, 20.0), "adapting": (25.0, 40.0)}
 FINETUNE_FROM_S = 10.0
 FOLLOW = {"follow_switches": True}
-PAIRINGS = {"matched": "executed", "matched_paper_pairing": "operator"}  # run name -> MLP update regressor
+# run name -> (MLP update pairing, MPC reference); "literal" and "matched" use the defaults
+RUN_SETTINGS = {"literal": ("compensated", "nominal"), "matched": ("compensated", "nominal"),
+                "matched_paper_pairing": ("operator", "nominal"),
+                "matched_executed_learned": ("executed", "learned")}  # the previous default, kept as the oracle
+MATCHED_RUNS = [name for name in RUN_SETTINGS if name != "literal"]
+
+
+PROBE_COLUMNS = ("mlp_correction", "mlp_feature_energy", "dmdc_correction", "vss_operator_vy", "vss_executed_vy",
+                 "offset_vy", "vss_fitted_vy", "fit_target_vy")
 
 
 class FilterProbe:
-    """A framework policy that also records each tick's filter figures: psi^T K, |psi|^2 (NaN without an update)."""
+    """A framework policy that also records each tick's filter figures (psi^T K, |psi|^2: NaN without an update)
+    and the MLP's lateral estimates for the operator's and the executed command, and du_ss."""
 
     def __init__(self, policy) -> None:
         self.policy = policy
-        self.rows: list[tuple[float, float, float]] = []
+        self.rows: list[tuple[float, ...]] = []
 
     def reset(self) -> None:
         """Reset the policy and the recorded rows."""
@@ -69,9 +80,13 @@ class FilterProbe:
         mlp_before, dmdc_before = mlp.num_updates, dmdc.num_updates
         output = self.policy.act(observation)
         mlp_new, dmdc_new = mlp.num_updates > mlp_before, dmdc.num_updates > dmdc_before
+        estimates = self.policy.steady_state_estimates(observation)
+        lateral = ((np.nan,) * 5 if estimates is None else
+                   tuple(getattr(estimates, name)[LATERAL]
+                         for name in ("operator", "executed", "offset", "fitted", "fit_target")))
         self.rows.append((mlp.last_correction_fraction if mlp_new else np.nan,
                           mlp.last_feature_energy if mlp_new else np.nan,
-                          dmdc.last_correction_fraction if dmdc_new else np.nan))
+                          dmdc.last_correction_fraction if dmdc_new else np.nan, *lateral))
         return output
 
 
@@ -85,8 +100,8 @@ def run_probed_batch(runs: list[ExperimentRun]) -> list[tuple[dict, bool]]:
         record, fell = run_closed_loop(sim, probe or policy, run.schedule, run.duration_s)
         arrays = record.arrays()
         if probe is not None:
-            columns = np.array(probe.rows, dtype=float).reshape(-1, 3)
-            for i, name in enumerate(("mlp_correction", "mlp_feature_energy", "dmdc_correction")):
+            columns = np.array(probe.rows, dtype=float).reshape(-1, len(PROBE_COLUMNS))
+            for i, name in enumerate(PROBE_COLUMNS):
                 arrays[name] = columns[: len(arrays["time_s"]), i]
         results.append((arrays, fell))
     return results
@@ -96,8 +111,9 @@ def _run(policy: str, seed: int, config: dict | None) -> ExperimentRun:
     return ExperimentRun(policy, GravitySchedule(), DURATION_S, seed, SCENARIO, policy_config=config)
 
 
-def _mlp_filter(measurement_noise: float, regressor: str) -> dict:
-    return {**FOLLOW, "mlp_filter": {"measurement_noise": measurement_noise, "regressor": regressor}}
+def _mlp_filter(measurement_noise: float, regressor: str, reference: str = "nominal") -> dict:
+    return {**FOLLOW, "reference": reference,
+            "mlp_filter": {"measurement_noise": measurement_noise, "regressor": regressor}}
 
 
 def _window(arrays: dict, start: float, stop: float) -> np.ndarray:
@@ -122,16 +138,29 @@ def _nanmedian(arrays: dict, name: str, start: float, stop: float) -> float:
     return float(np.nanmedian(values)) if np.isfinite(values).any() else 0.0
 
 
+def _tracking(arrays: dict, name: str, start: float, stop: float, target: str = "v_vy") -> float:
+    return abs(sway_phasor(arrays, name, start, stop)) / abs(sway_phasor(arrays, target, start, stop))
+
+
 def score(arrays: dict, base: dict) -> dict:
-    """Tracking, sway cut and filter figures of one framework run against the base run of its seed."""
+    """Tracking, sway cut and filter figures of one framework run against the base run of its seed.
+
+    Tracking: the sway of the estimate the MLP update fits over that of what it fits it to (the state
+    estimate v; with the compensated pairing v less the tape's pretrained effect, adapter.mlp_finetune).
+    Also: the operator command's estimate over the state estimate (the measure before the pairing was
+    chosen) and over the base controller's state-estimate sway (how much of the disturbance it shows).
+    """
     start, stop = WINDOWS["adapting"]
-    estimate = sway_phasor(arrays, "vss_vy", start, stop)
+    estimate = sway_phasor(arrays, "vss_fitted_vy", start, stop)
     before = WINDOWS["mlp_finetune"]
     result = {
-        "tracking_vs_state_estimate": abs(estimate) / abs(sway_phasor(arrays, "v_vy", start, stop)),
-        "tracking_before_mpc_vs_state_estimate": (abs(sway_phasor(arrays, "vss_vy", *before))
-                                                  / abs(sway_phasor(arrays, "v_vy", *before))),
+        "tracking_vs_fit_target": _tracking(arrays, "vss_fitted_vy", start, stop, "fit_target_vy"),
+        "tracking_before_mpc_vs_fit_target": _tracking(arrays, "vss_fitted_vy", *before, "fit_target_vy"),
+        "fitted_estimate_tracking_vs_state_estimate": _tracking(arrays, "vss_fitted_vy", start, stop),
         "tracking_vs_true": abs(estimate) / abs(sway_phasor(arrays, "true_vy", start, stop)),
+        "operator_estimate_tracking_vs_state_estimate": _tracking(arrays, "vss_operator_vy", start, stop),
+        "operator_estimate_over_base_state_estimate_sway": (abs(sway_phasor(arrays, "vss_operator_vy", start, stop))
+                                                            / abs(sway_phasor(base, "v_vy", start, stop))),
         "sway_rms": _rms(arrays, "true_vy", start, stop),
         "base_sway_rms": _rms(base, "true_vy", start, stop),
         "state_estimate_over_true_sway_base": (abs(sway_phasor(base, "v_vy", start, stop))
@@ -163,8 +192,8 @@ def matched_setting(feature_energy: float) -> dict:
 def _claims(summary: dict) -> list[dict]:
     """The issue's two claims on the matched run (mean over seeds), and the same figures for the others."""
     claims = []
-    for run_name in ("matched", "matched_paper_pairing", "literal"):
-        tracking = summary[run_name]["tracking_vs_state_estimate"]["mean"]
+    for run_name in ("matched", "matched_paper_pairing", "matched_executed_learned", "literal"):
+        tracking = summary[run_name]["tracking_vs_fit_target"]["mean"]
         cut = summary[run_name]["sway_cut"]["mean"]
         claims.append(claim(f"figure 4 ({run_name}): estimate follows the sway of v_y after 20 s (share of amplitude)",
                             f"estimate follows the oscillation (issue 9: >= {CLAIM_TRACKING:.0%} in the matched run)",
@@ -179,24 +208,27 @@ def run(seeds: list[int], workers: int | None = None, ray_address: str | None = 
         out_dir: pathlib.Path = RESULTS) -> dict:
     """Figure 4 over ``seeds``; writes results/gravity.json (with ``claims``) and results/gravity.png."""
     first = [_run("passthrough", seed, None) for seed in seeds]
-    first += [_run("mpc+finetune", seed, _mlp_filter(PAPER_MLP_MEASUREMENT_NOISE, PAIRINGS["matched"]))
+    first += [_run("mpc+finetune", seed, _mlp_filter(PAPER_MLP_MEASUREMENT_NOISE, *RUN_SETTINGS["literal"]))
               for seed in seeds]
     outputs = parallel.run_jobs(run_probed_batch, first, workers, ray_address)
     base, literal = outputs[: len(seeds)], outputs[len(seeds):]
     energy = float(np.nanmean(np.concatenate([a["mlp_feature_energy"][a["time_s"] >= FINETUNE_FROM_S]
                                               for a, _ in literal])))
     setting = matched_setting(energy)
-    second = [_run("mpc+finetune", seed, _mlp_filter(setting["measurement_noise_matched"], regressor))
-              for regressor in PAIRINGS.values() for seed in seeds]
+    second = [_run("mpc+finetune", seed, _mlp_filter(setting["measurement_noise_matched"], *RUN_SETTINGS[name]))
+              for name in MATCHED_RUNS for seed in seeds]
     matched = parallel.run_jobs(run_probed_batch, second, workers, ray_address)
-    runs = {"literal": literal, "matched": matched[: len(seeds)], "matched_paper_pairing": matched[len(seeds):]}
-    per_seed = {name: [score(arrays, base[i][0]) for i, (arrays, _) in enumerate(outputs_)]
-                for name, outputs_ in runs.items()}
+    runs = {"literal": literal, **{name: matched[i * len(seeds): (i + 1) * len(seeds)]
+                                   for i, name in enumerate(MATCHED_RUNS)}}
+    per_seed = {name: [score(arrays, base[i][0])
+                       for i, (arrays, _) in enumerate(outputs_)] for name, outputs_ in runs.items()}
     summary = {name: {key: over_seeds([s[key] for s in scores]) for key in scores[0]}
                for name, scores in per_seed.items()}
     falls = {name: sum(fell for _, fell in outputs_) for name, outputs_ in {**runs, "base": base}.items()}
     result = {"seeds": list(seeds), "windows_s": WINDOWS, "sway_hz": SWAY_HZ, "matched_fraction": MATCHED_FRACTION,
-              "regressors": {"literal": PAIRINGS["matched"], **PAIRINGS}, "filter_setting": setting, "falls": falls,
+              "regressors": {name: pairing for name, (pairing, _) in RUN_SETTINGS.items()},
+              "references": {name: reference for name, (_, reference) in RUN_SETTINGS.items()},
+              "filter_setting": setting, "falls": falls,
               "summary": summary, "per_seed": per_seed, "claims": _claims(summary)}
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "gravity.json").write_text(json.dumps(result, indent=2) + "\n")
@@ -218,9 +250,16 @@ def _plot(runs: dict, base: dict, setting: dict, path: pathlib.Path) -> None:
         left.plot(base["time_s"], base["true_vy"], color="lightgray", lw=0.8, label="true v_y, base controller")
         left.plot(t, arrays["true_vy"], color="tab:orange", lw=0.8, label="true v_y")
         left.plot(t, arrays["v_vy"], color="tab:green", lw=0.6, alpha=0.7, label="state estimate v_y")
-        left.plot(t, arrays["vss_vy"], color="tab:blue", lw=1.1, label="MLP steady-state estimate")
+        pairing, reference = RUN_SETTINGS[name]
+        if pairing == "compensated":
+            left.plot(t, arrays["fit_target_vy"], color="tab:olive", lw=0.6, alpha=0.8,
+                      label="fit target: v less the tape's pretrained effect")
+        left.plot(t, arrays["vss_fitted_vy"], color="tab:blue", lw=1.1, label=f"MLP estimate the update fits ({pairing})")
+        if pairing == "executed":
+            left.plot(t, arrays["vss_operator_vy"], color="tab:cyan", lw=0.8, label="MLP estimate, operator command")
+        left.plot(t, arrays["offset_vy"], color="black", ls="--", lw=0.9, label="du_ss,y (steady-state offset)")
         r2 = noise.get(name, setting["measurement_noise_matched"])
-        left.set_title(f"{name}: R1 = 1e-3, R2 = {r2:.3g}")
+        left.set_title(f"{name}: R1 = 1e-3, R2 = {r2:.3g}, {pairing} pairing, {reference} reference")
         left.set_ylabel("lateral velocity (m/s)")
         right.semilogy(t, np.maximum(arrays["mlp_gain"], 1e-6), color="tab:purple", lw=0.8, label="||K|| MLP")
         right.semilogy(t, np.maximum(arrays["mlp_correction"], 1e-6), color="tab:red", lw=0.8, label="psi^T K MLP")

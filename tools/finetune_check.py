@@ -2,13 +2,15 @@
 
     python -m tools.finetune_check [--seeds 0 1 2] [--duration 60]
 
-Runs `passthrough`, `mpc` and `mpc+finetune` (shipped models, default policy settings) for
+Runs `passthrough`, `mpc`, `mpc+finetune` (shipped models, default policy settings) and
+`mpc+finetune` as it was before the nominal reference (executed pairing, learned reference) for
 ``--duration`` s on each seed, undisturbed and with 2 kg added to the trunk (its CoM, so a steady
 load that the base controller's lumped 9 kg model does not know), and scores each run by its mean
 speed error |true v_x - u_x| after the start-up (t >= 2 s). A diagnosis shows the drift the
 finetuning had and which part of the fix removes what: `mpc+finetune` with the harm guard off (so
 its start-up hold does not hide the drift) with the old finetuning (features of the operator's
-command, learning from the first tick), with each part of the fix alone, and with both. Writes `results/finetune.json` (with its `claims`) and `results/finetune.png`.
+command, learning from the first tick), with each part of the first fix alone, the previous default
+and the present one. Writes `results/finetune.json` (with its `claims`) and `results/finetune.png`.
 """
 
 from __future__ import annotations
@@ -31,7 +33,10 @@ SETTLED_AFTER_S = 2.0  # s: the start-up (stand to 1 m/s) is not scored
 PAYLOAD_KG = 2.0
 TRUNK_MASS_KG = 3.3  # config/robot.yaml body.mass_kg
 CONDITIONS = {"undisturbed": {}, "payload_2kg": {"robot": {"body": {"mass_kg": TRUNK_MASS_KG + PAYLOAD_KG}}}}
-POLICIES = ("passthrough", "mpc", "mpc+finetune")
+PREVIOUS_DEFAULT = {"reference": "learned", "mlp_filter": {"regressor": "executed"}}  # before the nominal reference
+POLICY_CASES = {"passthrough": ("passthrough", None), "mpc": ("mpc", None), "mpc+finetune": ("mpc+finetune", None),
+                "mpc+finetune_learned_reference": ("mpc+finetune", PREVIOUS_DEFAULT)}  # column -> (policy, config)
+POLICIES = tuple(POLICY_CASES)
 NO_HARM_MARGIN_MPS = 0.02  # issue 9: undisturbed mpc+finetune within this of passthrough
 DIAGNOSIS_S = 40.0
 GUARD_OFF = {"harm_guard": {"enabled": False}}
@@ -39,13 +44,14 @@ DIAGNOSIS = {  # the two parts of the fix, each alone: the pairing (regressor) a
     "old": {**GUARD_OFF, "mlp_filter": {"regressor": "operator", "settle_s": 0.0}},
     "executed_pairing_only": {**GUARD_OFF, "mlp_filter": {"regressor": "executed", "settle_s": 0.0}},
     "settling_gate_only": {**GUARD_OFF, "mlp_filter": {"regressor": "operator"}},
-    "new": GUARD_OFF,
+    "previous_default": {**GUARD_OFF, **PREVIOUS_DEFAULT},  # executed pairing, settling gate, learned reference
+    "new": GUARD_OFF,  # compensated pairing, settling gate, nominal reference
 }
 LATE_AFTER_S = 20.0  # s: the diagnosis also scores the late part, where a learnt transient has had time to decay
 
 
-LOAD_REASON = ("the finetuned MLP learns the loaded robot's steady state, which the DMDc-MPC then regulates to, "
-               "so it no longer corrects the load's slow-down (README, MLP finetuning)")
+LOAD_REASON = ("the finetuned MLP has learnt the loaded robot's steady state and the DMDc-MPC does not bring the "
+               "robot back to the nominal one (README, MLP finetuning)")
 
 
 def speed_error(arrays: dict) -> dict:
@@ -61,9 +67,9 @@ def speed_error(arrays: dict) -> dict:
 
 def _runs(seeds: list[int], duration_s: float) -> list[tuple[tuple, ExperimentRun]]:
     """Every (case key, run) of the check."""
-    cases = [((condition, policy, seed), ExperimentRun(policy, constant_command(COMMAND), duration_s, seed,
-                                                        scenario_overrides=CONDITIONS[condition]))
-             for condition in CONDITIONS for policy in POLICIES for seed in seeds]
+    cases = [((condition, column, seed), ExperimentRun(policy, constant_command(COMMAND), duration_s, seed,
+                                                        scenario_overrides=CONDITIONS[condition], policy_config=config))
+             for condition in CONDITIONS for column, (policy, config) in POLICY_CASES.items() for seed in seeds]
     cases += [(("diagnosis", name, seed), ExperimentRun("mpc+finetune", constant_command(COMMAND), DIAGNOSIS_S,
                                                          seed, policy_config=config))
               for name, config in DIAGNOSIS.items() for seed in seeds]
