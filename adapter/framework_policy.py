@@ -3,8 +3,9 @@
 Each 50 Hz tick: the MLP estimates the steady-state velocity v_ss from the operator command and
 contact-phase history (100 Hz, 100 ms); the error e = v_ss - v enters the delay embedding z; the
 DMDc model is finetuned on the transition (z_{t-1}, du_{t-1}) -> z_t (eqs. 3-5), the MLP's last
-layer on the measured velocity (eq. 6, paired with the executed command, once the operator command has
-settled: adapter.mlp_finetune); the DMDc-MPC returns the du tape for the next H_mpc steps.
+layer on the measured velocity (eq. 6, paired with the operator command's features and the tape's
+pretrained effect removed, once the operator command has settled: adapter.mlp_finetune); the
+DMDc-MPC returns the du tape for the next H_mpc steps.
 
 What the DMDc-MPC regulates to once the MLP is finetuned (``reference``). The finetuned MLP is a
 model of the plant: the steady state the robot now reaches for an executed command. ``nominal``

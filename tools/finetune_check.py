@@ -40,11 +40,13 @@ POLICIES = tuple(POLICY_CASES)
 NO_HARM_MARGIN_MPS = 0.02  # issue 9: undisturbed mpc+finetune within this of passthrough
 DIAGNOSIS_S = 40.0
 GUARD_OFF = {"harm_guard": {"enabled": False}}
-DIAGNOSIS = {  # the two parts of the fix, each alone: the pairing (regressor) and the settling gate (settle_s)
-    "old": {**GUARD_OFF, "mlp_filter": {"regressor": "operator", "settle_s": 0.0}},
-    "executed_pairing_only": {**GUARD_OFF, "mlp_filter": {"regressor": "executed", "settle_s": 0.0}},
-    "settling_gate_only": {**GUARD_OFF, "mlp_filter": {"regressor": "operator"}},
+LEARNED = {"reference": "learned"}  # the MPC regulates to the learnt steady state, as before the nominal reference
+DIAGNOSIS = {  # the first fix's two parts, each alone (pairing: regressor; settling gate: settle_s), then the second
+    "old": {**GUARD_OFF, **LEARNED, "mlp_filter": {"regressor": "operator", "settle_s": 0.0}},
+    "executed_pairing_only": {**GUARD_OFF, **LEARNED, "mlp_filter": {"regressor": "executed", "settle_s": 0.0}},
+    "settling_gate_only": {**GUARD_OFF, **LEARNED, "mlp_filter": {"regressor": "operator"}},
     "previous_default": {**GUARD_OFF, **PREVIOUS_DEFAULT},  # executed pairing, settling gate, learned reference
+    "old_with_nominal_reference": {**GUARD_OFF, "mlp_filter": {"regressor": "operator", "settle_s": 0.0}},
     "new": GUARD_OFF,  # compensated pairing, settling gate, nominal reference
 }
 LATE_AFTER_S = 20.0  # s: the diagnosis also scores the late part, where a learnt transient has had time to decay
