@@ -193,14 +193,20 @@ def _claims(summary: dict) -> list[dict]:
     """The issue's two claims on the matched run (mean over seeds), and the same figures for the others."""
     claims = []
     for run_name in ("matched", "matched_paper_pairing", "matched_executed_learned", "literal"):
-        tracking = summary[run_name]["tracking_vs_fit_target"]["mean"]
-        cut = summary[run_name]["sway_cut"]["mean"]
+        values = {key: summary[run_name][key]["mean"] for key in summary[run_name]}
+        tracking, cut = values["tracking_vs_fit_target"], values["sway_cut"]
+        pairing, reference = RUN_SETTINGS[run_name]
+        how = (f"{pairing} pairing, {reference} reference; sway of the estimate the MLP update fits over its fit "
+               f"target's, 25-40 s; the operator command's estimate over v: "
+               f"{values['operator_estimate_tracking_vs_state_estimate']:.2f}, over the base controller's sway: "
+               f"{values['operator_estimate_over_base_state_estimate_sway']:.2f}")
         claims.append(claim(f"figure 4 ({run_name}): estimate follows the sway of v_y after 20 s (share of amplitude)",
                             f"estimate follows the oscillation (issue 9: >= {CLAIM_TRACKING:.0%} in the matched run)",
-                            tracking, tracking >= CLAIM_TRACKING))
+                            tracking, tracking >= CLAIM_TRACKING, how))
         claims.append(claim(f"figure 4 ({run_name}): lateral sway RMS cut against the base controller",
                             f"the DMDc-MPC reduces the oscillations (issue 9: >= {CLAIM_SWAY_CUT:.0%} in the matched run)",
-                            cut, cut >= CLAIM_SWAY_CUT))
+                            cut, cut >= CLAIM_SWAY_CUT, f"1 - RMS(true v_y) / base controller's, 25-40 s; "
+                                                        f"{pairing} pairing, {reference} reference"))
     return claims
 
 
