@@ -197,7 +197,7 @@ def _realtime_figures(runs: list[tuple[dict[str, Any], dict[str, Any]]], floors:
         "lcm_roundtrip_ms_p99": _median([robot["roundtrip_ms_p99"] for robot, _ in runs]),
         "adapter_period_jitter_ms_p99": _median([adapter["period_jitter_ms_p99"] for _, adapter in runs]),
         "adapter_period_jitter_ms_p50": _median([adapter["period_jitter_ms_p50"] for _, adapter in runs]),
-        "adapter_tick_ms_p50": _median([adapter["tick_ms_p50"] for _, adapter in runs]),
+        "realtime_adapter_tick_ms_p50": _median([adapter["tick_ms_p50"] for _, adapter in runs]),
         "realtime_overruns_per_s": _median([robot["overruns"] / robot["robot_time_s"] for robot, _ in runs]),
         "realtime_overruns_per_s_floor": _median([overruns for overruns, _ in floors]),
         "realtime_late_events_per_s": _median([robot["late_events"] / robot["robot_time_s"] for robot, _ in runs]),

@@ -38,6 +38,7 @@ ROWS = (
     ("lcm_roundtrip_ms_p50", "state published to answering tape received, real time", "<= 0.5"),
     ("lcm_roundtrip_ms_p99", "", ""),
     ("lcm_pingpong_ms_p50", "bare LCM echo between two processes (the floor)", ""),
+    ("realtime_adapter_tick_ms_p50", "the passthrough adapter's tick in those real-time runs", ""),
     ("realtime_scheduling", "scheduling of the real-time figures above", ""),
     ("realtime_overruns_per_s_without_rt", "real-time overruns under the ordinary scheduler, interleaved", ""),
     ("realtime_overruns_per_s_floor_without_rt", "the empty-tick floor under the ordinary scheduler", ""),
