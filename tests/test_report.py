@@ -160,7 +160,7 @@ def test_report_command_line(tmp_path):
 
 
 def test_figure6_latency_claim_compares_the_forms_with_late_tapes(monkeypatch):
-    def fake_wire(cases, policy, mode, cache=None, delay_ms=0.0):
+    def fake_wire(cases, policy, mode, cache=None, delay_ms=0.0, realtime_scheduling=False):
         assert delay_ms == figure6.LATENCY_DELAY_MS and {case for _, case, _ in cases} == {"free", "paper"}
         return {"scores": {(p, c, s): {"fell": False, "mean_avg": (0.08 if c == "paper" else 0.10) + 0.001 * s}
                            for p, c, s in cases}}
@@ -177,3 +177,15 @@ def test_kick_windows_hold_the_sample_at_the_kick_on_summed_float_times():
     error[[int(round(kick / 0.02)) for kick in experiments.KICK_TIMES_S]] = 1.0  # a spike at each kick instant
     response = experiments.kick_response({"time_s": times, "true_vx": error, "u_vx": np.zeros(times.size)}, "vx")
     assert response["peak"] == [1.0] * 4 and response["mean"] == pytest.approx([0.01] * 4)
+
+
+def test_report_names_the_shipped_models_distribution_and_says_when_it_cannot(tmp_path):
+    from tools import report
+    manifest = tmp_path / "manifest.json"
+    manifest.write_text(json.dumps({"mlp": {"episodes": 1000, "distribution": "clipped"}}))
+    line = report.models_line(manifest)
+    assert "1000 episodes" in line and "**clipped**" in line
+    manifest.write_text(json.dumps({"mlp": {"episodes": 1000}}))
+    assert "**not recorded**" in report.models_line(manifest)
+    assert "could not be read" in report.models_line(tmp_path / "missing.json")
+    assert "**clipped**" in report.models_line()  # the committed manifest: the shipped MLP's recipe

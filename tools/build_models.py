@@ -42,8 +42,8 @@ def run(episodes: int = 1000, seed: int = 0, data: str = "data/steady_state_trai
     manifest = provenance(
         kind="shipped_models",
         command="python -m tools.build_models " + " ".join(sys.argv[1:]),
-        mlp={"file": "mlp_h10.npz", "data": data, "episodes": episodes, "seed": seed, "iterations": iterations,
-             "metrics": mlp},
+        mlp={"file": "mlp_h10.npz", "data": data, "distribution": SHIPPED_DISTRIBUTION, "episodes": episodes,
+             "seed": seed, "iterations": iterations, "metrics": mlp},
         dmdc={"file": "dmdc.npz", "seed": seed, "base_commands": fit_dmdc.BASE_COMMANDS,
               "interval_s": fit_dmdc.INTERVAL_S, "n_delays": fit_dmdc.N_DELAYS, "metrics": dmdc},
     )
