@@ -341,7 +341,12 @@ class CompiledEstimator:
         if not ok:
             raise ValueError(f"IMU or encoder reading is not finite: imu {self.imu.tolist()}, q {q.tolist()}, "
                              f"qd {qd.tolist()}; the estimator keeps its last state")
-        e = self._estimate.copy()
-        return StateEstimate(e[EST_POSITION], e[EST_VELOCITY_WORLD], e[EST_VELOCITY_BODY], e[EST_RPY], e[EST_OMEGA_BODY],
-                             e[EST_OMEGA_WORLD], e[EST_QUAT], e[EST_R_WB].reshape(3, 3), e[EST_ACCEL_WORLD],
-                             e[EST_FEET].reshape(NUM_LEGS, 3))
+        return estimate_from_vector(self._estimate)
+
+
+def estimate_from_vector(estimate: np.ndarray) -> StateEstimate:
+    """The StateEstimate of an estimate vector (ESTIMATE_SIZE,) written by `estimator_tick` (copied)."""
+    e = estimate.copy()
+    return StateEstimate(e[EST_POSITION], e[EST_VELOCITY_WORLD], e[EST_VELOCITY_BODY], e[EST_RPY], e[EST_OMEGA_BODY],
+                         e[EST_OMEGA_WORLD], e[EST_QUAT], e[EST_R_WB].reshape(3, 3), e[EST_ACCEL_WORLD],
+                         e[EST_FEET].reshape(NUM_LEGS, 3))

@@ -150,6 +150,12 @@ class Plant:
         if self._impulse_steps_left:
             self._count_down_impulse()
 
+    def step_with_ctrl_set(self) -> None:
+        """One physics step with ctrl as it stands (the batched path writes each robot's motor torques itself)."""
+        mujoco.mj_step(self.model, self.data)
+        if self._impulse_steps_left:
+            self._count_down_impulse()
+
     def _count_down_impulse(self) -> None:
         """One physics step of an applied impulse has passed; remove its force after the last."""
         self._impulse_steps_left -= 1
