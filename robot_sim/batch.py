@@ -2,11 +2,13 @@
 
 Building a simulation compiles its MJCF, tabulates the gait and sets the MPC up; a worker that
 runs a chunk of episodes builds each scenario once and re-seeds it (`Simulation.reset(seed)`),
-which gives exactly the trajectory of a new instance with that seed (tests/test_batch.py).
+which gives exactly the trajectory of a new instance with that seed (tests/test_batch.py). For
+batched runs it also keeps one `BatchedSimulation` per scenario, grown to the largest batch asked for.
 """
 
 from __future__ import annotations
 
+from robot_sim.batched_simulation import BatchedSimulation
 from robot_sim.scenario import ScenarioConfig
 from robot_sim.simulation import RobotState, Simulation, build_simulation
 
@@ -17,6 +19,7 @@ class SimulationCache:
     def __init__(self, backend: str = "compiled"):
         self.backend = backend
         self._simulations: list[tuple[ScenarioConfig, Simulation]] = []
+        self._batches: list[tuple[ScenarioConfig, BatchedSimulation]] = []
         self.built = 0
 
     def start(self, scenario: ScenarioConfig, seed: int) -> tuple[Simulation, RobotState]:
@@ -28,3 +31,16 @@ class SimulationCache:
         self._simulations.append((scenario, simulation))
         self.built += 1
         return simulation, simulation.reset()
+
+    def batch(self, scenario: ScenarioConfig, size: int) -> BatchedSimulation:
+        """A batch of at least ``size`` robots of ``scenario`` (built once, rebuilt only to grow); start it with seeds."""
+        for index, (known, batch) in enumerate(self._batches):
+            if known == scenario:
+                if batch.size >= size:
+                    return batch
+                del self._batches[index]
+                break
+        batch = BatchedSimulation([build_simulation(scenario, 0, self.backend) for _ in range(size)])
+        self._batches.append((scenario, batch))
+        self.built += size
+        return batch

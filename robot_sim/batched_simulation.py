@@ -13,8 +13,8 @@ robot in a batch follows the trajectory it follows alone (`tests/test_batch.py`:
 over the first second; a collection's arrays are identical). All robots share the gait clock:
 they start trotting at the same tick. During a batch the controller state lives here; each
 `Simulation`'s estimator and locomotion objects are stale until its next `reset`.
-Scenarios with scheduled disturbances (gravity fields, impulses), encoder noise or an e-stop are
-not batched: run them on `Simulation` (the tools choose that path for them).
+Scenarios with scheduled disturbances (gravity fields, impulses) or encoder noise are not batched,
+nor is the e-stop: run them on `Simulation` (the tools choose that path for them).
 """
 
 from __future__ import annotations
@@ -26,24 +26,30 @@ from robot_sim.batched_kernels import estimate_and_filter, legs_and_first_motor_
 from robot_sim.constants import NUM_LEGS
 from robot_sim.estimator_kernel import (ESTIMATE_SIZE, EST_OMEGA_WORLD, EST_VELOCITY_BODY, LEG_COLUMNS,
                                         estimate_from_vector)
+from robot_sim.scenario import ScenarioConfig
 from robot_sim.simulation import Simulation
 
 MOTOR_ROWS = 3  # gear, back-EMF per speed, output limit (batched_kernels.MOTOR_*)
 
 
-def batchable(simulation: Simulation) -> str | None:
-    """Why a simulation cannot run in a batch, or None when it can."""
-    scenario, plant = simulation.scenario, simulation.plant
-    if simulation.backend != "compiled":
-        return f"backend {simulation.backend!r} (a batch runs the compiled kernels)"
+def batch_refusal(scenario: ScenarioConfig, backend: str = "compiled") -> str | None:
+    """Why simulations of this scenario and backend cannot run in a batch, or None when they can."""
+    if backend != "compiled":
+        return f"backend {backend!r} (a batch runs the compiled kernels)"
     if scenario.disturbances.gravity.enabled or scenario.disturbances.impulses:
         return "scheduled disturbances (gravity field or impulses)"
     if scenario.imu.encoder_angle_noise_rad or scenario.imu.encoder_speed_noise_rps:
         return "encoder noise"
+    return None
+
+
+def _refusal(simulation: Simulation) -> str | None:
+    """Why this simulation cannot run in a batch, or None."""
+    plant = simulation.plant
     slices = (plant._joint_qpos_slice, plant._joint_qvel_slice, plant._actuator_slice)
     if not all(isinstance(index, slice) for index in slices):
         return "joints or actuators that are not consecutive in MuJoCo"
-    return None
+    return batch_refusal(simulation.scenario, simulation.backend)
 
 
 class BatchedSimulation:
@@ -53,7 +59,7 @@ class BatchedSimulation:
         if not simulations:
             raise ValueError("a batch needs at least one simulation")
         for simulation in simulations:
-            reason = batchable(simulation)
+            reason = _refusal(simulation)
             if reason is not None:
                 raise ValueError(f"this simulation cannot run in a batch: {reason}; step it alone with "
                                  f"Simulation.step")
@@ -151,8 +157,9 @@ class BatchedSimulation:
 
     @property
     def time_s(self) -> float:
-        """Locomotion time (s) of the batch (every robot's clock reads the same)."""
-        return self.simulations[0].time_s
+        """Locomotion time (s) of the batch (every robot that still walks reads the same clock)."""
+        walking = np.flatnonzero(self.active)
+        return self.simulations[int(walking[0]) if walking.size else 0].time_s
 
     def contact_phase(self) -> np.ndarray:
         """(4,) the paper's contact phase of this tick (the gait clock is shared; read-only)."""

@@ -1,10 +1,13 @@
-"""A worker's reused simulation follows, episode after episode, the trajectory of a new one."""
+"""A worker's reused simulation follows, episode after episode, the trajectory of a new one; a robot in a
+batch follows the trajectory it follows alone."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from robot_sim.batch import SimulationCache
+from robot_sim.batched_simulation import BatchedSimulation
 from robot_sim.scenario import load_scenario
 from robot_sim.simulation import build_simulation
 from tools import collect_steady_state, walk_check
@@ -65,9 +68,35 @@ def test_an_impulse_run_reused_after_a_fall_starts_clean():
                                _trajectory(fresh, np.array([0.0, 1.0, 0.0])), rtol=0, atol=1e-9)
 
 
-def test_collection_batches_equal_single_episodes():
-    jobs = [(None, 0, index, 1.0) for index in range(3)]
+FALLS_AT_0_24_S = 115  # episode of collection seed 0 (paper distribution) whose robot falls 0.24 s in
+
+
+def test_a_robot_in_a_batch_follows_its_single_robot_trajectory():
+    scenario = load_scenario()
+    seeds, commands = [3, 4, 5], np.array([[0.0, 1.0, 0.0], [0.3, 0.5, -0.2], [-0.8, 1.4, 0.5]])
+    batch = BatchedSimulation([build_simulation(scenario) for _ in seeds])
+    batch.start(seeds)
+    alone = [build_simulation(scenario, seed) for seed in seeds]
+    for sim in alone:
+        sim.reset()
+    rows_batch, rows_alone = [], []
+    for _ in range(ONE_SECOND_TICKS):
+        batch.step(commands)
+        for i, sim in enumerate(alone):
+            estimate = sim.step(commands[i]).estimate
+            data = batch.simulations[i].plant.data
+            rows_batch.append(np.concatenate([data.qpos, data.qvel, batch.estimate[i]]))
+            rows_alone.append(np.concatenate([sim.plant.data.qpos, sim.plant.data.qvel, estimate.position,
+                                              estimate.velocity_world, estimate.velocity_body, estimate.rpy]))
+    rows_batch = np.array(rows_batch)[:, :len(rows_alone[0])]  # estimate vector: position, velocities, rpy first
+    np.testing.assert_allclose(rows_batch, np.array(rows_alone), rtol=0, atol=1e-9)
+    assert batch.active.all()
+
+
+def test_a_fall_in_a_batch_is_the_fall_alone_and_leaves_the_others_walking():
+    jobs = [(None, 0, index, 1.0, "paper") for index in (0, FALLS_AT_0_24_S, 2)]
     batched = collect_steady_state.run_episode_batch(jobs)
+    assert [collect_steady_state.is_fall(result) for result in batched] == [False, True, False]
     for job, result in zip(jobs, batched):
         single = collect_steady_state.run_episode(job)
         assert set(single) == set(result)
@@ -75,6 +104,34 @@ def test_collection_batches_equal_single_episodes():
             np.testing.assert_array_equal(result[key], single[key])
 
 
-def test_walk_check_batches_equal_single_episodes():
-    jobs = [(None, 100 + index, [0.2 * index, 0.5, -0.1], 2.5) for index in range(3)]
-    assert walk_check.run_episode_batch(jobs) == [walk_check.run_check_episode(job) for job in jobs]
+def test_collection_batches_equal_single_episodes():
+    jobs = [(None, 0, index, 1.0) for index in range(3)]
+    batched = collect_steady_state.run_episode_batch(jobs)
+    assert batched[0]["velocity"].shape == (100, 3)
+    for job, result in zip(jobs, batched):
+        single = collect_steady_state.run_episode(job)
+        assert set(single) == set(result)
+        for key in single:
+            np.testing.assert_array_equal(result[key], single[key])
+
+
+def test_walk_check_batches_equal_single_episodes_and_unbatchable_scenarios_run_alone():
+    jobs = [(None, 100 + index, [0.2 * index, 0.5, -0.1], 2.5) for index in range(3)] + [(GRAVITY, 7, [0, 0.5, 0], 2.1)]
+    batched = walk_check.run_episode_batch(jobs)
+    assert batched == [walk_check.run_check_episode(job) for job in jobs]
+    assert batched[0]["vx_mae"] > 0
+
+
+def test_a_batch_refuses_what_it_cannot_run_and_bad_commands():
+    with pytest.raises(ValueError, match="scheduled disturbances"):
+        BatchedSimulation([build_simulation(load_scenario(GRAVITY))])
+    with pytest.raises(ValueError, match="same scenario"):
+        BatchedSimulation([build_simulation(), build_simulation(load_scenario(overrides={"robot": {"foot_radius_m": 0.03}}))])
+    batch = BatchedSimulation([build_simulation(), build_simulation()])
+    batch.start([1, 2])
+    with pytest.raises(ValueError, match=r"\(2, 3\) finite numbers"):
+        batch.step(np.zeros(3))
+    with pytest.raises(ValueError, match="finite"):
+        batch.step(np.array([[0.0, np.nan, 0.0], [0.0, 0.5, 0.0]]))
+    with pytest.raises(ValueError, match="3 seeds for a batch of 2"):
+        batch.start([1, 2, 3])

@@ -22,6 +22,7 @@ chunking, the shards or the backend. `--grow` appends episodes to an existing un
 from __future__ import annotations
 
 import argparse
+import itertools
 import os
 import sys
 import time
@@ -30,7 +31,7 @@ from typing import NamedTuple
 import numpy as np
 from tqdm import tqdm
 
-from robot_sim.episodes import CommandDistribution
+from robot_sim.episodes import CommandDistribution, run_episodes
 from robot_sim.recording import SignalLog, ticks_per_sample
 from robot_sim.scenario import load_scenario
 from robot_sim.batch import SimulationCache
@@ -106,10 +107,40 @@ def run_episode(job: tuple, simulations: SimulationCache | None = None) -> dict:
     return {key: arrays[key] for key in ("time_s", *EPISODE_ARRAYS)}
 
 
-def run_episode_batch(jobs: list[tuple]) -> list[dict]:
-    """The episodes of one worker task, one result per job, on one reused simulation per scenario."""
+def run_episodes_one_by_one(jobs: list[tuple]) -> list[dict]:
+    """The episodes of one worker task, one result per job, one after another on a reused simulation (the oracle)."""
     simulations = SimulationCache()
     return [run_episode(job, simulations) for job in jobs]
+
+
+def run_episode_batch(jobs: list[tuple]) -> list[dict]:
+    """The episodes of one worker task, one result per job: consecutive jobs of one scenario and length
+    run together on a batch of robots (`robot_sim.batched_simulation`), with the results of `run_episode`."""
+    simulations, results = SimulationCache(), []
+    for group in _same_settings(jobs):
+        group = [EpisodeJob(*job) for job in group]
+        first = group[0]
+        drawn = [episode_seeds(job.seed, job.index, job.distribution) for job in group]
+        scenario = load_scenario(first.scenario)
+        every = ticks_per_sample(scenario.control_dt_s, SAMPLE_HZ)
+        records = run_episodes(scenario, [seed for _, seed in drawn], np.array([command for command, _ in drawn]),
+                               first.duration_s, every, simulations, truth=False)
+        results.extend(_episode_result(record) for record in records)
+    return results
+
+
+def _same_settings(jobs: list[tuple]) -> list[list[tuple]]:
+    """Runs of consecutive jobs with the same scenario and episode length (each run is one batch)."""
+    settings = lambda job: (EpisodeJob(*job).scenario, EpisodeJob(*job).duration_s)  # noqa: E731
+    return [list(group) for _, group in itertools.groupby(jobs, settings)]
+
+
+def _episode_result(record) -> dict:
+    """The result dict of `run_episode` from an episode record."""
+    if record.fall_reason is not None:
+        return {"fall_reason": str(record.fall_reason), "fall_time_s": round(float(record.fall_time_s), 3)}
+    return {"time_s": record.time_s, "command": record.command, "contact_phase": record.contact_phase,
+            "velocity": record.estimated}
 
 
 def stack_results(results: list[dict], first_index: int, seed: int, distribution: str) -> tuple[dict, dict]:
@@ -144,10 +175,12 @@ class _Progress:
 def collect(episodes: int, seed: int, first_index: int = 0, scenario: str | None = None,
             workers: int | None = None, duration_s: float = EPISODE_S, quiet: bool = False,
             ray_address: str | None = None, chunk_size: int | None = None,
-            distribution: str = DEFAULT_DISTRIBUTION, on_result=None) -> dict:
+            distribution: str = DEFAULT_DISTRIBUTION, on_result=None, batched: bool = True) -> dict:
     """Run episodes [first_index, first_index + episodes); return stacked arrays of the kept ones.
 
     ``on_result(index, result)`` is also called as each episode finishes (index counts from 0 here).
+    Each worker task runs its episodes as one batch of robots, or with ``batched=False`` one by one
+    (the single-robot path; the arrays are identical).
     """
     command_distribution(distribution)
     jobs = [EpisodeJob(scenario, seed, i, duration_s, distribution)
@@ -162,7 +195,8 @@ def collect(episodes: int, seed: int, first_index: int = 0, scenario: str | None
             if on_result is not None:
                 on_result(index, result)
 
-        results = parallel.run_jobs(run_episode_batch, jobs, workers, ray_address, chunk_size, report)
+        run_batch = run_episode_batch if batched else run_episodes_one_by_one
+        results = parallel.run_jobs(run_batch, jobs, workers, ray_address, chunk_size, report)
     stack, record = stack_results(results, first_index, seed, distribution)
     return {"arrays": stack, "falls": record["fall_episodes"], "fall_record": record,
             "wall_s": time.perf_counter() - start, "workers": workers or os.cpu_count() or 1, "ray": ray_address}

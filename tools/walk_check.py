@@ -11,6 +11,7 @@ with `--ray ADDRESS` (`--ray local` starts one here); the summary is the same ei
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import sys
 import time
@@ -18,7 +19,7 @@ import time
 import numpy as np
 
 from robot_sim.batch import SimulationCache
-from robot_sim.episodes import CommandDistribution, run_episode
+from robot_sim.episodes import CommandDistribution, EpisodeRecord, run_episode, run_episodes
 from robot_sim.scenario import load_scenario
 from tools import parallel
 
@@ -31,6 +32,11 @@ def run_check_episode(job: tuple[str | None, int, list[float], float],
     """One episode (on a simulation of ``simulations`` when given); returns its summary."""
     scenario_path, seed, command, duration = job
     record = run_episode(load_scenario(scenario_path), seed, np.array(command), duration, RECORD_EVERY, simulations)
+    return _summary(seed, command, record)
+
+
+def _summary(seed: int, command: list[float], record: EpisodeRecord) -> dict:
+    """An episode's summary: its fall, or the mean absolute tracking error after the settling time."""
     summary = {"seed": seed, "command": command, "fall": record.fall_reason}
     if record.fall_reason is None:
         keep = record.time_s >= SETTLE_S
@@ -39,10 +45,22 @@ def run_check_episode(job: tuple[str | None, int, list[float], float],
     return summary
 
 
-def run_episode_batch(jobs: list[tuple[str | None, int, list[float], float]]) -> list[dict]:
-    """The episodes of one worker task, one summary per job, on one reused simulation per scenario."""
+def run_episodes_one_by_one(jobs: list[tuple[str | None, int, list[float], float]]) -> list[dict]:
+    """The episodes of one worker task, one summary per job, one after another on a reused simulation (the oracle)."""
     simulations = SimulationCache()
     return [run_check_episode(job, simulations) for job in jobs]
+
+
+def run_episode_batch(jobs: list[tuple[str | None, int, list[float], float]]) -> list[dict]:
+    """The episodes of one worker task, one summary per job: consecutive jobs of one scenario and length run
+    together on a batch of robots (`robot_sim.batched_simulation`), with the summaries of `run_check_episode`."""
+    simulations, summaries = SimulationCache(), []
+    for (scenario_path, duration), group in itertools.groupby(jobs, lambda job: (job[0], job[3])):
+        group = list(group)
+        records = run_episodes(load_scenario(scenario_path), [job[1] for job in group],
+                               np.array([job[2] for job in group]), duration, RECORD_EVERY, simulations)
+        summaries.extend(_summary(job[1], job[2], record) for job, record in zip(group, records))
+    return summaries
 
 
 def _print_episode(index: int, result: dict) -> None:
@@ -54,13 +72,13 @@ def _print_episode(index: int, result: dict) -> None:
 
 def run(episodes: int, seed: int, duration_s: float = 10.0, scenario: str | None = None,
         workers: int | None = None, quiet: bool = False, ray_address: str | None = None,
-        chunk_size: int | None = None) -> dict:
-    """Run the check and return the summary dictionary."""
+        chunk_size: int | None = None, batched: bool = True) -> dict:
+    """Run the check and return the summary dictionary (``batched=False``: each worker task one episode at a time)."""
     rng = np.random.default_rng(seed)
     distribution = CommandDistribution()
     jobs = [(scenario, seed * 100_000 + i, distribution.sample(rng).tolist(), duration_s) for i in range(episodes)]
     start = time.perf_counter()
-    results = parallel.run_jobs(run_episode_batch, jobs, workers, ray_address, chunk_size,
+    results = parallel.run_jobs(run_episode_batch if batched else run_episodes_one_by_one, jobs, workers, ray_address, chunk_size,
                                 on_result=None if quiet else _print_episode)
     walked = [r for r in results if r["fall"] is None]
     summary = {
