@@ -4,6 +4,8 @@ Building a simulation compiles its MJCF, tabulates the gait and sets the MPC up;
 runs a chunk of episodes builds each scenario once and re-seeds it (`Simulation.reset(seed)`),
 which gives exactly the trajectory of a new instance with that seed (tests/test_batch.py). For
 batched runs it also keeps one `BatchedSimulation` per scenario, grown to the largest batch asked for.
+`worker_cache()` is one such cache per process, so a worker process builds its simulations once
+for all the tasks it runs, not once per task.
 """
 
 from __future__ import annotations
@@ -44,3 +46,16 @@ class SimulationCache:
         self._batches.append((scenario, batch))
         self.built += size
         return batch
+
+
+_WORKER_CACHES: dict[str, SimulationCache] = {}  # per process: a worker's simulations, kept across its tasks
+
+
+def worker_cache(backend: str = "compiled") -> SimulationCache:
+    """This process's simulation cache for ``backend``: a worker reuses it from task to task.
+
+    Reuse changes no result: every episode re-seeds the simulation it runs on (tests/test_batch.py).
+    """
+    if backend not in _WORKER_CACHES:
+        _WORKER_CACHES[backend] = SimulationCache(backend)
+    return _WORKER_CACHES[backend]

@@ -18,10 +18,23 @@ JOBS = list(range(10))
 def test_chunks_are_consecutive_and_cover_every_job():
     chunks = parallel.make_chunks(JOBS, 4)
     assert [(chunk.first, chunk.jobs) for chunk in chunks] == [(0, [0, 1, 2, 3]), (4, [4, 5, 6, 7]), (8, [8, 9])]
-    assert parallel.default_chunk_size(12_000, 64) == parallel.MAX_CHUNK_SIZE
-    assert parallel.default_chunk_size(3, 2) == 1 and parallel.default_chunk_size(80, 2) == 10
     with pytest.raises(ValueError, match="chunk_size"):
         parallel.make_chunks(JOBS, 0)
+
+
+def _sizes(n_jobs: int, slots: int) -> list[int]:
+    chunks = parallel.balanced_chunks(list(range(n_jobs)), slots)
+    assert [job for chunk in chunks for job in chunk.jobs] == list(range(n_jobs))  # consecutive, every job once
+    assert [chunk.first for chunk in chunks] == [chunk.jobs[0] for chunk in chunks]
+    return [len(chunk.jobs) for chunk in chunks]
+
+
+def test_default_chunks_are_about_equal_and_a_whole_number_per_slot():
+    assert _sizes(50, 2) == [7, 7] + [6] * 6  # each of the 2 slots gets 25 jobs, not 28 and 22
+    assert _sizes(3, 2) == [1, 1, 1] and _sizes(80, 2) == [10] * 8
+    sizes = _sizes(12_000, 64)
+    assert max(sizes) == parallel.MAX_CHUNK_SIZE and len(sizes) % 64 == 0 and max(sizes) - min(sizes) <= 1
+    assert _sizes(1, 4) == [1]
 
 
 def test_process_pool_returns_results_in_job_order_and_runs_a_chunk_in_one_process():

@@ -34,7 +34,7 @@ from tqdm import tqdm
 from robot_sim.episodes import CommandDistribution, run_episodes
 from robot_sim.recording import SignalLog, ticks_per_sample
 from robot_sim.scenario import load_scenario
-from robot_sim.batch import SimulationCache
+from robot_sim.batch import SimulationCache, worker_cache
 from tools import parallel
 from tools.datasets import (chain_episodes, load_dataset, merge_shards, provenance, save_dataset, save_shard,
                             shard_chain, shard_directory)
@@ -116,7 +116,7 @@ def run_episodes_one_by_one(jobs: list[tuple]) -> list[dict]:
 def run_episode_batch(jobs: list[tuple]) -> list[dict]:
     """The episodes of one worker task, one result per job: consecutive jobs of one scenario and length
     run together on a batch of robots (`robot_sim.batched_simulation`), with the results of `run_episode`."""
-    simulations, results = SimulationCache(), []
+    simulations, results = worker_cache(), []
     for group in _same_settings(jobs):
         group = [EpisodeJob(*job) for job in group]
         first = group[0]

@@ -4,7 +4,8 @@
     results = run_jobs(run_episode_batch, jobs, ray_address="local")      # a Ray instance started here
     results = run_jobs(run_episode_batch, jobs, ray_address="HEAD:6379")  # an existing Ray cluster
 
-Jobs are grouped into chunks of consecutive jobs; each worker task calls the batch function once
+Jobs are grouped into chunks of consecutive jobs (by default a whole number of about equal chunks
+per worker slot, so no slot is left with the tail); each worker task calls the batch function once
 on a chunk (a list of jobs) and returns one result per job, so a worker process runs several
 episodes per task. Results come back in job order whichever backend ran them, and every worker
 process runs with one BLAS/OpenMP thread (Ray's default), so the same jobs give the same numbers
@@ -87,9 +88,16 @@ def _importable(function: BatchFunction) -> BatchFunction:
     return getattr(importlib.import_module(spec.name), function.__qualname__)
 
 
-def default_chunk_size(n_jobs: int, slots: int) -> int:
-    """Jobs per chunk: about CHUNKS_PER_WORKER chunks per worker slot, at most MAX_CHUNK_SIZE."""
-    return max(1, min(MAX_CHUNK_SIZE, math.ceil(n_jobs / (max(slots, 1) * CHUNKS_PER_WORKER))))
+def balanced_chunks(jobs: Sequence, slots: int) -> list[_Chunk]:
+    """Consecutive chunks of at most MAX_CHUNK_SIZE jobs, a whole number per worker slot where there are
+    enough jobs, their sizes differing by one at most, so every slot gets about the same work."""
+    count = max(1, min(len(jobs), max(math.ceil(len(jobs) / MAX_CHUNK_SIZE), max(slots, 1) * CHUNKS_PER_WORKER)))
+    if count >= slots > 1:
+        count = min(len(jobs), math.ceil(count / slots) * slots)
+    small, extra = divmod(len(jobs), count)
+    sizes = [small + (index < extra) for index in range(count)]
+    firsts = [sum(sizes[:index]) for index in range(count)]
+    return [_Chunk(first, list(jobs[first:first + size])) for first, size in zip(firsts, sizes)]
 
 
 def make_chunks(jobs: Sequence, chunk_size: int) -> list[_Chunk]:
@@ -217,7 +225,8 @@ def run_jobs(run_batch: BatchFunction, jobs: Sequence, workers: int | None = Non
     run_batch = _importable(run_batch)
     results: list = [None] * len(jobs)
     with ray_connection(ray_address, workers):
-        chunks = make_chunks(jobs, chunk_size or default_chunk_size(len(jobs), _slots(workers, ray_address)))
+        slots = _slots(workers, ray_address)
+        chunks = make_chunks(jobs, chunk_size) if chunk_size else balanced_chunks(jobs, slots)
         outcomes = (_pool_outcomes(run_batch, chunks, _slots(workers, None)) if ray_address is None
                     else _ray_outcomes(run_batch, chunks))
         bar = tqdm(total=len(jobs), desc=progress, unit="job", file=sys.stderr, disable=progress is None)
@@ -242,4 +251,4 @@ def add_arguments(parser: argparse.ArgumentParser, chunk_size: bool = True) -> N
                              "(needs pip install -e '.[cluster]')")
     if chunk_size:
         parser.add_argument("--chunk-size", type=int, default=None,
-                            help="jobs per worker task (default: about 4 tasks per worker, at most 16 jobs)")
+                            help="jobs per worker task (default: about 4 equal tasks per worker, at most 16 jobs)")

@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 
-from robot_sim.batch import SimulationCache
+from robot_sim.batch import SimulationCache, worker_cache
 from robot_sim.episodes import CommandDistribution, EpisodeRecord, run_episode, run_episodes
 from robot_sim.scenario import load_scenario
 from tools import parallel
@@ -54,7 +54,7 @@ def run_episodes_one_by_one(jobs: list[tuple[str | None, int, list[float], float
 def run_episode_batch(jobs: list[tuple[str | None, int, list[float], float]]) -> list[dict]:
     """The episodes of one worker task, one summary per job: consecutive jobs of one scenario and length run
     together on a batch of robots (`robot_sim.batched_simulation`), with the summaries of `run_check_episode`."""
-    simulations, summaries = SimulationCache(), []
+    simulations, summaries = worker_cache(), []
     for (scenario_path, duration), group in itertools.groupby(jobs, lambda job: (job[0], job[3])):
         group = list(group)
         records = run_episodes(load_scenario(scenario_path), [job[1] for job in group],
