@@ -92,3 +92,18 @@ def motor_step(active, torque, qvel, ctrl, starts, motor, torque_per_volt, volta
         qd = qvel[i][starts[QVEL_START]:starts[QVEL_START] + JOINTS]
         motor_torque(torque[i], qd, motor[MOTOR_GEAR], motor[MOTOR_BACK_EMF], torque_per_volt, voltage,
                      motor[MOTOR_LIMIT], ctrl[i][starts[CTRL_START]:starts[CTRL_START] + JOINTS])
+
+
+@njit(cache=True)
+def replay_stand_up(sensordata_log, q_log, qd_log, uniform, imu_adr, bounds, geometry, hips, phase, half_yaw, X,
+                    prior_input, kf_params, imu, legs, contact, estimate):
+    """The estimator ticks of a recorded stand-up (sensor buffer, joint angles and speeds per tick) with one
+    robot's uniform draws (T, 9); False when a reading was not finite."""
+    noise = np.empty(9)
+    for tick in range(q_log.shape[0]):
+        for k in range(9):
+            noise[k] = -1.0 + 2.0 * uniform[tick, k]
+        if not estimator_tick(sensordata_log[tick], imu_adr, noise, bounds, q_log[tick], qd_log[tick], geometry,
+                              hips, half_yaw, X, prior_input, kf_params, phase, imu, legs, contact, estimate):
+            return False
+    return True

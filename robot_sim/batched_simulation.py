@@ -4,8 +4,9 @@
     batch.start(seeds)                       # each robot reset with its seed and stood up
     batch.step(commands)                     # (N, 3) [wz, vx, vy]: one control tick of every robot that stands
 
-Every robot keeps its own `Simulation` (MuJoCo model and data, random stream, MPC): stand-up, the
-MPC solves, the physics steps and the fall check run per robot through that simulation's own code.
+Every robot keeps its own `Simulation` (MuJoCo model and data, random stream, MPC): the MPC solves,
+the physics steps and the fall check run per robot through that simulation's own code; the
+stand-up is simulated once and replayed (`start`).
 What a batch shares is the per-tick controller work between them: the estimator tick, the command
 filter and attitude integral, the leg side and the motor model run as one compiled loop over the
 robots (`batched_kernels.py`) on stacked arrays, calling the single-robot kernels per robot, so a
@@ -19,17 +20,41 @@ nor is the e-stop: run them on `Simulation` (the tools choose that path for them
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numba.typed import List
 
-from robot_sim.batched_kernels import estimate_and_filter, legs_and_first_motor_step, motor_step
+from robot_sim.batched_kernels import estimate_and_filter, legs_and_first_motor_step, motor_step, replay_stand_up
 from robot_sim.constants import NUM_LEGS
 from robot_sim.estimator_kernel import (ESTIMATE_SIZE, EST_OMEGA_WORLD, EST_VELOCITY_BODY, LEG_COLUMNS,
                                         estimate_from_vector)
 from robot_sim.scenario import ScenarioConfig
-from robot_sim.simulation import Simulation
+from robot_sim.simulation import STAND_UP_CONTACT_PHASE, Simulation
 
-MOTOR_ROWS = 3  # gear, back-EMF per speed, output limit (batched_kernels.MOTOR_*)
+_STAND_UP_PHASES = np.full(NUM_LEGS, STAND_UP_CONTACT_PHASE)
+
+
+@dataclass(frozen=True)
+class StandUpRecord:
+    """What a stand-up's estimator ticks read (per tick) and the physics state it ends in."""
+
+    sensordata: np.ndarray  # (T, sensors) MuJoCo's sensor buffer at the start of each tick (before noise)
+    q: np.ndarray  # (T, 12) joint angles
+    qd: np.ndarray  # (T, 12) joint speeds
+    physics: object  # MjData snapshot after the last tick (Plant.snapshot)
+
+
+def _record_stand_up(simulation: Simulation, seed: int) -> StandUpRecord:
+    """Stand ``simulation`` up with ``seed`` (as its reset does) and record what its estimator read."""
+    simulation.begin_episode(seed)
+    plant, rows = simulation.plant, []
+    while not simulation.stand_up.done:
+        q, qd = plant.encoders()
+        rows.append((plant.sensordata_view.copy(), q.copy(), qd.copy()))
+        simulation.stand_up_tick()
+    sensordata, q, qd = (np.array(column) for column in zip(*rows))
+    return StandUpRecord(sensordata, q, qd, plant.snapshot())
 
 
 def batch_refusal(scenario: ScenarioConfig, backend: str = "compiled") -> str | None:
@@ -75,6 +100,7 @@ class BatchedSimulation:
         self._copy_constants(first)
         self.active = np.zeros(n, dtype=bool)
         self.tick = 0
+        self._stand_up: StandUpRecord | None = None
 
     # ---- construction ----------------------------------------------------------------------
     def _stack_arrays(self, n: int) -> None:
@@ -124,32 +150,53 @@ class BatchedSimulation:
 
     # ---- episodes --------------------------------------------------------------------------
     def start(self, seeds: list[int]) -> None:
-        """Reset robot i with seeds[i] and stand it up (on its own simulation); all then trot from tick 0.
+        """Reset robot i with seeds[i] and stand it up; all then trot from tick 0.
 
-        With fewer seeds than robots, the remaining robots sit out (inactive) this run.
+        The stand-up's physics does not depend on the seed (it reads only the noiseless encoders),
+        so it is simulated once per batch and replayed: each robot gets the physics state it ends
+        in and runs its own estimator ticks, with its own noise draws, on the recorded sensor
+        readings, which is what its own stand-up would compute. With fewer seeds than robots, the
+        remaining robots sit out (inactive) this run.
         """
         if len(seeds) > self.size:
             raise ValueError(f"{len(seeds)} seeds for a batch of {self.size} robots; build a larger batch")
+        if self._stand_up is None:
+            self._stand_up = self._record_stand_up()
         self.active[:] = False
         for i, seed in enumerate(seeds):
-            simulation = self.simulations[i]
-            simulation.reset(int(seed))
-            self._load(i, simulation)
+            self._stand(i, int(seed))
             self.active[i] = True
-        self._rngs = [simulation.rng for simulation in self.simulations]  # reset() made new generators
+        self._rngs = [simulation.rng for simulation in self.simulations]  # begin_episode made new generators
         self.tick = 0
         self._gait.reset()
         self._was_stance = np.ones(NUM_LEGS, dtype=bool)
         self._turn_rate[:] = np.nan
 
-    def _load(self, i: int, simulation: Simulation) -> None:
-        """Copy robot i's state after its stand-up into row i of the stacked arrays."""
-        X, prior_input = simulation.estimator.kf.compiled_arrays()
-        self.X[i], self.prior_input[i] = X, prior_input
+    def _record_stand_up(self) -> StandUpRecord:
+        """The stand-up of the first robot, recorded; RuntimeError if a second seed would stand it up differently."""
+        first = self.simulations[0]
+        record, check = (_record_stand_up(first, seed) for seed in (first.seed, first.seed + 1))
+        same = all(np.array_equal(a, b) for a, b in ((record.sensordata, check.sensordata), (record.q, check.q),
+                                                        (record.qd, check.qd)))
+        if not same:
+            raise RuntimeError("the stand-up's physics depends on the seed, so one recorded stand-up cannot serve "
+                               "every robot of a batch; run these episodes with Simulation.reset")
+        return record
+
+    def _stand(self, i: int, seed: int) -> None:
+        """Robot i re-seeded, in the recorded stand-up's end state, its estimator run over the stand-up."""
+        simulation, record = self.simulations[i], self._stand_up
+        simulation.begin_episode(seed)
+        simulation.plant.restore(record.physics)
+        self.X[i], self.prior_input[i] = simulation.estimator.kf.compiled_arrays()
         self.half_yaw[i] = simulation.compiled._half_yaw
-        compiled = simulation.compiled
-        self.imu[i], self.legs[i], self.contact[i], self.estimate[i] = (compiled.imu, compiled.legs, compiled.contact,
-                                                                       compiled._estimate)
+        uniform = simulation.rng.random((record.q.shape[0], 9))  # the draws of the stand-up's IMU noise
+        if not replay_stand_up(record.sensordata, record.q, record.qd, uniform, self._imu_adr, self._bounds,
+                               self._geometry, self._hips, _STAND_UP_PHASES, self.half_yaw[i], self.X[i],
+                               self.prior_input[i], self._kf_params, self.imu[i], self.legs[i], self.contact[i],
+                               self.estimate[i]):
+            raise ValueError("a recorded stand-up reading is not finite; the batch cannot start")
+        simulation.start_locomotion(estimate_from_vector(self.estimate[i]))
         locomotion = simulation.locomotion
         self.v_des[i], self.position_des[i] = locomotion.v_des, locomotion.position_des
         self.attitude_integral[i], self.forces_world[i] = locomotion.attitude_integral, locomotion.forces_world

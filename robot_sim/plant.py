@@ -9,6 +9,7 @@ take `model` and `data` from here.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 
@@ -149,6 +150,14 @@ class Plant:
         mujoco.mj_step(self.model, self.data)
         if self._impulse_steps_left:
             self._count_down_impulse()
+
+    def snapshot(self) -> mujoco.MjData:
+        """A copy of the whole physics state (MjData), for `restore`."""
+        return copy.copy(self.data)
+
+    def restore(self, snapshot: mujoco.MjData) -> None:
+        """Set the physics state to a `snapshot` of this model, in place (the cached views stay valid)."""
+        mujoco.mj_copyData(self.data, self.model, snapshot)
 
     def step_with_ctrl_set(self) -> None:
         """One physics step with ctrl as it stands (the batched path writes each robot's motor torques itself)."""

@@ -113,6 +113,13 @@ class Simulation:
         With ``seed`` the simulation is re-seeded, so one instance runs episode after episode exactly
         as new instances built with those seeds would (tests/test_batch.py).
         """
+        self.begin_episode(seed)
+        while not self.stand_up.done:
+            self.stand_up_tick()
+        return self.start_locomotion(self.state.estimate)
+
+    def begin_episode(self, seed: int | None = None) -> None:
+        """The first part of `reset`: re-seed, robot folded at rest, estimator and schedules restarted."""
         if seed is not None:
             self.seed = seed
         self.rng = np.random.default_rng(self.seed)
@@ -126,10 +133,14 @@ class Simulation:
         self.locomotion_start_s = None
         self.fall = None
         self.estopped = False
+
+    def stand_up_tick(self) -> RobotState:
+        """One control tick of the stand-up (`reset` runs them until the stand-up is done)."""
+        return self._tick(_NO_DELTA, _NO_DELTA, standing_up=True)
+
+    def start_locomotion(self, estimate: StateEstimate) -> RobotState:
+        """The last part of `reset`: trotting starts from ``estimate``; returns the state at locomotion time 0."""
         zero = np.zeros(3)
-        while not self.stand_up.done:
-            self._tick(zero, zero, standing_up=True)
-        estimate = self.state.estimate
         self.locomotion.reset(estimate.position, float(estimate.rpy[2]))
         self.locomotion_start_s = self.plant.time
         self.state = self._publish(estimate, zero, zero, RobotStatus.OK)

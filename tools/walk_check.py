@@ -5,7 +5,9 @@
 prints one line per episode and, last, a JSON summary with `episodes`, `falls`, `vx_mae`, `vy_mae`,
 `wz_mae`: mean absolute error of the true velocity against the command from 2 s to 10 s, averaged
 over the episodes that did not fall. Episodes run in chunks in worker processes, or on a Ray cluster
-with `--ray ADDRESS` (`--ray local` starts one here); the summary is the same either way.
+with `--ray ADDRESS` (`--ray local` starts one here); the summary is the same either way. Each
+chunk runs as one batch of robots (`robot_sim.batched_simulation`); `--one-by-one` runs the
+single-robot path instead, with the same summary.
 """
 
 from __future__ import annotations
@@ -70,15 +72,24 @@ def _print_episode(index: int, result: dict) -> None:
     print(f"episode {index + 1:4d} cmd wz={wz:+.2f} vx={vx:+.2f} vy={vy:+.2f}: {status}", flush=True)
 
 
+def episode_summaries(episodes: int, seed: int, duration_s: float = 10.0, scenario: str | None = None,
+                      workers: int | None = None, ray_address: str | None = None, chunk_size: int | None = None,
+                      batched: bool = True, on_result=None) -> list[dict]:
+    """The per-episode summaries of the check, in episode order (commands drawn from ``seed``)."""
+    rng = np.random.default_rng(seed)
+    distribution = CommandDistribution()
+    jobs = [(scenario, seed * 100_000 + i, distribution.sample(rng).tolist(), duration_s) for i in range(episodes)]
+    return parallel.run_jobs(run_episode_batch if batched else run_episodes_one_by_one, jobs, workers, ray_address,
+                             chunk_size, on_result=on_result)
+
+
 def run(episodes: int, seed: int, duration_s: float = 10.0, scenario: str | None = None,
         workers: int | None = None, quiet: bool = False, ray_address: str | None = None,
         chunk_size: int | None = None, batched: bool = True) -> dict:
     """Run the check and return the summary dictionary (``batched=False``: each worker task one episode at a time)."""
-    rng = np.random.default_rng(seed)
     distribution = CommandDistribution()
-    jobs = [(scenario, seed * 100_000 + i, distribution.sample(rng).tolist(), duration_s) for i in range(episodes)]
     start = time.perf_counter()
-    results = parallel.run_jobs(run_episode_batch if batched else run_episodes_one_by_one, jobs, workers, ray_address, chunk_size,
+    results = episode_summaries(episodes, seed, duration_s, scenario, workers, ray_address, chunk_size, batched,
                                 on_result=None if quiet else _print_episode)
     walked = [r for r in results if r["fall"] is None]
     summary = {
@@ -105,9 +116,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenario", default=None, help="scenario YAML (default: base configs)")
     parallel.add_arguments(parser)
     parser.add_argument("--quiet", action="store_true", help="only the JSON summary")
+    parser.add_argument("--one-by-one", action="store_true",
+                        help="each worker task runs its episodes one at a time (the single-robot path), not as a batch")
     args = parser.parse_args(argv)
     summary = run(episodes=args.episodes, seed=args.seed, duration_s=args.duration, scenario=args.scenario,
-                  workers=args.workers, quiet=args.quiet, ray_address=args.ray, chunk_size=args.chunk_size)
+                  workers=args.workers, quiet=args.quiet, ray_address=args.ray, chunk_size=args.chunk_size,
+                  batched=not args.one_by_one)
     print(json.dumps(summary))
     return 0
 
