@@ -30,7 +30,7 @@ from robot_sim.constants import NUM_LEGS
 from robot_sim.estimator_kernel import (ESTIMATE_SIZE, EST_OMEGA_WORLD, EST_VELOCITY_BODY, LEG_COLUMNS,
                                         estimate_from_vector)
 from robot_sim.scenario import ScenarioConfig
-from robot_sim.simulation import STAND_UP_CONTACT_PHASE, Simulation
+from robot_sim.simulation import STAND_UP_CONTACT_PHASE, RobotState, RobotStatus, Simulation
 
 _STAND_UP_PHASES = np.full(NUM_LEGS, STAND_UP_CONTACT_PHASE)
 
@@ -110,7 +110,7 @@ class BatchedSimulation:
         self.imu, self.legs = np.zeros((n, 10)), np.zeros((n, NUM_LEGS, LEG_COLUMNS))
         self.contact, self.estimate = np.zeros((n, NUM_LEGS, 6)), np.zeros((n, ESTIMATE_SIZE))
         self.R = np.zeros((n, 3, 3))
-        self.command = np.zeros((n, 3))
+        self.command, self.operator = np.zeros((n, 3)), np.zeros((n, 3))  # total and operator commands
         self.v_des, self.position_des, self.attitude_integral = np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2))
         self._v_des_column = np.zeros((n, 3, 1))  # [vx_des, vy_des, 0] per robot, for one stacked matmul
         self.v_des_world = np.zeros((n, 3))
@@ -212,6 +212,14 @@ class BatchedSimulation:
         """(4,) the paper's contact phase of this tick (the gait clock is shared; read-only)."""
         return self._gait.contact_phase()
 
+    def state(self, i: int) -> RobotState:
+        """What robot i published in the last tick (as `Simulation.step` returns it)."""
+        simulation = self.simulations[i]
+        time_s, contact_phase, stance_progress = self._published
+        status = RobotStatus.OK if simulation.fall is None else RobotStatus.FALLEN
+        return RobotState(time_s, estimate_from_vector(self.estimate[i]), contact_phase, stance_progress,
+                          self.operator[i].copy(), self.command[i].copy(), status, simulation.fall)
+
     def velocity(self) -> np.ndarray:
         """(N, 3) estimated [wz world, vx body, vy body] of every robot (rows of fallen robots are stale)."""
         e = self.estimate
@@ -232,11 +240,13 @@ class BatchedSimulation:
             raise ValueError(f"command and delta_u must give ({self.size}, 3) finite numbers [wz rad/s, vx m/s, "
                              f"vy m/s], one row per robot; got shapes {command.shape} and {delta.shape}")
         self.command[:] = total
+        self.operator[:] = command
         active = self.active
         indices = np.flatnonzero(active).tolist()
+        gait = self._gait
+        self._published = (self.time_s, gait.contact_phase(), gait.stance_progress())  # as the tick publishes them
         for i in indices:
             self._rngs[i].random(out=self.uniform[i])
-        gait = self._gait
         estimate_and_filter(active, self._sensordata, self._qpos, self._qvel, self._starts, self._imu_adr,
                             self.uniform, self._bounds, self._geometry, self._hips, self.half_yaw, self.X,
                             self.prior_input, self._kf_params, gait.stance_progress(), self.imu, self.legs,

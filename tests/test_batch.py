@@ -10,7 +10,7 @@ from robot_sim.batch import SimulationCache
 from robot_sim.batched_simulation import BatchedSimulation
 from robot_sim.scenario import load_scenario
 from robot_sim.simulation import build_simulation
-from tools import collect_steady_state, walk_check
+from tools import collect_steady_state, fit_dmdc, walk_check
 
 ONE_SECOND_TICKS = 500
 GRAVITY = "config/scenarios/gravity_fig4.yaml"  # changes the model's gravity during the run
@@ -135,3 +135,15 @@ def test_a_batch_refuses_what_it_cannot_run_and_bad_commands():
         batch.step(np.array([[0.0, np.nan, 0.0], [0.0, 0.5, 0.0]]))
     with pytest.raises(ValueError, match="3 seeds for a batch of 2"):
         batch.start([1, 2, 3])
+
+
+def test_dmdc_kick_runs_batched_equal_the_runs_one_by_one():
+    jobs = [(index, command, "adapter/models/mlp_h10.npz", 0, 2.6) for index, command in
+            enumerate(fit_dmdc.BASE_COMMANDS[5:8], start=5)]  # 2.6 s: one kick, at 2 s
+    batched = fit_dmdc.run_interval_batch(jobs)
+    assert [result["index"] for result in batched] == [5, 6, 7] and batched[0]["error"].shape == (130, 3)
+    for job, result in zip(jobs, batched):
+        single = fit_dmdc.run_interval(job)
+        assert set(single) == set(result)
+        for key in single:
+            np.testing.assert_array_equal(result[key], single[key])

@@ -19,6 +19,7 @@ from adapter.answering import HistoryBuffer
 from adapter.policy import Observation, OperatorSwitches, Policy, PolicyOutput
 from robot_sim.command_mux import CommandMux, CommandMuxConfig, CommandTape
 from robot_sim.recording import true_velocity_components
+from robot_sim.batched_simulation import BatchedSimulation
 from robot_sim.safety import SafeMux, SafetyChecker
 from robot_sim.simulation import RobotStatus, Simulation
 
@@ -74,6 +75,50 @@ def constant_command(command, switches: OperatorSwitches = OperatorSwitches()) -
     return ConstantCommand(np.asarray(command, dtype=float), switches)
 
 
+class ClosedLoop:
+    """The adapter side of one robot in an in-process run: mux and safety checker, history, policy, record."""
+
+    def __init__(self, sim: Simulation, policy: Policy, schedule: CommandSchedule,
+                 extra_delta: Callable[[float], np.ndarray] | None = None, mux_config: CommandMuxConfig | None = None):
+        self.mux = SafeMux(CommandMux(mux_config), SafetyChecker(sim.scenario.safety))
+        self.history = HistoryBuffer(HISTORY_STATES)
+        self.policy, self.schedule, self.extra_delta = policy, schedule, extra_delta
+        policy.reset()
+        self.record, self.tape_number = RunRecord(), 0
+
+    def command(self, t: float, estimate) -> tuple[np.ndarray, np.ndarray]:
+        """The operator command and the delta (tape, plus the scripted perturbation) for the tick at time t."""
+        command, self.switches = self.schedule(t)
+        delta = self.mux.command(command, int(round(t * MICROSECONDS)), estimate).delta_u
+        if self.extra_delta is not None:
+            delta = delta + self.extra_delta(t)
+        self.operator = command
+        return command, delta
+
+    def observe(self, tick: int, state, sim: Simulation) -> bool:
+        """Take the state the tick published (the policy acts every adapter period); True when the robot fell."""
+        est = state.estimate
+        velocity = np.array([est.omega_world[2], est.velocity_body[0], est.velocity_body[1]])
+        utime = int(round(state.time_s * MICROSECONDS))
+        self.history.append(_Sample(utime, state.command_operator, state.command_total, state.contact_phase, velocity))
+        if sim.fallen:
+            return True
+        if tick % ADAPTER_PERIOD_TICKS:
+            return False
+        observation = Observation(state.time_s, tick, state.command_operator, state.command_total,
+                                  state.contact_phase, velocity, est.rpy, self.switches,
+                                  state.status == RobotStatus.OK and not self.mux.fallback, self.history.history())
+        output: PolicyOutput = self.policy.act(observation)
+        self.tape_number += 1
+        self.mux.offer(CommandTape(self.tape_number, tick, utime, ADAPTER_PERIOD_S, output.tape, int(output.source)),
+                       int(round(sim.time_s * MICROSECONDS)))
+        s = output.status
+        self.record.rows.append((state.time_s, *self.operator, *(state.command_total - state.command_operator),
+                                 *velocity, *true_velocity_components(sim), *s.velocity_steady_state, *s.error,
+                                 int(s.mode), s.mlp_gain_norm, s.dmdc_gain_norm, s.solve_time_ms))
+        return False
+
+
 def run_closed_loop(sim: Simulation, policy: Policy, schedule: CommandSchedule, duration_s: float,
                     extra_delta: Callable[[float], np.ndarray] | None = None,
                     mux_config: CommandMuxConfig | None = None) -> tuple[RunRecord, bool]:
@@ -83,33 +128,32 @@ def run_closed_loop(sim: Simulation, policy: Policy, schedule: CommandSchedule, 
     stands for the operator's command, so it is added after the safety checker, which trusts the operator.
     In safety fallback the policy sees the robot as not OK, as the adapter process does.
     """
-    mux, history = SafeMux(CommandMux(mux_config), SafetyChecker(sim.scenario.safety)), HistoryBuffer(HISTORY_STATES)
-    policy.reset()
-    record, tape_number = RunRecord(), 0
+    loop = ClosedLoop(sim, policy, schedule, extra_delta, mux_config)
     for tick in range(int(round(duration_s / sim.control_dt))):
-        t = sim.time_s
-        command, switches = schedule(t)
-        delta = mux.command(command, int(round(t * MICROSECONDS)), sim.state.estimate).delta_u
-        if extra_delta is not None:
-            delta = delta + extra_delta(t)
+        command, delta = loop.command(sim.time_s, sim.state.estimate)
         state = sim.step(command, delta)
-        est = state.estimate
-        velocity = np.array([est.omega_world[2], est.velocity_body[0], est.velocity_body[1]])
-        utime = int(round(state.time_s * MICROSECONDS))
-        history.append(_Sample(utime, state.command_operator, state.command_total, state.contact_phase, velocity))
-        if sim.fallen:
-            return record, True
-        if tick % ADAPTER_PERIOD_TICKS:
-            continue
-        observation = Observation(state.time_s, tick, state.command_operator, state.command_total,
-                                  state.contact_phase, velocity, est.rpy, switches,
-                                  state.status == RobotStatus.OK and not mux.fallback, history.history())
-        output: PolicyOutput = policy.act(observation)
-        tape_number += 1
-        mux.offer(CommandTape(tape_number, tick, utime, ADAPTER_PERIOD_S, output.tape, int(output.source)),
-                  int(round(sim.time_s * MICROSECONDS)))
-        s = output.status
-        record.rows.append((state.time_s, *command, *(state.command_total - state.command_operator), *velocity,
-                            *true_velocity_components(sim), *s.velocity_steady_state, *s.error, int(s.mode),
-                            s.mlp_gain_norm, s.dmdc_gain_norm, s.solve_time_ms))
-    return record, False
+        if loop.observe(tick, state, sim):
+            return loop.record, True
+    return loop.record, False
+
+
+def run_closed_loops_batched(batch: BatchedSimulation, loops: list[ClosedLoop],
+                             duration_s: float) -> list[tuple[RunRecord, bool]]:
+    """`run_closed_loop` for robot i of a started batch with loops[i], all stepped together; the same records."""
+    count = len(loops)
+    states = [batch.simulations[i].state for i in range(count)]
+    fell, running = [False] * count, list(range(count))
+    commands, deltas = np.zeros((batch.size, 3)), np.zeros((batch.size, 3))
+    for tick in range(int(round(duration_s / batch.control_dt))):
+        t = batch.time_s
+        for i in running:
+            commands[i], deltas[i] = loops[i].command(t, states[i].estimate)
+        batch.step(commands, deltas)
+        for i in list(running):
+            states[i] = batch.state(i)
+            if loops[i].observe(tick, states[i], batch.simulations[i]):
+                fell[i] = True
+                running.remove(i)
+        if not running:
+            break
+    return [(loop.record, fallen) for loop, fallen in zip(loops, fell)]

@@ -14,9 +14,10 @@ record keeps each fall's episode, reason and time, and the commands of every att
 The run writes a shard file every few hundred episodes under `<folder>/shards/<file stem>/` and
 merges them into `--out` at the end; run the same command again after an interruption and it
 continues from the shards already written. Episodes run in chunks in worker processes on every
-core, or on a Ray cluster with `--ray ADDRESS` (`--ray local` starts one here); episode i's
-command and seed come from (seed, i), so the data do not depend on the number of workers, the
-chunking, the shards or the backend. `--grow` appends episodes to an existing unsharded file.
+core, or on a Ray cluster with `--ray ADDRESS` (`--ray local` starts one here); each chunk runs
+as one batch of robots (`robot_sim.batched_simulation`). Episode i's command and seed come from
+(seed, i), so the data do not depend on the number of workers, the chunking, the batching, the
+shards or the backend. `--grow` appends episodes to an existing unsharded file.
 """
 
 from __future__ import annotations

@@ -9,12 +9,14 @@ du_t = lambda^(steps since the kick) a, a and lambda uniform, lambda < 1. The ki
 over the 20 ms adapter period. The trained MLP gives e = v_ss - v at 50 Hz; z stacks N_e = 10
 errors; A and B minimise |z_{t+1} - A z_t - B du_t| (eq. 2) over all intervals without crossing
 their boundaries. The base commands run in worker processes, or on a Ray cluster with `--ray ADDRESS`
-(`--ray local` starts one here), each seeded from (seed, index), so the fit is the same either way.
+(`--ray local` starts one here), each seeded from (seed, index), so the fit is the same either way;
+the intervals of one worker task run together as one batch of robots (`robot_sim.batched_simulation`).
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import pathlib
 import sys
@@ -25,10 +27,10 @@ from adapter.delay_embedding import embed_segments, snapshot_matrices
 from adapter.dmdc import fit_dmdc, multi_step_errors, one_step_residuals, save_dmdc
 from adapter.framework_policy import FrameworkConfig, FrameworkPolicy
 from robot_sim.scenario import load_scenario
-from robot_sim.batch import SimulationCache
+from robot_sim.batch import SimulationCache, worker_cache
 from tools import parallel
 from common.timing import ADAPTER_PERIOD_S
-from tools.closed_loop import constant_command, run_closed_loop
+from tools.closed_loop import ClosedLoop, constant_command, run_closed_loop, run_closed_loops_batched
 
 BASE_COMMANDS = (  # [wz rad/s, vx m/s, vy m/s], covering the training distribution's bulk
     (0.0, 0.0, 0.0), (0.0, 0.5, 0.0), (0.0, 1.0, 0.0), (0.0, -0.4, 0.0),
@@ -61,32 +63,60 @@ class KickSchedule:
         return self.amplitudes[index] * self.decays[index] ** steps
 
 
-def run_interval(job: tuple[int, tuple, str, int, float], simulations: SimulationCache | None = None) -> dict:
-    """One base command's interval: the 50 Hz errors and perturbations."""
-    index, command, mlp_path, seed, interval_s = job
+def _interval_parts(job: tuple[int, tuple, str, int, float]) -> tuple[int, FrameworkPolicy, KickSchedule]:
+    """The simulation seed, the policy (MLP only) and the kick schedule of one base command's interval."""
+    index, _command, mlp_path, seed, interval_s = job
     sequence = np.random.SeedSequence([seed, index])
-    sim, _ = (simulations or SimulationCache()).start(load_scenario(), int(sequence.generate_state(1)[0]))
     policy = FrameworkPolicy(FrameworkConfig(mlp_model=mlp_path, use_mpc=False))
     kicks = KickSchedule(np.random.default_rng(sequence), SETTLE_S, KICK_PERIOD_S, interval_s)
-    record, fell = run_closed_loop(sim, policy, constant_command(command), interval_s, extra_delta=kicks)
+    return int(sequence.generate_state(1)[0]), policy, kicks
+
+
+def _interval_result(index: int, record, fell: bool) -> dict:
+    """One interval's 50 Hz errors and perturbations from its closed-loop record."""
     arrays = record.arrays()
     return {"index": index, "fell": fell, "time_s": arrays["time_s"],
             "error": np.column_stack([arrays["e_wz"], arrays["e_vx"], arrays["e_vy"]]),
             "delta_u": np.column_stack([arrays["du_wz"], arrays["du_vx"], arrays["du_vy"]])}
 
 
-def run_interval_batch(jobs: list[tuple[int, tuple, str, int, float]]) -> list[dict]:
-    """The intervals of one worker task, one result per job, on one reused simulation."""
+def run_interval(job: tuple[int, tuple, str, int, float], simulations: SimulationCache | None = None) -> dict:
+    """One base command's interval: the 50 Hz errors and perturbations."""
+    index, command, _mlp_path, _seed, interval_s = job
+    sim_seed, policy, kicks = _interval_parts(job)
+    sim, _ = (simulations or SimulationCache()).start(load_scenario(), sim_seed)
+    record, fell = run_closed_loop(sim, policy, constant_command(command), interval_s, extra_delta=kicks)
+    return _interval_result(index, record, fell)
+
+
+def run_intervals_one_by_one(jobs: list[tuple[int, tuple, str, int, float]]) -> list[dict]:
+    """The intervals of one worker task, one result per job, one after another on one reused simulation (the oracle)."""
     simulations = SimulationCache()
     return [run_interval(job, simulations) for job in jobs]
 
 
+def run_interval_batch(jobs: list[tuple[int, tuple, str, int, float]]) -> list[dict]:
+    """The intervals of one worker task, one result per job: intervals of one length run together on a batch of
+    robots (`robot_sim.batched_simulation`), with the results of `run_interval`."""
+    results = []
+    for interval_s, group in itertools.groupby(jobs, lambda job: job[4]):
+        group = list(group)
+        parts = [_interval_parts(job) for job in group]
+        batch = worker_cache().batch(load_scenario(), len(group))
+        batch.start([sim_seed for sim_seed, _, _ in parts])
+        loops = [ClosedLoop(batch.simulations[i], policy, constant_command(job[1]), kicks)
+                 for i, (job, (_, policy, kicks)) in enumerate(zip(group, parts))]
+        runs = run_closed_loops_batched(batch, loops, interval_s)
+        results.extend(_interval_result(job[0], record, fell) for job, (record, fell) in zip(group, runs))
+    return results
+
+
 def collect(mlp_path: str, seed: int, interval_s: float = INTERVAL_S, workers: int | None = None,
-            ray_address: str | None = None, chunk_size: int | None = None) -> list[dict]:
-    """All eight intervals, in parallel, in base-command order."""
+            ray_address: str | None = None, chunk_size: int | None = None, batched: bool = True) -> list[dict]:
+    """All eight intervals, in parallel, in base-command order (each worker task one batch, or one by one)."""
     jobs = [(i, command, mlp_path, seed, interval_s) for i, command in enumerate(BASE_COMMANDS)]
-    segments = parallel.run_jobs(run_interval_batch, jobs, workers, ray_address, chunk_size,
-                                 progress="DMDc collection")
+    segments = parallel.run_jobs(run_interval_batch if batched else run_intervals_one_by_one, jobs, workers,
+                                 ray_address, chunk_size, progress="DMDc collection")
     fell = [s["index"] for s in segments if s["fell"]]
     if fell:
         raise SystemExit(f"the robot fell during DMDc intervals {fell}; lower KICK_AMPLITUDE")
