@@ -20,42 +20,16 @@ nor is the e-stop: run them on `Simulation` (the tools choose that path for them
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from numba.typed import List
 
-from robot_sim.batched_kernels import estimate_and_filter, legs_and_first_motor_step, motor_step, replay_stand_up
+from robot_sim.batched_kernels import estimate_and_filter, legs_and_first_motor_step, motor_step
+from robot_sim.batched_stand_up import StandUpRecord, record_stand_up, replay_stand_up
 from robot_sim.constants import NUM_LEGS
 from robot_sim.estimator_kernel import (ESTIMATE_SIZE, EST_OMEGA_WORLD, EST_VELOCITY_BODY, LEG_COLUMNS,
                                         estimate_from_vector)
 from robot_sim.scenario import ScenarioConfig
-from robot_sim.simulation import STAND_UP_CONTACT_PHASE, RobotState, RobotStatus, Simulation
-
-_STAND_UP_PHASES = np.full(NUM_LEGS, STAND_UP_CONTACT_PHASE)
-
-
-@dataclass(frozen=True)
-class StandUpRecord:
-    """What a stand-up's estimator ticks read (per tick) and the physics state it ends in."""
-
-    sensordata: np.ndarray  # (T, sensors) MuJoCo's sensor buffer at the start of each tick (before noise)
-    q: np.ndarray  # (T, 12) joint angles
-    qd: np.ndarray  # (T, 12) joint speeds
-    physics: object  # MjData snapshot after the last tick (Plant.snapshot)
-
-
-def _record_stand_up(simulation: Simulation, seed: int) -> StandUpRecord:
-    """Stand ``simulation`` up with ``seed`` (as its reset does) and record what its estimator read."""
-    simulation.begin_episode(seed)
-    plant, rows = simulation.plant, []
-    while not simulation.stand_up.done:
-        q, qd = plant.encoders()
-        rows.append((plant.sensordata_view.copy(), q.copy(), qd.copy()))
-        simulation.stand_up_tick()
-    sensordata, q, qd = (np.array(column) for column in zip(*rows))
-    return StandUpRecord(sensordata, q, qd, plant.snapshot())
-
+from robot_sim.simulation import RobotState, RobotStatus, Simulation
 
 def batch_refusal(scenario: ScenarioConfig, backend: str = "compiled") -> str | None:
     """Why simulations of this scenario and backend cannot run in a batch, or None when they can."""
@@ -161,7 +135,7 @@ class BatchedSimulation:
         if len(seeds) > self.size:
             raise ValueError(f"{len(seeds)} seeds for a batch of {self.size} robots; build a larger batch")
         if self._stand_up is None:
-            self._stand_up = self._record_stand_up()
+            self._stand_up = record_stand_up(self.simulations[0])
         self.active[:] = False
         for i, seed in enumerate(seeds):
             self._stand(i, int(seed))
@@ -172,30 +146,12 @@ class BatchedSimulation:
         self._was_stance = np.ones(NUM_LEGS, dtype=bool)
         self._turn_rate[:] = np.nan
 
-    def _record_stand_up(self) -> StandUpRecord:
-        """The stand-up of the first robot, recorded; RuntimeError if a second seed would stand it up differently."""
-        first = self.simulations[0]
-        record, check = (_record_stand_up(first, seed) for seed in (first.seed, first.seed + 1))
-        same = all(np.array_equal(a, b) for a, b in ((record.sensordata, check.sensordata), (record.q, check.q),
-                                                        (record.qd, check.qd)))
-        if not same:
-            raise RuntimeError("the stand-up's physics depends on the seed, so one recorded stand-up cannot serve "
-                               "every robot of a batch; run these episodes with Simulation.reset")
-        return record
-
     def _stand(self, i: int, seed: int) -> None:
-        """Robot i re-seeded, in the recorded stand-up's end state, its estimator run over the stand-up."""
-        simulation, record = self.simulations[i], self._stand_up
-        simulation.begin_episode(seed)
-        simulation.plant.restore(record.physics)
-        self.X[i], self.prior_input[i] = simulation.estimator.kf.compiled_arrays()
-        self.half_yaw[i] = simulation.compiled._half_yaw
-        uniform = simulation.rng.random((record.q.shape[0], 9))  # the draws of the stand-up's IMU noise
-        if not replay_stand_up(record.sensordata, record.q, record.qd, uniform, self._imu_adr, self._bounds,
-                               self._geometry, self._hips, _STAND_UP_PHASES, self.half_yaw[i], self.X[i],
-                               self.prior_input[i], self._kf_params, self.imu[i], self.legs[i], self.contact[i],
-                               self.estimate[i]):
-            raise ValueError("a recorded stand-up reading is not finite; the batch cannot start")
+        """Robot i re-seeded and stood up by replay (its estimator rows written here), then trotting from rest."""
+        simulation = self.simulations[i]
+        rows = (self.half_yaw[i], self.X[i], self.prior_input[i], self.imu[i], self.legs[i], self.contact[i],
+                self.estimate[i])
+        replay_stand_up(simulation, self._stand_up, seed, rows)
         simulation.start_locomotion(estimate_from_vector(self.estimate[i]))
         locomotion = simulation.locomotion
         self.v_des[i], self.position_des[i] = locomotion.v_des, locomotion.position_des

@@ -4,12 +4,12 @@
 
 Each round runs the collection `make bench` times (`tools.bench_adapter.bench_collection`: 25
 episodes per core, clipped distribution, seed 12345, workers' start-up included) once per path,
-in alternating order, so the host's load hits both alike. Paths: `one_by_one` is the collection
+in alternating order, so the host's load hits both alike; it also counts the workers' CPU time. Paths: `one_by_one` is the collection
 as it was (each worker task runs its episodes one after another on a new simulation cache, chunks
 of ceil(jobs / (4 slots)) jobs); `one_by_one_balanced` the same with the batched path's chunks;
 `batched` each worker task one batch of robots on the worker's kept simulations. Prints the
-episodes per minute of every run, the medians, the ratios of medians and of each round, and
-whether the paths gave identical arrays.
+episodes per wall minute and per worker CPU minute of every run, their medians, the ratios (to
+`one_by_one`) of the medians and of each round, and whether the paths gave identical arrays.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ import argparse
 import json
 import math
 import os
+import resource
 import statistics
 import sys
 
@@ -37,13 +38,26 @@ def previous_chunk_size(episodes: int, workers: int) -> int:
     return max(1, min(MAX_CHUNK_SIZE, math.ceil(episodes / (workers * CHUNKS_PER_WORKER))))
 
 
+def _children_cpu_s() -> float:
+    """CPU seconds (user and system) of this process's finished child processes so far."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
 def run_path(path: str, episodes: int, workers: int) -> dict:
-    """One bench collection on ``path``; its episodes per minute and arrays."""
+    """One bench collection on ``path``: episodes per wall minute and per worker CPU minute, and the arrays.
+
+    The CPU time of the worker processes (start-up included) is much less sensitive than the wall
+    time to other work on a shared host.
+    """
     chunk_size = previous_chunk_size(episodes, workers) if path == "one_by_one" else None
+    cpu_before = _children_cpu_s()
     result = collect_steady_state.collect(episodes, seed=BENCH_SEED, workers=workers, quiet=True,
                                           distribution=BENCH_DISTRIBUTION, chunk_size=chunk_size,
                                           batched=path == "batched")
-    return {"episodes_per_min": episodes / result["wall_s"] * 60.0, "arrays": result["arrays"]}
+    cpu_s = _children_cpu_s() - cpu_before
+    return {"episodes_per_min": episodes / result["wall_s"] * 60.0, "episodes_per_cpu_min": episodes / cpu_s * 60.0,
+            "arrays": result["arrays"]}
 
 
 def _identical(first: dict, second: dict) -> bool:
@@ -56,23 +70,29 @@ def run(rounds: int = 3, workers: int | None = None, paths: tuple[str, ...] = PA
     workers = workers or os.cpu_count() or 1
     episodes = EPISODES_PER_CORE * workers
     rates: dict[str, list[float]] = {path: [] for path in paths}
+    cpu_rates: dict[str, list[float]] = {path: [] for path in paths}
     reference, identical = None, True
     for round_index in range(rounds):
         order = paths if round_index % 2 == 0 else tuple(reversed(paths))
         for path in order:
             outcome = run_path(path, episodes, workers)
             rates[path].append(round(outcome["episodes_per_min"], 1))
+            cpu_rates[path].append(round(outcome["episodes_per_cpu_min"], 1))
             reference = reference if reference is not None else outcome["arrays"]
             identical &= _identical(reference, outcome["arrays"])
-            print(f"round {round_index + 1} {path:20s} {outcome['episodes_per_min']:7.1f} episodes/min", flush=True)
-    medians = {path: statistics.median(values) for path, values in rates.items()}
-    summary = {"episodes": episodes, "workers": workers, "rounds": rounds, "episodes_per_min": rates,
-               "median_episodes_per_min": medians, "identical_arrays": identical}
-    if "one_by_one" in paths:
-        for path in paths[1:]:
-            summary[f"ratio_of_medians_{path}_over_one_by_one"] = round(medians[path] / medians["one_by_one"], 3)
-            summary[f"ratio_per_round_{path}_over_one_by_one"] = [
-                round(new / old, 3) for new, old in zip(rates[path], rates["one_by_one"])]
+            print(f"round {round_index + 1} {path:20s} {outcome['episodes_per_min']:7.1f} episodes/min, "
+                  f"{outcome['episodes_per_cpu_min']:7.1f} episodes per worker CPU minute", flush=True)
+    summary = {"episodes": episodes, "workers": workers, "rounds": rounds, "identical_arrays": identical}
+    for name, values in (("episodes_per_min", rates), ("episodes_per_cpu_min", cpu_rates)):
+        medians = {path: statistics.median(runs) for path, runs in values.items()}
+        summary[name], summary[f"median_{name}"] = values, medians
+        if "one_by_one" not in paths:
+            continue
+        for path in paths:
+            if path != "one_by_one":
+                summary[f"{name}_ratio_of_medians_{path}"] = round(medians[path] / medians["one_by_one"], 3)
+                summary[f"{name}_ratio_per_round_{path}"] = [
+                    round(new / old, 3) for new, old in zip(values[path], values["one_by_one"])]
     return summary
 
 
