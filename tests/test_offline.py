@@ -13,7 +13,8 @@ import numpy as np
 
 from lcm_process_support import REPO_ROOT, SHORT_TIMELINE, TEST_ENVIRONMENT, private_url, process_group, require_multicast
 from lcm_types import channels
-from lcm_types.cheetah_lcm import command_tape_t
+from lcm_types.cheetah_lcm import command_tape_t, robot_state_t
+from robot_sim.robot_loop_stats import parse_summary
 from common.lcm_url import SELF_TEST_CHANNEL_PREFIX
 from tools.process_group import python_module
 
@@ -22,6 +23,7 @@ POLICY = "mpc+finetune"  # DMDc-MPC tapes with both filters learning: every tape
 DURATION_S = 2.0
 WALL_TIMEOUT_S = 120.0
 TOLERANCE = 1e-12
+LOGGER_ATTEMPTS = 3  # lcm-logger is a UDP observer: on a loaded host it may drop a message, then the run is redone
 
 
 def _tapes(log_path: pathlib.Path) -> dict[int, command_tape_t]:
@@ -36,6 +38,15 @@ def _tapes(log_path: pathlib.Path) -> dict[int, command_tape_t]:
     return tapes
 
 
+def _state_sequences(log_path: pathlib.Path) -> set[int]:
+    """Sequence numbers of the robot states in the log."""
+    event_log = lcm.EventLog(str(log_path), "r")
+    sequences = {robot_state_t.decode(event.data).sequence for event in event_log
+                 if event.channel == channels.ADAPTER_STATE}
+    event_log.close()
+    return sequences
+
+
 def _channels(log_path: pathlib.Path) -> set[str]:
     event_log = lcm.EventLog(str(log_path), "r")
     names = {event.channel for event in event_log}
@@ -43,8 +54,8 @@ def _channels(log_path: pathlib.Path) -> set[str]:
     return names
 
 
-def _record_lockstep_run(url: str, log_path: pathlib.Path) -> None:
-    """lcm-logger on ``url`` around a lockstep launch of robot, adapter and timeline."""
+def _record_lockstep_run(url: str, log_path: pathlib.Path) -> dict:
+    """lcm-logger on ``url`` around a lockstep launch of robot, adapter and timeline; the robot's summary."""
     with process_group() as group:
         logger = group.start("logger", [str(LCM_LOGGER), "-f", "-l", url, str(log_path)])
         deadline = time.monotonic() + 10.0
@@ -56,13 +67,34 @@ def _record_lockstep_run(url: str, log_path: pathlib.Path) -> None:
         assert launch.wait(WALL_TIMEOUT_S + 10.0) == 0, launch.output[-3000:]
         time.sleep(0.3)  # the logger flushes every 100 ms
         logger.stop()
+    summary = parse_summary(launch.output)
+    assert summary is not None, launch.output[-3000:]
+    return summary
+
+
+def _record_complete_lockstep_run(url: str, log_path: pathlib.Path) -> None:
+    """A recorded lockstep run whose log holds every state the robot published and every tape it accepted.
+
+    A log that misses one (the logger dropped it; the robot's own counts say what was sent) is recorded
+    again, at most LOGGER_ATTEMPTS times: the replay of a log with a hole is not the live run.
+    """
+    for _ in range(LOGGER_ATTEMPTS):
+        summary = _record_lockstep_run(url, log_path)
+        states, tapes = _state_sequences(log_path), _tapes(log_path)
+        if states == set(range(summary["ticks"])) and len(tapes) == summary["tapes_accepted"]:
+            return
+        print(f"lcm-logger dropped: {len(states)} of {summary['ticks']} states, {len(tapes)} of "
+              f"{summary['tapes_accepted']} tapes logged; recording again", file=sys.stderr)
+        log_path.unlink()
+    raise AssertionError(f"lcm-logger missed messages in {LOGGER_ATTEMPTS} runs: {len(states)} of "
+                         f"{summary['ticks']} states and {len(tapes)} of {summary['tapes_accepted']} tapes logged")
 
 
 def test_offline_tapes_equal_the_live_lockstep_run(tmp_path: pathlib.Path) -> None:
     url = private_url()
     require_multicast(url)
     log_path, out_path, plot_path = tmp_path / "run.lcm", tmp_path / "replay.lcm", tmp_path / "replay.png"
-    _record_lockstep_run(url, log_path)
+    _record_complete_lockstep_run(url, log_path)
     result = subprocess.run(python_module("adapter.adapter_process", "--offline", str(log_path), "--policy", POLICY,
                                           "--out", str(out_path), "--plot", str(plot_path)),
                             cwd=REPO_ROOT, env=TEST_ENVIRONMENT, capture_output=True, text=True, timeout=WALL_TIMEOUT_S)
