@@ -7,15 +7,25 @@ included; threads started later inherit it) and, optionally, pins the process to
 needs root or ``CAP_SYS_NICE``; when the OS refuses, ``RealtimeRefused`` says so and what to do.
 The kernel's real-time throttling (``/proc/sys/kernel/sched_rt_runtime_us``, 95 % by default)
 keeps a runaway real-time loop from locking the machine.
+
+With a priority, the process also holds a PM QoS request of 0 us on ``/dev/cpu_dma_latency`` for
+as long as it runs (``hold_idle_latency``), as real-time Linux setups and cyclictest do: idle CPUs
+then stay in their shallowest state (on this VM, polling instead of halting the vCPU), so a thread
+woken by its socket or timer runs at once instead of after the CPU's exit from idle. On the 2-core
+VM that is what takes the robot's real-time overruns on a quiet host from about 15 to about 3 per
+second (README, "Real time and the round trip"); it costs the host the idle CPUs' power.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import struct
 from dataclasses import dataclass
 
 TASKS_FOLDER = "/proc/self/task"
+CPU_LATENCY_FILE = "/dev/cpu_dma_latency"  # PM QoS: the request lasts while the file stays open
+_held_latency: list[int] = []  # file descriptors of this process's PM QoS requests, open until it exits
 # --rt-priority defaults: the robot above the adapter, so a long policy solve never holds up the 500 Hz tick
 ROBOT_RT_PRIORITY, ADAPTER_RT_PRIORITY = 50, 40
 
@@ -82,7 +92,29 @@ def apply_realtime(request: RealtimeRequest) -> str:
         return "" if request.cpus is None else f"pinned to CPUs {sorted(request.cpus)}"
     _set_fifo(threads, request.priority)
     pinned = "" if request.cpus is None else f", pinned to CPUs {sorted(request.cpus)}"
-    return f"SCHED_FIFO priority {request.priority} on {len(threads)} thread(s){pinned}"
+    return f"SCHED_FIFO priority {request.priority} on {len(threads)} thread(s){pinned}; {hold_idle_latency()}"
+
+
+def hold_idle_latency(path: str = CPU_LATENCY_FILE) -> str:
+    """Hold a 0 us CPU wake-up latency request until this process exits; a description of the outcome.
+
+    Not being able to is not an error (the loop still runs, its wake-ups are only slower): the text
+    then says why and what it costs, and the caller prints it.
+    """
+    if _held_latency:
+        return "idle CPUs already held at 0 us wake-up latency"
+    try:
+        descriptor = os.open(path, os.O_WRONLY)
+    except OSError as error:
+        return (f"could not hold {path} at 0 us ({error.strerror}): idle CPUs may wake late, so expect more "
+                "overruns on a quiet host")
+    try:
+        os.write(descriptor, struct.pack("i", 0))
+    except OSError as error:
+        os.close(descriptor)
+        return f"could not write {path} ({error.strerror}): idle CPUs may wake late"
+    _held_latency.append(descriptor)
+    return f"idle CPUs held at 0 us wake-up latency ({path})"
 
 
 def _set_fifo(threads: list[int], priority: int) -> None:

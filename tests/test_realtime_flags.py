@@ -93,3 +93,28 @@ def test_robot_and_adapter_run_under_fifo_when_asked() -> None:
     assert robot.returncode == 0 and adapter.returncode == 0, robot.stdout[-2000:] + adapter.stdout[-2000:]
     assert "robot: SCHED_FIFO priority 50 on" in robot.stdout and "pinned to CPUs [0]" in robot.stdout
     assert "adapter: SCHED_FIFO priority 30 on" in adapter.stdout
+
+
+def test_the_idle_latency_request_is_held_open_or_said_why_not(tmp_path, monkeypatch) -> None:
+    from common import realtime
+    monkeypatch.setattr(realtime, "_held_latency", [])
+    missing = realtime.hold_idle_latency(str(tmp_path / "no_such_device"))
+    assert "could not hold" in missing and "wake late" in missing and realtime._held_latency == []
+    stand_in = tmp_path / "cpu_dma_latency"  # a file takes the same 4-byte request the device does
+    stand_in.write_bytes(b"")
+    assert "held at 0 us" in realtime.hold_idle_latency(str(stand_in))
+    assert stand_in.read_bytes() == b"\x00\x00\x00\x00" and len(realtime._held_latency) == 1
+    assert "already held" in realtime.hold_idle_latency(str(stand_in))  # one request per process
+    os.close(realtime._held_latency.pop())
+
+
+@pytest.mark.skipif(not _fifo_granted() or not os.access("/dev/cpu_dma_latency", os.W_OK),
+                    reason="needs SCHED_FIFO and a writable /dev/cpu_dma_latency")
+def test_a_fifo_process_keeps_the_idle_cpus_shallow_while_it_runs() -> None:
+    script = textwrap.dedent("""
+        from common.realtime import RealtimeRequest, apply_realtime
+        print(apply_realtime(RealtimeRequest(5, None)))
+    """)
+    result = _run([sys.executable, "-c", script])
+    assert result.returncode == 0, result.stderr
+    assert "idle CPUs held at 0 us wake-up latency (/dev/cpu_dma_latency)" in result.stdout.splitlines()[0]
