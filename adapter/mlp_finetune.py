@@ -22,8 +22,8 @@ operator's ``u`` (``regressor: operator``, the first implementation) teaches the
 ``v(u + du)``: the estimate moves towards whatever the MPC produced, the MPC regulates towards the
 moved estimate, and only the MPC's du penalty slowly pulls the pair back. A transient learnt once
 (the start-up acceleration) then stays: undisturbed, 0.92 m/s on average over 20 s against 1 m/s
-commanded, du at -0.05, recovering over 30-40 s. With ``regressor: executed`` (default) the
-update's features come from the command the robot executed, ``u + du``, so the learnt map is the
+commanded, du at -0.05, recovering over 30-40 s. With ``regressor: executed`` (the default before
+``compensated``) the update's features come from the command the robot executed, ``u + du``, so the learnt map is the
 base controller's own response whatever the MPC plays; the estimate fed to the MPC is still
 computed from ``u``. With the tape moving with a disturbance (a sway the MPC answers), the
 executed-command features carry the disturbance too, and the filter explains it through their
