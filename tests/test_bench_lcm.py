@@ -11,7 +11,8 @@ from tools.bench_lcm import realtime_refusal
 from tools.process_group import python_module
 
 KEYS = ("lcm_roundtrip_ms_p50", "lcm_roundtrip_ms_p99", "adapter_period_jitter_ms_p99", "lockstep_realtime_factor")
-REALTIME_KEYS = ("lcm_roundtrip_ms_p50", "realtime_overruns_per_s", "realtime_overruns_per_s_floor")
+REALTIME_KEYS = ("lcm_roundtrip_ms_p50", "realtime_overruns_per_s", "realtime_overruns_per_s_floor",
+                 "lockstep_realtime_factor")
 
 
 def test_bench_reports_every_figure() -> None:
@@ -25,6 +26,7 @@ def test_bench_reports_every_figure() -> None:
     if realtime_refusal() is None:  # both schedulings ran, interleaved; the headline is the SCHED_FIFO one
         assert figures["realtime_scheduling"].startswith("SCHED_FIFO robot 50 on CPU 1, adapter 40 on CPU 0")
         assert all(figures[f"{key}_without_rt"] >= 0.0 for key in REALTIME_KEYS), figures
+        assert figures["lockstep_misses_without_rt"] == 0
     else:
         assert "refused" in figures["realtime_scheduling"]
     assert all(figures[key] >= 0.0 for key in REALTIME_KEYS), figures

@@ -72,7 +72,7 @@ def test_spy_sees_every_channel_of_a_live_launch_and_ctrl_c_stops_every_part() -
     assert rates["adapter_state"][0] == "robot_state_t" and rates["adapter_tape"][0] == "command_tape_t"
 
 
-def test_realtime_scheduling_gives_robot_and_adapter_fifo_on_a_cpu_each_and_is_refused_for_lockstep() -> None:
+def test_realtime_scheduling_gives_robot_and_adapter_fifo_on_a_cpu_each_and_is_refused_for_fast() -> None:
     import os
 
     import pytest
@@ -91,5 +91,5 @@ def test_realtime_scheduling_gives_robot_and_adapter_fifo_on_a_cpu_each_and_is_r
         assert argv[argv.index("--cpus") + 1] == str(cpu)
     assert "--rt-priority" not in fifo["operator"]
     with pytest.raises(SystemExit) as refused:
-        launch.main(["--mode", "lockstep", "--realtime-scheduling", "--lcm-url", private_url()])
+        launch.main(["--mode", "fast", "--realtime-scheduling", "--lcm-url", private_url()])
     assert refused.value.code == 2

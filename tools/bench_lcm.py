@@ -8,7 +8,8 @@
 - ``realtime_overruns_per_s`` (and late events, runtime overruns) of that run, and
   ``realtime_overruns_per_s_floor``: the robot's pacer around an empty tick, same scheduling;
 - ``adapter_period_jitter_ms_p99``: |interval between the adapter's tapes - 20 ms|, same run;
-- ``lockstep_realtime_factor``: robot time / wall time of a lockstep run (full controller);
+- ``lockstep_realtime_factor``: robot time / wall time of a lockstep run (full controller), under the
+  same two schedulings as the real-time figures;
 plus ``lcm_pingpong_ms_p50``, the round trip of a bare message to an echoing process (what LCM
 itself costs here), and a few counters that say whether the runs were healthy.
 
@@ -225,19 +226,23 @@ def run(realtime_s: float = 60.0, lockstep_s: float = 10.0, repeats: int = 1, se
             realtime[suffix].append(_two_process_run("realtime", realtime_s, seed, scheduling))
         for suffix, (robot_options, _) in schedulings.items():
             floors[suffix].append(floor_in_child(realtime_s, robot_options))
-    lockstep = [_two_process_run("lockstep", lockstep_s, seed) for _ in range(repeats)]
+    lockstep: dict[str, list] = {suffix: [] for suffix in schedulings}
+    for _ in range(repeats):  # lockstep waits on every exchange, so it gains from the scheduling too
+        for suffix, scheduling in schedulings.items():
+            lockstep[suffix].append(_two_process_run("lockstep", lockstep_s, seed, scheduling))
     results: dict[str, Any] = {"lcm_pingpong_ms_p50": _median(pingpong)}
     for suffix in schedulings:
         results.update(_realtime_figures(realtime[suffix], floors[suffix], suffix))
     results["realtime_scheduling"] = (f"ordinary scheduler; real-time scheduling {refusal}" if refusal else
                                       f"SCHED_FIFO robot {ROBOT_RT_PRIORITY} on CPU {ROBOT_CPU}, adapter "
                                       f"{ADAPTER_RT_PRIORITY} on CPU {ADAPTER_CPU} (_without_rt: ordinary scheduler)")
-    results.update({
-        "realtime_run_s": realtime_s,
-        "lockstep_realtime_factor": _median([robot["realtime_factor"] for robot, _ in lockstep]),
-        "lockstep_misses": sum(robot["misses"] for robot, _ in lockstep),
-        "lockstep_resends": sum(robot["resends"] for robot, _ in lockstep),
-    })
+    results["realtime_run_s"] = realtime_s
+    for suffix, runs in lockstep.items():
+        results.update({
+            f"lockstep_realtime_factor{suffix}": _median([robot["realtime_factor"] for robot, _ in runs]),
+            f"lockstep_misses{suffix}": sum(robot["misses"] for robot, _ in runs),
+            f"lockstep_resends{suffix}": sum(robot["resends"] for robot, _ in runs),
+        })
     return results
 
 

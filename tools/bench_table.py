@@ -44,6 +44,7 @@ ROWS = (
     ("realtime_overruns_per_s_floor_without_rt", "the empty-tick floor under the ordinary scheduler", ""),
     ("lcm_roundtrip_ms_p50_without_rt", "round trip under the ordinary scheduler, interleaved", ""),
     ("lockstep_realtime_factor", "two processes, lockstep, full controller", ">= 6"),
+    ("lockstep_realtime_factor_without_rt", "the same under the ordinary scheduler, interleaved", ""),
     ("collect_episodes_per_min", "steady-state collection, 2 workers, start-up included", ">= 200"),
     ("state_encode_speedup", "robot_state_t encode: generated class over one struct, interleaved", ""),
     ("state_encode_us_p50_struct", "the struct encode, us", ""),

@@ -145,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--timeout", type=float, default=None, help="give up after this many wall seconds")
     parser.add_argument("--realtime-scheduling", action="store_true",
                         help="robot and adapter under SCHED_FIFO, each pinned to a CPU (needs root or CAP_SYS_NICE; "
-                             "--mode realtime only)")
+                             "--mode realtime or lockstep)")
     parser.add_argument("--link-faults", default=None,
                         help="link fault YAML: put tools.link_emulator between robot and adapter")
     args = parser.parse_args(argv)
@@ -153,9 +153,9 @@ def main(argv: list[str] | None = None) -> int:
         load_link_faults(args.link_faults)  # a bad file fails here, naming the key, before anything starts
     if args.no_adapter and args.mode == "lockstep":
         parser.error("lockstep needs the adapter; use --mode fast or realtime with --no-adapter")
-    if args.realtime_scheduling and args.mode != "realtime":
-        parser.error(f"--realtime-scheduling is for --mode realtime (the {args.mode} loop never sleeps, so it "
-                     "would hold a CPU to itself); drop it or use --mode realtime")
+    if args.realtime_scheduling and args.mode == "fast":
+        parser.error("--realtime-scheduling is for --mode realtime or lockstep (the fast loop never sleeps, so it "
+                     "would hold a CPU to itself); drop it or use another mode")
     url = resolve_lcm_url(args.lcm_url, load_profile(args.config).lcm_url)
     return run(timeout_s=args.timeout, timeline=args.timeline, mode=args.mode, duration_s=args.duration,
                lcm_url=url, policy=args.policy, policy_config=args.policy_config, scenario=args.scenario,
