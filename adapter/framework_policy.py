@@ -120,6 +120,7 @@ class FrameworkPolicy:
         self.mlp = FinetunedSteadyStateEstimator(MlpNumpy(network), config.mlp_filter)
         self.steady_command = SteadyCommandGate(config.mlp_filter.settle_s)
         self.command_change = CommandChangeWatch(config.mpc.command_change_hold_s, COMMAND_CHANGE_TOLERANCE)
+        self.max_offset = np.asarray(config.mpc.max_offset, dtype=float)  # the MPC's |du| box, for du_ss and the tape
         self.needs_dmdc = config.use_mpc or config.dmdc_finetune or config.follow_switches
         self.dmdc_model = load_dmdc(config.dmdc_model) if self.needs_dmdc else None
         n_delays = self._check_dmdc() if self.needs_dmdc else DEFAULT_DELAYS
@@ -129,7 +130,7 @@ class FrameworkPolicy:
         self.period_s = config.mpc.step_s  # the adapter period the DMDc model steps at
         self.period_states = int(round(ROBOT_RATE_HZ * self.period_s))
         self.safety = AdapterSafety({"error": config.max_error})
-        self.guard = HarmGuard(config.harm_guard, np.asarray(config.mpc.max_offset), config.mpc.step_s)
+        self.guard = HarmGuard(config.harm_guard, self.max_offset, config.mpc.step_s)
         self.reset()
 
     def _check_dmdc(self) -> int:
@@ -193,8 +194,8 @@ class FrameworkPolicy:
             result = self.mpc.solve(self.previous_z, playing - self.offset, changing)  # in the input du - du_ss
             solve_ms = result.solve_time_s * 1e3
             if result.status == MpcStatus.SOLVED:
-                bound = np.asarray(self.config.mpc.max_offset)
-                tape, source = np.clip(result.tape + self.offset, -bound, bound), TapeSource.DMDC_MPC
+                tape = np.clip(result.tape + self.offset, -self.max_offset, self.max_offset)
+                source = TapeSource.DMDC_MPC
             else:
                 flags |= StatusFlag.SOLVER_FAILED
         if self.needs_dmdc:  # the guard watches even while the MPC is switched off
@@ -242,7 +243,7 @@ class FrameworkPolicy:
             self.offset = np.zeros(COMMAND_SIZE)
             return estimate
         self.offset = self.mlp.command_offset_for(commands, contacts, estimate.pretrained_velocity, self.offset,
-                                                  np.asarray(self.config.mpc.max_offset),
+                                                  self.max_offset,
                                                   self.config.reference_iterations)
         return self.mlp.estimate_for(commands + self.offset, contacts)
 

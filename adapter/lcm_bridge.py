@@ -4,15 +4,13 @@ Incoming: robot_state_t on ``adapter_state`` becomes ``RobotStateSample`` and ve
 on ``operator_command`` becomes ``OperatorSample`` (plain values, handed to callbacks). The adapter
 never subscribes to ``ground_truth``. Outgoing: ``encode_tape`` and ``encode_status`` build the
 command_tape_t and adapter_status_t bytes that ``AdapterLink`` publishes; ``encode_tape`` packs
-with one ``struct`` per tape length, and ``encode_tape_message`` (the generated class) stays as
-its byte-equal reference. Bad packets are counted
-per channel and reason in ``AdapterLink.bad_input`` and logged rate-limited; they never raise.
+with one ``struct`` per tape length (``lcm_types.tape_layout``), and ``encode_tape_message`` (the
+generated class) stays as its byte-equal reference. Bad packets are counted per channel and reason
+in ``AdapterLink.bad_input`` and logged rate-limited; they never raise.
 """
 
 from __future__ import annotations
 
-import functools
-import struct
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -20,15 +18,14 @@ import lcm
 import numpy as np
 
 from adapter.policy import FilterFigures
-from lcm_types import channels, wire
+from lcm_types import channels
 from lcm_types.cheetah_lcm import adapter_status_t, command_tape_t, robot_state_t, velocity_command_t
 from lcm_types.fixed_layout import FixedLayout
+from lcm_types.tape_layout import TAPE_LAYOUT
 from lcm_types.receiving import REJECTED, BadInputLog, DecodingSubscriptions, handle_pending
 
 REPEATED_STATE_FLAG = adapter_status_t.FLAG_REPEATED_STATE
 MAX_TAPE_STEPS = command_tape_t.MAX_STEPS
-TAPE_FINGERPRINT = wire.fingerprint(command_tape_t)
-TAPE_HEADER_FORMAT = ">qqqqdbi"  # utime, sequence, answers_sequence, answers_utime, step_s, policy, num_steps
 
 
 @dataclass(frozen=True)
@@ -131,16 +128,7 @@ def decode_operator(message: velocity_command_t) -> OperatorSample:
 def encode_tape(utime: int, sequence: int, answers: RobotStateSample, step_s: float, delta_u: np.ndarray,
                 source: int) -> bytes:
     """command_tape_t bytes answering state ``answers``, equal to ``encode_tape_message``'s."""
-    delta_u = _tape_rows(delta_u)
-    return TAPE_FINGERPRINT + _tape_struct(len(delta_u)).pack(
-        int(utime), int(sequence), int(answers.sequence), int(answers.utime), float(step_s), int(source),
-        len(delta_u), *delta_u.ravel().tolist())
-
-
-@functools.lru_cache(maxsize=None)
-def _tape_struct(steps: int) -> struct.Struct:
-    """The packed layout of a command_tape_t of ``steps`` steps (after its fingerprint)."""
-    return struct.Struct(f"{TAPE_HEADER_FORMAT}{steps * command_tape_t.COMMAND_SIZE}d")
+    return TAPE_LAYOUT.pack(utime, sequence, answers.sequence, answers.utime, step_s, source, _tape_rows(delta_u))
 
 
 def _tape_rows(delta_u: np.ndarray) -> np.ndarray:

@@ -5,7 +5,7 @@ with one precompiled ``struct`` (``lcm_types.fixed_layout``); ``state_message`` 
 message through the generated class and stays as its reference. ``ground_truth_message`` turns ``GroundTruth`` into ground_truth_t (debug channel only).
 Incoming: ``RobotLink`` subscribes to operator commands and adapter tapes, decodes them into the
 plain ``OperatorCommand`` and ``CommandTape`` and hands them to callbacks. Tapes are read with
-one ``struct`` per tape length (``TAPE_LAYOUT``, ``tape_from_values``); ``decode_tape`` of the
+one ``struct`` per tape length (``lcm_types.tape_layout.TAPE_LAYOUT``, ``tape_from_values``); ``decode_tape`` of the
 generated class's message stays as their reference. Bad packets are counted
 per channel and reason in ``RobotLink.bad_input`` and logged rate-limited; they never raise.
 """
@@ -13,18 +13,16 @@ per channel and reason in ``RobotLink.bad_input`` and logged rate-limited; they 
 from __future__ import annotations
 
 import enum
-import functools
-import math
-import struct
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import lcm
 import numpy as np
 
-from lcm_types import channels, wire
+from lcm_types import channels
 from lcm_types.cheetah_lcm import command_tape_t, ground_truth_t, robot_state_t, velocity_command_t
 from lcm_types.fixed_layout import FixedLayout
+from lcm_types.tape_layout import TAPE_LAYOUT, TapeLayout
 from lcm_types.receiving import REJECTED, BadInputLog, DecodingSubscriptions, handle_pending
 from robot_sim.command_mux import CommandTape, MuxOutput
 from robot_sim.plant import GroundTruth
@@ -181,51 +179,6 @@ def decode_tape(message: command_tape_t) -> CommandTape:
     delta = np.array(message.delta_u, dtype=float).reshape(message.num_steps, command_tape_t.COMMAND_SIZE)
     return CommandTape(int(message.sequence), int(message.answers_sequence), int(message.answers_utime),
                        float(message.step_s), delta, int(message.policy))
-
-
-class TapeLayout:
-    """command_tape_t bytes in one ``struct`` call per tape length: the receive side of a ``FixedLayout``.
-
-    ``unpack`` returns the flat values (the header fields, then delta_u row-major as one tuple)
-    of exactly one well-formed tape with finite floats, else None, and the receive path then asks
-    the generated decoder why (``BadInputLog.decode_values``), so bad-input counts are unchanged.
-    """
-
-    message_type = command_tape_t
-    header = struct.Struct(">8sqqqqdbi")  # fingerprint, utime, sequence, answers_*, step_s, policy, num_steps
-    row_bytes = 8 * command_tape_t.COMMAND_SIZE
-
-    def __init__(self) -> None:
-        self.fingerprint = wire.fingerprint(command_tape_t)
-
-    def unpack(self, data: bytes) -> tuple | None:
-        """(utime, sequence, answers_sequence, answers_utime, step_s, policy, num_steps, delta_u flat) or None."""
-        if len(data) < self.header.size:
-            return None
-        fingerprint, *head = self.header.unpack_from(data)
-        steps = head[-1]
-        if fingerprint != self.fingerprint or steps < 0 or len(data) != self.header.size + steps * self.row_bytes:
-            return None
-        delta_u = _rows_struct(steps).unpack_from(data, self.header.size)
-        if not math.isfinite(head[4] + sum(delta_u)):  # finite unless a value is not, or the sum overflows
-            return None
-        return (*head, delta_u)
-
-    @staticmethod
-    def values_of(message: command_tape_t) -> tuple:
-        """The same flat values from a decoded generated message."""
-        delta_u = tuple(float(value) for row in message.delta_u for value in row)
-        return (message.utime, message.sequence, message.answers_sequence, message.answers_utime, message.step_s,
-                message.policy, message.num_steps, delta_u)
-
-
-@functools.lru_cache(maxsize=None)
-def _rows_struct(steps: int) -> struct.Struct:
-    """delta_u of a tape of ``steps`` steps."""
-    return struct.Struct(f">{steps * command_tape_t.COMMAND_SIZE}d")
-
-
-TAPE_LAYOUT = TapeLayout()
 
 
 def tape_from_values(values: tuple) -> CommandTape:
