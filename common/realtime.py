@@ -2,9 +2,17 @@
 
 Linux schedules a ``SCHED_FIFO`` thread ahead of every ordinary (``SCHED_OTHER``) thread: when
 its socket wakes it, it runs at once instead of waiting for its turn behind other work on the
-core. ``apply_realtime`` sets the policy on every thread the process has (LCM's receive thread
-included; threads started later inherit it) and, optionally, pins the process to CPUs. It
-needs root or ``CAP_SYS_NICE``; when the OS refuses, ``RealtimeRefused`` says so and what to do.
+core. ``apply_realtime`` sets the policy on every thread the process has and, optionally, pins
+the process to CPUs. It needs root or ``CAP_SYS_NICE``; when the OS refuses, ``RealtimeRefused``
+says so and what to do.
+
+The loop's own thread gets the priority asked for; the process's other threads (LCM's receive
+thread, which takes each packet off the socket and wakes the loop through a pipe) get one above
+it, as interrupt threads sit above the tasks they serve. At the same priority on the same CPU a
+SCHED_FIFO loop that polls (the robot's lockstep wait) shuts its own receive thread out until it
+sleeps: each lockstep answer then waited out the whole poll window, and lockstep ran at about
+4.5x real time where it runs at about 8x with the receive thread above the loop (README, "Real
+time and the round trip"). Threads started later inherit the loop's priority.
 The kernel's real-time throttling (``/proc/sys/kernel/sched_rt_runtime_us``, 95 % by default)
 keeps a runaway real-time loop from locking the machine.
 
@@ -21,6 +29,7 @@ from __future__ import annotations
 import argparse
 import os
 import struct
+import threading
 from dataclasses import dataclass
 
 TASKS_FOLDER = "/proc/self/task"
@@ -91,8 +100,13 @@ def apply_realtime(request: RealtimeRequest) -> str:
     if request.priority is None:
         return "" if request.cpus is None else f"pinned to CPUs {sorted(request.cpus)}"
     _set_fifo(threads, request.priority)
+    loop_thread = threading.get_native_id()
+    helpers = [thread for thread in threads if thread != loop_thread]
+    helper_priority = min(request.priority + 1, os.sched_get_priority_max(os.SCHED_FIFO))
+    _set_fifo(helpers, helper_priority)
     pinned = "" if request.cpus is None else f", pinned to CPUs {sorted(request.cpus)}"
-    return f"SCHED_FIFO priority {request.priority} on {len(threads)} thread(s){pinned}; {hold_idle_latency()}"
+    others = f", {len(helpers)} other thread(s) (LCM's receive thread) at {helper_priority}" if helpers else ""
+    return f"SCHED_FIFO priority {request.priority} on the loop's thread{others}{pinned}; {hold_idle_latency()}"
 
 
 def hold_idle_latency(path: str = CPU_LATENCY_FILE) -> str:

@@ -7,7 +7,9 @@ import shutil
 import subprocess
 import sys
 import textwrap
+import time
 
+import lcm
 import pytest
 
 from common.realtime import RealtimeRefused, RealtimeRequest, apply_realtime, request_from_arguments
@@ -68,20 +70,61 @@ def _fifo_granted() -> bool:
 def test_every_thread_of_a_process_with_an_lcm_receiver_gets_fifo_and_the_cpus() -> None:
     url = private_url()
     script = textwrap.dedent(f"""
-        import os, lcm
+        import os, threading, lcm
         from common.realtime import RealtimeRequest, apply_realtime
         handle = lcm.LCM({url!r})
         handle.subscribe("X", lambda channel, data: None)  # starts LCM's receive thread
         print(apply_realtime(RealtimeRequest(7, frozenset({{0}}))))
+        me = threading.get_native_id()
         threads = [int(name) for name in os.listdir("/proc/self/task")]
-        print(len(threads), {{(os.sched_getscheduler(t), os.sched_getparam(t).sched_priority) for t in threads}},
+        def policy(t):
+            return os.sched_getscheduler(t), os.sched_getparam(t).sched_priority
+        print(policy(me), sorted(policy(t) for t in threads if t != me),
               {{frozenset(os.sched_getaffinity(t)) for t in threads}})
     """)
     result = _run([sys.executable, "-c", script])
     assert result.returncode == 0, result.stderr
     described, threads = result.stdout.splitlines()
-    assert described.startswith("SCHED_FIFO priority 7 on 2 thread(s), pinned to CPUs [0]")
-    assert threads == f"2 {{({os.SCHED_FIFO}, 7)}} {{frozenset({{0}})}}"
+    assert described.startswith("SCHED_FIFO priority 7 on the loop's thread, 1 other thread(s) (LCM's receive "
+                                "thread) at 8, pinned to CPUs [0]"), described
+    # the loop at 7, LCM's receive thread one above it (so a polling loop cannot shut it out), both on CPU 0
+    assert threads == f"({os.SCHED_FIFO}, 7) [({os.SCHED_FIFO}, 8)] {{frozenset({{0}})}}"
+
+
+def test_a_polling_fifo_loop_gets_its_packets_without_sleeping() -> None:
+    """The reason for the receive thread's higher priority: a SCHED_FIFO loop that polls LCM without
+    sleeping, on one CPU with its receive thread, still sees a message another process sent."""
+    if not _fifo_granted():
+        pytest.skip("this host does not grant SCHED_FIFO to the test process")
+    url = private_url()
+    require_multicast(url)
+    script = textwrap.dedent(f"""
+        import os, select, time, lcm
+        from common.realtime import RealtimeRequest, apply_realtime
+        handle = lcm.LCM({url!r})
+        got = []
+        handle.subscribe("PING", lambda channel, data: got.append(time.monotonic()))
+        cpu = max(os.sched_getaffinity(0))
+        apply_realtime(RealtimeRequest(7, frozenset({{cpu}})))
+        print("ready", flush=True)
+        end = time.monotonic() + 3.0
+        while not got and time.monotonic() < end:  # poll, never sleep
+            if select.select([handle.fileno()], [], [], 0)[0]:
+                handle.handle_timeout(0)
+        print("received" if got else "nothing", flush=True)
+    """)
+    child = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True, cwd=REPO_ROOT,
+                             env=TEST_ENVIRONMENT)
+    try:
+        assert child.stdout.readline().strip() == "ready"
+        sender = lcm.LCM(url)
+        for _ in range(20):  # a few, in case the first is sent before the poll starts
+            sender.publish("PING", b"x")
+            time.sleep(0.01)
+        out, _ = child.communicate(timeout=10)
+    finally:
+        child.kill()
+    assert out.strip() == "received"
 
 
 @pytest.mark.skipif(not _fifo_granted(), reason="this host does not grant SCHED_FIFO to the test process")

@@ -1,6 +1,7 @@
 """Where the robot -> adapter -> robot round trip goes: stage times of real-time two-process runs.
 
     python -m tools.trace_roundtrip [--duration 10] [--repeats 2] [--variants default,rt] [--policy passthrough]
+                                    [--mode realtime|lockstep]
 
 Starts the adapter, an operator timeline and a real-time robot on a private ttl=0 URL, each
 process under a thin wrapper (``--child``) that stamps ``time.perf_counter`` (CLOCK_MONOTONIC,
@@ -197,8 +198,9 @@ def _traced(role: str, stamps_path: str, module_args: list[str], reference_answe
                          *(["--reference-answer"] if reference_answer else []), "--", *module_args)
 
 
-def traced_run(duration_s: float, variant: Variant, policy: str = "passthrough", seed: int = 0) -> tuple[dict[str, Any], dict[str, list[float]]]:
-    """One real-time run with stamps; returns (robot summary, stage times)."""
+def traced_run(duration_s: float, variant: Variant, policy: str = "passthrough", seed: int = 0,
+               mode: str = "realtime") -> tuple[dict[str, Any], dict[str, list[float]]]:
+    """One run with stamps (robot clock ``mode``); returns (robot summary, stage times)."""
     from robot_sim.robot_loop_stats import parse_summary
     from tools.bench_lcm import _private_url as private_url
     from tools.process_group import ProcessGroup, python_module, wait_for_line
@@ -212,7 +214,7 @@ def traced_run(duration_s: float, variant: Variant, policy: str = "passthrough",
         if not wait_for_line(adapter, "waiting for robot states", STARTUP_TIMEOUT_S):
             raise RuntimeError(f"adapter did not start:\n{adapter.output[-2000:]}")
         robot = group.start("robot", _traced("robot", paths["robot"], [
-            "--lcm-url", url, "--mode", "realtime", "--duration", str(duration_s), "--seed", str(seed),
+            "--lcm-url", url, "--mode", mode, "--duration", str(duration_s), "--seed", str(seed),
             *variant.robot], variant.reference_answer))
         code = robot.wait(STARTUP_TIMEOUT_S + WALL_TIMEOUT_FACTOR * duration_s)
         group.stop_all()
@@ -226,14 +228,14 @@ def traced_run(duration_s: float, variant: Variant, policy: str = "passthrough",
 
 
 def run(duration_s: float = 10.0, repeats: int = 2, variants: tuple[str, ...] = ("default",),
-        policy: str = "passthrough") -> dict[str, dict[str, float]]:
+        policy: str = "passthrough", mode: str = "realtime") -> dict[str, dict[str, float]]:
     """Alternate the variants ``repeats`` times; per variant, stage medians and the robot's figures."""
     pooled: dict[str, dict[str, list[float]]] = {name: {} for name in variants}
     figures: dict[str, dict[str, list[float]]] = {name: {"roundtrip_ms_p50": [], "overruns_per_s": []}
                                                   for name in variants}
     for _ in range(repeats):
         for name in variants:
-            summary, times = traced_run(duration_s, VARIANTS[name], policy=policy)
+            summary, times = traced_run(duration_s, VARIANTS[name], policy=policy, mode=mode)
             for stage, values in times.items():
                 pooled[name].setdefault(stage, []).extend(values)
             figures[name]["roundtrip_ms_p50"].append(summary["roundtrip_ms_p50"])
@@ -253,6 +255,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=2, help="runs of each variant (alternating)")
     parser.add_argument("--variants", default="default", help=f"comma-separated, of {', '.join(VARIANTS)}")
     parser.add_argument("--policy", default="passthrough")
+    parser.add_argument("--mode", choices=("realtime", "lockstep"), default="realtime",
+                        help="the robot's clock mode (lockstep: no wait stamps, so no 'still in its tick' count)")
     parser.add_argument("--child", choices=("robot", "adapter"), default=None, help=argparse.SUPPRESS)
     parser.add_argument("--stamps", default=None, help=argparse.SUPPRESS)
     parser.add_argument("--reference-answer", action="store_true", help=argparse.SUPPRESS)
@@ -265,7 +269,7 @@ def main(argv: list[str] | None = None) -> int:
     unknown = [name for name in variants if name not in VARIANTS]
     if unknown or not variants:
         parser.error(f"unknown variant(s) {unknown}; choose from {', '.join(VARIANTS)}")
-    results = run(args.duration, args.repeats, variants, args.policy)
+    results = run(args.duration, args.repeats, variants, args.policy, args.mode)
     for name, stages in results.items():
         print(f"== {name}")
         for stage, value in stages.items():
