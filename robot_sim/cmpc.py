@@ -93,17 +93,17 @@ class LumpedModel:
 
     def __init__(self, config: ConvexMpcConfig, dt_s: float):
         self.dt, self._mass_kg = dt_s, config.mass_kg
-        self._inertia_inv = np.diag(1.0 / np.array(config.inertia_body_kgm2))
-        self._a_constant, self._b_constant = self._constant_parts()
+        self.inertia_inv = np.diag(1.0 / np.array(config.inertia_body_kgm2))
+        self.a_constant, self.b_constant = self._constant_parts()  # read by cmpc_kernel too
 
     def discrete(self, foot_offsets_world: np.ndarray, yaw: float) -> tuple[np.ndarray, np.ndarray]:
         """Exact discrete (A, B) for these foot offsets (world frame, foot minus CoM) and yaw."""
         dt = self.dt
         r_yaw = _yaw_rotation(yaw)
-        inertia_world_inv = r_yaw @ self._inertia_inv @ r_yaw.T
-        a = self._a_constant.copy()
+        inertia_world_inv = r_yaw @ self.inertia_inv @ r_yaw.T
+        a = self.a_constant.copy()
         a[RPY, OMEGA] = dt * r_yaw.T
-        b = self._b_constant.copy()  # force to linear momentum: the same for every yaw and foot
+        b = self.b_constant.copy()  # force to linear momentum: the same for every yaw and foot
         angular = inertia_world_inv @ _skew_columns(foot_offsets_world)  # (3, 12), per leg I^-1 [r]x
         b[OMEGA] = dt * angular
         b[RPY] = 0.5 * dt * dt * r_yaw.T @ angular

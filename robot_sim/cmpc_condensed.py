@@ -7,14 +7,16 @@ variables, each with its five friction-pyramid rows. This is the optimum of the 
 instead of 25 per step. The model is the same closed form (`cmpc.LumpedModel`); A^d B and A^d x0
 come in closed form from N = A - I, N^3 = 0, B_qp is gathered from [B, AB, A^2 B, ...] through an
 index map built once, and state rows of zero weight are left out of the cost, so each solve is a
-few numpy calls and one dense QP.
+few numpy calls and one dense QP. The build runs compiled (`cmpc_kernel.condensed_qp`, equal to the
+last bit); ``compiled = False`` runs the numpy build, `condensed_qp_reference`, which stays its oracle.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from robot_sim.cmpc import INPUT_DIM, STATE_DIM, ConvexMpcConfig, LumpedModel, MpcProblem, fallback_forces
+from robot_sim import cmpc_kernel
+from robot_sim.cmpc import INPUT_DIM, STATE_DIM, ConvexMpcConfig, LumpedModel, MpcProblem, _yaw_rotation, fallback_forces
 from robot_sim.cmpc_solvers import FORCE_DIM, make_solver
 from robot_sim.constants import NUM_LEGS
 
@@ -49,8 +51,8 @@ def toeplitz_index(horizon: int) -> np.ndarray:
 class CondensedConvexMpc:
     """The condensed convex MPC: a dense QP over the stance-foot forces, rebuilt every solve."""
 
-    def __init__(self, config: ConvexMpcConfig, control_dt_s: float):
-        self.config = config
+    def __init__(self, config: ConvexMpcConfig, control_dt_s: float, compiled: bool = True):
+        self.config, self.compiled = config, compiled
         self.dt = config.iterations_between_mpc * control_dt_s
         self.horizon = config.horizon
         self._model = LumpedModel(config, self.dt)
@@ -76,6 +78,18 @@ class CondensedConvexMpc:
 
     def condensed_qp(self, problem: MpcProblem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Hessian, gradient and force columns (into the horizon's 12 h inputs) of the condensed QP."""
+        if not self.compiled:
+            return self.condensed_qp_reference(problem)
+        model = self._model
+        return cmpc_kernel.condensed_qp(
+            model.a_constant, model.b_constant, model.inertia_inv, model.dt, _yaw_rotation(problem.yaw),
+            np.ascontiguousarray(problem.foot_offsets_world), np.ascontiguousarray(problem.x0, dtype=float),
+            np.ascontiguousarray(problem.reference, dtype=float), np.ascontiguousarray(problem.contacts),
+            self._index, self._weighted_rows, self._state_weights, self._steps, self._pairs, self.config.force_weight,
+            self._blocks)
+
+    def condensed_qp_reference(self, problem: MpcProblem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`condensed_qp` in numpy (the oracle of the compiled build)."""
         a, b = self.discrete_model(problem.foot_offsets_world, problem.yaw)
         h, steps, pairs = self.horizon, self._steps, self._pairs
         self._blocks[:h] = powers_times(a, b, steps[:h], pairs[:h])  # B, AB, ..., A^(h-1) B

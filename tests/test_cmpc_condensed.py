@@ -124,3 +124,44 @@ def test_bench_section_reports_every_solver_briefly():
     for name in ("sparse_osqp", "condensed_osqp", "condensed_daqp"):
         assert {f"cmpc_compare_{name}_{figure}" for figure in ("ms_p50", "ms_p99", "force_error_max_n")} <= set(results)
     assert results["cmpc_force_error_max_n"] < FORCE_AGREEMENT_N
+
+
+def test_the_compiled_build_is_the_numpy_build_to_rounding(recorded):
+    """cmpc_kernel.condensed_qp against condensed_qp_reference on every recorded problem.
+
+    Not to the last bit: numpy's own gradient (a dgemv) changes in the last bit with where malloc
+    puts its operands, so the oracle is not bit-stable either; 1e-12 relative is rounding.
+    """
+    problems, _, control_dt_s, _ = recorded
+    compiled = CondensedConvexMpc(ConvexMpcConfig(), control_dt_s)
+    numpy_build = CondensedConvexMpc(ConvexMpcConfig(), control_dt_s, compiled=False)
+    assert compiled.compiled and not numpy_build.compiled
+    for problem in problems:
+        hessian, gradient, columns = compiled.condensed_qp(problem)
+        hessian_ref, gradient_ref, columns_ref = numpy_build.condensed_qp(problem)
+        assert np.array_equal(columns, columns_ref)
+        assert np.allclose(hessian, hessian_ref, rtol=1e-12, atol=1e-12 * np.abs(hessian_ref).max())
+        assert np.allclose(gradient, gradient_ref, rtol=1e-12, atol=1e-12 * np.abs(gradient_ref).max())
+    forces = np.array([compiled.solve(problem) for problem in problems])
+    forces_ref = np.array([numpy_build.solve(problem) for problem in problems])
+    assert float(np.abs(forces - forces_ref).max()) < 1e-9
+
+
+def test_a_trot_with_the_compiled_build_follows_the_numpy_build():
+    """2 s of turning trot: the true trunk position of both builds within 1e-10 m (measured: about 1e-15)."""
+    from robot_sim.scenario import load_scenario
+    from robot_sim.simulation import build_simulation
+
+    sims = [build_simulation(load_scenario(), seed=0) for _ in range(2)]
+    sims[1].locomotion.mpc.compiled = False
+    command = np.array([0.3, 1.0, 0.1])
+    for sim in sims:
+        sim.reset()
+    start = sims[0].ground_truth().position_m.copy()
+    for _ in range(1000):
+        for sim in sims:
+            sim.step(command)
+    compiled, numpy_build = (sim.ground_truth() for sim in sims)
+    assert not any(sim.fallen for sim in sims)
+    assert float(np.abs(compiled.position_m - numpy_build.position_m).max()) < 1e-10
+    assert float(np.linalg.norm(compiled.position_m[:2] - start[:2])) > 0.5  # it walked: the check compares motion

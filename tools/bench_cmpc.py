@@ -6,7 +6,8 @@ solver keeps its own state across problems, as in use. Times include the Python-
 condensing, bounds). Force errors are the max abs component against a tight sparse solve.
 `sparse_osqp` is `ConvexMpc` (the current locomotion MPC); the others are `CondensedConvexMpc`,
 `condensed_osqp` at the operational tolerance and `condensed_osqp_eps1e8` at 1e-8 (the accuracy of
-the active-set solvers, which solve to machine precision).
+the active-set solvers, which solve to machine precision). `condensed_<solver>_numpy_build` is the
+configured solver with the QP built by numpy (`compiled=False`, the oracle of the compiled build).
 """
 
 from __future__ import annotations
@@ -37,7 +38,13 @@ def _solvers(config: ConvexMpcConfig, control_dt_s: float) -> dict:
             solvers[f"condensed_{name}"] = CondensedConvexMpc(dataclasses.replace(config, solver=name), control_dt_s)
     matched = dataclasses.replace(config, solver="osqp", solver_eps=MATCHED_OSQP_EPS)
     solvers[MATCHED_OSQP] = CondensedConvexMpc(matched, control_dt_s)
+    solvers[_numpy_build(config)] = CondensedConvexMpc(config, control_dt_s, compiled=False)
     return solvers
+
+
+def _numpy_build(config: ConvexMpcConfig) -> str:
+    """Name of the configured solver with the numpy QP build."""
+    return f"condensed_{config.solver}_numpy_build"
 
 
 def _time_round_robin(solvers: dict, problems: list) -> tuple[dict, dict]:
@@ -78,7 +85,7 @@ def run(per_command: int | None = None) -> dict:
     chosen = f"condensed_{config.solver}"
     results["cmpc_force_error_max_n"] = results[f"cmpc_compare_{chosen}_force_error_max_n"]
     chosen_p50 = np.percentile(times[chosen], 50)
-    for baseline in (REFERENCE_SOLVER, "condensed_osqp", MATCHED_OSQP):
+    for baseline in (REFERENCE_SOLVER, "condensed_osqp", MATCHED_OSQP, _numpy_build(config)):
         results[f"cmpc_speedup_{config.solver}_vs_{baseline}_p50"] = round(
             float(np.percentile(times[baseline], 50) / chosen_p50), 2)
     return results
