@@ -65,7 +65,7 @@ def _skew_columns(vectors: np.ndarray) -> np.ndarray:
     return np.array(rows)
 
 
-def _yaw_rotation(yaw: float) -> np.ndarray:
+def yaw_rotation(yaw: float) -> np.ndarray:
     """Rotation about world z."""
     c, s = np.cos(yaw), np.sin(yaw)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -99,7 +99,7 @@ class LumpedModel:
     def discrete(self, foot_offsets_world: np.ndarray, yaw: float) -> tuple[np.ndarray, np.ndarray]:
         """Exact discrete (A, B) for these foot offsets (world frame, foot minus CoM) and yaw."""
         dt = self.dt
-        r_yaw = _yaw_rotation(yaw)
+        r_yaw = yaw_rotation(yaw)
         inertia_world_inv = r_yaw @ self.inertia_inv @ r_yaw.T
         a = self.a_constant.copy()
         a[RPY, OMEGA] = dt * r_yaw.T

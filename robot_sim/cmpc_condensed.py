@@ -16,7 +16,8 @@ from __future__ import annotations
 import numpy as np
 
 from robot_sim import cmpc_kernel
-from robot_sim.cmpc import INPUT_DIM, STATE_DIM, ConvexMpcConfig, LumpedModel, MpcProblem, _yaw_rotation, fallback_forces
+from robot_sim.cmpc import (INPUT_DIM, STATE_DIM, ConvexMpcConfig, LumpedModel, MpcProblem, fallback_forces,
+                            yaw_rotation)
 from robot_sim.cmpc_solvers import FORCE_DIM, make_solver
 from robot_sim.constants import NUM_LEGS
 
@@ -82,7 +83,7 @@ class CondensedConvexMpc:
             return self.condensed_qp_reference(problem)
         model = self._model
         return cmpc_kernel.condensed_qp(
-            model.a_constant, model.b_constant, model.inertia_inv, model.dt, _yaw_rotation(problem.yaw),
+            model.a_constant, model.b_constant, model.inertia_inv, model.dt, yaw_rotation(problem.yaw),
             np.ascontiguousarray(problem.foot_offsets_world), np.ascontiguousarray(problem.x0, dtype=float),
             np.ascontiguousarray(problem.reference, dtype=float), np.ascontiguousarray(problem.contacts),
             self._index, self._weighted_rows, self._state_weights, self._steps, self._pairs, self.config.force_weight,

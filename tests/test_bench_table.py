@@ -21,7 +21,9 @@ def _bench_dir(tmp_path, runs: list[dict]):
 
 
 def test_table_shows_latest_value_and_range(tmp_path):
-    bench = _bench_dir(tmp_path, [{"sim_realtime_factor": 17.5}, {"sim_realtime_factor": 21.25}])
+    old_code = [{"sim_realtime_factor": 4.5}, {"sim_realtime_factor": 5.0}]
+    bench = _bench_dir(tmp_path, [*old_code, {"sim_realtime_factor": 17.5}, {"sim_realtime_factor": 19.0},
+                                  {"sim_realtime_factor": 21.25}])
     readme = tmp_path / "README.md"
     readme.write_text("intro\n<!-- bench-table -->\nold table\n<!-- /bench-table -->\nafter\n")
     subprocess.run([sys.executable, "-m", "tools.bench_table", "--readme", str(readme), "--bench-dir", str(bench)],
@@ -29,8 +31,8 @@ def test_table_shows_latest_value_and_range(tmp_path):
     text = readme.read_text()
     assert "old table" not in text and text.startswith("intro\n") and text.endswith("after\n")
     row = next(line for line in text.splitlines() if "`sim_realtime_factor`" in line)
-    assert "| 21.25 | 17.5 – 21.25 | >= 15 |" in row
-    assert "| n/a | n/a |" in next(line for line in text.splitlines() if "`lcm_roundtrip_ms_p50`" in line)
+    assert "| 21.25 | 17.5 – 21.25 | 4.5 – 21.25 | >= 15 |" in row  # latest, the 3 newest runs, all runs
+    assert "| n/a | n/a | n/a |" in next(line for line in text.splitlines() if "`lcm_roundtrip_ms_p50`" in line)
 
 
 def test_missing_markers_say_what_to_add(tmp_path):

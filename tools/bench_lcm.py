@@ -1,6 +1,6 @@
 """LCM benchmarks of the two-process stack: round trip, adapter period jitter, lockstep speed.
 
-    python -m tools.bench_lcm [--realtime-s 8] [--lockstep-s 10] [--repeats 1] [--no-rt]
+    python -m tools.bench_lcm [--realtime-s 8] [--lockstep-s 10] [--repeats 1] [--lockstep-repeats 3] [--no-rt]
 
 ``run()`` returns
 - ``lcm_roundtrip_ms_p50`` / ``_p99``: robot publishes a state, the adapter's tape answering it is
@@ -9,7 +9,7 @@
   ``realtime_overruns_per_s_floor``: the robot's pacer around an empty tick, same scheduling;
 - ``adapter_period_jitter_ms_p99``: |interval between the adapter's tapes - 20 ms|, same run;
 - ``lockstep_realtime_factor``: robot time / wall time of a lockstep run (full controller), under the
-  same two schedulings as the real-time figures;
+  same two schedulings as the real-time figures, the median of ``lockstep_runs`` runs of each;
 plus ``lcm_pingpong_ms_p50``, the round trip of a bare message to an echoing process (what LCM
 itself costs here), and a few counters that say whether the runs were healthy.
 
@@ -49,6 +49,9 @@ from common.stop_flag import SINGLE_THREAD_ENVIRONMENT
 REPO_ROOT = pathlib.Path(__file__).resolve().parent.parent
 TIMELINE = str(REPO_ROOT / "config" / "timelines" / "forward_1ms.yaml")
 STARTUP_TIMEOUT_S = 60.0
+# Lockstep runs of each scheduling (median): one 10 s run reads 5.8x to 9.4x real time with the same
+# code within an hour on this host, as its speed swings
+LOCKSTEP_REPEATS = 3
 WALL_TIMEOUT_FACTOR = 10.0  # a run may take this many times its robot time (plus start-up) before giving up
 PING_CHANNEL, PONG_CHANNEL = "BENCH_PING", "BENCH_PONG"
 PING_BYTES = 330  # the size of a robot_state_t
@@ -210,8 +213,9 @@ def _realtime_figures(runs: list[tuple[dict[str, Any], dict[str, Any]]], floors:
 
 
 def run(realtime_s: float = 60.0, lockstep_s: float = 10.0, repeats: int = 1, seed: int = 0,
-        rt: bool = True) -> dict[str, Any]:
-    """Measure the LCM figures (medians over ``repeats`` runs of each kind); real time with and without rt."""
+        rt: bool = True, lockstep_repeats: int = LOCKSTEP_REPEATS) -> dict[str, Any]:
+    """Measure the LCM figures (medians over ``repeats`` runs of each kind, and over ``lockstep_repeats``
+    lockstep runs of each scheduling); real time with and without rt."""
     ok, message = multicast_self_test(_private_url())
     if not ok:
         raise BenchError(message)
@@ -227,7 +231,8 @@ def run(realtime_s: float = 60.0, lockstep_s: float = 10.0, repeats: int = 1, se
         for suffix, (robot_options, _) in schedulings.items():
             floors[suffix].append(floor_in_child(realtime_s, robot_options))
     lockstep: dict[str, list] = {suffix: [] for suffix in schedulings}
-    for _ in range(repeats):  # lockstep waits on every exchange, so it gains from the scheduling too
+    # lockstep waits on every exchange, so it gains from the scheduling too
+    for _ in range(max(repeats, lockstep_repeats)):
         for suffix, scheduling in schedulings.items():
             lockstep[suffix].append(_two_process_run("lockstep", lockstep_s, seed, scheduling))
     results: dict[str, Any] = {"lcm_pingpong_ms_p50": _median(pingpong)}
@@ -240,6 +245,7 @@ def run(realtime_s: float = 60.0, lockstep_s: float = 10.0, repeats: int = 1, se
     for suffix, runs in lockstep.items():
         results.update({
             f"lockstep_realtime_factor{suffix}": _median([robot["realtime_factor"] for robot, _ in runs]),
+            f"lockstep_runs{suffix}": len(runs),
             f"lockstep_misses{suffix}": sum(robot["misses"] for robot, _ in runs),
             f"lockstep_resends{suffix}": sum(robot["resends"] for robot, _ in runs),
         })
@@ -252,6 +258,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--realtime-s", type=float, default=60.0, help="robot time of the real-time run, s")
     parser.add_argument("--lockstep-s", type=float, default=10.0, help="robot time of the lockstep run, s")
     parser.add_argument("--repeats", type=int, default=1)
+    parser.add_argument("--lockstep-repeats", type=int, default=LOCKSTEP_REPEATS,
+                        help="lockstep runs of each scheduling, the figure is their median")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-rt", action="store_true",
                         help="real-time run under the ordinary scheduler only (the bench before SCHED_FIFO)")
@@ -266,7 +274,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.floor_s is not None:
         return _floor_main(args.floor_s, args.rt_priority, args.cpus)
     try:
-        results = run(args.realtime_s, args.lockstep_s, args.repeats, args.seed, rt=not args.no_rt)
+        results = run(args.realtime_s, args.lockstep_s, args.repeats, args.seed, rt=not args.no_rt,
+                      lockstep_repeats=args.lockstep_repeats)
     except BenchError as error:
         print(f"bench_lcm: {error}", file=sys.stderr)
         return 1

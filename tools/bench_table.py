@@ -2,8 +2,9 @@
 
 `make bench` writes `bench/results.json` (the latest run) and keeps a copy of every run in
 `bench/runs/`. This tool renders the table between the `<!-- bench-table -->` markers in README.md:
-each figure of the latest run, its goal, and the range over the kept runs, so the spread of this
-noisy shared machine is in the table, not in prose.
+each figure of the latest run, its goal, and its range over the newest kept runs (the repeats of
+the present code) and over all of them, so the spread of this noisy shared machine is in the
+table, not in prose.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import sys
 
 BENCH_DIR = pathlib.Path("bench")
 START, END = "<!-- bench-table -->", "<!-- /bench-table -->"
+RECENT_RUNS = 3  # the newest runs, usually the repeated runs of the code on main
 # (key, what it measures, goal as text; empty when the figure has no goal)
 ROWS = (
     ("sim_realtime_factor", "one robot in one process, full estimator and convex MPC", ">= 15"),
@@ -26,6 +28,8 @@ ROWS = (
     ("sim_numpy_tick_condensed_mpc_realtime_factor", "the numpy tick with the condensed MPC, same run", ""),
     ("cmpc_solve_ms_p50", "convex MPC solve with its Python-side update, in the sim", "<= 0.5"),
     ("cmpc_solve_ms_p99", "", ""),
+    ("cmpc_speedup_daqp_vs_condensed_daqp_numpy_build_p50",
+     "solve with the compiled QP build over the numpy build, recorded problems, round robin", ""),
     ("cmpc_force_error_max_n", "chosen solver against a tight solve, over the recorded problems", "<= 1.0"),
     ("cmpc_recorded_problems", "trot, turn, lateral and mixed problems", ">= 500"),
     ("realtime_overruns_per_s", "robot in real-time mode with an adapter, two processes", "<= 3"),
@@ -67,13 +71,20 @@ def _number(value) -> str:
     return "n/a" if value is None else f"{value:g}" if isinstance(value, float) else str(value)
 
 
-def render(latest: dict, runs: list[dict]) -> str:
-    """The markdown table."""
-    lines = [f"| figure | what | latest | range over {len(runs)} runs | goal |", "|---|---|---|---|---|"]
+def _spread(runs: list[dict], key: str) -> str:
+    """min – max of a figure over runs, or n/a when none has it."""
+    values = [run[key] for run in runs if isinstance(run.get(key), (int, float))]
+    return f"{_number(min(values))} – {_number(max(values))}" if values else "n/a"
+
+
+def render(latest: dict, runs: list[dict], recent: int = RECENT_RUNS) -> str:
+    """The markdown table: latest value, range over the ``recent`` newest runs, range over all."""
+    lines = [f"| figure | what | latest | range over the {recent} newest runs | range over all {len(runs)} runs "
+             "| goal |",
+             "|---|---|---|---|---|---|"]
     for key, what, goal in ROWS:
-        values = [run[key] for run in runs if isinstance(run.get(key), (int, float))]
-        spread = f"{_number(min(values))} – {_number(max(values))}" if values else "n/a"
-        lines.append(f"| `{key}` | {what} | {_number(latest.get(key))} | {spread} | {goal} |")
+        lines.append(f"| `{key}` | {what} | {_number(latest.get(key))} | {_spread(runs[-recent:], key)} | "
+                     f"{_spread(runs, key)} | {goal} |")
     return "\n".join(lines)
 
 
