@@ -7,8 +7,8 @@ variables, each with its five friction-pyramid rows. This is the optimum of the 
 instead of 25 per step. The model is the same closed form (`cmpc.LumpedModel`); A^d B and A^d x0
 come in closed form from N = A - I, N^3 = 0, B_qp is gathered from [B, AB, A^2 B, ...] through an
 index map built once, and state rows of zero weight are left out of the cost, so each solve is a
-few numpy calls and one dense QP. The build runs compiled (`cmpc_kernel.condensed_qp`, equal to the
-last bit); ``compiled = False`` runs the numpy build, `condensed_qp_reference`, which stays its oracle.
+few numpy calls and one dense QP. The build runs compiled (`cmpc_kernel.condensed_qp`, equal to it
+to rounding); ``compiled = False`` runs the numpy build, `condensed_qp_reference`, which stays its oracle.
 """
 
 from __future__ import annotations

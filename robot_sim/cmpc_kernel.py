@@ -3,10 +3,13 @@
 `condensed_qp` does what `cmpc.LumpedModel.discrete` and `CondensedConvexMpc.condensed_qp_reference`
 do, in the same order of operations: the matrix products go to the same BLAS routines (numba's
 ``np.dot`` calls dgemm and dgemv, with the operands in the same layouts as numpy's ``@``) and the
-elementwise parts are loops without fused multiply-adds, so the Hessian and gradient are equal to
-the last bit (``tests/test_cmpc_kernel.py`` checks it on recorded problems). The yaw rotation comes
-in from the caller, so sine and cosine are numpy's as before. It matters most in the real-time
-loop: between 2 ms ticks the caches go cold, and there each numpy call costs several microseconds.
+elementwise parts are loops without fused multiply-adds. The model and the Hessian come out equal
+to the last bit; the gradient, a dgemv, to rounding only, because BLAS's dgemv sums in an order
+that follows its operands' alignment, and numpy's own result changes in the last bit with where
+malloc puts them (``tests/test_cmpc_condensed.py`` holds the two builds to 1e-12 on recorded
+problems). The yaw rotation comes in from the caller, so sine and cosine are numpy's as before.
+It matters most in the real-time loop: between 2 ms ticks the caches go cold, and there each numpy
+call costs several microseconds.
 """
 
 from __future__ import annotations
