@@ -4,7 +4,7 @@
 
 Runs robot and adapter (``mpc+finetune``) in lockstep with an operator timeline, all through the
 launcher's part commands. ``--minutes`` are minutes of ROBOT time: in lockstep the robot waits for
-each 20 ms answer, so wall time depends on the host (about 1.1x real time on 2 shared cores).
+each 20 ms answer, so wall time depends on the host (about 2x real time on 2 shared cores).
 The scenario and timeline are generated for the requested length into a temporary directory:
 the water box for the whole run (a payload cannot come and go), and the other two disturbances
 taking turns every ``DISTURBANCE_CYCLE_S``: the Figure 4 gravity sway for the first half, then
