@@ -99,7 +99,7 @@ def apply_realtime(request: RealtimeRequest) -> str:
             _for_live_thread(os.sched_setaffinity, thread, request.cpus)
     if request.priority is None:
         return "" if request.cpus is None else f"pinned to CPUs {sorted(request.cpus)}"
-    _set_fifo(threads, request.priority)
+    _set_fifo(threads, request.priority)  # every thread: the range and the OS's consent checked, undone if refused
     loop_thread = threading.get_native_id()
     helpers = [thread for thread in threads if thread != loop_thread]
     helper_priority = min(request.priority + 1, os.sched_get_priority_max(os.SCHED_FIFO))

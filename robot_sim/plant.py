@@ -147,9 +147,7 @@ class Plant:
         """`step` with the motor model in compiled code (same arithmetic)."""
         gear, back_emf, per_volt, voltage, limit = self._motor_arrays
         motor_torque(desired_torque_nm, self.joint_speed_view, gear, back_emf, per_volt, voltage, limit, self._ctrl_view)
-        mujoco.mj_step(self.model, self.data)
-        if self._impulse_steps_left:
-            self._count_down_impulse()
+        self.step_with_ctrl_set()
 
     def snapshot(self) -> mujoco.MjData:
         """A copy of the whole physics state (MjData), for `restore`."""
@@ -160,7 +158,8 @@ class Plant:
         mujoco.mj_copyData(self.data, self.model, snapshot)
 
     def step_with_ctrl_set(self) -> None:
-        """One physics step with ctrl as it stands (the batched path writes each robot's motor torques itself)."""
+        """One physics step with ctrl as it stands (`step` and `step_compiled` set it first; the batched path
+        writes each robot's motor torques itself)."""
         mujoco.mj_step(self.model, self.data)
         if self._impulse_steps_left:
             self._count_down_impulse()
@@ -217,9 +216,7 @@ class Plant:
         """One physics step with the motor model between desired (12,) and produced torque."""
         speed = self.data.qvel[self._joint_qvel_slice]
         self.data.ctrl[self._actuator_slice] = self.motors.torque(desired_torque_nm, speed)
-        mujoco.mj_step(self.model, self.data)
-        if self._impulse_steps_left:
-            self._count_down_impulse()
+        self.step_with_ctrl_set()
 
     def read_sensors(self) -> SensorReadings:
         """IMU and encoder readings with the configured noise."""
