@@ -18,11 +18,11 @@ $(STAMP): pyproject.toml
 ## The main job: the Figure 6 forward trot over LCM (robot, adapter, timeline; lockstep), 4 kicks, without and
 ## with adaptation; out/demo.mp4 (side by side), out/demo.png (lateral error) and the post-kick error cut.
 demo: setup
-	$(PY) -m tools.demo --duration 24
+	$(PY) -m tools.paper.demo --duration 24
 
 ## In-process scripted walk with tracking summary, plot and offscreen render.
 watch: setup
-	$(PY) -m tools.watch --plot out/watch.png --render out/watch_render.png
+	$(PY) -m tools.operate.watch --plot out/watch.png --render out/watch_render.png
 
 ## The default test run (unit, contract and short closed-loop tests; a few minutes on 2 cores).
 test: setup
@@ -30,31 +30,31 @@ test: setup
 
 ## Benchmarks: print figures and write bench/results.json.
 bench: setup
-	$(PY) -m tools.bench --out bench/results.json
+	$(PY) -m tools.bench.run --out bench/results.json
 
 ## Soak: 60 minutes of robot time, lockstep, mpc+finetune, the paper's disturbances; results/soak.json and .png.
 soak: setup
-	$(PY) -m tools.soak --minutes 60
+	$(PY) -m tools.faults.soak --minutes 60
 
 walk-check: setup
-	$(PY) -m tools.walk_check --episodes 100 --seed 0
+	$(PY) -m tools.pipeline.walk_check --episodes 100 --seed 0
 
 ## Regenerate the shipped models (collection, MLP training, DMDc fit, manifest).
 models: setup
-	$(PY) -m tools.build_models
+	$(PY) -m tools.pipeline.build_models
 
-## Every figure over 3 seeds (tools/figures.py): results/<figure>.json with claims and panels, then the report.
+## Every figure over 3 seeds (tools/paper/figures.py): results/<figure>.json with claims and panels, then the report.
 experiments: setup
-	$(PY) -m tools.experiments all --seeds 0 1 2
+	$(PY) -m tools.paper.experiments all --seeds 0 1 2
 
 ## results/REPORT.md and README's results section, rebuilt from results/*.json alone.
 report: setup
-	$(PY) -m tools.report
+	$(PY) -m tools.paper.report
 
 ## Tables 1 and 2 (paper distribution, 3 seeds): collects what is missing, resuming from data/shards/.
 ## make tables TABLES_ARGS=--quick uses the data already on disk only; rows without data are marked missing.
 tables: setup
-	$(PY) -m tools.paper_tables $(TABLES_ARGS)
+	$(PY) -m tools.paper.paper_tables $(TABLES_ARGS)
 
 clean:
 	rm -rf $(VENV) build out .pytest_cache

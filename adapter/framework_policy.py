@@ -138,7 +138,7 @@ class FrameworkPolicy:
         n, m = self.dmdc_model.state_dim, self.dmdc_model.input_dim
         if m != COMMAND_SIZE or n % COMMAND_SIZE:
             raise ValueError(f"{self.config.dmdc_model}: DMDc sizes n={n}, m={m} do not fit [wz, vx, vy] "
-                             "errors; refit it with python -m tools.fit_dmdc")
+                             "errors; refit it with python -m tools.pipeline.fit_dmdc")
         self.dmdc_filter = RecursiveLeastSquares(
             self.dmdc_model.stacked_weights(),
             rls_initial_covariance(self.dmdc_model, "gram", self.config.dmdc_covariance_scale),

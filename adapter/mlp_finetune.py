@@ -35,7 +35,7 @@ correction is the disturbance's effect on the steady state at ``u`` (a disturban
 steady state). What the pretrained map mispredicts of the tape's effect (the robot's lag behind a
 changing tape included) is learnt as disturbance. And updates wait until the operator's command
 has been steady for ``settle_s`` (the offline data drop each episode's first seconds for the same reason: the MLP
-models steady state, not transients). tools/finetune_check.py measures each part alone.
+models steady state, not transients). tools/paper/finetune_check.py measures each part alone.
 
 Inverting the learned steady-state map (``command_offset_for``): the offset du for which the
 finetuned estimate of the executed command u + du equals a target velocity (the pretrained estimate

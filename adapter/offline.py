@@ -8,7 +8,7 @@ lockstep it reads on in the log until the operator command stamped with that sta
 as a lockstep adapter started with ``--sync-operator`` waits for it, so the tapes of a log
 recorded from such a run are those of the live run. The recorded run's own tapes and statuses
 are left out of the output; every other channel of the log is kept, so the output log reads like
-a live run of the new policy (``tools.log_to_arrays`` and ``tools.render`` take it as it is).
+a live run of the new policy (``tools.operate.log_to_arrays`` and ``tools.operate.render`` take it as it is).
 """
 
 from __future__ import annotations

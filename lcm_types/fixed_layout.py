@@ -82,7 +82,7 @@ class FixedLayout:
         reference = sample.encode()
         if reference != self.pack(self.values_of(sample)):
             raise RuntimeError(f"{self.message_type.__name__}: the fixed layout does not match the generated "
-                               "encoder; regenerate the types (python -m tools.gen_lcm_types)")
+                               "encoder; regenerate the types (python -m tools.operate.gen_lcm_types)")
 
     def nested(self, name: str, flat: Sequence) -> list:
         """A flat run of values as the nested lists the generated class holds for field ``name``."""

@@ -28,7 +28,7 @@ class CommandDistribution:
 
     mean: tuple[float, float, float] = (0.0, 0.5, 0.0)
     variance: tuple[float, float, float] = (0.33, 0.5, 0.33)
-    # The range the convex MPC trot supports on flat ground, checked by tools.walk_check.
+    # The range the convex MPC trot supports on flat ground, checked by tools.pipeline.walk_check.
     limit: tuple[float, float, float] | None = (1.0, 1.5, 0.6)
 
     def sample(self, rng: np.random.Generator) -> np.ndarray:

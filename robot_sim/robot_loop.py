@@ -154,7 +154,7 @@ class RobotLoop:
             self._log_fallback()
         with self._shield():
             state = self.sim.step(operator, playback.delta_u)
-        # Sampled after the tick's physics, as the in-process records are (tools.closed_loop), so both paths
+        # Sampled after the tick's physics, as the in-process records are (tools.pipeline.closed_loop), so both paths
         # score the same samples: the true state 2 ms after the estimate under the same utime.
         truth = self.sim.ground_truth() if self.ground_truth else None
         utime = round(state.time_s * MICROSECONDS_PER_SECOND)

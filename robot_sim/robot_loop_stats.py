@@ -152,6 +152,6 @@ def _outcome(summary: dict[str, Any]) -> str:
     if summary["fell"]:
         return f"FELL: {summary['fall_reason']}"
     if not summary["received"].get("operator_command"):
-        return ("no operator command arrived: trotted in place without falling (start python -m tools.teleop or "
-                "python -m tools.operator_timeline on the same LCM URL to move it)")
+        return ("no operator command arrived: trotted in place without falling (start python -m tools.operate.teleop or "
+                "python -m tools.operate.operator_timeline on the same LCM URL to move it)")
     return "walked without falling"

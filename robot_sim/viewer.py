@@ -30,7 +30,7 @@ DISPLAY_RATE_HZ = 30.0
 CLOSE_WAIT_S = 5.0
 CAMERA_DISTANCE_M, CAMERA_AZIMUTH_DEG, CAMERA_ELEVATION_DEG = 1.6, 135.0, -20.0
 NO_DISPLAY_HINT = ("run it under a virtual display: xvfb-run -a -s '-screen 0 1280x720x24' <command>, "
-                   "or render a video offscreen instead: python -m tools.render")
+                   "or render a video offscreen instead: python -m tools.operate.render")
 
 
 class ViewerUnavailable(RuntimeError):

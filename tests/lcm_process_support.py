@@ -21,7 +21,7 @@ from lcm_types import channels, wire
 from lcm_types.cheetah_lcm import robot_state_t
 from lcm_types.receiving import handle_pending
 from common.lcm_url import multicast_self_test
-from tools.process_group import ProcessGroup, python_module
+from tools.operate.process_group import ProcessGroup, python_module
 from common.stop_flag import SINGLE_THREAD_ENVIRONMENT
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parent.parent
@@ -61,12 +61,12 @@ def adapter_argv(url: str, *extra: str) -> list[str]:
 
 def timeline_argv(url: str, timeline: str = SHORT_TIMELINE) -> list[str]:
     """The operator timeline publisher."""
-    return python_module("tools.operator_timeline", "--lcm-url", url, "--timeline", timeline)
+    return python_module("tools.operate.operator_timeline", "--lcm-url", url, "--timeline", timeline)
 
 
 def link_argv(robot_url: str, adapter_url: str, config: str | None = None, *extra: str) -> list[str]:
     """The link emulator between a robot-side and an adapter-side URL."""
-    return python_module("tools.link_emulator", "--robot-url", robot_url, "--adapter-url", adapter_url,
+    return python_module("tools.operate.link_emulator", "--robot-url", robot_url, "--adapter-url", adapter_url,
                          *(["--config", config] if config else []), *extra)
 
 

@@ -9,7 +9,7 @@ from lcm_process_support import (SHORT_TIMELINE, StateWatcher, adapter_argv, pri
                                  require_multicast, robot_argv, timeline_argv)
 from lcm_types.cheetah_lcm import robot_state_t
 from robot_sim.robot_loop_stats import parse_summary
-from tools.operator_timeline import load_timeline
+from tools.operate.operator_timeline import load_timeline
 
 DURATION_S = 6.0
 KILL_AT_S = 1.5  # robot time at which the adapter is killed

@@ -12,7 +12,7 @@ from lcm_process_support import REPO_ROOT, TEST_ENVIRONMENT, adapter_argv, priva
 from lcm_types import channels
 from lcm_types.cheetah_lcm import adapter_status_t, command_tape_t, robot_state_t
 from lcm_types.receiving import handle_pending
-from tools.process_group import wait_for_line
+from tools.operate.process_group import wait_for_line
 
 WALL_TIMEOUT_S = 30.0
 

@@ -14,7 +14,7 @@ from lcm_process_support import (StateWatcher, adapter_argv, flood, private_url,
 from lcm_types import channels
 from lcm_types.cheetah_lcm import adapter_status_t, command_tape_t, robot_state_t, velocity_command_t
 from robot_sim.robot_loop_stats import parse_summary as parse_robot_summary
-from tools.process_group import wait_for_line
+from tools.operate.process_group import wait_for_line
 
 DURATION_S = 6.0
 COPIES = 3  # each bad packet is sent this often; UDP may drop one on a stalled VM

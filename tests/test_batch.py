@@ -10,7 +10,7 @@ from robot_sim.batch import SimulationCache
 from robot_sim.batched_simulation import BatchedSimulation
 from robot_sim.scenario import load_scenario
 from robot_sim.simulation import build_simulation
-from tools import collect_steady_state, fit_dmdc, walk_check
+from tools.pipeline import collect_steady_state, fit_dmdc, walk_check
 
 ONE_SECOND_TICKS = 500
 GRAVITY = "config/scenarios/gravity_fig4.yaml"  # changes the model's gravity during the run

@@ -7,8 +7,8 @@ import json
 import subprocess
 
 from lcm_process_support import REPO_ROOT, TEST_ENVIRONMENT, private_url, require_multicast
-from tools.bench_lcm import realtime_refusal
-from tools.process_group import python_module
+from tools.bench.bench_lcm import realtime_refusal
+from tools.operate.process_group import python_module
 
 KEYS = ("lcm_roundtrip_ms_p50", "lcm_roundtrip_ms_p99", "adapter_period_jitter_ms_p99", "lockstep_realtime_factor")
 REALTIME_KEYS = ("lcm_roundtrip_ms_p50", "realtime_overruns_per_s", "realtime_overruns_per_s_floor",
@@ -17,7 +17,7 @@ REALTIME_KEYS = ("lcm_roundtrip_ms_p50", "realtime_overruns_per_s", "realtime_ov
 
 def test_bench_reports_every_figure() -> None:
     require_multicast(private_url())
-    result = subprocess.run(python_module("tools.bench_lcm", "--realtime-s", "0.6", "--lockstep-s", "0.4",
+    result = subprocess.run(python_module("tools.bench.bench_lcm", "--realtime-s", "0.6", "--lockstep-s", "0.4",
                                           "--lockstep-repeats", "2"),
                             cwd=REPO_ROOT, env=TEST_ENVIRONMENT, capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
@@ -36,7 +36,7 @@ def test_bench_reports_every_figure() -> None:
 
 def test_bench_without_rt_runs_the_ordinary_scheduler_only() -> None:
     require_multicast(private_url())
-    result = subprocess.run(python_module("tools.bench_lcm", "--realtime-s", "0.4", "--lockstep-s", "0.2",
+    result = subprocess.run(python_module("tools.bench.bench_lcm", "--realtime-s", "0.4", "--lockstep-s", "0.2",
                                           "--lockstep-repeats", "1", "--no-rt"),
                             cwd=REPO_ROOT, env=TEST_ENVIRONMENT, capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
@@ -47,7 +47,7 @@ def test_bench_without_rt_runs_the_ordinary_scheduler_only() -> None:
 
 def test_link_bench_reports_the_added_latency() -> None:
     require_multicast(private_url())
-    result = subprocess.run(python_module("tools.bench_link", "--count", "40"), cwd=REPO_ROOT, env=TEST_ENVIRONMENT,
+    result = subprocess.run(python_module("tools.bench.bench_link", "--count", "40"), cwd=REPO_ROOT, env=TEST_ENVIRONMENT,
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
     figures = json.loads(result.stdout)

@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from tools import bench_table
+from tools.bench import bench_table
 
 
 def _bench_dir(tmp_path, runs: list[dict]):
@@ -26,7 +26,7 @@ def test_table_shows_latest_value_and_range(tmp_path):
                                   {"sim_realtime_factor": 21.25}])
     readme = tmp_path / "README.md"
     readme.write_text("intro\n<!-- bench-table -->\nold table\n<!-- /bench-table -->\nafter\n")
-    subprocess.run([sys.executable, "-m", "tools.bench_table", "--readme", str(readme), "--bench-dir", str(bench)],
+    subprocess.run([sys.executable, "-m", "tools.bench.bench_table", "--readme", str(readme), "--bench-dir", str(bench)],
                    check=True, capture_output=True, timeout=60)
     text = readme.read_text()
     assert "old table" not in text and text.startswith("intro\n") and text.endswith("after\n")

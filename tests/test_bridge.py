@@ -26,7 +26,7 @@ from lcm_process_support import (REPO_ROOT, adapter_argv, private_url, process_g
                                  timeline_argv)
 from robot_sim.robot_loop_stats import parse_summary as parse_robot_summary
 from test_bridge_events import play_in_python, random_events, scripted_events
-from tools.process_group import wait_for_line
+from tools.operate.process_group import wait_for_line
 
 LCM_HEADER_DIRS = (pathlib.Path("/usr/include"), pathlib.Path("/usr/local/include"))
 INSTALL_HINT = "sudo apt-get install -y liblcm-dev liblcm-bin g++ cmake (what .ci/run does)"

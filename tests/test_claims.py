@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from tools.claims import check_claims, claim, over_seeds
+from tools.paper.claims import check_claims, claim, over_seeds
 
 
 def test_claim_holds_is_computed_and_kept():

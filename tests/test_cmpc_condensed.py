@@ -117,7 +117,7 @@ def test_unknown_solver_name_is_a_clear_error():
 
 
 def test_bench_section_reports_every_solver_briefly():
-    from tools import bench_cmpc
+    from tools.bench import bench_cmpc
 
     results = bench_cmpc.run(per_command=3)
     assert results["cmpc_recorded_problems"] == 12

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from robot_sim.episodes import CommandDistribution
-from tools import collect_steady_state as collect
-from tools.datasets import load_dataset, merge_shards, shard_chain, shard_directory
+from tools.pipeline import collect_steady_state as collect
+from tools.pipeline.datasets import load_dataset, merge_shards, shard_chain, shard_directory
 
 DRAWS = 20_000
 

@@ -1,4 +1,4 @@
-"""The demo's summary: post-kick error as tools.experiments.kick_response defines it, on synthetic runs."""
+"""The demo's summary: post-kick error as tools.pipeline.impulse_protocol.kick_response defines it, on synthetic runs."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ import pathlib
 import numpy as np
 import pytest
 
-from tools import demo
-from tools.experiments import KICK_TIMES_S, RESPONSE_WINDOW_S
-from tools.render import Trajectory
+from tools.paper import demo
+from tools.pipeline.impulse_protocol import KICK_TIMES_S, RESPONSE_WINDOW_S
+from tools.operate.render import Trajectory
 
 SAMPLE_S = 0.01
 

@@ -8,9 +8,9 @@ import pytest
 
 from adapter.policy import OperatorSwitches
 from common.timing import ADAPTER_PERIOD_S
-from tools import figure7
-from tools.experiments import ExperimentRun, run_experiment
-from tools.slosh_on_robot import band_envelope
+from tools.paper import figure7
+from tools.pipeline.experiment_runs import ExperimentRun, run_experiment
+from tools.paper.slosh_on_robot import band_envelope
 
 FREQUENCY_HZ = 2.4
 AMPLITUDE_MPS = 0.04

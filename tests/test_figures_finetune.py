@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import yaml
 
-from tools import figure2, figure4, finetune_check
-from tools.claims import check_claims
+from tools.paper import figure2, figure4, finetune_check
+from tools.paper.claims import check_claims
 
 RATE_HZ = 50.0
 

@@ -10,7 +10,7 @@ du at -0.07. The guard is off here on purpose: the test is about the finetuning,
 from adapter.policy import make_policy
 from robot_sim.scenario import load_scenario
 from robot_sim.simulation import build_simulation
-from tools.closed_loop import constant_command, run_closed_loop
+from tools.pipeline.closed_loop import constant_command, run_closed_loop
 
 DURATION_S = 8.0
 WINDOW_START_S = 4.0

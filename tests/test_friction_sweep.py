@@ -1,6 +1,6 @@
 """Friction sweep: the claim is computed from the runs, and the guard keeps mpc up on slippery ground."""
 
-from tools.friction_sweep import DURATION_S, run_one, summarise
+from tools.faults.friction_sweep import DURATION_S, run_one, summarise
 
 
 def _run(friction, policy, seed, fell, error=0.1, point="forward_trot"):
@@ -33,7 +33,7 @@ def test_friction_sweep_runs_as_a_command_line_tool(tmp_path):
     import subprocess
     import sys
 
-    command = [sys.executable, "-m", "tools.friction_sweep", "--frictions", "0.5", "--points", "lateral_trot",
+    command = [sys.executable, "-m", "tools.faults.friction_sweep", "--frictions", "0.5", "--points", "lateral_trot",
                "--policies", "passthrough", "--seeds", "1", "--duration", "6", "--workers", "1",
                "--out-dir", str(tmp_path)]
     done = subprocess.run(command, capture_output=True, text=True, timeout=180, env=os.environ.copy())
@@ -47,8 +47,9 @@ def test_friction_sweep_runs_as_a_command_line_tool(tmp_path):
 def test_rate_limited_mpc_alone_does_not_fall_after_the_first_kick_at_friction_0_25_on_the_lateral_trot():
     """The case the rate limit fixed, with the robot-side checker off so only the adapter's fix acts:
     without the rate limit the MPC's bang-bang tape tipped the robot over by 5.7 s (seed 0)."""
-    from tools.closed_loop import constant_command
-    from tools.experiments import ExperimentRun, impulse_schedule, run_experiment
+    from tools.pipeline.closed_loop import constant_command
+    from tools.pipeline.experiment_runs import ExperimentRun, run_experiment
+    from tools.pipeline.impulse_protocol import impulse_schedule
 
     overrides = {"disturbances": {"impulses": impulse_schedule("vx")}, "robot": {"ground_friction": 0.25},
                  "safety": {"enabled": False}}

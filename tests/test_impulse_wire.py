@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from lcm_process_support import private_url, require_multicast
-from tools.figure6 import PAPER_FORMS
-from tools.impulse_wire import at_adapter_ticks, run_case
+from tools.pipeline.impulse_protocol import PAPER_FORMS
+from tools.paper.impulse_wire import at_adapter_ticks, run_case
 
 
 def test_a_short_lockstep_case_records_truth_and_command_and_the_robot_counters():
@@ -26,8 +26,8 @@ def test_a_short_lockstep_case_records_truth_and_command_and_the_robot_counters(
 
 def test_wire_ground_truth_is_stamped_with_its_own_time():
     """Lockstep passthrough over the wire sees the kick at the same instant as the same run in process."""
-    from tools.closed_loop import constant_command
-    from tools.experiments import ExperimentRun, run_experiment
+    from tools.pipeline.closed_loop import constant_command
+    from tools.pipeline.experiment_runs import ExperimentRun, run_experiment
 
     url = private_url()
     require_multicast(url)

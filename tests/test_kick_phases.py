@@ -6,8 +6,8 @@ import json
 
 import numpy as np
 
-from tools import figure6
-from tools.experiments import KICK_TIMES_S, impulse_schedule, kick_response, kick_times, trot_period_s
+from tools.paper import figure6
+from tools.pipeline.impulse_protocol import KICK_TIMES_S, impulse_schedule, kick_response, kick_times, trot_period_s
 
 
 def test_each_seed_delays_each_kick_by_part_of_one_gait_cycle_on_the_control_grid():

@@ -9,7 +9,7 @@ import subprocess
 from lcm_process_support import REPO_ROOT, SHORT_TIMELINE, TEST_ENVIRONMENT, private_url, require_multicast
 from lcm_types.channels import ALL_CHANNELS
 from robot_sim.robot_loop_stats import parse_summary
-from tools.process_group import Child, python_module, wait_for_line
+from tools.operate.process_group import Child, python_module, wait_for_line
 
 DURATION_S = 1.5
 SPY_DURATION_S = 2.0
@@ -17,7 +17,7 @@ WALL_TIMEOUT_S = 90.0
 
 
 def launch_argv(url: str, *extra: str) -> list[str]:
-    return python_module("tools.launch", "--lcm-url", url, "--timeline", SHORT_TIMELINE, "--seed", "5", *extra)
+    return python_module("tools.operate.launch", "--lcm-url", url, "--timeline", SHORT_TIMELINE, "--seed", "5", *extra)
 
 
 def _launch_once(url: str) -> dict:
@@ -43,7 +43,7 @@ def test_lockstep_launches_are_deterministic() -> None:
 
 def _spy_rates(url: str) -> dict[str, tuple[str, float]]:
     """Run the terminal spy for a moment; channel -> (type, rate Hz) from its final table."""
-    result = subprocess.run(python_module("tools.spy", "--lcm-url", url, "--duration", str(SPY_DURATION_S),
+    result = subprocess.run(python_module("tools.operate.spy", "--lcm-url", url, "--duration", str(SPY_DURATION_S),
                                           "--refresh", "60"), cwd=REPO_ROOT, env=TEST_ENVIRONMENT,
                             capture_output=True, text=True, timeout=WALL_TIMEOUT_S)
     assert result.returncode == 0, result.stderr
@@ -77,7 +77,7 @@ def test_realtime_scheduling_gives_robot_and_adapter_fifo_on_a_cpu_each_and_is_r
 
     import pytest
 
-    from tools import launch
+    from tools.operate import launch
     parts = dict(timeline=str(SHORT_TIMELINE), mode="realtime", duration_s=1.0, lcm_url=private_url(),
                  policy="passthrough", policy_config=None, scenario=None, seed=0, profile=None, ground_truth=False,
                  adapter=True)

@@ -10,7 +10,7 @@ import zipfile
 
 import pytest
 
-from tools import gen_lcm_types, lcm_spy_java
+from tools.operate import gen_lcm_types, lcm_spy_java
 
 LOCAL_URL = "udpm://239.255.76.67:7667?ttl=0"
 
@@ -26,7 +26,7 @@ def test_spy_command_prepends_the_jar() -> None:
 def test_jar_builds_with_every_class(tmp_path: pathlib.Path) -> None:
     jar_path = tmp_path / "cheetah_lcm.jar"
     result = subprocess.run(
-        [sys.executable, "-m", "tools.lcm_spy_java", "--print-command", "--lcm-url", LOCAL_URL, "--jar", str(jar_path)],
+        [sys.executable, "-m", "tools.operate.lcm_spy_java", "--print-command", "--lcm-url", LOCAL_URL, "--jar", str(jar_path)],
         cwd=gen_lcm_types.REPO_ROOT, capture_output=True, text=True, timeout=120,
     )
     assert result.returncode == 0, result.stderr

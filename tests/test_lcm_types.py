@@ -12,7 +12,7 @@ import pytest
 from lcm_types import channels, wire
 from lcm_types.cheetah_lcm import command_tape_t, robot_state_t
 from robot_sim import constants
-from tools import gen_lcm_types
+from tools.operate import gen_lcm_types
 
 SEED = 20240607
 VARIABLE_LENGTH = 5
@@ -56,9 +56,9 @@ def test_committed_python_matches_lcm_gen(tmp_path: pathlib.Path) -> None:
     fresh = gen_lcm_types.generate_python(tmp_path)
     committed = gen_lcm_types.PYTHON_PACKAGE_DIR
     fresh_files = sorted(path.name for path in fresh.glob("*.py"))
-    assert fresh_files == sorted(path.name for path in committed.glob("*.py")), "run: python -m tools.gen_lcm_types"
+    assert fresh_files == sorted(path.name for path in committed.glob("*.py")), "run: python -m tools.operate.gen_lcm_types"
     for name in fresh_files:
-        assert (fresh / name).read_bytes() == (committed / name).read_bytes(), f"{name} is stale: python -m tools.gen_lcm_types"
+        assert (fresh / name).read_bytes() == (committed / name).read_bytes(), f"{name} is stale: python -m tools.operate.gen_lcm_types"
 
 
 def test_every_lcm_file_is_registered_in_wire() -> None:

@@ -13,9 +13,9 @@ import pytest
 from lcm_process_support import REPO_ROOT, private_url, process_group, require_multicast
 from common.link_profile import load_profile
 from common.typed_config import ConfigError
-from tools.link_emulator import LinkEmulator, adapter_side_url, check_local, parse_summary
-from tools.link_faults import ADAPTER_TO_ROBOT, ROBOT_TO_ADAPTER, LinkFaults, load_link_faults, uniform_faults
-from tools.process_group import python_module, wait_for_line
+from tools.operate.link_emulator import LinkEmulator, adapter_side_url, check_local, parse_summary
+from tools.operate.link_faults import ADAPTER_TO_ROBOT, ROBOT_TO_ADAPTER, LinkFaults, load_link_faults, uniform_faults
+from tools.operate.process_group import python_module, wait_for_line
 
 FAULT_FILES = sorted((REPO_ROOT / "config" / "link_faults").glob("*.yaml"))
 SERVE_WAIT_S = 0.0005  # the test publishes from the emulator's own thread, so it must not sleep long
@@ -118,7 +118,7 @@ def test_command_line_relays_and_prints_its_summary() -> None:
     require_multicast(url)
     other = adapter_side_url(url)
     with process_group() as group:
-        child = group.start("link", python_module("tools.link_emulator", "--robot-url", url, "--adapter-url", other,
+        child = group.start("link", python_module("tools.operate.link_emulator", "--robot-url", url, "--adapter-url", other,
                                                   "--config", str(REPO_ROOT / "config/link_faults/delay40.yaml")))
         assert wait_for_line(child, "relaying", 30.0), child.output
         robot, adapter = lcm.LCM(url), lcm.LCM(other)

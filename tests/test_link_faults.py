@@ -2,7 +2,7 @@
 reordering, with the robot's, adapter's and emulator's counters checked against each other.
 
 Passthrough policy (its tapes are zeros, so the faults, not the policy, decide what the robot does);
-the Figure 6 sweep with the framework is ``tools/link_sweep.py``.
+the Figure 6 sweep with the framework is ``tools/faults/link_sweep.py``.
 """
 
 from __future__ import annotations
@@ -16,9 +16,9 @@ from lcm_process_support import (REPO_ROOT, StateWatcher, adapter_argv, link_arg
                                  require_multicast, robot_argv, timeline_argv)
 from lcm_types import channels
 from robot_sim.robot_loop_stats import parse_summary as parse_robot_summary
-from tools.link_emulator import READY_LINE, adapter_side_url
-from tools.link_emulator import parse_summary as parse_link_summary
-from tools.process_group import wait_for_line
+from tools.operate.link_emulator import READY_LINE, adapter_side_url
+from tools.operate.link_emulator import parse_summary as parse_link_summary
+from tools.operate.process_group import wait_for_line
 
 FAULTS = REPO_ROOT / "config" / "link_faults"
 STARTUP_TIMEOUT_S = 30.0

@@ -55,7 +55,7 @@ def _ttl_values(path: pathlib.Path) -> list[int]:
 def test_only_the_real_robot_profile_leaves_the_host() -> None:
     assert set(_ttl_values(REAL_ROBOT_PROFILE)) == {1}
     sources = [*(REPO_ROOT / "config").rglob("*.yaml"), REPO_ROOT / "tests" / "lcm_process_support.py",
-               *[path for folder in ("robot_sim", "adapter", "tools") for path in (REPO_ROOT / folder).glob("*.py")]]
+               *[path for folder in ("robot_sim", "adapter", "tools", "common") for path in (REPO_ROOT / folder).rglob("*.py")]]
     for path in sources:
         if path != REAL_ROBOT_PROFILE:
             assert all(ttl == 0 for ttl in _ttl_values(path)), path

@@ -9,8 +9,8 @@ import subprocess
 import numpy as np
 
 from lcm_process_support import REPO_ROOT, TEST_ENVIRONMENT
-from tools.link_sweep import plot, post_kick_error, table
-from tools.process_group import python_module
+from tools.faults.link_sweep import plot, post_kick_error, table
+from tools.operate.process_group import python_module
 
 
 def _result() -> dict:
@@ -34,7 +34,7 @@ def test_table_and_heat_map(tmp_path: pathlib.Path) -> None:
 
 def test_command_line_prints_the_committed_table() -> None:
     committed = REPO_ROOT / "results" / "link_sweep.json"
-    result = subprocess.run(python_module("tools.link_sweep", "--table-from", str(committed)), cwd=REPO_ROOT,
+    result = subprocess.run(python_module("tools.faults.link_sweep", "--table-from", str(committed)), cwd=REPO_ROOT,
                             env=TEST_ENVIRONMENT, capture_output=True, text=True, timeout=60)
     assert result.returncode == 0, result.stderr[-2000:]
     sweep = json.loads(committed.read_text())

@@ -15,7 +15,7 @@ import pytest
 
 from lcm_types import channels
 from lcm_types.cheetah_lcm import command_tape_t, robot_state_t
-from tools import gen_lcm_types, log_to_arrays
+from tools.operate import gen_lcm_types, log_to_arrays
 from common.lcm_url import multicast_self_test
 
 LOCAL_URL = "udpm://239.255.76.67:7667?ttl=0"
@@ -50,7 +50,7 @@ def test_event_log_converts_to_npz_and_csv(tmp_path: pathlib.Path) -> None:
     log_path, npz_path = tmp_path / "run.lcmlog", tmp_path / "run.npz"
     _write_log(log_path)
     result = subprocess.run(
-        [sys.executable, "-m", "tools.log_to_arrays", str(log_path), "--out", str(npz_path), "--csv-dir", str(tmp_path),
+        [sys.executable, "-m", "tools.operate.log_to_arrays", str(log_path), "--out", str(npz_path), "--csv-dir", str(tmp_path),
          "--plot", str(tmp_path / "run.png")],
         cwd=gen_lcm_types.REPO_ROOT, capture_output=True, text=True, timeout=60,
     )

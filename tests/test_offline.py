@@ -16,7 +16,7 @@ from lcm_types import channels
 from lcm_types.cheetah_lcm import command_tape_t, robot_state_t
 from robot_sim.robot_loop_stats import parse_summary
 from common.lcm_url import SELF_TEST_CHANNEL_PREFIX
-from tools.process_group import python_module
+from tools.operate.process_group import python_module
 
 LCM_LOGGER = pathlib.Path(sys.executable).parent / "lcm-logger"
 POLICY = "mpc+finetune"  # DMDc-MPC tapes with both filters learning: every tape depends on all earlier states
@@ -62,7 +62,7 @@ def _record_lockstep_run(url: str, log_path: pathlib.Path) -> dict:
         while not log_path.exists() and time.monotonic() < deadline:
             time.sleep(0.05)
         launch = group.start("launch", python_module(
-            "tools.launch", "--lcm-url", url, "--timeline", SHORT_TIMELINE, "--mode", "lockstep", "--duration",
+            "tools.operate.launch", "--lcm-url", url, "--timeline", SHORT_TIMELINE, "--mode", "lockstep", "--duration",
             str(DURATION_S), "--policy", POLICY, "--timeout", str(WALL_TIMEOUT_S)))
         assert launch.wait(WALL_TIMEOUT_S + 10.0) == 0, launch.output[-3000:]
         time.sleep(0.3)  # the logger flushes every 100 ms

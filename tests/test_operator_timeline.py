@@ -13,8 +13,8 @@ from lcm_process_support import REPO_ROOT, private_url, process_group, require_m
 from lcm_types import channels
 from lcm_types.cheetah_lcm import robot_state_t, velocity_command_t
 from lcm_types.receiving import handle_pending
-from tools.operator_timeline import TimelineError, load_timeline
-from tools.process_group import wait_for_line
+from tools.operate.operator_timeline import TimelineError, load_timeline
+from tools.operate.process_group import wait_for_line
 
 WALL_TIMEOUT_S = 30.0
 

@@ -1,4 +1,4 @@
-"""The chunked executor (tools.parallel): order, chunking, errors, missing Ray; and Ray against the process pool."""
+"""The chunked executor (tools.pipeline.parallel): order, chunking, errors, missing Ray; and Ray against the process pool."""
 
 import importlib.util
 import os
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from parallel_support import BAD_JOB, failing_batch, short_batch, square_batch
-from tools import collect_steady_state, parallel, walk_check
+from tools.pipeline import collect_steady_state, parallel, walk_check
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 JOBS = list(range(10))
@@ -64,7 +64,7 @@ def test_ray_missing_gives_the_install_command(monkeypatch):
 
 
 def test_importing_the_tools_does_not_import_ray():
-    code = ("import sys, tools.collect_steady_state, tools.walk_check, tools.fit_dmdc, tools.experiments; "
+    code = ("import sys, tools.pipeline.collect_steady_state, tools.pipeline.walk_check, tools.pipeline.fit_dmdc, tools.paper.experiments; "
             "print('ray' in sys.modules)")
     result = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120,
                             env=dict(os.environ, PYTHONPATH=ROOT))
@@ -75,7 +75,7 @@ def test_importing_the_tools_does_not_import_ray():
 @pytest.fixture(scope="module")
 def local_ray():
     """One local Ray instance (loopback only, 2 CPUs) for the tests below; stopped afterwards."""
-    if importlib.util.find_spec("ray") is None:  # not imported here: tools.parallel sets its environment first
+    if importlib.util.find_spec("ray") is None:  # not imported here: tools.pipeline.parallel sets its environment first
         pytest.skip("ray is not installed (pip install -e '.[cluster]')")
     with parallel.ray_connection(parallel.LOCAL_RAY, workers=2):
         yield parallel.LOCAL_RAY

@@ -1,4 +1,4 @@
-"""Video and viewer: tools.render writes the frames it should, a ground-truth log holds the pose, and
+"""Video and viewer: tools.operate.render writes the frames it should, a ground-truth log holds the pose, and
 --viewer refuses cleanly without a display."""
 
 from __future__ import annotations
@@ -21,8 +21,8 @@ from lcm_types.cheetah_lcm import adapter_status_t, robot_state_t
 from robot_sim.lcm_bridge import RobotLink, encoded_from_message, ground_truth_message
 from robot_sim.simulation import build_simulation
 from robot_sim.viewer import LiveViewer, ViewedLink, ViewerUnavailable, overlay_columns, require_display
-from tools.launch import part_commands
-from tools.render import Kick, PoseRecorder, Trajectory, read_log_trajectory
+from tools.operate.launch import part_commands
+from tools.operate.render import Kick, PoseRecorder, Trajectory, read_log_trajectory
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 RECORD_S, FPS, WIDTH, HEIGHT = 0.5, 10, 320, 184
@@ -60,7 +60,7 @@ def _kick_red_pixels(frame: np.ndarray) -> int:
 def test_render_writes_one_frame_per_period_of_the_size_asked(short_record: Trajectory, tmp_path: pathlib.Path):
     record, video = tmp_path / "record.npz", tmp_path / "run.mp4"
     short_record.save(record)
-    result = subprocess.run([sys.executable, "-m", "tools.render", "--record", str(record), "--out", str(video),
+    result = subprocess.run([sys.executable, "-m", "tools.operate.render", "--record", str(record), "--out", str(video),
                              "--fps", str(FPS), "--width", str(WIDTH), "--height", str(HEIGHT), "--label", "test"],
                             cwd=ROOT, env=_environment(), capture_output=True, text=True, timeout=180)
     assert result.returncode == 0, result.stdout + result.stderr
@@ -109,7 +109,7 @@ def test_a_ground_truth_log_gives_back_the_simulated_pose(tmp_path: pathlib.Path
 def test_render_refuses_a_frame_size_the_encoder_would_change(short_record: Trajectory, tmp_path: pathlib.Path):
     record = tmp_path / "record.npz"
     short_record.save(record)
-    result = subprocess.run([sys.executable, "-m", "tools.render", "--record", str(record), "--out",
+    result = subprocess.run([sys.executable, "-m", "tools.operate.render", "--record", str(record), "--out",
                              str(tmp_path / "x.mp4"), "--width", "321"], cwd=ROOT, env=_environment(),
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 2
@@ -123,7 +123,7 @@ def test_require_display_says_how_to_run_without_one():
 
 @pytest.mark.parametrize("argv", [
     ["robot_sim.robot_process", "--viewer", "--duration", "0.1", "--mode", "fast"],
-    ["tools.watch", "--viewer", "--duration", "0.1"],
+    ["tools.operate.watch", "--viewer", "--duration", "0.1"],
 ])
 def test_viewer_flag_refuses_without_a_display(argv: list[str]):
     result = subprocess.run([sys.executable, "-m", *argv], cwd=ROOT, capture_output=True, text=True, timeout=60,
@@ -137,7 +137,7 @@ def test_viewer_flag_refuses_without_a_display(argv: list[str]):
 @pytest.mark.skipif(shutil.which("xvfb-run") is None, reason="xvfb-run not installed (apt-get install xvfb)")
 def test_viewer_opens_under_xvfb_and_shows_the_overlay(tmp_path: pathlib.Path):
     screenshot = tmp_path / "viewer.png"
-    result = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1280x720x24", sys.executable, "-m", "tools.watch",
+    result = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1280x720x24", sys.executable, "-m", "tools.operate.watch",
                              "--viewer", "--duration", "0.3", "--screenshot", str(screenshot)],
                             cwd=ROOT, env=_environment(), capture_output=True, text=True, timeout=180)
     assert result.returncode == 0, result.stdout + result.stderr

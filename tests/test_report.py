@@ -9,13 +9,14 @@ import sys
 import numpy as np
 import pytest
 
-from tools import experiments, figure3, figure6, figures, report
-from tools.claims import claim
-from tools.figures import Figure, FigureUnavailable
-from tools.fit_dmdc import KICK_PERIOD_S, SETTLE_S
-from tools.impulse_wire import at_adapter_ticks
+from tools.paper import experiments, figure3, figure6, figures, report
+from tools.pipeline import impulse_protocol
+from tools.paper.claims import claim
+from tools.paper.figures import Figure, FigureUnavailable
+from tools.pipeline.fit_dmdc import KICK_PERIOD_S, SETTLE_S
+from tools.paper.impulse_wire import at_adapter_ticks
 
-POINTS = list(experiments.OPERATING_POINTS)
+POINTS = list(impulse_protocol.OPERATING_POINTS)
 
 
 def synthetic_scores(errors: dict[str, list[float]]) -> dict:
@@ -91,7 +92,7 @@ def test_resolve_names_why_a_figure_cannot_run():
     with pytest.raises(FigureUnavailable, match="not found"):
         figures.resolve(Figure("x", "Figure X", "t", "tools.no_such_module:run", "c"))
     with pytest.raises(FigureUnavailable, match="takes no `seeds`"):
-        figures.resolve(Figure("x", "Figure X", "t", "tools.claims:over_seeds", "c"))
+        figures.resolve(Figure("x", "Figure X", "t", "tools.paper.claims:over_seeds", "c"))
     with pytest.raises(FigureUnavailable, match="made by `make tables`"):
         figures.resolve(figures.BY_NAME["tables"])
 
@@ -102,7 +103,7 @@ def test_runner_writes_each_figure_and_goes_on_past_a_missing_one(tmp_path, monk
 
     def fake_resolve(figure):
         if figure.name == "figure2":
-            raise FigureUnavailable("Figure 2: module tools.figure2 not found")
+            raise FigureUnavailable("Figure 2: module tools.paper.figure2 not found")
         return fake_run
 
     monkeypatch.setattr(figures, "resolve", fake_resolve)
@@ -153,7 +154,7 @@ def test_report_refuses_a_readme_without_markers_and_a_bad_claim(tmp_path):
 
 def test_report_command_line(tmp_path):
     write_results(tmp_path)
-    done = subprocess.run([sys.executable, "-m", "tools.report", "--results", str(tmp_path), "--readme", ""],
+    done = subprocess.run([sys.executable, "-m", "tools.paper.report", "--results", str(tmp_path), "--readme", ""],
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
     assert "lower with adaptation" in done.stdout and (tmp_path / "REPORT.md").exists()
@@ -174,13 +175,13 @@ def test_kick_windows_hold_the_sample_at_the_kick_on_summed_float_times():
     times = np.cumsum(np.full(1200, 0.02)) - 0.02  # as an in-process run counts time: 9.999999999999876 for 10 s
     assert times[500] < 10.0
     error = np.zeros(times.size)
-    error[[int(round(kick / 0.02)) for kick in experiments.KICK_TIMES_S]] = 1.0  # a spike at each kick instant
-    response = experiments.kick_response({"time_s": times, "true_vx": error, "u_vx": np.zeros(times.size)}, "vx")
+    error[[int(round(kick / 0.02)) for kick in impulse_protocol.KICK_TIMES_S]] = 1.0  # a spike at each kick instant
+    response = impulse_protocol.kick_response({"time_s": times, "true_vx": error, "u_vx": np.zeros(times.size)}, "vx")
     assert response["peak"] == [1.0] * 4 and response["mean"] == pytest.approx([0.01] * 4)
 
 
 def test_report_names_the_shipped_models_distribution_and_says_when_it_cannot(tmp_path):
-    from tools import report
+    from tools.paper import report
     manifest = tmp_path / "manifest.json"
     manifest.write_text(json.dumps({"mlp": {"episodes": 1000, "distribution": "clipped"}}))
     line = report.models_line(manifest)

@@ -8,7 +8,7 @@ import subprocess
 
 from lcm_process_support import REPO_ROOT, TEST_ENVIRONMENT, private_url, process_group, require_multicast, robot_argv
 from robot_sim.robot_loop_stats import parse_summary
-from tools.process_group import wait_for_line
+from tools.operate.process_group import wait_for_line
 
 WALL_TIMEOUT_S = 60.0
 

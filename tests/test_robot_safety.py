@@ -13,7 +13,7 @@ from robot_sim.estimator import StateEstimate
 from robot_sim.scenario import load_scenario
 from robot_sim.safety import SafeMux, SafetyChecker, SafetyConfig, SafetyReason, check_command, check_state
 from robot_sim.simulation import RobotStatus, build_simulation
-from tools.closed_loop import constant_command, run_closed_loop
+from tools.pipeline.closed_loop import constant_command, run_closed_loop
 
 CONFIG = SafetyConfig()
 ZERO = np.zeros(3)

@@ -11,7 +11,7 @@ from adapter.policy import make_policy
 from adapter.steady_state_mlp import load_mlp
 from robot_sim.scenario import load_scenario
 from robot_sim.simulation import build_simulation
-from tools.closed_loop import constant_command, run_closed_loop
+from tools.pipeline.closed_loop import constant_command, run_closed_loop
 
 MODELS = pathlib.Path(__file__).resolve().parent.parent / "adapter" / "models"
 KICK_TIME_S = 2.0

@@ -18,10 +18,10 @@ import subprocess
 import lcm
 
 from lcm_process_support import REPO_ROOT, TEST_ENVIRONMENT, private_url, require_multicast
-from tools.process_group import python_module
-from tools.soak import DISTURBANCE_CYCLE_S, FIRST_KICK_S, GRAVITY, KICK_EVERY_S, scenario_mapping, timeline_entries
-from tools.soak_probes import resident_set_bytes, udp_queues
-from tools.soak_report import latency_figures
+from tools.operate.process_group import python_module
+from tools.faults.soak import DISTURBANCE_CYCLE_S, FIRST_KICK_S, GRAVITY, KICK_EVERY_S, scenario_mapping, timeline_entries
+from tools.faults.soak_probes import resident_set_bytes, udp_queues
+from tools.faults.soak_report import latency_figures
 
 SOAK_MINUTES = 2.0
 WARMUP_S = 60.0
@@ -52,7 +52,7 @@ def test_latency_flatness_compares_first_and_last_windows() -> None:
 def test_short_soak_passes_its_meaningful_criteria(tmp_path) -> None:
     require_multicast(private_url())
     out, plot = tmp_path / "soak.json", tmp_path / "soak.png"
-    argv = python_module("tools.soak", "--minutes", str(SOAK_MINUTES), "--warmup", str(WARMUP_S), "--out", str(out),
+    argv = python_module("tools.faults.soak", "--minutes", str(SOAK_MINUTES), "--warmup", str(WARMUP_S), "--out", str(out),
                          "--plot", str(plot), "--quiet")
     result = subprocess.run(argv, cwd=REPO_ROOT, env=TEST_ENVIRONMENT, capture_output=True, text=True,
                             timeout=WALL_TIMEOUT_S)

@@ -16,10 +16,10 @@ import pytest
 
 from lcm_process_support import private_url, require_multicast
 from lcm_types.cheetah_lcm import robot_state_t
-from tools import lcm_spy_java, spy
+from tools.operate import lcm_spy_java, spy
 from common.lcm_url import SELF_TEST_CHANNEL_PREFIX
 
-REPO_ROOT = pathlib.Path(spy.__file__).resolve().parent.parent
+REPO_ROOT = pathlib.Path(spy.__file__).resolve().parents[2]
 PUBLISH_PERIOD_S = 0.01
 SPY_DURATION_S = 3.0
 STOPPED_AFTER_S = 0.8  # the second channel goes quiet this long after the spy starts
@@ -98,7 +98,7 @@ def test_spy_subprocess_sees_live_channel_and_whole_run_rates() -> None:
     live, stopping = f"spy_live_{os.getpid()}", f"spy_stopping_{os.getpid()}"
     stop = threading.Event()
     spy_process = subprocess.Popen(
-        [sys.executable, "-m", "tools.spy", "--lcm-url", url, "--duration", str(SPY_DURATION_S), "--refresh", "60",
+        [sys.executable, "-m", "tools.operate.spy", "--lcm-url", url, "--duration", str(SPY_DURATION_S), "--refresh", "60",
          "--window", str(SPY_WINDOW_S), "--show", live],
         cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(1.0)  # the spy subscribes after its self-test
@@ -124,7 +124,7 @@ def test_spy_subprocess_sees_live_channel_and_whole_run_rates() -> None:
 
 def test_java_spy_without_a_display_points_to_xvfb() -> None:
     environment = {key: value for key, value in os.environ.items() if key not in lcm_spy_java.DISPLAY_VARIABLES}
-    result = subprocess.run([sys.executable, "-m", "tools.lcm_spy_java", "--lcm-url", "memq://"], cwd=REPO_ROOT,
+    result = subprocess.run([sys.executable, "-m", "tools.operate.lcm_spy_java", "--lcm-url", "memq://"], cwd=REPO_ROOT,
                             env=environment, capture_output=True, text=True, timeout=30)
     assert result.returncode == lcm_spy_java.EXIT_NO_DISPLAY
     assert result.stderr.strip().splitlines() == [lcm_spy_java.NO_DISPLAY] and "xvfb-run" in result.stderr

@@ -7,8 +7,8 @@ import torch
 from adapter.mlp_windows import episode_windows
 from adapter.steady_state_mlp import MlpConfig
 from adapter.train_mlp import LazyWindows, TrainConfig, column_moments, train_steady_state_mlp
-from tools.fall_regions import fall_regions
-from tools.table_rows import ROW_KEYS, build_tables, missing_row, row_from_seeds
+from tools.pipeline.fall_regions import fall_regions
+from tools.paper.table_rows import ROW_KEYS, build_tables, missing_row, row_from_seeds
 
 COMMANDS = np.array([[0.0, 0.5, 0.0], [1.0, -1.3, -0.6], [0.2, 1.0, 0.1], [0.0, 0.0, 0.3]])
 
@@ -115,8 +115,9 @@ def test_fall_regions_count_falls_per_bin_and_against_the_clip_box():
 
 
 def test_quick_preparation_uses_the_shard_prefix_on_disk_and_never_collects(tmp_path, monkeypatch):
-    from tools import collect_steady_state as collect, paper_tables
-    from tools.datasets import load_dataset, shard_directory
+    from tools.pipeline import collect_steady_state as collect
+    from tools.paper import paper_tables
+    from tools.pipeline.datasets import load_dataset, shard_directory
 
     path = str(tmp_path / "train.npz")
     writer = collect._ShardWriter(shard_directory(path), 0, 10, 4, collect.shard_identity(0, None, "paper"))
@@ -133,8 +134,8 @@ def test_quick_preparation_uses_the_shard_prefix_on_disk_and_never_collects(tmp_
 
 
 def _synthetic_shards(path: str, seed: int, episodes: int) -> None:
-    from tools import collect_steady_state as collect
-    from tools.datasets import shard_directory
+    from tools.pipeline import collect_steady_state as collect
+    from tools.pipeline.datasets import shard_directory
 
     rng = np.random.default_rng(seed)
     writer = collect._ShardWriter(shard_directory(path), 0, episodes, 4, collect.shard_identity(seed, None, "paper"))
@@ -153,7 +154,7 @@ def test_tool_runs_quick_and_marks_the_rows_it_has_no_data_for(tmp_path):
     _synthetic_shards(train, 0, 6)
     _synthetic_shards(test, 1, 5)
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    result = subprocess.run([sys.executable, "-m", "tools.paper_tables", "--quick", "--data", train, "--test-data",
+    result = subprocess.run([sys.executable, "-m", "tools.paper.paper_tables", "--quick", "--data", train, "--test-data",
                              test, "--test-episodes", "5", "--out", str(out)], cwd=root, capture_output=True,
                             text=True, timeout=300, env=dict(os.environ, PYTHONPATH=root, OMP_NUM_THREADS="1"))
     assert result.returncode == 0, result.stderr[-2000:]

@@ -21,8 +21,8 @@ from lcm_process_support import REPO_ROOT, TEST_ENVIRONMENT, private_url, requir
 from lcm_types import channels
 from lcm_types.cheetah_lcm import adapter_status_t, robot_state_t, velocity_command_t
 from lcm_types.receiving import handle_pending
-from tools import teleop
-from tools.process_group import python_module
+from tools.operate import teleop
+from tools.operate.process_group import python_module
 
 WALL_TIMEOUT_S = 30.0
 ADAPT = velocity_command_t.FLAG_ADAPTATION_ENABLE
@@ -151,7 +151,7 @@ def test_keys_through_a_pty_reach_the_wire() -> None:
     url = private_url()
     require_multicast(url)
     wire = Wire(url)
-    terminal = Terminal(python_module("tools.teleop", "--lcm-url", url))
+    terminal = Terminal(python_module("tools.operate.teleop", "--lcm-url", url))
     try:
         assert terminal.wait_for_screen(b"cheetah-adapt teleop"), terminal.output[-2000:]
         wire.wait_for([0.0, 0.0, 0.0], 0)  # keepalive before any key

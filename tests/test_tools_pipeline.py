@@ -10,8 +10,8 @@ import pytest
 
 from adapter.dmdc import load_dmdc
 from adapter.steady_state_mlp import load_mlp
-from tools import collect_steady_state
-from tools.datasets import load_dataset
+from tools.pipeline import collect_steady_state
+from tools.pipeline.datasets import load_dataset
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -27,7 +27,7 @@ def _tool(*args, timeout=300):
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
     path = tmp_path_factory.mktemp("data") / "ss.npz"
-    _tool("tools.collect_steady_state", "--episodes", "3", "--seed", "5", "--out", str(path), "--quiet")
+    _tool("tools.pipeline.collect_steady_state", "--episodes", "3", "--seed", "5", "--out", str(path), "--quiet")
     return path
 
 
@@ -50,7 +50,7 @@ def test_collection_is_deterministic_and_independent_of_the_worker_count(dataset
 def test_collection_grows_an_existing_file(dataset, tmp_path):
     grown = tmp_path / "grown.npz"
     grown.write_bytes(dataset.read_bytes())
-    _tool("tools.collect_steady_state", "--episodes", "1", "--seed", "5", "--out", str(grown), "--grow", "--quiet")
+    _tool("tools.pipeline.collect_steady_state", "--episodes", "1", "--seed", "5", "--out", str(grown), "--grow", "--quiet")
     meta = load_dataset(grown).meta
     assert meta["episodes_attempted"] == 4
     assert list(load_dataset(grown).arrays["episode_index"])[-1] == 3
@@ -58,13 +58,13 @@ def test_collection_grows_an_existing_file(dataset, tmp_path):
 
 def test_training_and_dmdc_fit_write_loadable_models(dataset, tmp_path):
     mlp = tmp_path / "mlp.npz"
-    result = _tool("tools.train_steady_state", "--data", str(dataset), "--iterations", "300", "--out", str(mlp))
+    result = _tool("tools.pipeline.train_steady_state", "--data", str(dataset), "--iterations", "300", "--out", str(mlp))
     summary = json.loads(result.stdout.strip().splitlines()[-1])
     assert summary["parameters"] == 3587 and summary["max_test_episode_mae"] > 0
     network, meta = load_mlp(mlp)
     assert meta["data_seed"] == 5
     dmdc = tmp_path / "dmdc.npz"
-    _tool("tools.fit_dmdc", "--mlp", str(mlp), "--out", str(dmdc), "--interval", "4", "--plot",
+    _tool("tools.pipeline.fit_dmdc", "--mlp", str(mlp), "--out", str(dmdc), "--interval", "4", "--plot",
           str(tmp_path / "fig3.png"), "--metrics", str(tmp_path / "fit.json"))
     model = load_dmdc(dmdc)
     assert model.A.shape == (30, 30) and model.gram.shape == (33, 33)

@@ -19,7 +19,7 @@ def _run(*args, timeout=240):
 
 
 def test_walk_check_prints_a_json_summary_last():
-    result = _run("tools.walk_check", "--episodes", "2", "--seed", "3", "--duration", "3", "--workers", "2")
+    result = _run("tools.pipeline.walk_check", "--episodes", "2", "--seed", "3", "--duration", "3", "--workers", "2")
     assert result.returncode == 0, result.stderr
     summary = json.loads(result.stdout.strip().splitlines()[-1])
     assert summary["episodes"] == 2 and summary["falls"] == 0
@@ -28,7 +28,7 @@ def test_walk_check_prints_a_json_summary_last():
 
 def test_watch_writes_a_plot(tmp_path):
     plot = tmp_path / "watch.png"
-    result = _run("tools.watch", "--duration", "2", "--plot", str(plot))
+    result = _run("tools.operate.watch", "--duration", "2", "--plot", str(plot))
     assert result.returncode == 0, result.stderr
     assert plot.stat().st_size > 10_000
     assert "MAE" in result.stdout

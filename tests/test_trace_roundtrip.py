@@ -9,8 +9,8 @@ import subprocess
 import pytest
 
 from lcm_process_support import REPO_ROOT, TEST_ENVIRONMENT, private_url, require_multicast
-from tools.process_group import python_module
-from tools.trace_roundtrip import STAGES, stage_times_ms
+from tools.operate.process_group import python_module
+from tools.bench.trace_roundtrip import STAGES, stage_times_ms
 
 
 def test_stages_are_differences_of_the_stamps_of_answered_states_only() -> None:
@@ -27,7 +27,7 @@ def test_stages_are_differences_of_the_stamps_of_answered_states_only() -> None:
 
 def test_a_brief_traced_run_reports_every_stage() -> None:
     require_multicast(private_url())
-    result = subprocess.run(python_module("tools.trace_roundtrip", "--duration", "1", "--repeats", "1"),
+    result = subprocess.run(python_module("tools.bench.trace_roundtrip", "--duration", "1", "--repeats", "1"),
                             cwd=REPO_ROOT, env=TEST_ENVIRONMENT, capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
     figures = json.loads(result.stdout.splitlines()[-1])["default"]

@@ -1,0 +1,1 @@
+"""Benchmarks that print figures (make bench) and the round-trip trace tool."""

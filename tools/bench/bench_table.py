@@ -1,0 +1,115 @@
+"""The README's benchmark table, written from the committed bench runs (`python -m tools.bench.bench_table`).
+
+`make bench` writes `bench/results.json` (the latest run) and keeps a copy of every run in
+`bench/runs/`. This tool renders the table between the `<!-- bench-table -->` markers in README.md:
+each figure of the latest run, its goal, and its range over the newest kept runs (the repeats of
+the present code) and over all of them, so the spread of this noisy shared machine is in the
+table, not in prose.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sys
+
+BENCH_DIR = pathlib.Path("bench")
+START, END = "<!-- bench-table -->", "<!-- /bench-table -->"
+RECENT_RUNS = 3  # the newest runs, usually the repeated runs of the code on main
+# (key, what it measures, goal as text; empty when the figure has no goal)
+ROWS = (
+    ("sim_realtime_factor", "one robot in one process, full estimator and convex MPC", ">= 15"),
+    ("sim_compiled_realtime_factor_interleaved", "the same, timed interleaved with the old path", ">= 15"),
+    ("sim_tick_us_mean", "mean 2 ms control tick, us", ""),
+    ("sim_speedup_vs_reference", "new path over the numpy/sparse-OSQP path, interleaved in one run", ""),
+    ("sim_reference_realtime_factor", "the old path, same run", ""),
+    ("sim_speedup_compiled_over_numpy_tick", "compiled tick over the numpy tick, both with the condensed MPC", ""),
+    ("sim_numpy_tick_condensed_mpc_realtime_factor", "the numpy tick with the condensed MPC, same run", ""),
+    ("cmpc_solve_ms_p50", "convex MPC solve with its Python-side update, in the sim", "<= 0.5"),
+    ("cmpc_solve_ms_p99", "", ""),
+    ("cmpc_speedup_daqp_vs_condensed_daqp_numpy_build_p50",
+     "solve with the compiled QP build over the numpy build, recorded problems, round robin", ""),
+    ("cmpc_force_error_max_n", "chosen solver against a tight solve, over the recorded problems", "<= 1.0"),
+    ("cmpc_recorded_problems", "trot, turn, lateral and mixed problems", ">= 500"),
+    ("realtime_overruns_per_s", "robot in real-time mode with an adapter, two processes", "<= 3"),
+    ("realtime_overruns_per_s_floor", "the same pacer around an empty tick, same run", ""),
+    ("realtime_late_events_per_s", "runs of consecutive overruns (a stall and its catch-up count once)", ""),
+    ("realtime_late_events_per_s_floor", "the same for the empty tick", ""),
+    ("realtime_runtime_overruns", "ticks whose own compute exceeded 2 ms, in the 60 s", ""),
+    ("realtime_worst_tick_runtime_ms", "longest tick compute in the 60 s, ms", ""),
+    ("realtime_run_s", "length of each of those two runs, s", "60"),
+    ("lcm_roundtrip_ms_p50", "state published to answering tape received, real time", "<= 0.5"),
+    ("lcm_roundtrip_ms_p99", "", ""),
+    ("lcm_pingpong_ms_p50", "bare LCM echo between two processes (the floor)", ""),
+    ("realtime_adapter_tick_ms_p50", "the passthrough adapter's tick in those real-time runs", ""),
+    ("realtime_scheduling", "scheduling of the real-time figures above", ""),
+    ("realtime_overruns_per_s_without_rt", "real-time overruns under the ordinary scheduler, interleaved", ""),
+    ("realtime_overruns_per_s_floor_without_rt", "the empty-tick floor under the ordinary scheduler", ""),
+    ("lcm_roundtrip_ms_p50_without_rt", "round trip under the ordinary scheduler, interleaved", ""),
+    ("lockstep_realtime_factor", "two processes, lockstep, full controller", ">= 6"),
+    ("lockstep_realtime_factor_without_rt", "the same under the ordinary scheduler, interleaved", ""),
+    ("collect_episodes_per_min", "steady-state collection, 2 workers, start-up included", ">= 200"),
+    ("state_encode_speedup", "robot_state_t encode: generated class over one struct, interleaved", ""),
+    ("state_encode_us_p50_struct", "the struct encode, us", ""),
+    ("state_decode_speedup", "robot_state_t decode and check: generated class over one struct, interleaved", ""),
+    ("state_decode_us_p50_struct", "the struct decode, us", ""),
+    ("adapter_tick_ms_p50", "`mpc+finetune` policy tick", ""),
+    ("adapter_tick_ms_p99", "", ""),
+)
+
+
+def load_runs(bench_dir: pathlib.Path = BENCH_DIR) -> tuple[dict, list[dict]]:
+    """The latest results and every kept run (oldest first)."""
+    latest = json.loads((bench_dir / "results.json").read_text())
+    runs = [json.loads(path.read_text()) for path in sorted((bench_dir / "runs").glob("*.json"))]
+    return latest, runs
+
+
+def _number(value) -> str:
+    """A figure as text."""
+    return "n/a" if value is None else f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def _spread(runs: list[dict], key: str) -> str:
+    """min – max of a figure over runs, or n/a when none has it."""
+    values = [run[key] for run in runs if isinstance(run.get(key), (int, float))]
+    return f"{_number(min(values))} – {_number(max(values))}" if values else "n/a"
+
+
+def render(latest: dict, runs: list[dict], recent: int = RECENT_RUNS) -> str:
+    """The markdown table: latest value, range over the ``recent`` newest runs, range over all."""
+    lines = [f"| figure | what | latest | range over the {recent} newest runs | range over all {len(runs)} runs "
+             "| goal |",
+             "|---|---|---|---|---|---|"]
+    for key, what, goal in ROWS:
+        lines.append(f"| `{key}` | {what} | {_number(latest.get(key))} | {_spread(runs[-recent:], key)} | "
+                     f"{_spread(runs, key)} | {goal} |")
+    return "\n".join(lines)
+
+
+def run(readme: str = "README.md", bench_dir: str = str(BENCH_DIR)) -> str:
+    """Rewrite the table in ``readme`` between the markers; return the table."""
+    latest, runs = load_runs(pathlib.Path(bench_dir))
+    table = render(latest, runs)
+    path = pathlib.Path(readme)
+    text = path.read_text()
+    if START not in text or END not in text:
+        raise SystemExit(f"{readme}: no {START} ... {END} markers to write the table between")
+    head, rest = text.split(START, 1)
+    path.write_text(f"{head}{START}\n{table}\n{END}{rest.split(END, 1)[1]}")
+    return table
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command-line entry point."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--readme", default="README.md")
+    parser.add_argument("--bench-dir", default=str(BENCH_DIR))
+    args = parser.parse_args(argv)
+    print(run(args.readme, args.bench_dir))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Fault tools: link sweep, friction sweep and the soak."""

@@ -1,0 +1,333 @@
+"""Figure 7 of the paper in simulation: the box of water, sudden lateral commands, sway with and without adaptation.
+
+    python -m tools.paper.figure7 --seeds 0 1 2          # writes results/water.json and results/water.png
+
+The robot trots in place and at 0.8 m/s forward (the paper's experiments a, b, d, e and c, f) with
+the box of water of ``config/scenarios/water_box.yaml``; a 0.5 s lateral command pulse comes at 5,
+10, 15 and 20 s. Each run is scored on the lateral tracking error e = v_y (ground truth) - u_y:
+
+- the paper's curve: |e| averaged over a trailing 0.5 s window, its mean over the 2.5 s after each pulse;
+- the sway: e band-passed around the box's lateral sloshing frequency, its envelope (Hilbert), and
+  per pulse, from 1 s after the pulse ends (when the robot is back at the command): the sway
+  amplitude (mean envelope 1-3 s after the pulse ends), how long after the pulse the envelope stays
+  above a threshold (twice the envelope of the undisturbed trot, and at least 5 mm/s) and the
+  envelope's decay time constant (log-linear fit, 1-3 s). The undisturbed trot is a third run per seed
+  and condition, without pulses, scored over the same times (``floor="undisturbed_run"``): before the
+  first pulse the water still sloshes from the start (the robot accelerating to 0.8 m/s), which made
+  the earlier floor (``floor="before_first_pulse"``, 2-4 s of the run without adaptation) over 3x too high.
+  ``--measure previous`` gives the earlier measure (that floor and the wider band, BAND_WIDE).
+
+Claims (tools/paper/claims.py), per condition, on the mean over seeds and pulses: without adaptation the
+sway lasts at least 2 s after a pulse; with adaptation its amplitude is lower; with adaptation the
+paper's 0.5 s averaged error is lower. ``water_on_robot`` (tools/paper/slosh_on_robot.py) says how fast the
+water itself stops sloshing on the robot, against the box alone.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+
+from adapter.policy import OperatorSwitches
+from common.timing import ADAPTER_PERIOD_S
+from robot_sim.payload import slosh_model
+from robot_sim.scenario import load_scenario
+from tools.pipeline import parallel
+from tools.paper.claims import claim, over_seeds
+from tools.pipeline.experiment_runs import ExperimentRun, run_experiment_batch
+from tools.paper.slosh_on_robot import BAND_HALF_WIDTH, BAND_ORDER, BAND_WIDE, band_envelope, water_decay
+
+SCENARIO = "config/scenarios/water_box.yaml"
+RESULTS = pathlib.Path("results")
+PULSE_TIMES_S = (5.0, 10.0, 15.0, 20.0)
+PULSE_WIDTH_S = 0.5
+PULSE_VY_MPS = 0.4
+DURATION_S = 25.0  # the last pulse ends at 20.5 s; 4.5 s of sway after it, as after the others
+CONDITIONS = {"standing": 0.0, "forward_0.8": 0.8}  # forward command, m/s
+LABELS = ("without", "with")
+UNDISTURBED = "undisturbed"  # the base controller alone, no pulses: the trot's own level in the band
+MEASURES = {"current": ("undisturbed_run", (BAND_HALF_WIDTH, BAND_ORDER)),  # floor source, (band half width, order)
+            "previous": ("before_first_pulse", BAND_WIDE)}
+AVERAGING_WINDOW_S = 0.5  # the paper's filter of the plotted tracking error
+FLOOR_WINDOW_S = (2.0, 4.0)  # undisturbed trot with the box, before the first pulse
+THRESHOLD_OVER_FLOOR = 2.0
+THRESHOLD_MIN_MPS = 0.005  # a sway envelope under 5 mm/s is not counted as a sway, however quiet the trot
+RETURN_S = 1.0  # after a pulse ends the robot takes about 1 s back to the command: the sway is scored after it
+GUARD_S = 0.5  # and up to this long before the next pulse (edge of the filtered stretch)
+AMPLITUDE_WINDOW_S = (RETURN_S, 3.0)  # after the pulse ends: sway amplitude and decay fit
+CLAIM_SWAY_S = 2.0
+FLOOR_TEXT = {"undisturbed_run": "a run without pulses, same times", "before_first_pulse": "2-4 s, before the first pulse"}
+
+
+@dataclass(frozen=True)
+class LateralPulses:
+    """A forward command with a lateral velocity pulse of ``PULSE_WIDTH_S`` at each of ``PULSE_TIMES_S``."""
+
+    forward_mps: float
+    lateral_mps: float = PULSE_VY_MPS
+
+    def __call__(self, t: float) -> tuple[np.ndarray, OperatorSwitches]:
+        """The command and switches at time t."""
+        in_pulse = any(k <= t < k + PULSE_WIDTH_S for k in PULSE_TIMES_S)
+        return np.array([0.0, self.forward_mps, self.lateral_mps if in_pulse else 0.0]), OperatorSwitches()
+
+
+def sloshing_frequency_hz(scenario_path: str = SCENARIO) -> float:
+    """Lateral first-mode frequency of the box in the scenario (robot_sim/payload.py)."""
+    box = load_scenario(scenario_path).disturbances.water_box
+    if not box.enabled:
+        raise ValueError(f"{scenario_path}: the water box is not enabled; Figure 7 needs it")
+    return slosh_model(box).mode_y.frequency_hz
+
+
+def sway_envelope(t: np.ndarray, error: np.ndarray, frequency_hz: float,
+                  band: tuple[float, int] = (BAND_HALF_WIDTH, BAND_ORDER)) -> np.ndarray:
+    """Envelope of ``error`` (50 Hz) band-passed around ``frequency_hz``, zero phase, piece by piece.
+
+    Each stretch between a pulse's start and end and the next is filtered on its own, so a pulse
+    cannot reach back through the zero-phase filter and the Hilbert transform into the sway before it.
+    """
+    edges = sorted({*PULSE_TIMES_S, *(k + PULSE_WIDTH_S for k in PULSE_TIMES_S)})
+    piece = np.searchsorted(edges, t, side="right")
+    envelope = np.empty_like(error)
+    for index in np.unique(piece):
+        mask = piece == index
+        envelope[mask] = band_envelope(error[mask], frequency_hz, 1.0 / ADAPTER_PERIOD_S, *band)
+    return envelope
+
+
+def trailing_mean(values: np.ndarray, window_s: float) -> np.ndarray:
+    """Trailing moving average over ``window_s`` of a 50 Hz signal (shorter at the start)."""
+    width = max(1, int(round(window_s / ADAPTER_PERIOD_S)))
+    cumulative = np.concatenate([[0.0], np.cumsum(values)])
+    index = np.arange(1, len(values) + 1)
+    return (cumulative[index] - cumulative[np.maximum(index - width, 0)]) / np.minimum(index, width)
+
+
+def undisturbed_level(t: np.ndarray, envelope: np.ndarray, window_s: tuple[float, float] = FLOOR_WINDOW_S) -> float:
+    """Median sway envelope over ``window_s`` (default: the trot before the first pulse)."""
+    window = (t >= window_s[0]) & (t < window_s[1])
+    return float(np.median(envelope[window]))
+
+
+def sway_threshold(outputs: dict, seed: int, name: str, frequency_hz: float, measure: str) -> float:
+    """Twice the undisturbed trot's envelope (at least THRESHOLD_MIN_MPS), from the floor source of ``measure``."""
+    floor_source, band = MEASURES[measure]
+    if floor_source == "undisturbed_run":
+        arrays, window = outputs[(seed, name, UNDISTURBED)][0], (PULSE_TIMES_S[0], DURATION_S)
+    else:
+        arrays, window = outputs[(seed, name, "without")][0], FLOOR_WINDOW_S
+    envelope = sway_envelope(arrays["time_s"], arrays["true_vy"] - arrays["u_vy"], frequency_hz, band)
+    return max(THRESHOLD_OVER_FLOOR * undisturbed_level(arrays["time_s"], envelope, window), THRESHOLD_MIN_MPS)
+
+
+def pulse_sway(t: np.ndarray, envelope: np.ndarray, threshold: float) -> list[dict]:
+    """Per pulse: sway amplitude, seconds the envelope stays above ``threshold``, decay time constant."""
+    ends = [k + PULSE_WIDTH_S for k in PULSE_TIMES_S]
+    stops = [*PULSE_TIMES_S[1:], float(t[-1]) + GUARD_S]
+    return [_one_pulse(t, envelope, threshold, end, stop - GUARD_S) for end, stop in zip(ends, stops)]
+
+
+def _one_pulse(t: np.ndarray, envelope: np.ndarray, threshold: float, end: float, stop: float) -> dict:
+    """Sway after the pulse that ends at ``end``, scored from ``end + RETURN_S`` to ``stop``.
+
+    ``sway_s`` is the last time after the pulse's end that the envelope is above ``threshold``
+    (``RETURN_S`` when it is below from the start of scoring); ``censored`` when it is still above at ``stop``.
+    """
+    scored = (t >= end + RETURN_S) & (t < stop)
+    times, values = t[scored] - end, envelope[scored]
+    above = np.flatnonzero(values > threshold)
+    fit = (times >= AMPLITUDE_WINDOW_S[0]) & (times < AMPLITUDE_WINDOW_S[1])
+    slope = np.polyfit(times[fit], np.log(np.maximum(values[fit], 1e-9)), 1)[0]
+    return {"amplitude_mps": float(values[fit].mean()),
+            "sway_s": float(times[above[-1]]) if above.size else RETURN_S,
+            "censored": bool(above.size and above[-1] == len(values) - 1),
+            "decay_time_constant_s": float(-1.0 / slope) if slope < 0 else None}  # None: no decay
+
+
+def _median_or_none(values: list) -> float | None:
+    """Median of the values that are not None; None when there are none."""
+    known = [v for v in values if v is not None]
+    return float(np.median(known)) if known else None
+
+
+def score_run(arrays: dict, frequency_hz: float, threshold: float,
+              band: tuple[float, int] = (BAND_HALF_WIDTH, BAND_ORDER)) -> dict:
+    """Everything Figure 7 reports about one run."""
+    t, error = arrays["time_s"], arrays["true_vy"] - arrays["u_vy"]
+    envelope = sway_envelope(t, error, frequency_hz, band)
+    averaged = trailing_mean(np.abs(error), AVERAGING_WINDOW_S)
+    pulses = pulse_sway(t, envelope, threshold)
+    paper_curve = [float(averaged[(t >= k + PULSE_WIDTH_S) & (t < k + 3.0)].mean()) for k in PULSE_TIMES_S]
+    return {
+        "undisturbed_envelope_mps": undisturbed_level(t, envelope),
+        "pulses": pulses,
+        "amplitude_mps": float(np.mean([p["amplitude_mps"] for p in pulses])),
+        "sway_s": float(np.mean([p["sway_s"] for p in pulses])),
+        "decay_time_constant_s": _median_or_none([p["decay_time_constant_s"] for p in pulses]),
+        "censored_pulses": int(sum(p["censored"] for p in pulses)),
+        "mean_error_after_pulse": float(np.mean(paper_curve)),
+    }
+
+
+def _runs(seeds: list[int], policy: str, scenario_path: str, lateral_mps: float) -> list[tuple]:
+    """(seed, condition, label) keys and their runs, in one order."""
+    keys = [(seed, name, label) for seed in seeds for name in CONDITIONS for label in (*LABELS, UNDISTURBED)]
+    runs = [ExperimentRun(policy if label == "with" else "passthrough",
+                          LateralPulses(CONDITIONS[name], 0.0 if label == UNDISTURBED else lateral_mps),
+                          DURATION_S, seed, scenario_path)
+            for seed, name, label in keys]
+    return list(zip(keys, runs))
+
+
+def _summary(scores: list[dict], falls: int) -> dict:
+    """Over seeds: falls and the sway numbers of the runs that walked."""
+    walked = [s for s in scores if not s["fell"]]
+    summary = {"falls": falls, "runs": len(scores)}
+    for key in ("amplitude_mps", "sway_s", "decay_time_constant_s", "mean_error_after_pulse"):
+        values = [s[key] for s in walked if s[key] is not None]
+        summary[key] = over_seeds(values) if values else None
+    return summary
+
+
+def _claims(conditions: dict, floor_source: str = "undisturbed_run") -> list[dict]:
+    """The paper's two Figure 7 statements, per condition, computed from the summaries."""
+    claims = []
+    for name, row in conditions.items():
+        without, with_ = row["without"], row["with"]
+        if without["sway_s"] is None or with_["amplitude_mps"] is None:
+            claims.append(claim(f"{name}: sway measurable", "robot swayed after each pulse", "every run fell", False))
+            continue
+        sway = without["sway_s"]["mean"]
+        claims.append(claim(
+            f"{name}: sway lasts at least {CLAIM_SWAY_S:g} s after a lateral pulse without adaptation",
+            "robot swayed back and forth after the perturbation (Fig. 7 a-c)", sway, sway >= CLAIM_SWAY_S,
+            f"mean over seeds and pulses of the time the sway envelope stays above {THRESHOLD_OVER_FLOOR:g}x "
+            f"the undisturbed trot's ({FLOOR_TEXT[floor_source]}; at least {THRESHOLD_MIN_MPS * 1000:g} mm/s; "
+            f"{RETURN_S:g} s: below it once the robot is back at the command); "
+            f"{without['falls']} of {without['runs']} runs fell"))
+        ours = with_["amplitude_mps"]["mean"] / without["amplitude_mps"]["mean"]
+        claims.append(claim(
+            f"{name}: sway amplitude lower with adaptation", "oscillations smaller with adaptation (Fig. 7 d-f)",
+            ours, ours < 1.0, "ratio with/without of the mean sway envelope 1-3 s after each pulse, mean over seeds"))
+        ours = with_["mean_error_after_pulse"]["mean"] / without["mean_error_after_pulse"]["mean"]
+        claims.append(claim(
+            f"{name}: 0.5 s averaged tracking error after a pulse lower with adaptation",
+            "tracking error (0.5 s average) smaller with adaptation (Fig. 7)", ours, ours < 1.0,
+            "ratio with/without of the mean of |v_y - u_y| averaged over 0.5 s, 0-2.5 s after each pulse"))
+    return claims
+
+
+def run(seeds: list[int], policy: str = "mpc", scenario_path: str = SCENARIO, lateral_mps: float = PULSE_VY_MPS,
+        workers: int | None = None, ray_address: str | None = None,
+        plot_path: pathlib.Path | None = RESULTS / "water.png", measure: str = "current") -> dict:
+    """Figure 7 over ``seeds``: scores per run, summaries over seeds, claims; draws ``plot_path``."""
+    if not seeds:
+        raise ValueError("Figure 7 needs at least one seed, e.g. --seeds 0 1 2")
+    if measure not in MEASURES:
+        raise ValueError(f"unknown sway measure {measure!r}; known: {', '.join(MEASURES)}")
+    band = MEASURES[measure][1]
+    frequency = sloshing_frequency_hz(scenario_path)
+    keyed = _runs(list(seeds), policy, scenario_path, lateral_mps)
+    outputs = dict(zip([k for k, _ in keyed], parallel.run_jobs(run_experiment_batch, [r for _, r in keyed],
+                                                                workers, ray_address)))
+    conditions, curves = {}, {}
+    for name in CONDITIONS:
+        scores = {label: [] for label in LABELS}
+        for seed in seeds:
+            threshold = sway_threshold(outputs, seed, name, frequency, measure)
+            for label in LABELS:
+                arrays, fell = outputs[(seed, name, label)]
+                scores[label].append({"seed": seed, "fell": fell, "threshold_mps": threshold,
+                                      **score_run(arrays, frequency, threshold, band)})
+                curves.setdefault((name, label), (arrays, threshold))
+        conditions[name] = {label: {**_summary(scores[label], sum(s["fell"] for s in scores[label])),
+                                    "per_seed": scores[label]} for label in LABELS}
+    result = {"figure": "Figure 7: box of water", "policy": policy, "seeds": list(seeds),
+              "setup": {**_setup(scenario_path, lateral_mps), "sway_measure": measure,
+                        "sway_floor": MEASURES[measure][0],
+                        "sway_band_hz": [(1 - band[0]) * frequency, (1 + band[0]) * frequency],
+                        "sway_band_order": band[1]},
+              "conditions": conditions, "claims": _claims(conditions, MEASURES[measure][0]),
+              "water_on_robot": water_decay(scenario_path, seeds[0], lateral_mps)}
+    if plot_path is not None:
+        _plot(curves, frequency, plot_path, band)
+    return result
+
+
+def _setup(scenario_path: str, lateral_mps: float) -> dict:
+    """The box and the pulses, as simulated."""
+    box = load_scenario(scenario_path).disturbances.water_box
+    model = slosh_model(box)
+    return {"scenario": scenario_path, "pulse_vy_mps": lateral_mps, "pulse_width_s": PULSE_WIDTH_S,
+            "pulse_times_s": list(PULSE_TIMES_S), "box_inner_m": [box.inner_length_m, box.inner_width_m],
+            "fill_depth_m": box.fill_depth_m, "water_kg": model.water_mass_kg,
+            "payload_kg": model.water_mass_kg + box.container_mass_kg, "slosh_kg": model.slosh_mass_kg,
+            "slosh_x_hz": model.mode_x.frequency_hz, "slosh_y_hz": model.mode_y.frequency_hz,
+            "damping_ratio": box.damping_ratio}
+
+
+def _plot(curves: dict, frequency_hz: float, path: pathlib.Path, band: tuple[float, int]) -> None:
+    """Rows without / with adaptation, a column per condition: the paper's averaged error, the sway, the command."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(2, len(CONDITIONS), figsize=(6 * len(CONDITIONS), 6.5), sharex=True, squeeze=False)
+    for c, name in enumerate(CONDITIONS):
+        for r, label in enumerate(LABELS):
+            arrays, threshold = curves[(name, label)]
+            t, error = arrays["time_s"], arrays["true_vy"] - arrays["u_vy"]
+            ax = axes[r, c]
+            ax.set_yscale("log")
+            ax.set_ylim(1e-3, 0.5)
+            ax.plot(t, trailing_mean(np.abs(error), AVERAGING_WINDOW_S), color="tab:blue", lw=0.9,
+                    label="|v_y - u_y|, 0.5 s mean")
+            ax.plot(t, sway_envelope(t, error, frequency_hz, band), color="tab:green", lw=0.9,
+                    label=f"sway envelope ({(1 - band[0]) * frequency_hz:.1f}-{(1 + band[0]) * frequency_hz:.1f} Hz)")
+            ax.axhline(threshold, color="gray", ls="--", lw=0.8, label="sway threshold")
+            command = ax.twinx()
+            command.plot(t, arrays["u_vy"], color="tab:orange", lw=0.8)
+            command.set_ylim(-0.05, 1.0)
+            command.set_ylabel("u_y command (m/s)", color="tab:orange")
+            ax.set_title(f"{name}, {label} adaptation")
+            ax.grid(alpha=0.3)
+        axes[1, c].set_xlabel("time (s)")
+    for r in range(2):
+        axes[r, 0].set_ylabel("lateral error (m/s, log)")
+    axes[0, 0].legend(loc="upper right", fontsize=8)
+    figure.suptitle("Box of water, lateral command pulses: without (top) and with (bottom) adaptation, first seed")
+    figure.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=100)
+    plt.close(figure)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command-line entry point: run Figure 7 and write results/water.json and results/water.png."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--policy", default="mpc", help="policy for the runs with adaptation")
+    parser.add_argument("--scenario", default=SCENARIO)
+    parser.add_argument("--pulse", type=float, default=PULSE_VY_MPS, help="lateral pulse, m/s")
+    parser.add_argument("--output", type=pathlib.Path, default=RESULTS / "water.json")
+    parser.add_argument("--measure", choices=sorted(MEASURES), default="current",
+                        help="sway floor and band: current (undisturbed run, narrow band) or previous")
+    parallel.add_arguments(parser, chunk_size=False)
+    args = parser.parse_args(argv)
+    result = run(args.seeds, args.policy, args.scenario, args.pulse, args.workers, args.ray,
+                 args.output.with_suffix(".png"), args.measure)
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    args.output.write_text(json.dumps(result, indent=2) + "\n")
+    for record in result["claims"]:
+        print(f"{record['name']}: {record['ours']:.3g} holds={record['holds']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

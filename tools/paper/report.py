@@ -1,0 +1,159 @@
+"""The results report, rebuilt from the JSON alone: `results/REPORT.md` and README's results section.
+
+    python -m tools.paper.report [--results results] [--readme README.md]    # make report
+
+For every figure and table of ``tools.paper.figures`` it links the panels and lists the claims of
+``results/<name>.json``; a figure without its JSON, or whose JSON has no ``claims`` list, is named
+as missing. Any other ``results/*.json`` with a ``claims`` list is included too. README.md gets the
+same text between the ``<!-- results-report -->`` markers, with links into ``results/``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sys
+
+from tools.paper.claims import check_claims
+from tools.paper.figures import FIGURES, Figure
+
+START, END = "<!-- results-report -->", "<!-- /results-report -->"
+REPORT_NAME = "REPORT.md"
+RUN_LOG_NAME = "experiments_run.json"  # outcome of the last `make experiments`, per figure
+MODELS_MANIFEST = pathlib.Path(__file__).resolve().parents[2] / "adapter" / "models" / "manifest.json"
+
+
+def load_results(results_dir: pathlib.Path) -> dict[str, dict]:
+    """Every results/*.json that is a JSON object, by file stem (the run log excluded)."""
+    loaded = {}
+    for path in sorted(results_dir.glob("*.json")):
+        if path.name == RUN_LOG_NAME:
+            continue
+        try:
+            data = json.loads(path.read_text())
+        except json.JSONDecodeError as error:
+            raise SystemExit(f"{path}: not valid JSON ({error}); rerun the command that writes it") from error
+        if isinstance(data, dict):
+            loaded[path.stem] = data
+    return loaded
+
+
+def panels(name: str, data: dict, results_dir: pathlib.Path) -> list[str]:
+    """PNG files of one result: its ``panels`` list, else every results/<name>*.png."""
+    listed = data.get("panels")
+    if isinstance(listed, list):
+        return [str(item) for item in listed]
+    return sorted(path.name for path in results_dir.glob(f"{name}*.png"))
+
+
+def _value(ours) -> str:
+    """A measured value as text."""
+    return f"{ours:.4g}" if isinstance(ours, float) else str(ours)
+
+
+def _cell(text: str) -> str:
+    """Text made safe for one markdown table cell."""
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def claims_table(rows: list[tuple[str, dict]]) -> list[str]:
+    """Markdown table of (figure label, claim) rows."""
+    lines = ["| figure | claim | paper | ours | holds | how ours was computed |", "|---|---|---|---|---|---|"]
+    for label, record in rows:
+        lines.append(f"| {label} | {_cell(record['name'])} | {_cell(record['paper'])} | {_value(record['ours'])} | "
+                     f"{'yes' if record['holds'] else '**no**'} | {_cell(record.get('detail', ''))} |")
+    return lines
+
+
+def _entry_status(figure: Figure, data: dict | None) -> str:
+    """What is there for one registered figure."""
+    if data is None:
+        return f"**missing**: no results/{figure.name}.json (`{figure.command}`)"
+    if not isinstance(data.get("claims"), list):
+        return (f"**missing claims**: results/{figure.name}.json is in the old form without a `claims` list "
+                f"(`{figure.command}` rewrites it)")
+    held = sum(record["holds"] for record in data["claims"])
+    seeds = data.get("seeds", data.get("metadata", {}).get("seeds", "not recorded"))
+    return f"{held} of {len(data['claims'])} claims hold; seeds {seeds}"
+
+
+def models_line(manifest_path: pathlib.Path = MODELS_MANIFEST) -> str:
+    """Which shipped models the figures ran, from their manifest: the MLP's data and command distribution."""
+    try:
+        mlp = json.loads(manifest_path.read_text())["mlp"]
+    except (OSError, json.JSONDecodeError, KeyError) as error:
+        return f"The shipped models' manifest ({manifest_path.name}) could not be read ({error}); rerun `make models`."
+    distribution = mlp.get("distribution", "not recorded")
+    return (f"Figures 2-7 and the finetuning check run the shipped models (`adapter/models/manifest.json`): the "
+            f"steady-state MLP was trained on {mlp.get('episodes', '?')} episodes drawn from the **{distribution}** "
+            "command distribution, and the DMDc model fitted on its errors. Tables 1 and 2 train their own MLPs "
+            "on the paper's distribution (`make tables`).")
+
+
+def render(results: dict[str, dict], results_dir: pathlib.Path, link_prefix: str = "",
+           run_log: dict | None = None, manifest_path: pathlib.Path = MODELS_MANIFEST) -> str:
+    """The report's markdown."""
+    rows, sections, status_lines = [], [], []
+    registered = {figure.name for figure in FIGURES}
+    extra = [Figure(name, name, "other result with claims", None, "see its tool")
+             for name, data in results.items() if name not in registered and isinstance(data.get("claims"), list)]
+    for figure in (*FIGURES, *extra):
+        data = results.get(figure.name)
+        claims = check_claims(data["claims"], f"results/{figure.name}.json") if data and "claims" in data else []
+        status_lines.append(f"| {figure.label} | {figure.title} | {_entry_status(figure, data)} |")
+        if data is None:
+            continue
+        rows += [(figure.label, record) for record in claims]
+        images = panels(figure.name, data, results_dir)
+        section = [f"### {figure.label}: {figure.title}", "", f"`{figure.command}` writes "
+                   f"`results/{figure.name}.json`" + ("; panels:" if images else "; no panel."), ""]
+        section += [f"![{figure.label}]({link_prefix}{image})" for image in images]
+        sections.append("\n".join(section))
+    lines = ["## Results", "", "Generated by `python -m tools.paper.report` (`make report`) from `results/*.json`; "
+             "every claim below is computed from the data by the figure's code (`tools.paper.claims`).", "",
+             models_line(manifest_path), "",
+             "| figure | what | status |", "|---|---|---|", *status_lines, ""]
+    if run_log:
+        lines += ["Last `make experiments`: " + "; ".join(f"{name}: {text}" for name, text in run_log.items()), ""]
+    lines += ["### Claims", "", *claims_table(rows), "", "\n\n".join(sections)]
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def write_readme(readme: pathlib.Path, body: str) -> None:
+    """Put ``body`` between the README markers."""
+    text = readme.read_text()
+    if START not in text or END not in text:
+        raise SystemExit(f"{readme}: no {START} ... {END} markers to write the results section between")
+    head, rest = text.split(START, 1)
+    readme.write_text(f"{head}{START}\n{body}{END}{rest.split(END, 1)[1]}")
+
+
+def run(results_dir: str = "results", readme: str | None = "README.md", run_log: dict | None = None) -> str:
+    """Write results/REPORT.md (and README's section); return the report text."""
+    directory = pathlib.Path(results_dir)
+    log_path = directory / RUN_LOG_NAME
+    if run_log is not None:
+        log_path.write_text(json.dumps(run_log, indent=2) + "\n")
+    elif log_path.exists():
+        run_log = json.loads(log_path.read_text())
+    results = load_results(directory)
+    report = render(results, directory, "", run_log)
+    (directory / REPORT_NAME).write_text(f"# cheetah-adapt: the paper's results\n\n{report}")
+    if readme is not None:
+        write_readme(pathlib.Path(readme), render(results, directory, f"{results_dir.rstrip('/')}/", run_log))
+    return report
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command-line entry point."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--results", default="results")
+    parser.add_argument("--readme", default="README.md", help="README to update ('' for none)")
+    args = parser.parse_args(argv)
+    print(run(args.results, args.readme or None))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
