@@ -36,7 +36,6 @@ G through ``update(Px=...)`` on a fixed dense upper-triangle pattern, without a 
 from __future__ import annotations
 
 import enum
-import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,10 +46,9 @@ import scipy.sparse
 from common.timing import ADAPTER_PERIOD_S
 from adapter.delay_embedding import ERROR_DIM
 from adapter.dmdc import DmdcModel
+from adapter.mpc_active_set import refine_on_box, refine_on_rows
+from adapter.mpc_condensed import condensed_matrices, state_weight_matrix, weight_root
 
-WEIGHT_RANK_TOLERANCE = 1e-12  # eigenvalues of Q below this fraction of the largest are treated as zero
-ACTIVE_BOUND_TOLERANCE = 1e-5  # an offset within this fraction of its bound counts as at the bound
-GRADIENT_SIGN_TOLERANCE = 1e-9  # slack (relative to 1 + |q|) on the KKT sign of an active bound
 
 
 class MpcStatus(str, enum.Enum):
@@ -95,53 +93,6 @@ class MpcResult:
     iterations: int
     solve_time_s: float
     refined: bool = False  # True when the tape is the exact solution on the detected active set
-
-
-def state_weight_matrix(error_weight: np.ndarray, n_delays: int, weight_all_delays: bool) -> np.ndarray:
-    """Q for a newest-first delay embedding: error weights on block 0 only, or on every block."""
-    block_weights = np.ones(n_delays) if weight_all_delays else np.eye(1, n_delays).ravel()
-    return np.diag(np.kron(block_weights, np.asarray(error_weight, dtype=np.float64)))
-
-
-def weight_root(weight: np.ndarray) -> np.ndarray:
-    """Return L (r, n) with ``L^T L = weight`` for a symmetric PSD weight, r its numerical rank."""
-    eigenvalues, eigenvectors = np.linalg.eigh(0.5 * (weight + weight.T))
-    if eigenvalues[0] < -WEIGHT_RANK_TOLERANCE * max(eigenvalues[-1], 1.0):
-        raise ValueError(f"state weight Q must be positive semidefinite, smallest eigenvalue {eigenvalues[0]}")
-    keep = eigenvalues > WEIGHT_RANK_TOLERANCE * max(eigenvalues[-1], 0.0)
-    return (eigenvectors[:, keep] * np.sqrt(eigenvalues[keep])).T
-
-
-def condensed_matrices(
-    A: np.ndarray, B: np.ndarray, state_weight_root: np.ndarray, stacked_offset_weight: np.ndarray, horizon: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """Return (G, F): the condensed Hessian (Hm, Hm) and the map (Hm, n) from z_0 to the linear term.
-
-    With ``Q = L^T L`` only ``L A^k`` is needed (r rows per step, r = 3 for the newest-block Q), so
-    ``L Gamma`` is (H r, H m) and ``L Phi`` is (H r, n) instead of (H n, .).
-    """
-    state_dim, input_dim = B.shape
-    rank = state_weight_root.shape[0]
-    weighted_powers = np.empty((horizon + 1, rank, state_dim))  # L A^k, k = 0..H
-    weighted_powers[0] = state_weight_root
-    for step in range(horizon):
-        weighted_powers[step + 1] = weighted_powers[step] @ A
-    weighted_impulse = np.zeros((horizon + 1, rank, input_dim))  # L A^k B, k = 0..H-1, then a zero block
-    weighted_impulse[:horizon] = (weighted_powers[:horizon].reshape(-1, state_dim) @ B).reshape(horizon, rank, -1)
-    blocks = weighted_impulse[_impulse_lag(horizon)]  # (H, H, r, m): block (i, j) = L A^(i-j) B
-    weighted_gamma = blocks.transpose(0, 2, 1, 3).reshape(horizon * rank, horizon * input_dim)
-    weighted_phi = weighted_powers[1:].reshape(horizon * rank, state_dim)
-    hessian = weighted_gamma.T @ weighted_gamma + stacked_offset_weight
-    return hessian, weighted_gamma.T @ weighted_phi
-
-
-@functools.lru_cache(maxsize=8)
-def _impulse_lag(horizon: int) -> np.ndarray:
-    """Block (i, j) of Gamma is A^lag B with lag = i - j (z_{i+1} sees du_j); lag = horizon marks a zero block."""
-    state_step, input_step = np.meshgrid(np.arange(horizon), np.arange(horizon), indexing="ij")
-    lag = np.where(input_step <= state_step, state_step - input_step, horizon)
-    lag.flags.writeable = False
-    return lag
 
 
 class DmdcMpc:
@@ -255,9 +206,10 @@ class DmdcMpc:
         self._last_dual[:] = result.y
         primal, refined = result.x, False
         if self.config.refine_active_set and self._bounds_move:
-            primal, refined = self._refine_general(primal, linear_term, lower, upper)
+            primal, refined = refine_on_rows(self._hessian, self._constraints, linear_term, primal, lower, upper)
         elif self.config.refine_active_set:
-            primal, refined = self._refine(primal, linear_term)
+            primal, refined = refine_on_box(self._hessian, linear_term, primal, self._stacked_bound,
+                                             self._unconstrained)
         tape = np.clip(primal.reshape(self.horizon, self.input_dim), -self.max_offset, self.max_offset)
         return MpcResult(tape, MpcStatus.SOLVED, info.status, info.iter, info.run_time, refined)
 
@@ -274,57 +226,6 @@ class DmdcMpc:
             self._hessian_factor = factor
         solution, _ = scipy.linalg.lapack.dpotrs(self._hessian_factor, linear_term, lower=0)
         return -solution
-
-    def _refine(self, primal: np.ndarray, linear_term: np.ndarray) -> tuple[np.ndarray, bool]:
-        """Exact box-QP solution on OSQP's active set if it passes the KKT checks, else OSQP's own answer."""
-        bound = self._stacked_bound
-        upper = primal >= bound * (1.0 - ACTIVE_BOUND_TOLERANCE)
-        lower = primal <= -bound * (1.0 - ACTIVE_BOUND_TOLERANCE)
-        active = upper | lower
-        if not active.any():
-            unconstrained = self._unconstrained(linear_term)
-            inside = np.all(np.abs(unconstrained) <= bound)
-            return (unconstrained, True) if inside else (primal, False)
-        free = ~active
-        refined = np.where(upper, bound, -bound)
-        if free.any():
-            coupling = self._hessian[np.ix_(free, active)] @ refined[active]
-            refined[free] = np.linalg.solve(self._hessian[np.ix_(free, free)], -(linear_term[free] + coupling))
-        gradient = self._hessian @ refined + linear_term
-        slack = GRADIENT_SIGN_TOLERANCE * (1.0 + np.max(np.abs(linear_term)))
-        consistent = (
-            np.all(np.abs(refined[free]) <= bound[free])
-            and np.all(gradient[upper] <= slack)
-            and np.all(gradient[lower] >= -slack)
-        )
-        return (refined, True) if consistent else (primal, False)
-
-    def _refine_general(self, primal: np.ndarray, linear_term: np.ndarray, lower: np.ndarray,
-                        upper: np.ndarray) -> tuple[np.ndarray, bool]:
-        """Exact solution on OSQP's active rows of ``l <= C U <= u`` (box and rate) if it passes KKT checks.
-
-        An equality row (``l = u``, the fixed du_0) is always active and its multiplier may have either sign.
-        """
-        rows, width = self._constraints @ primal, upper - lower
-        equality = width <= 0.0
-        at_upper = ~equality & (rows >= upper - ACTIVE_BOUND_TOLERANCE * width)
-        at_lower = ~equality & ~at_upper & (rows <= lower + ACTIVE_BOUND_TOLERANCE * width)
-        active = at_upper | at_lower | equality
-        active_rows = self._constraints[active]
-        size, count = len(primal), int(active.sum())
-        kkt = np.zeros((size + count, size + count))
-        kkt[:size, :size], kkt[:size, size:], kkt[size:, :size] = self._hessian, active_rows.T, active_rows
-        right = np.concatenate([-linear_term, np.where(at_upper, upper, lower)[active]])
-        try:
-            solution = np.linalg.solve(kkt, right)
-        except np.linalg.LinAlgError:  # dependent active rows (a box and a rate row on the same du_0)
-            return primal, False
-        refined, multipliers = solution[:size], solution[size:]
-        slack = GRADIENT_SIGN_TOLERANCE * (1.0 + np.max(np.abs(linear_term)))
-        feasible = np.all(self._constraints @ refined <= upper + slack) and np.all(
-            self._constraints @ refined >= lower - slack)
-        signs = np.all(multipliers[at_upper[active]] >= -slack) and np.all(multipliers[at_lower[active]] <= slack)
-        return (refined, True) if feasible and signs else (primal, False)
 
     def _build_condensed(self, A: np.ndarray, B: np.ndarray) -> None:
         """Compute G and F; G's Cholesky factor follows lazily on first use."""
@@ -367,32 +268,6 @@ class DmdcMpc:
     def _zero_result(self, status: MpcStatus, solver_status: str, iterations: int, time_s: float) -> MpcResult:
         """A zero tape with a failure status."""
         return MpcResult(np.zeros((self.horizon, self.input_dim)), status, solver_status, iterations, time_s)
-
-
-class CommandChangeWatch:
-    """Whether the operator command changed within ``hold_s`` (``solve``'s ``command_changing``).
-
-    The first command of a run is not a change: the robot starts on it while the harm guard settles,
-    so runs under one constant command (Figure 6) never see the command-change rate.
-    """
-
-    def __init__(self, hold_s: float, tolerance: float) -> None:  # tolerance: rad/s, m/s of a change
-        if hold_s < 0.0:
-            raise ValueError(f"command_change_hold_s must not be negative, got {hold_s}")
-        self.hold_s, self.tolerance = hold_s, tolerance
-        self.reset()
-
-    def reset(self) -> None:
-        """Start of a run: no command seen yet."""
-        self._command: np.ndarray | None = None
-        self._changed_s = -np.inf
-
-    def changing(self, time_s: float, command: np.ndarray) -> bool:
-        """Record the command at ``time_s``; True while its last change is less than ``hold_s`` old."""
-        if self._command is not None and np.any(np.abs(command - self._command) > self.tolerance):
-            self._changed_s = time_s
-        self._command = np.array(command, dtype=float)
-        return time_s - self._changed_s < self.hold_s
 
 
 def build_dmdc_mpc(model: DmdcModel, config: MpcConfig) -> DmdcMpc:

@@ -30,84 +30,32 @@ filters bound their covariance; tapes are clipped to the MPC's box limits; and t
 from __future__ import annotations
 
 import dataclasses
-import pathlib
 from collections.abc import Mapping
-from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
 from adapter.delay_embedding import DelayEmbedding
 from adapter.dmdc import load_dmdc, rls_initial_covariance, split_stacked_weights
-from adapter.dmdc_mpc import CommandChangeWatch, MpcConfig, MpcStatus, build_dmdc_mpc
-from adapter.harm_guard import GuardDecision, GuardReason, HarmGuard, HarmGuardConfig
-from adapter.mlp_finetune import (COMMAND_CHANGE_TOLERANCE, FinetuneConfig, FinetunedSteadyStateEstimator,
-                                  SteadyCommandGate)
-from adapter.mlp_windows import HistoryWindow
+from adapter.command_change import CommandChangeWatch
+from adapter.dmdc_mpc import MpcStatus, build_dmdc_mpc
+from adapter.framework_config import FrameworkConfig, SteadyStateEstimates
+from adapter.harm_guard import GuardDecision, GuardReason, HarmGuard
+from adapter.mlp_finetune import COMMAND_CHANGE_TOLERANCE, FinetunedSteadyStateEstimator, SteadyCommandGate
+from adapter.mlp_windows import MLP_RATE_HZ, HistoryWindow, sample_rows
 from adapter.policy import (COMMAND_SIZE, AdapterMode, FilterFigures, Observation, PolicyOutput, PolicyStatus,
                             StatusFlag, TapeSource)
-from adapter.rls import RecursiveLeastSquares, RlsConfig
+from adapter.rls import RecursiveLeastSquares
 from adapter.safety import AdapterSafety, SafetyFault
 from adapter.steady_state_mlp import MlpNumpy, load_mlp
 from common.timing import ROBOT_RATE_HZ
 from common.typed_config import from_mapping
 
-MODELS_DIR = pathlib.Path(__file__).resolve().parent / "models"
-MLP_RATE_HZ = 100.0
 DEFAULT_DELAYS = 10  # N_e when no DMDc model is loaded (estimate-only policy)
 TIME_TOLERANCE_S = 1e-4  # robot time stamps closer than this are the same instant
 GUARD_FLAGS = {GuardReason.SETTLING: StatusFlag.GUARD_SETTLING, GuardReason.CHATTER: StatusFlag.GUARD_CHATTER,
                GuardReason.ERROR_GROWTH: StatusFlag.GUARD_ERROR_GROWTH, GuardReason.ATTITUDE: StatusFlag.GUARD_ATTITUDE,
                GuardReason.SLIP: StatusFlag.GUARD_SLIP}
-SteadyStateReference = Literal["nominal", "learned"]
-REFERENCE_ITERATIONS = 2  # Gauss-Newton steps per tick for du_ss, warm-started from the last tick's
-
-
-@dataclass(frozen=True)
-class SteadyStateEstimates:
-    """The MLP's estimates at one tick: for the operator's command, the executed one and the MPC's reference."""
-
-    operator: np.ndarray  # v_ss_learned(u)
-    executed: np.ndarray  # v_ss_learned(u + du executed), what the update with the executed pairing fits
-    reference: np.ndarray  # v_ss_learned(u + du_ss), what the MPC regulates to
-    offset: np.ndarray  # du_ss, the steady-state offset (zero with reference: learned)
-    fitted: np.ndarray  # the estimate the MLP update fits (operator's or executed command's, by the pairing)
-    fit_target: np.ndarray  # what the update fits it to: v, less the tape's pretrained effect when compensated
-
-
-@dataclass(frozen=True)
-class FrameworkConfig:
-    """Models, switches and filter settings of the adaptation framework."""
-
-    mlp_model: str = str(MODELS_DIR / "mlp_h10.npz")
-    dmdc_model: str = str(MODELS_DIR / "dmdc.npz")
-    use_mpc: bool = True  # send the DMDc-MPC tape (False: zero tape, estimate only)
-    mlp_finetune: bool = False  # eq. 6 updates of the MLP's last layer
-    dmdc_finetune: bool = False  # eqs. 3-5 updates of A, B
-    follow_switches: bool = False  # the operator's switches decide the three above during a run
-    max_error: float = 3.0  # |e| component beyond which the state is not trusted: zero tape, learning frozen
-    # |du| bounds inside the robot's tape limits (robot_sim.command_mux: 1.0, 0.6, 0.4), which reject more
-    # Rate limit on du: 2 m/s^2 is below mu g = 2.45 m/s^2 on the slipperiest ground of the friction sweep
-    # (mu = 0.25), so a tape never asks for a faster velocity change than the feet can give; yaw: the same
-    # acceleration at the feet's ~0.25 m lever arm, 8 rad/s^2.
-    # While the operator command changes, 0.5 m/s^2 (yaw: 2 rad/s^2 at the same lever arm), so the tape does
-    # not sharpen a command step into a payload-shaking burst (adapter.dmdc_mpc; README, Figure 7).
-    mpc: MpcConfig = field(default_factory=lambda: MpcConfig(max_offset=(0.5, 0.5, 0.4),
-                                                             max_offset_rate=(8.0, 2.0, 2.0),
-                                                             command_change_offset_rate=(2.0, 0.5, 0.5)))
-    mlp_filter: FinetuneConfig = field(default_factory=FinetuneConfig)
-    dmdc_filter: RlsConfig = field(default_factory=RlsConfig)  # paper: R1 = 1e-3 I, R2 = 1e5
-    dmdc_covariance_scale: float = 1.0  # P0 = scale Z Z^T (paper)
-    harm_guard: HarmGuardConfig = field(default_factory=HarmGuardConfig)  # do-no-harm guard on the tape
-    reference: SteadyStateReference = "nominal"  # what the MPC regulates to once the MLP learns (module docstring)
-    reference_iterations: int = REFERENCE_ITERATIONS  # Gauss-Newton steps per tick inverting the learned map
-
-    def __post_init__(self) -> None:
-        if self.reference not in ("nominal", "learned"):
-            raise ValueError(f"unknown reference '{self.reference}': use 'nominal' (regulate to the pretrained "
-                             "steady state of u, the default) or 'learned' (to the finetuned one)")
-        if self.reference_iterations < 1:
-            raise ValueError(f"reference_iterations must be at least 1, got {self.reference_iterations}")
 
 
 class FrameworkPolicy:
@@ -295,12 +243,7 @@ class FrameworkPolicy:
 
     def _mlp_rows(self, times: np.ndarray, now_s: float) -> np.ndarray | None:
         """History rows at the MLP's 100 Hz sample times ending now, or None while any is missing."""
-        wanted = now_s - np.arange(self.history_steps, -1, -1) / MLP_RATE_HZ
-        rows = np.searchsorted(times, wanted - TIME_TOLERANCE_S)
-        if rows[0] < 0 or rows[-1] >= len(times) or np.any(np.abs(times[np.minimum(rows, len(times) - 1)]
-                                                                   - wanted) > TIME_TOLERANCE_S):
-            return None
-        return rows
+        return sample_rows(times, now_s, self.history_steps, TIME_TOLERANCE_S)
 
     def _check_period(self, now_s: float) -> None:
         """Forget the last transition when this tick does not follow it by one adapter period."""

@@ -11,6 +11,8 @@ import numpy as np
 
 from adapter.steady_state_mlp import COMMAND_DIM, CONTACT_DIM, flatten_observation
 
+MLP_RATE_HZ = 100.0  # the MLP's history samples
+
 
 def episode_windows(command: np.ndarray, contact: np.ndarray, velocity: np.ndarray, time_s: np.ndarray,
                     history_steps: int, first_target_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -64,3 +66,13 @@ class HistoryWindow:
     def observation(self) -> np.ndarray:
         """The flattened MLP input."""
         return flatten_observation(self._commands, self._contacts)
+
+
+def sample_rows(times: np.ndarray, now_s: float, history_steps: int, tolerance_s: float) -> np.ndarray | None:
+    """Rows of ``times`` at the MLP's 100 Hz sample times ending at ``now_s``, or None while any is missing."""
+    wanted = now_s - np.arange(history_steps, -1, -1) / MLP_RATE_HZ
+    rows = np.searchsorted(times, wanted - tolerance_s)
+    if rows[0] < 0 or rows[-1] >= len(times) or np.any(np.abs(times[np.minimum(rows, len(times) - 1)]
+                                                               - wanted) > tolerance_s):
+        return None
+    return rows

@@ -7,15 +7,8 @@ import pytest
 
 from adapter.dmdc import DmdcModel
 from adapter.tick_benchmark import PART_NAMES, run_tick_benchmark
-from adapter.dmdc_mpc import (
-    DmdcMpc,
-    MpcConfig,
-    MpcStatus,
-    build_dmdc_mpc,
-    condensed_matrices,
-    state_weight_matrix,
-    weight_root,
-)
+from adapter.dmdc_mpc import DmdcMpc, MpcConfig, MpcStatus, build_dmdc_mpc
+from adapter.mpc_condensed import condensed_matrices, state_weight_matrix, weight_root
 
 # Unstable (eigenvalue 1.15), controllable 3-state, 2-input system.
 UNSTABLE_A = np.array([[1.15, 0.2, 0.0], [0.0, 0.95, 0.1], [0.0, 0.0, 0.9]])

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from adapter.dmdc_mpc import CommandChangeWatch, DmdcMpc, MpcConfig, MpcStatus
+from adapter.command_change import CommandChangeWatch
+from adapter.dmdc_mpc import DmdcMpc, MpcConfig, MpcStatus
 from adapter.policy import make_policy
 
 BOUND, STEP_S = 0.5, 0.02

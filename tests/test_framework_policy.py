@@ -8,7 +8,8 @@ import torch
 
 from adapter.artifact_io import ArtifactFileError
 from adapter.dmdc import DmdcModel, save_dmdc
-from adapter.framework_policy import FrameworkConfig, FrameworkPolicy
+from adapter.framework_config import FrameworkConfig
+from adapter.framework_policy import FrameworkPolicy
 from adapter.harm_guard import HarmGuardConfig
 from adapter.mlp_finetune import FinetuneConfig, FinetunedSteadyStateEstimator, SteadyCommandGate
 from adapter.policy import AdapterMode, Observation, OperatorSwitches, StateHistory, StatusFlag, make_policy

@@ -25,7 +25,8 @@ import numpy as np
 
 from adapter.delay_embedding import embed_segments, snapshot_matrices
 from adapter.dmdc import fit_dmdc, multi_step_errors, one_step_residuals, save_dmdc
-from adapter.framework_policy import FrameworkConfig, FrameworkPolicy
+from adapter.framework_config import FrameworkConfig
+from adapter.framework_policy import FrameworkPolicy
 from robot_sim.scenario import load_scenario
 from robot_sim.batch import SimulationCache, worker_cache
 from tools.pipeline import parallel
