@@ -26,7 +26,7 @@ watch: setup
 
 ## The default test run (unit, contract and short closed-loop tests; a few minutes on 2 cores).
 test: setup
-	$(PY) -m pytest -q tests
+	$(PY) -m pytest -q -n auto --maxprocesses 4 --dist loadgroup tests
 
 ## Benchmarks: print figures and write bench/results.json.
 bench: setup
