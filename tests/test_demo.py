@@ -10,7 +10,7 @@ import pytest
 
 from tools.paper import demo
 from tools.pipeline.impulse_protocol import KICK_TIMES_S, RESPONSE_WINDOW_S
-from tools.operate.render import Trajectory
+from tools.operate.trajectory import Trajectory
 
 SAMPLE_S = 0.01
 

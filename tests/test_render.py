@@ -22,7 +22,7 @@ from robot_sim.lcm_bridge import RobotLink, encoded_from_message, ground_truth_m
 from robot_sim.simulation import build_simulation
 from robot_sim.viewer import LiveViewer, ViewedLink, ViewerUnavailable, overlay_columns, require_display
 from tools.operate.launch import part_commands
-from tools.operate.render import Kick, PoseRecorder, Trajectory, read_log_trajectory
+from tools.operate.trajectory import Kick, PoseRecorder, Trajectory, read_log_trajectory
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 RECORD_S, FPS, WIDTH, HEIGHT = 0.5, 10, 320, 184

@@ -32,7 +32,8 @@ from common.stop_flag import SINGLE_THREAD_ENVIRONMENT
 from lcm_types import channels
 from tools.operate.gen_lcm_types import LCM_WHEEL_ROOT
 from tools.operate.process_group import ProcessGroup, python_module
-from tools.operate.render import Trajectory, read_log_trajectory, render, scenario_kicks
+from tools.operate.render import render
+from tools.operate.trajectory import Trajectory, read_log_trajectory, scenario_kicks
 
 # tools.paper.experiments (kick times, kick_response) and robot_sim import mujoco, which reads MUJOCO_GL
 # once: they are imported inside the functions, after main() has chosen the offscreen backend.
