@@ -22,7 +22,7 @@ import sys
 import numpy as np
 
 from robot_sim.batch import SimulationCache
-from tools.pipeline import parallel
+from tools.pipeline import parallel, provenance
 from tools.pipeline.closed_loop import constant_command
 from tools.pipeline.experiment_runs import RESULTS, ExperimentRun, run_experiment
 from tools.pipeline.impulse_protocol import OPERATING_POINTS, impulse_schedule, kick_response
@@ -91,11 +91,11 @@ def _base_fell(runs: list[dict], run: dict) -> bool:
 def run(frictions=FRICTIONS, points=SWEEP_POINTS, policies=POLICIES, seeds: int = 3, workers: int | None = None,
         ray_address: str | None = None, duration_s: float = DURATION_S, out_dir: pathlib.Path = RESULTS) -> dict:
     """Run the sweep, write the JSON and PNG, return the summary."""
+    block = provenance.record(seeds=list(range(seeds)))
     jobs = [(*cell, duration_s) for cell in itertools.product(frictions, points, policies, range(seeds))]
     runs = parallel.run_jobs(run_sweep_batch, jobs, workers, ray_address)
-    summary = {**summarise(runs), "seeds": seeds, "duration_s": duration_s, "runs": runs}
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "friction_sweep.json").write_text(json.dumps(summary, indent=2) + "\n")
+    summary = {**summarise(runs), "seeds": seeds, "duration_s": duration_s, "runs": runs, "provenance": block}
+    provenance.write_json(summary, out_dir / "friction_sweep.json")
     plot(summary, list(frictions), list(points), list(policies), out_dir / "friction_sweep.png")
     return summary
 

@@ -26,6 +26,7 @@ import numpy as np
 import yaml
 
 from robot_sim.robot_loop_stats import parse_summary as parse_robot_summary
+from tools.pipeline import provenance
 from tools.pipeline.impulse_protocol import KICK_TIMES_S, RESPONSE_WINDOW_S
 from tools.operate.truth_recorder import TruthRecorder
 from tools.operate.link_emulator import parse_summary as parse_link_summary
@@ -171,10 +172,9 @@ def plot(result: dict, path: pathlib.Path) -> None:
 def run(*, losses: tuple[float, ...], delays_ms: tuple[float, ...], policy: str, mode: str, duration_s: float,
         seed: int, out: str, png: str) -> int:
     """Sweep, write the JSON and PNG, print the table."""
+    block = provenance.record(seeds=[seed])
     result = sweep(losses=losses, delays_ms=delays_ms, policy=policy, mode=mode, duration_s=duration_s, seed=seed)
-    out_path = pathlib.Path(out)
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    out_path.write_text(json.dumps(result, indent=2) + "\n")
+    out_path = provenance.write_json({**result, "provenance": block}, out)
     plot(result, pathlib.Path(png))
     print(table(result))
     print(f"wrote {out_path} and {png}")

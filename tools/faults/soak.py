@@ -40,6 +40,7 @@ from common.lcm_url import multicast_self_test
 from tools.operate.process_group import ProcessGroup
 from tools.faults.soak_probes import StatusListener, resident_set_bytes, udp_queues
 from tools.faults.soak_report import write_results
+from tools.pipeline import provenance
 from common.stop_flag import SINGLE_THREAD_ENVIRONMENT, StopFlag
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[2]
@@ -144,6 +145,7 @@ def run(*, minutes: float, out: str, plot: str | None, seed: int = 0, warmup_s: 
         echo=sys.stdout) -> dict:
     """Run the soak for ``minutes`` of robot time, write the JSON (and plot); returns the results."""
     duration_s = minutes * 60.0
+    block = provenance.record(seeds=[seed])
     url = private_lcm_url()
     ok, message = multicast_self_test(url)
     if not ok:
@@ -174,7 +176,7 @@ def run(*, minutes: float, out: str, plot: str | None, seed: int = 0, warmup_s: 
                 "wall_s": round(time.monotonic() - started_s, 1), "exit_codes": codes, "failure": failure,
                 "status_messages": status.messages, "status_non_finite": status.non_finite,
                 "warmup_s": warmup_s, "sample_every_s": SAMPLE_EVERY_S, "kick_every_s": KICK_EVERY_S,
-                "command_cycle": [list(entry) for entry in COMMAND_CYCLE]}
+                "command_cycle": [list(entry) for entry in COMMAND_CYCLE], "provenance": block}
     return write_results(samples, outputs, run_info, out=out, plot=plot)
 
 

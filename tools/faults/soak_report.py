@@ -144,7 +144,8 @@ def write_results(samples: list[dict], outputs: dict[str, str], run_info: dict, 
 
 
 def _write(results: dict, out: str, plot: str | None) -> None:
-    """The JSON, the plot and the headline."""
+    """The JSON (with the provenance recorded when the soak started, else none), the plot and the headline."""
+    results["provenance"] = results.get("run", {}).pop("provenance", None)
     path = pathlib.Path(out)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(results, indent=1, sort_keys=False) + "\n")
@@ -191,7 +192,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--plot", default=None, help="default: the JSON's name with .png")
     args = parser.parse_args(argv)
     old = json.loads(pathlib.Path(args.json).read_text())
-    results = summarise(old["samples"], old["robot_summary"], old["adapter_summary"], old["run"])
+    results = summarise(old["samples"], old["robot_summary"], old["adapter_summary"],
+                        {**old["run"], "provenance": old.get("provenance")})  # the run's, not this recompute's
     _write(results, args.json, args.plot or str(pathlib.Path(args.json).with_suffix(".png")))
     return 0 if results["pass"]["all"] else 1
 

@@ -17,7 +17,6 @@ processes, or on a Ray cluster with `--ray ADDRESS` (`--ray local` starts one he
 from __future__ import annotations
 
 import argparse
-import json
 import pathlib
 import sys
 
@@ -25,7 +24,7 @@ from tqdm import tqdm
 
 from tools.paper import figures, report
 from tools.paper.claims import check_claims
-from tools.pipeline import parallel
+from tools.pipeline import parallel, provenance
 from tools.pipeline.experiment_runs import RESULTS
 
 def gravity(seed: int = 0, workers: int | None = None, ray_address: str | None = None) -> dict:
@@ -61,8 +60,7 @@ def run_figures(names: list[str], seeds: list[int], workers: int | None = None, 
         else:
             held = sum(record["holds"] for record in result["claims"])
             outcomes[name] = f"ran: {held} of {len(result['claims'])} claims hold"
-        results.mkdir(parents=True, exist_ok=True)
-        (results / f"{name}.json").write_text(json.dumps(result, indent=2) + "\n")
+        provenance.write_json(result, results / f"{name}.json", seeds=seeds)  # the figure's own block if it has one
         print(f"[experiments] {figure.label}: {outcomes[name]}", file=sys.stderr, flush=True)
     return outcomes
 

@@ -23,7 +23,6 @@ Writes `results/figure2.json` (with `claims`) and `results/figure2.png` (first s
 
 from __future__ import annotations
 
-import json
 import pathlib
 import sys
 from dataclasses import dataclass
@@ -32,7 +31,7 @@ import numpy as np
 
 from adapter.policy import OperatorSwitches
 from common.timing import ADAPTER_PERIOD_S
-from tools.pipeline import parallel
+from tools.pipeline import parallel, provenance
 from tools.paper.claims import claim, over_seeds
 from tools.pipeline.experiment_runs import ExperimentRun, run_experiment_batch
 from tools.paper.figure_cli import figure_main
@@ -135,6 +134,7 @@ def _claims(summary: dict, steps: int) -> list[dict]:
 def run(seeds: list[int], workers: int | None = None, ray_address: str | None = None,
         out_dir: pathlib.Path = RESULTS) -> dict:
     """Figure 2 over ``seeds``; writes and returns results/figure2.json's content."""
+    block = provenance.record(seeds=seeds)
     runs = [ExperimentRun("mlp", CommandSteps(), DURATION_S, seed) for seed in seeds]
     outputs = parallel.run_jobs(run_experiment_batch, runs, workers, ray_address)
     per_seed = [step_scores(arrays) for arrays, _ in outputs]
@@ -143,9 +143,8 @@ def run(seeds: list[int], workers: int | None = None, ray_address: str | None = 
     result = {"seeds": list(seeds), "step_times_s": STEP_TIMES_S, "forward_mps": FORWARD_MPS,
               "settled_after_s": SETTLED_AFTER_S, "response_s": RESPONSE_S, "policy": "mlp",
               "falls": sum(fell for _, fell in outputs), "summary": summary, "per_seed_steps": per_seed,
-              "claims": _claims(summary, len(per_seed[0]))}
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "figure2.json").write_text(json.dumps(result, indent=2) + "\n")
+              "claims": _claims(summary, len(per_seed[0])), "provenance": block}
+    provenance.write_json(result, out_dir / "figure2.json")
     _plot(outputs[0][0], out_dir / "figure2.png")
     return result
 

@@ -22,7 +22,7 @@ import sys
 import numpy as np
 from tqdm import tqdm
 
-from tools.pipeline import fit_dmdc
+from tools.pipeline import fit_dmdc, provenance
 from tools.paper.claims import claim, over_seeds, write_result
 
 SEEDS = (0, 1, 2)
@@ -98,6 +98,7 @@ def run(seeds=SEEDS, workers: int | None = None, ray_address: str | None = None,
         interval_s: float = fit_dmdc.INTERVAL_S, figure_path: pathlib.Path = FIGURE_PATH) -> dict:
     """Collect and fit once per seed; the result with claims, and the panel."""
     seeds = list(seeds)
+    block = provenance.record(seeds=seeds, models=[mlp, *provenance.default_models()[1:]])  # this MLP, the DMDc default
     per_seed, first_plot, first_metrics = [], None, None
     for seed in tqdm(seeds, desc="figure 3 (DMDc data and fit)", unit="seed", file=sys.stderr):
         _, metrics, plot = fit_dmdc.fit(fit_dmdc.collect(mlp, seed, interval_s, workers, ray_address))
@@ -112,7 +113,8 @@ def run(seeds=SEEDS, workers: int | None = None, ray_address: str | None = None,
                           "and one-step fitting error")
     return {"figure": "Figure 3", "seeds": seeds, "mlp": mlp, "interval_s": interval_s,
             "per_seed": [{k: v for k, v in row.items() if k != "multi_step_rmse_by_step"} for row in per_seed],
-            "summary": summaries, "claims": claims(summaries), "panels": [figure_path.name]}
+            "summary": summaries, "claims": claims(summaries), "panels": [figure_path.name],
+            "provenance": block}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -22,7 +22,6 @@ also over 15-20 s (finetuning alone, the MPC still off):
 
 from __future__ import annotations
 
-import json
 import pathlib
 import sys
 from dataclasses import dataclass
@@ -35,7 +34,7 @@ from adapter.rls import steady_state_correction, tracked_fraction, tracking_meas
 from common.timing import ADAPTER_PERIOD_S
 from robot_sim.batch import SimulationCache
 from robot_sim.scenario import load_scenario
-from tools.pipeline import parallel
+from tools.pipeline import parallel, provenance
 from tools.paper.claims import claim, over_seeds
 from tools.pipeline.closed_loop import run_closed_loop
 from tools.pipeline.experiment_runs import ExperimentRun
@@ -224,6 +223,7 @@ def _claims(summary: dict) -> list[dict]:
 def run(seeds: list[int], workers: int | None = None, ray_address: str | None = None,
         out_dir: pathlib.Path = RESULTS) -> dict:
     """Figure 4 over ``seeds``; writes results/gravity.json (with ``claims``) and results/gravity.png."""
+    block = provenance.record(seeds=seeds, configs=[SCENARIO])
     first = [_run("passthrough", seed, None) for seed in seeds]
     first += [_run("mpc+finetune", seed, _mlp_filter(PAPER_MLP_MEASUREMENT_NOISE, *RUN_SETTINGS["literal"]))
               for seed in seeds]
@@ -246,9 +246,8 @@ def run(seeds: list[int], workers: int | None = None, ray_address: str | None = 
               "regressors": {name: pairing for name, (pairing, _) in RUN_SETTINGS.items()},
               "references": {name: reference for name, (_, reference) in RUN_SETTINGS.items()},
               "filter_setting": setting, "falls": falls,
-              "summary": summary, "per_seed": per_seed, "claims": _claims(summary)}
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "gravity.json").write_text(json.dumps(result, indent=2) + "\n")
+              "summary": summary, "per_seed": per_seed, "claims": _claims(summary), "provenance": block}
+    provenance.write_json(result, out_dir / "gravity.json")
     _plot({name: outputs_[0][0] for name, outputs_ in runs.items()}, base[0][0], setting, out_dir / "gravity.png")
     return result
 

@@ -27,7 +27,7 @@ import numpy as np
 import yaml
 from tqdm import tqdm
 
-from tools.pipeline import parallel
+from tools.pipeline import parallel, provenance
 from tools.paper.claims import claim, over_seeds, write_result
 from tools.pipeline.closed_loop import constant_command
 from tools.pipeline.experiment_runs import RESULTS, ExperimentRun, run_experiment_batch
@@ -244,6 +244,7 @@ def run(seeds=SEEDS, policy: str = "mpc", wire: bool = True, mode: str = "realti
     (``realtime_scheduling``), as a robot's controller runs; the JSON says which scheduling was used.
     """
     seeds = list(seeds)
+    block = provenance.record(seeds=seeds)
     scheduling = wire and wire_scheduling(mode, realtime_scheduling)
     cases = case_list(seeds)
     local = run_in_process(cases, policy, workers, ray_address)
@@ -267,7 +268,7 @@ def run(seeds=SEEDS, policy: str = "mpc", wire: bool = True, mode: str = "realti
             "score": "mean |true - commanded| along the kick over the 2 s after each kick, m/s, mean of 4 kicks",
             "kick_times_s": {str(seed): list(kick_times(seed)) for seed in seeds},
             "wire_runs_reused_from_cache": reused, **tables, "latency_study": latency, "claims": claims,
-            "panels": [FIGURE_PATH.name]}
+            "panels": [FIGURE_PATH.name], "provenance": block}
 
 
 def plot(curves: dict, tables: dict, seed: int, path: pathlib.Path) -> None:

@@ -26,7 +26,6 @@ water itself stops sloshing on the robot, against the box alone.
 from __future__ import annotations
 
 import argparse
-import json
 import pathlib
 import sys
 from dataclasses import dataclass
@@ -37,7 +36,7 @@ from adapter.policy import OperatorSwitches
 from common.timing import ADAPTER_PERIOD_S
 from robot_sim.payload import slosh_model
 from robot_sim.scenario import load_scenario
-from tools.pipeline import parallel
+from tools.pipeline import parallel, provenance
 from tools.paper.claims import claim, over_seeds
 from tools.pipeline.experiment_runs import ExperimentRun, run_experiment_batch
 from tools.paper.slosh_on_robot import BAND_HALF_WIDTH, BAND_ORDER, BAND_WIDE, band_envelope, water_decay
@@ -231,6 +230,7 @@ def run(seeds: list[int], policy: str = "mpc", scenario_path: str = SCENARIO, la
         raise ValueError("Figure 7 needs at least one seed, e.g. --seeds 0 1 2")
     if measure not in MEASURES:
         raise ValueError(f"unknown sway measure {measure!r}; known: {', '.join(MEASURES)}")
+    block = provenance.record(seeds=seeds, configs=[scenario_path])
     band = MEASURES[measure][1]
     frequency = sloshing_frequency_hz(scenario_path)
     keyed = _runs(list(seeds), policy, scenario_path, lateral_mps)
@@ -254,7 +254,7 @@ def run(seeds: list[int], policy: str = "mpc", scenario_path: str = SCENARIO, la
                         "sway_band_hz": [(1 - band[0]) * frequency, (1 + band[0]) * frequency],
                         "sway_band_order": band[1]},
               "conditions": conditions, "claims": _claims(conditions, MEASURES[measure][0]),
-              "water_on_robot": water_decay(scenario_path, seeds[0], lateral_mps)}
+              "water_on_robot": water_decay(scenario_path, seeds[0], lateral_mps), "provenance": block}
     if plot_path is not None:
         _plot(curves, frequency, plot_path, band)
     return result
@@ -322,8 +322,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     result = run(args.seeds, args.policy, args.scenario, args.pulse, args.workers, args.ray,
                  args.output.with_suffix(".png"), args.measure)
-    args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(json.dumps(result, indent=2) + "\n")
+    provenance.write_json(result, args.output)
     for record in result["claims"]:
         print(f"{record['name']}: {record['ours']:.3g} holds={record['holds']}")
     return 0

@@ -16,13 +16,12 @@ and the present one. Writes `results/finetune.json` (with its `claims`) and `res
 from __future__ import annotations
 
 import argparse
-import json
 import pathlib
 import sys
 
 import numpy as np
 
-from tools.pipeline import parallel
+from tools.pipeline import parallel, provenance
 from tools.paper.claims import claim, over_seeds
 from tools.pipeline.closed_loop import constant_command
 from tools.pipeline.experiment_runs import ExperimentRun, run_experiment_batch
@@ -99,6 +98,7 @@ def _claims(table: dict) -> list[dict]:
 def run(seeds: list[int], duration_s: float = 60.0, workers: int | None = None,
         ray_address: str | None = None, out_dir: pathlib.Path = RESULTS) -> dict:
     """Run the check over ``seeds``; write and return results/finetune.json's content."""
+    block = provenance.record(seeds=seeds)
     keys, runs = zip(*_runs(seeds, duration_s))
     outputs = dict(zip(keys, parallel.run_jobs(run_experiment_batch, list(runs), workers, ray_address)))
     table: dict = {}
@@ -112,9 +112,9 @@ def run(seeds: list[int], duration_s: float = 60.0, workers: int | None = None,
                                       **{key: over_seeds([s[key] for s in scores]) for key in scores[0]
                                          if np.isfinite(scores[0][key])}}
     result = {"command": list(COMMAND), "duration_s": duration_s, "diagnosis_duration_s": DIAGNOSIS_S,
-              "payload_kg": PAYLOAD_KG, "seeds": list(seeds), "speed_error": table, "claims": _claims(table)}
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "finetune.json").write_text(json.dumps(result, indent=2) + "\n")
+              "payload_kg": PAYLOAD_KG, "seeds": list(seeds), "speed_error": table, "claims": _claims(table),
+              "provenance": block}
+    provenance.write_json(result, out_dir / "finetune.json")
     _plot({key[:2]: arrays for key, (arrays, _) in outputs.items() if key[2] == seeds[0]}, out_dir / "finetune.png")
     return result
 

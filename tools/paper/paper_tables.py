@@ -17,7 +17,6 @@ the max with their commands, and the fall rate of the training episodes.
 from __future__ import annotations
 
 import argparse
-import json
 import pathlib
 import sys
 
@@ -28,7 +27,7 @@ from tqdm import tqdm
 from adapter.mlp_windows import episode_windows
 from adapter.steady_state_mlp import MlpConfig, load_mlp
 from adapter.train_mlp import LazyWindows, TrainConfig, episode_mae_report, train_steady_state_mlp
-from tools.pipeline import collect_steady_state, fall_regions
+from tools.pipeline import collect_steady_state, fall_regions, provenance
 from tools.pipeline.datasets import load_dataset
 from tools.paper.table_rows import build_tables, missing_row, row_from_seeds
 
@@ -159,6 +158,7 @@ def run(distribution: str = "paper", quick: bool = False, iterations: int = 15_0
         test_episodes: int = TEST_EPISODES) -> dict:
     """Build both tables (collecting first unless ``quick``) and write them with their claims."""
     data, test = data or DATA[distribution][0], test or DATA[distribution][1]
+    block = provenance.record(seeds=list(seeds), models=[SHIPPED_MLP])  # its own MLPs are trained, not loaded
     resume = f"python -m tools.pipeline.collect_steady_state --episodes {TABLE2_EPISODES} --seed 0 --out {data} " \
              f"--distribution {distribution}"
     available = prepare(data, max(TABLE1_EPISODES), 0, distribution, collect=not quick)
@@ -192,8 +192,8 @@ def run(distribution: str = "paper", quick: bool = False, iterations: int = 15_0
     }
     result = build_tables(table1, table2, metadata, regions)
     result["shipped_model_on_test"] = shipped_model_on_test(test)
-    pathlib.Path(out).parent.mkdir(parents=True, exist_ok=True)
-    pathlib.Path(out).write_text(json.dumps(result, indent=2) + "\n")
+    block["data"] = provenance.file_hashes([data, test])
+    provenance.write_json(result, out, block=block)
     fall_regions.plot(regions, str(pathlib.Path(out).with_name("tables_falls.png")), distribution)
     print(f"wrote {out}")
     return result

@@ -15,8 +15,10 @@ import json
 import pathlib
 import sys
 
-from tools.paper.claims import check_claims
+from tools.paper import report_provenance
+from tools.paper.claims import NEEDS_RERUN, check_claims
 from tools.paper.figures import FIGURES, Figure
+from tools.pipeline import provenance
 
 START, END = "<!-- results-report -->", "<!-- /results-report -->"
 REPORT_NAME = "REPORT.md"
@@ -57,25 +59,47 @@ def _cell(text: str) -> str:
     return str(text).replace("|", "\\|").replace("\n", " ")
 
 
+def _holds(record: dict) -> str:
+    """The holds cell: yes, no, or needs rerun."""
+    if record.get("status") == NEEDS_RERUN:
+        return "**needs rerun**"
+    return "yes" if record["holds"] else "**no**"
+
+
+def _how(record: dict) -> str:
+    """How ours was computed, where its threshold comes from, and the earlier definition's result."""
+    parts = [record.get("detail", "")]
+    if record.get("threshold"):
+        parts.append(f"threshold: {record['threshold']}")
+    old = record.get("previous_definition")
+    if old:
+        parts.append(f"earlier definition ({old['name']}): {_value(old['ours'])}, "
+                     f"{'held' if old['holds'] else 'did not hold'}; changed because {old['reason_changed']}")
+    return "; ".join(part for part in parts if part)
+
+
 def claims_table(rows: list[tuple[str, dict]]) -> list[str]:
     """Markdown table of (figure label, claim) rows."""
     lines = ["| figure | claim | paper | ours | holds | how ours was computed |", "|---|---|---|---|---|---|"]
     for label, record in rows:
         lines.append(f"| {label} | {_cell(record['name'])} | {_cell(record['paper'])} | {_value(record['ours'])} | "
-                     f"{'yes' if record['holds'] else '**no**'} | {_cell(record.get('detail', ''))} |")
+                     f"{_holds(record)} | {_cell(_how(record))} |")
     return lines
 
 
-def _entry_status(figure: Figure, data: dict | None) -> str:
-    """What is there for one registered figure."""
+def _entry_status(figure: Figure, data: dict | None, shipped: dict[str, str] | None = None) -> str:
+    """What is there for one registered figure, and whether the shipped models made it."""
     if data is None:
         return f"**missing**: no results/{figure.name}.json (`{figure.command}`)"
     if not isinstance(data.get("claims"), list):
         return (f"**missing claims**: results/{figure.name}.json is in the old form without a `claims` list "
                 f"(`{figure.command}` rewrites it)")
     held = sum(record["holds"] for record in data["claims"])
+    pending = sum(record.get("status") == NEEDS_RERUN for record in data["claims"])
     seeds = data.get("seeds", data.get("metadata", {}).get("seeds", "not recorded"))
-    return f"{held} of {len(data['claims'])} claims hold; seeds {seeds}"
+    state, _ = provenance.staleness(data.get("provenance"), provenance.shipped_models() if shipped is None else shipped)
+    return (f"{held} of {len(data['claims'])} claims hold" + (f" ({pending} need a rerun)" if pending else "")
+            + f"; seeds {seeds}; {report_provenance.status_text(state)}")
 
 
 def models_line(manifest_path: pathlib.Path = MODELS_MANIFEST) -> str:
@@ -92,8 +116,10 @@ def models_line(manifest_path: pathlib.Path = MODELS_MANIFEST) -> str:
 
 
 def render(results: dict[str, dict], results_dir: pathlib.Path, link_prefix: str = "",
-           run_log: dict | None = None, manifest_path: pathlib.Path = MODELS_MANIFEST) -> str:
-    """The report's markdown."""
+           run_log: dict | None = None, manifest_path: pathlib.Path = MODELS_MANIFEST,
+           shipped: dict[str, str] | None = None) -> str:
+    """The report's markdown (``shipped``: model hashes to judge staleness by; default the shipped files)."""
+    shipped = provenance.shipped_models() if shipped is None else shipped
     rows, sections, status_lines = [], [], []
     registered = {figure.name for figure in FIGURES}
     extra = [Figure(name, name, "other result with claims", None, "see its tool")
@@ -101,7 +127,7 @@ def render(results: dict[str, dict], results_dir: pathlib.Path, link_prefix: str
     for figure in (*FIGURES, *extra):
         data = results.get(figure.name)
         claims = check_claims(data["claims"], f"results/{figure.name}.json") if data and "claims" in data else []
-        status_lines.append(f"| {figure.label} | {figure.title} | {_entry_status(figure, data)} |")
+        status_lines.append(f"| {figure.label} | {figure.title} | {_entry_status(figure, data, shipped)} |")
         if data is None:
             continue
         rows += [(figure.label, record) for record in claims]
@@ -116,7 +142,8 @@ def render(results: dict[str, dict], results_dir: pathlib.Path, link_prefix: str
              "| figure | what | status |", "|---|---|---|", *status_lines, ""]
     if run_log:
         lines += ["Last `make experiments`: " + "; ".join(f"{name}: {text}" for name, text in run_log.items()), ""]
-    lines += ["### Claims", "", *claims_table(rows), "", "\n\n".join(sections)]
+    lines += ["### Claims", "", *claims_table(rows), "", *report_provenance.section(results, shipped), "",
+              "\n\n".join(sections)]
     return "\n".join(lines).rstrip() + "\n"
 
 
@@ -129,8 +156,11 @@ def write_readme(readme: pathlib.Path, body: str) -> None:
     readme.write_text(f"{head}{START}\n{body}{END}{rest.split(END, 1)[1]}")
 
 
-def run(results_dir: str = "results", readme: str | None = "README.md", run_log: dict | None = None) -> str:
-    """Write results/REPORT.md (and README's section); return the report text."""
+def run(results_dir: str = "results", readme: str | None = "README.md", run_log: dict | None = None,
+        strict: bool = False) -> str:
+    """Write results/REPORT.md (and README's section); return the report text.
+
+    With ``strict``, SystemExit after writing when a result is stale or has no provenance."""
     directory = pathlib.Path(results_dir)
     log_path = directory / RUN_LOG_NAME
     if run_log is not None:
@@ -142,6 +172,11 @@ def run(results_dir: str = "results", readme: str | None = "README.md", run_log:
     (directory / REPORT_NAME).write_text(f"# cheetah-adapt: the paper's results\n\n{report}")
     if readme is not None:
         write_readme(pathlib.Path(readme), render(results, directory, f"{results_dir.rstrip('/')}/", run_log))
+    if strict:
+        late = report_provenance.not_current(report_provenance.states(results, provenance.shipped_models()))
+        if late:
+            raise SystemExit(f"--strict: {len(late)} results are stale or have no provenance ({', '.join(late)}); "
+                             "rerun them on the shipped models (make experiments, make tables, ...)")
     return report
 
 
@@ -150,8 +185,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--results", default="results")
     parser.add_argument("--readme", default="README.md", help="README to update ('' for none)")
+    parser.add_argument("--strict", action="store_true",
+                        help="exit non-zero unless every result was made by the shipped models (provenance current)")
     args = parser.parse_args(argv)
-    print(run(args.results, args.readme or None))
+    print(run(args.results, args.readme or None, strict=args.strict))
     return 0
 
 

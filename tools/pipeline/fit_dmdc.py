@@ -28,7 +28,7 @@ from adapter.dmdc import fit_dmdc, multi_step_errors, one_step_residuals, save_d
 from adapter.framework_policy import FrameworkConfig, FrameworkPolicy
 from robot_sim.scenario import load_scenario
 from robot_sim.batch import SimulationCache, worker_cache
-from tools.pipeline import parallel
+from tools.pipeline import parallel, provenance
 from common.timing import ADAPTER_PERIOD_S
 from tools.pipeline.closed_loop import ClosedLoop, constant_command, run_closed_loop, run_closed_loops_batched
 
@@ -194,6 +194,7 @@ def run(mlp: str, out: str, seed: int = 0, interval_s: float = INTERVAL_S, worke
         plot: str | None = "results/figure3_dmdc.png", metrics_out: str | None = "results/dmdc_fit.json",
         ray_address: str | None = None, chunk_size: int | None = None) -> dict:
     """Collect, fit, save; return the metrics."""
+    block = provenance.record(seeds=[seed], models=[mlp])
     segments = collect(mlp, seed, interval_s, workers, ray_address, chunk_size)
     model, metrics, plot_data = fit(segments)
     meta = {"made_by": "python -m tools.pipeline.fit_dmdc", "mlp": mlp, "seed": seed, "interval_s": interval_s,
@@ -203,8 +204,7 @@ def run(mlp: str, out: str, seed: int = 0, interval_s: float = INTERVAL_S, worke
     if plot:
         plot_figure3(plot_data, plot)
     if metrics_out:
-        pathlib.Path(metrics_out).parent.mkdir(parents=True, exist_ok=True)
-        pathlib.Path(metrics_out).write_text(json.dumps(metrics, indent=2) + "\n")
+        provenance.write_json({**metrics, "written_model": out}, metrics_out, block=block)
     print(json.dumps({key: metrics[key] for key in ("transitions", "one_step_rmse", "error_rms",
                                                      "spectral_radius_A")}))
     return metrics

@@ -1,0 +1,84 @@
+"""Provenance on results: a figure's JSON names the commit and the shipped models' hashes; a changed model makes it stale."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+
+import pytest
+
+from tools.paper import figure3, report, report_provenance
+from tools.paper.claims import write_result
+from tools.pipeline import provenance, fit_dmdc
+
+import numpy as np
+
+
+def synthetic_segments(seed: int) -> list[dict]:
+    """Eight 30 s intervals of kicked, decaying 50 Hz errors (no robot)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, 30.0, 0.02)
+    return [{"index": i, "fell": False, "time_s": t, "error": rng.normal(0, 0.01, (t.size, 3)),
+             "delta_u": rng.normal(0, 0.1, (t.size, 3))} for i in range(len(fit_dmdc.BASE_COMMANDS))]
+
+
+
+@pytest.fixture(scope="module")
+def figure3_result(tmp_path_factory):
+    """Figure 3 on one seed, its robot runs replaced by synthetic intervals, written by the figure's own writer."""
+    directory = tmp_path_factory.mktemp("results")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(figure3.fit_dmdc, "collect", lambda mlp, seed, *args: synthetic_segments(seed))
+        result = figure3.run([0], workers=1, figure_path=directory / "figure3_dmdc.png")
+    write_result(result, directory / "figure3.json")
+    return directory, json.loads((directory / "figure3.json").read_text())
+
+
+def test_a_figure_result_names_the_commit_and_the_hashes_of_the_shipped_models(figure3_result):
+    _, result = figure3_result
+    block = result["provenance"]
+    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=provenance.ROOT, capture_output=True, text=True).stdout
+    assert block["commit"] == head.strip() and isinstance(block["dirty"], bool)
+    shipped = provenance.shipped_models()
+    assert block["models"]["adapter/models/mlp_h10.npz"] == shipped["adapter/models/mlp_h10.npz"]
+    assert block["models"]["adapter/models/dmdc.npz"] == shipped["adapter/models/dmdc.npz"]
+    assert block["seeds"] == [0] and "config/robot.yaml" in block["configs"]
+    assert provenance.staleness(block, shipped)[0] == "current"
+
+
+def test_a_tampered_model_hash_is_reported_stale_and_strict_refuses(figure3_result, tmp_path):
+    directory, result = figure3_result
+    result["provenance"]["models"]["adapter/models/mlp_h10.npz"] = "0" * 64
+    (tmp_path / "figure3.json").write_text(json.dumps(result))
+    shutil.copy(directory / "figure3_dmdc.png", tmp_path)
+    state, reasons = provenance.staleness(result["provenance"], provenance.shipped_models())
+    assert state == "stale" and "mlp_h10.npz" in reasons[0]
+    text = report.run(str(tmp_path), None)
+    assert "| results/figure3.json | **STALE** |" in text and "**STALE** (models changed since the run)" in text
+    with pytest.raises(SystemExit, match="stale or have no provenance"):
+        report.run(str(tmp_path), None, strict=True)
+
+
+def test_a_result_without_provenance_is_named_so_not_refused(tmp_path):
+    (tmp_path / "figure3.json").write_text(json.dumps({"seeds": [0], "claims": []}))
+    checked = report_provenance.states(report.load_results(tmp_path), provenance.shipped_models())
+    assert checked["figure3"] == ("none", [provenance.NO_PROVENANCE])
+    assert "no provenance (run before provenance was recorded)" in report.run(str(tmp_path), None)
+
+
+def test_a_run_from_a_changed_tree_says_so_and_outputs_do_not_count(tmp_path):
+    block = provenance.record(seeds=[1], models=[], command=["x"])
+    assert block["command"] == "x" and block["models"] == {}
+    assert not any(path.startswith(provenance.OUTPUT_FOLDERS) for path in block["dirty_files"])
+    assert provenance.staleness({**block, "dirty": True}, {})[1] == ["ran from a tree with uncommitted changes"]
+
+
+def test_report_is_current_with_the_committed_results(tmp_path):
+    """REPORT.md rebuilt from the committed JSON equals the committed REPORT.md (run `make report` if not)."""
+    committed = provenance.ROOT / "results"
+    for path in committed.iterdir():
+        if path.suffix in (".json", ".png"):
+            shutil.copy(path, tmp_path)
+    report.run(str(tmp_path), None)
+    assert (tmp_path / "REPORT.md").read_text() == (committed / "REPORT.md").read_text()
