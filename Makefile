@@ -39,9 +39,11 @@ soak: setup
 walk-check: setup
 	$(PY) -m tools.pipeline.walk_check --episodes 100 --seed 0
 
-## Regenerate the shipped models (collection, MLP training, DMDc fit, manifest).
+## Regenerate the shipped models: 12,000 paper-distribution episodes (resumable shards under data/), the H = 10 MLP,
+## the DMDc fit, and adapter/models/manifest.json written by the run (about an hour of both cores here).
+## make models MODELS_ARGS="--distribution clipped --episodes 1000" builds the earlier clipped recipe.
 models: setup
-	$(PY) -m tools.pipeline.build_models
+	$(PY) -m tools.pipeline.build_models $(MODELS_ARGS)
 
 ## Every figure over 3 seeds (tools/paper/figures.py): results/<figure>.json with claims and panels, then the report.
 experiments: setup

@@ -189,4 +189,7 @@ def test_report_names_the_shipped_models_distribution_and_says_when_it_cannot(tm
     manifest.write_text(json.dumps({"mlp": {"episodes": 1000}}))
     assert "**not recorded**" in report.models_line(manifest)
     assert "could not be read" in report.models_line(tmp_path / "missing.json")
-    assert "**clipped**" in report.models_line()  # the committed manifest: the shipped MLP's recipe
+    assert "not written by the run" in line
+    manifest.write_text(json.dumps({"written_by_run": True, "distribution": "paper", "episodes": 12000, "mlp": {},
+                                    "provenance": {"commit": "abcdef0123456"}}))
+    assert "12000 episodes" in report.models_line(manifest) and "commit abcdef0123" in report.models_line(manifest)

@@ -4,19 +4,26 @@ import json
 import pathlib
 
 import numpy as np
-import pytest
 
 from adapter.dmdc import load_dmdc
 from adapter.policy import make_policy
 from adapter.steady_state_mlp import load_mlp
 from robot_sim.scenario import load_scenario
 from robot_sim.simulation import build_simulation
+from tools.pipeline import provenance
 from tools.pipeline.closed_loop import constant_command, run_closed_loop
 
 MODELS = pathlib.Path(__file__).resolve().parent.parent / "adapter" / "models"
 KICK_TIME_S = 2.0
 WINDOW_S = 2.0
 REQUIRED_REDUCTION = 0.2  # the framework must cut the mean post-kick lateral error by at least 20 %
+
+
+def test_the_manifest_hashes_are_those_of_the_shipped_files():
+    manifest = json.loads((MODELS / "manifest.json").read_text())
+    assert set(manifest["files"]) == {path.name for path in MODELS.glob("*.npz")}
+    for name, digest in manifest["files"].items():
+        assert provenance.sha256_file(MODELS / name) == digest, f"{name} is not the file the manifest describes"
 
 
 def test_shipped_files_load_and_the_manifest_describes_them():

@@ -105,14 +105,21 @@ def _entry_status(figure: Figure, data: dict | None, shipped: dict[str, str] | N
 def models_line(manifest_path: pathlib.Path = MODELS_MANIFEST) -> str:
     """Which shipped models the figures ran, from their manifest: the MLP's data and command distribution."""
     try:
-        mlp = json.loads(manifest_path.read_text())["mlp"]
+        manifest = json.loads(manifest_path.read_text())
+        mlp = manifest["mlp"]
     except (OSError, json.JSONDecodeError, KeyError) as error:
         return f"The shipped models' manifest ({manifest_path.name}) could not be read ({error}); rerun `make models`."
-    distribution = mlp.get("distribution", "not recorded")
+    distribution = manifest.get("distribution", mlp.get("distribution", "not recorded"))
+    episodes = manifest.get("episodes", mlp.get("episodes", "?"))
+    if manifest.get("written_by_run"):
+        how = f"as recorded by the `make models` run at commit {str(manifest['provenance'].get('commit'))[:10]}"
+    else:
+        how = ("as the manifest says, though it was not written by the run (the distribution was typed in after "
+               "the build; `make models` rewrites it)")
     return (f"Figures 2-7 and the finetuning check run the shipped models (`adapter/models/manifest.json`): the "
-            f"steady-state MLP was trained on {mlp.get('episodes', '?')} episodes drawn from the **{distribution}** "
-            "command distribution, and the DMDc model fitted on its errors. Tables 1 and 2 train their own MLPs "
-            "on the paper's distribution (`make tables`).")
+            f"steady-state MLP was trained on {episodes} episodes drawn from the **{distribution}** "
+            f"command distribution, {how}, and the DMDc model fitted on its errors. Tables 1 and 2 train their own "
+            "MLPs on the paper's distribution (`make tables`).")
 
 
 def render(results: dict[str, dict], results_dir: pathlib.Path, link_prefix: str = "",

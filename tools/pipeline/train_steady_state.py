@@ -69,6 +69,7 @@ def run(data: str, out: str | None = None, history_steps: int = 10, episodes: in
         summary.update(heldout_max_episode_mae=report.max_episode_mae, heldout_episodes=test_used,
                        heldout_mean_episode_mae=float(per_episode.mean()),
                        heldout_p95_episode_mae=float(np.percentile(per_episode, 95)),
+                       heldout_median_episode_mae=float(np.median(per_episode)),
                        heldout_worst_command=load_dataset(test_data).arrays["episode_command"][worst].tolist())
     if out:
         save_mlp(out, result.model, {
