@@ -90,3 +90,30 @@ def test_shipped_matched_policy_config_carries_the_derived_noise():
                              / "gravity_fig4_matched.yaml").read_text())
     derived = figure4.matched_setting(17.2)["measurement_noise_matched"]  # |psi|^2 measured in results/gravity.json
     assert config["mlp_filter"]["measurement_noise"] == pytest.approx(derived, rel=0.01)
+
+
+def _gravity_run(estimate_share: float) -> tuple[dict, dict]:
+    """A 40 s record: v sways at the gravity frequency; the fitted estimate sways ``estimate_share`` of it, and
+    twice its fit target's share after 20 s (a target the MPC shrank), as an over-following estimate would."""
+    t = np.arange(0.0, figure4.DURATION_S, 1.0 / RATE_HZ)
+    sway, zeros = np.sin(2 * np.pi * figure4.SWAY_HZ * t), np.zeros_like(t)
+    arrays = {"time_s": t, "true_vy": 0.3 * sway, "v_vy": 0.2 * sway, "vss_fitted_vy": 0.2 * estimate_share * sway,
+              "fit_target_vy": np.where(t < 20.0, 0.2, 0.1 * estimate_share) * sway, "vss_operator_vy": 0.2 * sway,
+              "mlp_gain": zeros, "dmdc_gain": zeros, "mlp_correction": zeros, "dmdc_correction": zeros}
+    return arrays, {"time_s": t, "true_vy": 0.4 * sway, "v_vy": 0.3 * sway}
+
+
+@pytest.mark.parametrize("share, holds", [(0.9, True), (2.0, False), (0.1, False)])
+def test_figure4_tracking_claim_fails_for_over_following_and_for_ignoring(share, holds):
+    from tools.paper import figure4_claims
+
+    values = figure4.score(*_gravity_run(share))
+    assert values["tracking_before_mpc_vs_state_estimate"] == pytest.approx(share, rel=1e-2)
+    assert values["following_error_before_mpc"] == pytest.approx(abs(share - 1.0), rel=1e-2, abs=1e-3)
+    record = figure4_claims.tracking_claim("matched", values)
+    assert record["holds"] is holds
+    old = record["previous_definition"]  # the fit-target measure: over-following passes it, which is why it changed
+    assert old["holds"] is (values["tracking_vs_fit_target"] >= figure4_claims.CLAIM_TRACKING)
+    if share == 2.0:
+        assert old["holds"] and not record["holds"]
+    assert record["threshold"].startswith("ours")

@@ -10,17 +10,9 @@ import pytest
 
 from tools.paper import figure3, report, report_provenance
 from tools.paper.claims import write_result
-from tools.pipeline import provenance, fit_dmdc
+from tools.pipeline import provenance
 
-import numpy as np
-
-
-def synthetic_segments(seed: int) -> list[dict]:
-    """Eight 30 s intervals of kicked, decaying 50 Hz errors (no robot)."""
-    rng = np.random.default_rng(seed)
-    t = np.arange(0.0, 30.0, 0.02)
-    return [{"index": i, "fell": False, "time_s": t, "error": rng.normal(0, 0.01, (t.size, 3)),
-             "delta_u": rng.normal(0, 0.1, (t.size, 3))} for i in range(len(fit_dmdc.BASE_COMMANDS))]
+from test_figure3_heldout import synthetic_segments
 
 
 
@@ -29,7 +21,7 @@ def figure3_result(tmp_path_factory):
     """Figure 3 on one seed, its robot runs replaced by synthetic intervals, written by the figure's own writer."""
     directory = tmp_path_factory.mktemp("results")
     with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(figure3.fit_dmdc, "collect", lambda mlp, seed, *args: synthetic_segments(seed))
+        patch.setattr(figure3.fit_dmdc, "collect", lambda mlp, seed, *args: synthetic_segments("dynamics", seed))
         result = figure3.run([0], workers=1, figure_path=directory / "figure3_dmdc.png")
     write_result(result, directory / "figure3.json")
     return directory, json.loads((directory / "figure3.json").read_text())

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from tools.paper import experiments, figure3, figure6, figures, report
+from tools.paper import experiments, figure3, figure6, figure6_claims, figures, report
 from tools.pipeline import impulse_protocol
 from tools.paper.claims import claim
 from tools.paper.figures import Figure, FigureUnavailable
@@ -50,9 +50,11 @@ def test_figure6_agreement_within_seed_noise_and_not_beyond():
     near = {case: [v + 0.002 for v in values] for case, values in base.items()}
     far = {case: [v + 0.05 for v in values] for case, values in base.items()}
     local = figure6.summarise(synthetic_scores(base), [0, 1, 2])
-    agree = figure6.agreement_claim({"in_process": local, "wire": figure6.summarise(synthetic_scores(near), [0, 1, 2])})
+    agree = figure6_claims.standard_error_agreement({"in_process": local,
+                                                     "wire": figure6.summarise(synthetic_scores(near), [0, 1, 2])})
     assert agree["holds"] and agree["ours"] < 1.0
-    differ = figure6.agreement_claim({"in_process": local, "wire": figure6.summarise(synthetic_scores(far), [0, 1, 2])})
+    differ = figure6_claims.standard_error_agreement({"in_process": local,
+                                                      "wire": figure6.summarise(synthetic_scores(far), [0, 1, 2])})
     assert not differ["holds"] and differ["ours"] > 1.0
 
 
@@ -77,7 +79,8 @@ def test_figure3_claims_on_a_synthetic_fit(spikes_at_kicks):
     records = {r["name"]: r for r in figure3.claims(summaries)}
     spikes = records["figure 3: the fit's spikes come near the peaks of the perturbations"]
     assert spikes["holds"] is spikes_at_kicks
-    assert records["figure 3: A and B achieve a tight one-step fit"]["holds"]  # RMSE 0.03 at most, error RMS 0.2
+    tight = records[figure3.TIGHT_FIT]  # no held-out fit in these summaries: a rerun is needed, the old result kept
+    assert tight["status"] == "needs rerun" and tight["previous_definition"]["holds"]  # RMSE 0.03, error RMS 0.2
     assert all(row["share_of_samples_near_kicks"] == pytest.approx(0.2 / KICK_PERIOD_S, abs=0.01) for row in per_seed)
 
 

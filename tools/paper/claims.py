@@ -16,7 +16,7 @@ import numpy as np
 CLAIM_KEYS = ("name", "paper", "ours", "holds")
 NEEDS_RERUN = "needs rerun"  # the ``status`` of a claim whose data the committed run did not record
 # Where a threshold comes from: the paper's number, the paper's words, or ours (the record then says why).
-THRESHOLD_SOURCES = ("paper's number", "paper's words", "ours")
+THRESHOLD_SOURCES = ("the paper's number", "the paper's words", "ours")
 
 
 def claim(name: str, paper: str, ours: float | str, holds: bool, detail: str = "", threshold: str = "",

@@ -15,8 +15,15 @@ and two matched variants: the paper's pairing (operator command), and the previo
 
 Scores, over 25-40 s (the MPC on since 20 s, its switch-on transient past), and the tracking
 also over 15-20 s (finetuning alone, the MPC still off):
-- tracking: amplitude of the sway of the estimate the MLP update fits over that of what it fits it
-  to (`score`; a least-squares sinusoid at the sway frequency), and over that of the true v_y;
+- tracking, the claim's measure: over 15-20 s, with the MPC off, every pairing fits the estimate to
+  the state estimate v, so the sway amplitude of the estimate the update fits over that of v is one
+  measure for every run (literal and matched R2 alike); it must lie within CLAIM_TRACKING of 1 on
+  either side, so that over-following fails too. Beside it: the complex following error
+  |P_estimate - P_v| / |P_v| (phase and amplitude) and the same ratio against the true v_y (the
+  ground truth sway). (A least-squares sinusoid at the sway frequency, ``sway_phasor``.)
+- tracking against the fit target, 25-40 s (the earlier claim, a second labelled figure): with the
+  compensated pairing the fit target is v less the tape's pretrained effect, which the matched R2
+  was derived to follow at 90 %, so that claim checks the filter against its own design.
 - sway cut: 1 - RMS(true v_y) / RMS(true v_y of the base controller, same seed, same window).
 """
 
@@ -35,7 +42,8 @@ from common.timing import ADAPTER_PERIOD_S
 from robot_sim.batch import SimulationCache
 from robot_sim.scenario import load_scenario
 from tools.pipeline import parallel, provenance
-from tools.paper.claims import claim, over_seeds
+from tools.paper.claims import over_seeds
+from tools.paper.figure4_claims import RUN_SETTINGS, _claims
 from tools.pipeline.closed_loop import run_closed_loop
 from tools.pipeline.experiment_runs import ExperimentRun
 from tools.paper.figure_cli import figure_main
@@ -46,14 +54,9 @@ DURATION_S = 40.0
 SWAY_HZ = 1.0 / 3.0  # g_y period 3 s
 LATERAL = 2  # index of v_y in [omega_z, v_x, v_y]
 MATCHED_FRACTION = 0.9  # share of the sway the matched filter follows in steady state (the paper's figure)
-CLAIM_TRACKING, CLAIM_SWAY_CUT = 0.7, 0.4  # issue 9: the matched run follows >= 70 %, cuts the sway >= 40 %
 WINDOWS = {"base_only": (5.0, 10.0), "mlp_finetune": (15.0, 20.0), "adapting": (25.0, 40.0)}
 FINETUNE_FROM_S = 10.0
 FOLLOW = {"follow_switches": True}
-# run name -> (MLP update pairing, MPC reference); "literal" and "matched" use the defaults
-RUN_SETTINGS = {"literal": ("compensated", "nominal"), "matched": ("compensated", "nominal"),
-                "matched_paper_pairing": ("operator", "nominal"),
-                "matched_executed_learned": ("executed", "learned")}  # the previous default, kept as the oracle
 MATCHED_RUNS = [name for name in RUN_SETTINGS if name != "literal"]
 
 
@@ -163,7 +166,11 @@ def score(arrays: dict, base: dict) -> dict:
     start, stop = WINDOWS["adapting"]
     estimate = sway_phasor(arrays, "vss_fitted_vy", start, stop)
     before = WINDOWS["mlp_finetune"]
+    v_phasor = sway_phasor(arrays, "v_vy", *before)
     result = {
+        "tracking_before_mpc_vs_state_estimate": _tracking(arrays, "vss_fitted_vy", *before),
+        "following_error_before_mpc": abs(sway_phasor(arrays, "vss_fitted_vy", *before) - v_phasor) / abs(v_phasor),
+        "tracking_before_mpc_vs_true": _tracking(arrays, "vss_fitted_vy", *before, "true_vy"),
         "tracking_vs_fit_target": _tracking(arrays, "vss_fitted_vy", start, stop, "fit_target_vy"),
         "tracking_before_mpc_vs_fit_target": _tracking(arrays, "vss_fitted_vy", *before, "fit_target_vy"),
         "fitted_estimate_tracking_vs_state_estimate": _tracking(arrays, "vss_fitted_vy", start, stop),
@@ -199,27 +206,6 @@ def matched_setting(feature_energy: float) -> dict:
             "predicted_tracking_matched": tracked_fraction(matched_k, SWAY_HZ, ADAPTER_PERIOD_S)}
 
 
-def _claims(summary: dict) -> list[dict]:
-    """The issue's two claims on the matched run (mean over seeds), and the same figures for the others."""
-    claims = []
-    for run_name in ("matched", "matched_paper_pairing", "matched_executed_learned", "literal"):
-        values = {key: summary[run_name][key]["mean"] for key in summary[run_name]}
-        tracking, cut = values["tracking_vs_fit_target"], values["sway_cut"]
-        pairing, reference = RUN_SETTINGS[run_name]
-        how = (f"{pairing} pairing, {reference} reference; sway of the estimate the MLP update fits over its fit "
-               f"target's, 25-40 s; the operator command's estimate over v: "
-               f"{values['operator_estimate_tracking_vs_state_estimate']:.2f}, over the base controller's sway: "
-               f"{values['operator_estimate_over_base_state_estimate_sway']:.2f}")
-        claims.append(claim(f"figure 4 ({run_name}): estimate follows the sway of v_y after 20 s (share of amplitude)",
-                            f"estimate follows the oscillation (issue 9: >= {CLAIM_TRACKING:.0%} in the matched run)",
-                            tracking, tracking >= CLAIM_TRACKING, how))
-        claims.append(claim(f"figure 4 ({run_name}): lateral sway RMS cut against the base controller",
-                            f"the DMDc-MPC reduces the oscillations (issue 9: >= {CLAIM_SWAY_CUT:.0%} in the matched run)",
-                            cut, cut >= CLAIM_SWAY_CUT, f"1 - RMS(true v_y) / base controller's, 25-40 s; "
-                                                        f"{pairing} pairing, {reference} reference"))
-    return claims
-
-
 def run(seeds: list[int], workers: int | None = None, ray_address: str | None = None,
         out_dir: pathlib.Path = RESULTS) -> dict:
     """Figure 4 over ``seeds``; writes results/gravity.json (with ``claims``) and results/gravity.png."""
@@ -246,7 +232,7 @@ def run(seeds: list[int], workers: int | None = None, ray_address: str | None = 
               "regressors": {name: pairing for name, (pairing, _) in RUN_SETTINGS.items()},
               "references": {name: reference for name, (_, reference) in RUN_SETTINGS.items()},
               "filter_setting": setting, "falls": falls,
-              "summary": summary, "per_seed": per_seed, "claims": _claims(summary), "provenance": block}
+              "summary": summary, "per_seed": per_seed, "claims": _claims(summary, setting), "provenance": block}
     provenance.write_json(result, out_dir / "gravity.json")
     _plot({name: outputs_[0][0] for name, outputs_ in runs.items()}, base[0][0], setting, out_dir / "gravity.png")
     return result

@@ -28,6 +28,7 @@ import yaml
 from tqdm import tqdm
 
 from tools.pipeline import parallel, provenance
+from tools.paper import figure6_claims
 from tools.paper.claims import claim, over_seeds, write_result
 from tools.pipeline.closed_loop import constant_command
 from tools.pipeline.experiment_runs import RESULTS, ExperimentRun, run_experiment_batch
@@ -37,7 +38,6 @@ SEEDS = (0, 1, 2)
 DURATION_S = 24.0
 CASES = ("without", "free", "paper")
 PATHS = ("in_process", "wire")
-AGREEMENT_STANDARD_ERRORS = 2.0  # in-process and wire means agree when closer than this many standard errors
 FIGURE_PATH = RESULTS / "impulse.png"
 LATENCY_POINT = "forward_trot"  # where both forms also run with late tapes
 LATENCY_DELAY_MS = 20.0  # one adapter period: the new tape's step 0 is over before it arrives
@@ -176,26 +176,6 @@ def adaptation_claim(table: dict, path: str, form: str) -> dict:
                  f"smallest reduction of the mean post-kick error over seeds; per point: {detail}")
 
 
-def agreement_claim(tables: dict) -> dict:
-    """In-process and over-the-wire means agree within seed noise, for every point and case."""
-    worst, worst_case, lines = 0.0, "", []
-    for point in OPERATING_POINTS:
-        for case in CASES:
-            a, b = tables["in_process"][point][case]["post_kick_error"], tables["wire"][point][case]["post_kick_error"]
-            if a is None or b is None:
-                return claim("figure 6: in process and over LCM agree within seed noise", "(not in the paper)",
-                             f"{point} {case} has no usable runs", False)
-            noise = np.sqrt(a["std"] ** 2 / a["n"] + b["std"] ** 2 / b["n"])
-            ratio = abs(a["mean"] - b["mean"]) / (AGREEMENT_STANDARD_ERRORS * noise) if noise > 0 else np.inf
-            lines.append(f"{point}/{case} {a['mean']:.4f} vs {b['mean']:.4f} ({ratio:.2f})")
-            if ratio > worst or not worst_case:
-                worst, worst_case = ratio, f"{point}/{case}"
-    return claim("figure 6: in process and over LCM agree within seed noise", "(not in the paper)", float(worst),
-                 bool(worst <= 1.0),
-                 f"largest |in-process - wire| over {AGREEMENT_STANDARD_ERRORS:g} standard errors of the "
-                 f"difference (<= 1 agrees), at {worst_case}; in-process vs wire (ratio): " + "; ".join(lines))
-
-
 def form_claim(table: dict, path: str) -> dict:
     """The paper's form against the free form: mean over points of the ratio of post-kick errors."""
     ratios = [_mean(table, point, "paper") / _mean(table, point, "free") for point in OPERATING_POINTS]
@@ -205,6 +185,21 @@ def form_claim(table: dict, path: str) -> dict:
                  mean_ratio if np.isfinite(mean_ratio) else "a case fell or did not run", bool(mean_ratio <= 1.0),
                  "paper / free post-kick error, mean over the three points: "
                  + ", ".join(f"{p} {r:.3f}" for p, r in zip(OPERATING_POINTS, ratios)))
+
+
+def claims_from_tables(tables: dict, latency: dict | None) -> list[dict]:
+    """Every Figure 6 claim from the per-seed tables (and the latency study's claim): also from a committed JSON."""
+    claims = [adaptation_claim(tables[path], path, form) for path in tables for form in PAPER_FORMS]
+    claims += [form_claim(tables[path], path) for path in tables]
+    claims += figure6_claims.claims(tables, figure6_claims.standard_error_agreement(tables) if "wire" in tables
+                                    else None)
+    return claims + ([latency["claim"]] if latency else [])
+
+
+def recompute_claims(result: dict) -> list[dict]:
+    """The claims of a results/impulse.json, recomputed from the per-seed scores it holds."""
+    tables = {path: result[path] for path in PATHS if result.get(path)}
+    return claims_from_tables(tables, result.get("latency_study"))
 
 
 def latency_study(seeds, policy: str = "mpc", mode: str = "realtime", delay_ms: float = LATENCY_DELAY_MS,
@@ -253,13 +248,8 @@ def run(seeds=SEEDS, policy: str = "mpc", wire: bool = True, mode: str = "realti
     if wire:
         wire_runs = run_over_wire(cases, policy, mode, realtime_scheduling=scheduling)
         tables["wire"], reused = summarise(wire_runs["scores"], seeds), wire_runs["reused"]
-    claims = [adaptation_claim(tables[path], path, form) for path in tables for form in PAPER_FORMS]
-    claims += [form_claim(tables[path], path) for path in tables]
-    latency = None
-    if wire:
-        claims.append(agreement_claim(tables))
-        latency = latency_study(seeds, policy, mode, realtime_scheduling=scheduling)
-        claims.append(latency["claim"])
+    latency = latency_study(seeds, policy, mode, realtime_scheduling=scheduling) if wire else None
+    claims = claims_from_tables(tables, latency)
     plot(local["curves"], tables, seeds[0], FIGURE_PATH)
     return {"figure": "Figure 6", "seeds": seeds, "policy": policy, "wire_mode": mode if wire else None,
             "wire_realtime_scheduling": scheduling,

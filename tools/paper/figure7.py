@@ -60,6 +60,8 @@ RETURN_S = 1.0  # after a pulse ends the robot takes about 1 s back to the comma
 GUARD_S = 0.5  # and up to this long before the next pulse (edge of the filtered stretch)
 AMPLITUDE_WINDOW_S = (RETURN_S, 3.0)  # after the pulse ends: sway amplitude and decay fit
 CLAIM_SWAY_S = 2.0
+TUNING_NOTE = ("the adaptation's command-change slew rate (0.5 m/s^2) was chosen on seed 0 of this box: judged on "
+               "other boxes and unseen seeds in Figure 7 validation (tools.paper.figure7_validation)")
 FLOOR_TEXT = {"undisturbed_run": "a run without pulses, same times", "before_first_pulse": "2-4 s, before the first pulse"}
 
 
@@ -209,16 +211,19 @@ def _claims(conditions: dict, floor_source: str = "undisturbed_run") -> list[dic
             f"mean over seeds and pulses of the time the sway envelope stays above {THRESHOLD_OVER_FLOOR:g}x "
             f"the undisturbed trot's ({FLOOR_TEXT[floor_source]}; at least {THRESHOLD_MIN_MPS * 1000:g} mm/s; "
             f"{RETURN_S:g} s: below it once the robot is back at the command); "
-            f"{without['falls']} of {without['runs']} runs fell"))
+            f"{without['falls']} of {without['runs']} runs fell",
+            f"ours: {CLAIM_SWAY_S:g} s, for the paper's words (swayed back and forth after the perturbation)"))
         ours = with_["amplitude_mps"]["mean"] / without["amplitude_mps"]["mean"]
         claims.append(claim(
             f"{name}: sway amplitude lower with adaptation", "oscillations smaller with adaptation (Fig. 7 d-f)",
-            ours, ours < 1.0, "ratio with/without of the mean sway envelope 1-3 s after each pulse, mean over seeds"))
+            ours, ours < 1.0, "ratio with/without of the mean sway envelope 1-3 s after each pulse, mean over seeds; "
+            f"{TUNING_NOTE}", "the paper's words (smaller): a ratio below 1"))
         ours = with_["mean_error_after_pulse"]["mean"] / without["mean_error_after_pulse"]["mean"]
         claims.append(claim(
             f"{name}: 0.5 s averaged tracking error after a pulse lower with adaptation",
             "tracking error (0.5 s average) smaller with adaptation (Fig. 7)", ours, ours < 1.0,
-            "ratio with/without of the mean of |v_y - u_y| averaged over 0.5 s, 0-2.5 s after each pulse"))
+            "ratio with/without of the mean of |v_y - u_y| averaged over 0.5 s, 0-2.5 s after each pulse; "
+            f"{TUNING_NOTE}", "the paper's words (smaller): a ratio below 1"))
     return claims
 
 

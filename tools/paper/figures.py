@@ -36,6 +36,8 @@ FIGURES = (
            "python -m tools.paper.experiments impulse"),
     Figure("water", "Figure 7", "box of water, sudden lateral commands", "tools.paper.figure7:run",
            "python -m tools.paper.experiments water"),
+    Figure("water_validation", "Figure 7 validation", "the command-change slew rate on unseen boxes and seeds",
+           "tools.paper.figure7_validation:run", "python -m tools.paper.experiments water_validation"),
     Figure("finetune", "Finetuning check", "undisturbed and loaded trot: finetuning does no harm",
            "tools.paper.finetune_check:run", "python -m tools.paper.experiments finetune"),
     Figure("tables", "Tables 1 and 2", "steady-state MLP test error by dataset size and history length", None,

@@ -10,6 +10,8 @@ KICK_TIMES_S = (5.0, 10.0, 15.0, 20.0)
 KICK_NS = 4.5
 KICK_PHASE_STREAM = 0x6B1C  # seeds the kick phases apart from the robot's own noise stream
 RESPONSE_WINDOW_S = 2.0  # after each kick: peak and mean tracking error
+BEFORE_KICK_S = 1.0  # the pre-kick level of the error: its median over this long before the kick
+SMOOTHING_S = 0.26  # one trot cycle: the decay is read off the error averaged over the gait's own ripple
 TIME_DECIMALS = 6  # times are compared to the microsecond, the robot clock's unit
 # Figure 6 operating points: command [wz, vx, vy] and the axis the impulse pushes along.
 OPERATING_POINTS = {
@@ -66,12 +68,31 @@ def kick_response(arrays: dict, axis: str, kicks: tuple[float, ...] = KICK_TIMES
     """
     t = np.round(arrays["time_s"], TIME_DECIMALS)
     error = np.abs(arrays[f"true_{axis}"] - arrays[f"u_{axis}"])
-    peaks, means = [], []
+    peaks, means, halves = [], [], []
     for kick in kicks:
         window = (t >= kick) & (t < kick + RESPONSE_WINDOW_S)
         if not window.any():  # a run shorter than the kick schedule
             continue
         peaks.append(float(error[window].max()))
         means.append(float(error[window].mean()))
-    return {"peak": peaks, "mean": means, "peak_avg": float(np.mean(peaks)), "mean_avg": float(np.mean(means))}
+        before = (t >= kick - BEFORE_KICK_S) & (t < kick)
+        halves.append(time_to_half(t[window] - kick, error[window], float(np.median(error[before])) if before.any()
+                                   else 0.0))
+    return {"peak": peaks, "mean": means, "peak_avg": float(np.mean(peaks)), "mean_avg": float(np.mean(means)),
+            "time_to_half_s": halves}
+
+
+def time_to_half(since_kick_s: np.ndarray, error: np.ndarray, level_before: float) -> float:
+    """Seconds from the kick until the error, averaged over one trot cycle, is half-way back from its peak to
+    ``level_before``; the window's length when it never is (a slower decay is not shortened by censoring)."""
+    if since_kick_s.size < 2:
+        return float(RESPONSE_WINDOW_S)
+    step = float(np.median(np.diff(since_kick_s)))
+    width = max(1, int(round(SMOOTHING_S / step)))
+    kernel = np.ones(width)
+    smooth = np.convolve(error, kernel, mode="same") / np.convolve(np.ones_like(error), kernel, mode="same")
+    peak = int(np.argmax(smooth))
+    half = level_before + 0.5 * (smooth[peak] - level_before)
+    below = np.flatnonzero(smooth[peak:] <= half)
+    return float(since_kick_s[peak + below[0]]) if below.size else float(RESPONSE_WINDOW_S)
 
