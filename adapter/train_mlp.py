@@ -19,6 +19,7 @@ from tqdm import tqdm
 from adapter.steady_state_mlp import MIN_STANDARD_DEVIATION, OUTPUT_DIM, MlpConfig, SteadyStateMlp
 
 MIN_EPISODES = 3  # one each for train, validation and test
+LR_SCHEDULES = ("plateau", "cosine", "constant")
 
 
 @dataclass(frozen=True)
@@ -36,6 +37,16 @@ class TrainConfig:
     validation_fraction: float = 0.15  # share of episodes
     test_fraction: float = 0.15  # share of episodes
     seed: int = 0
+    # Ablation options (tools.pipeline.train_ablation); the defaults are the paper's recipe above.
+    normalise_inputs: bool = True  # standardise each input column by the training rows (False: raw inputs)
+    lr_schedule: str = "plateau"  # "plateau" (x plateau_factor on a validation plateau), "cosine" or "constant"
+    early_stopping_patience: int | None = None  # stop after this many evaluations without a better validation loss
+
+    def __post_init__(self) -> None:
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"unknown lr_schedule {self.lr_schedule!r}; choose one of {LR_SCHEDULES}")
+        if self.early_stopping_patience is not None and self.early_stopping_patience < 1:
+            raise ValueError(f"early_stopping_patience must be at least 1 or None, got {self.early_stopping_patience}")
 
 
 @dataclass(frozen=True, eq=False)  # holds arrays: compare fields explicitly
@@ -161,19 +172,16 @@ def train_steady_state_mlp(
         torch.manual_seed(config.seed)
         model = SteadyStateMlp(mlp_config)
     _set_normalisation(model, observations, targets, train_rows)
+    if not config.normalise_inputs:
+        model.input_mean.zero_()
+        model.input_scale.fill_(1.0)
     train_targets = model.standardise_targets(torch.as_tensor(targets[train_rows], dtype=torch.float32))
     validation_inputs = torch.as_tensor(observations[validation_rows], dtype=torch.float32)
     validation_targets = model.standardise_targets(torch.as_tensor(targets[validation_rows], dtype=torch.float32))
     optimiser = torch.optim.AdamW(
         model.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay, fused=True
     )  # fused: one kernel per step, about 1.7x faster than the default loop on this CPU
-    scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(
-        optimiser,
-        mode="min",
-        factor=config.plateau_factor,
-        patience=config.plateau_patience,
-        min_lr=config.min_learning_rate,
-    )
+    scheduler = _scheduler(optimiser, config)
     history: list[tuple[int, float, float]] = []
     best_loss, best_iteration, best_state = np.inf, 0, _copy_state(model)
     batches = _batch_indices(train_rows.size, config.batch_size, rng)
@@ -185,16 +193,41 @@ def train_steady_state_mlp(
         optimiser.zero_grad(set_to_none=True)
         loss.backward()
         optimiser.step()
+        if config.lr_schedule == "cosine":
+            scheduler.step()
         if iteration % config.evaluation_interval == 0 or iteration == config.iterations:
             validation_loss = _mean_squared_error(model, validation_inputs, validation_targets)
-            scheduler.step(validation_loss)
+            if config.lr_schedule == "plateau":
+                scheduler.step(validation_loss)
             history.append((iteration, validation_loss, optimiser.param_groups[0]["lr"]))
             if validation_loss < best_loss:
                 best_loss, best_iteration, best_state = validation_loss, iteration, _copy_state(model)
+            if _stop_early(config, history, best_iteration):
+                break
     model.load_state_dict(best_state)
     model.eval()
     report = episode_mae_report(model, observations[test_rows], targets[test_rows], episode_id[test_rows])
     return TrainResult(model, split, report, history, best_iteration)
+
+
+def _scheduler(optimiser: torch.optim.Optimizer, config: TrainConfig):
+    """The learning-rate schedule of ``config`` (None for a constant rate)."""
+    if config.lr_schedule == "plateau":
+        return torch.optim.lr_scheduler.ReduceLROnPlateau(optimiser, mode="min", factor=config.plateau_factor,
+                                                          patience=config.plateau_patience,
+                                                          min_lr=config.min_learning_rate)
+    if config.lr_schedule == "cosine":
+        return torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, T_max=config.iterations,
+                                                          eta_min=config.min_learning_rate)
+    return None
+
+
+def _stop_early(config: TrainConfig, history: list[tuple[int, float, float]], best_iteration: int) -> bool:
+    """Whether the validation loss has not improved for ``early_stopping_patience`` evaluations."""
+    if config.early_stopping_patience is None:
+        return False
+    since_best = sum(iteration > best_iteration for iteration, _, _ in history)
+    return since_best >= config.early_stopping_patience
 
 
 def _set_normalisation(model: SteadyStateMlp, observations, targets: np.ndarray, train_rows: np.ndarray) -> None:

@@ -162,3 +162,42 @@ def test_tool_runs_quick_and_marks_the_rows_it_has_no_data_for(tmp_path):
     assert document["table1"]["100"]["missing"].startswith("6 of 100 training episodes")
     assert all(claim["holds"] is False for claim in document["claims"])
     assert document["metadata"]["test_episodes"] == 5 and (tmp_path / "tables_falls.png").is_file()
+
+
+def test_row_gives_the_max_over_episodes_reached_within_10_percent_beside_the_max_over_all():
+    from tools.paper.table_rows import reached_command
+
+    mean_velocity = COMMANDS.copy()
+    mean_velocity[1] = [0.5, -0.8, -0.3]  # the fast diagonal command the robot does not reach
+    reached = reached_command(mean_velocity, COMMANDS)
+    assert reached.tolist() == [True, False, True, True]
+    row = row_from_seeds([_seed(0, 10.0), _seed(1, 10.0)], COMMANDS, np.array([3, 5, 8, 9]), 0.0429, 0.0, reached)
+    assert row["ours"] == pytest.approx(np.mean([0.1, 0.2]))  # the headline stays the paper's metric
+    assert row["max_reached"] == pytest.approx(np.mean([0.01, 0.02])) and row["reached_episodes"] == 3
+    assert reached_command(np.array([[0.0, 0.005, 0.0]]), np.zeros((1, 3))).tolist() == [True]  # standing: 1 cm/s
+
+
+def _synthetic_rows(rng, episodes: int = 12, steps: int = 40):
+    """Observations whose last command column sets the target, split into episodes."""
+    inputs = rng.normal(size=(episodes * steps, MlpConfig(history_steps=1).input_dim)).astype(np.float32)
+    targets = np.column_stack([inputs[:, 0], 2 * inputs[:, 1], -inputs[:, 2]]).astype(np.float64)
+    return inputs, targets, np.repeat(np.arange(episodes), steps)
+
+
+def test_training_options_default_to_the_paper_recipe_and_change_what_they_name():
+    assert TrainConfig() == TrainConfig(normalise_inputs=True, lr_schedule="plateau", early_stopping_patience=None)
+    with pytest.raises(ValueError, match="unknown lr_schedule"):
+        TrainConfig(lr_schedule="warm")
+    inputs, targets, ids = _synthetic_rows(np.random.default_rng(0))
+    inputs[:, 0] *= 50.0  # a column on another scale
+    config = MlpConfig(history_steps=1)
+    raw = train_steady_state_mlp(inputs, targets, ids, config, TrainConfig(iterations=60, evaluation_interval=10,
+                                                                           normalise_inputs=False))
+    assert torch.all(raw.model.input_scale == 1.0) and torch.all(raw.model.input_mean == 0.0)
+    early = train_steady_state_mlp(inputs, targets, ids, config, TrainConfig(iterations=5000, evaluation_interval=10,
+                                                                             early_stopping_patience=2,
+                                                                             learning_rate=1.0))
+    assert early.validation_history[-1][0] < 5000  # a diverging rate stops early instead of running on
+    cosine = train_steady_state_mlp(inputs, targets, ids, config, TrainConfig(iterations=60, evaluation_interval=10,
+                                                                              lr_schedule="cosine"))
+    assert cosine.validation_history[-1][2] < 1e-4  # annealed to about the floor at the last iteration

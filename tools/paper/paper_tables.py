@@ -29,7 +29,7 @@ from adapter.steady_state_mlp import MlpConfig, load_mlp
 from adapter.train_mlp import LazyWindows, TrainConfig, episode_mae_report, train_steady_state_mlp
 from tools.pipeline import collect_steady_state, fall_regions, provenance
 from tools.pipeline.datasets import load_dataset
-from tools.paper.table_rows import build_tables, missing_row, row_from_seeds
+from tools.paper.table_rows import build_tables, missing_row, reached_command, row_from_seeds
 
 PAPER_TABLE1 = {"100": 0.1301, "1000": 0.0429, "12000": 0.0211}
 PAPER_TABLE2 = {"1": 0.0308, "10": 0.0211, "20": 0.0267}  # the paper's Table 2 uses its 12,000 episodes
@@ -96,6 +96,14 @@ def train_seed(data: str, test_windows, history: int, episodes: int, iterations:
             "internal_split_max": result.test_report.max_episode_mae, "best_iteration": result.best_iteration}
 
 
+def reached_episodes(path: str) -> np.ndarray:
+    """Per held-out episode (kept ones, in file order): whether the robot reached its command within 10 %."""
+    data = load_dataset(path)
+    after = data.arrays["time_s"] >= float(data.meta["transient_s"])
+    mean_velocity = data.arrays["velocity"][:, after].astype(np.float64).mean(axis=1)
+    return reached_command(mean_velocity, data.arrays["episode_command"].astype(np.float64))
+
+
 def steady_state_spread(path: str, episode: int) -> dict:
     """How settled one episode is after the transient: velocity sd and the mean tracking error, per axis."""
     data = load_dataset(path)
@@ -145,7 +153,7 @@ def _row(data: str, test: str, test_windows, history: int, episodes: int, availa
                 for seed in tqdm(seeds, desc=f"H={history} episodes={episodes}", unit="seed", file=sys.stderr)]
     test_data = load_dataset(test).arrays
     row = row_from_seeds(per_seed, test_data["episode_command"], test_data["episode_index"], paper,
-                         fall_rate(data, episodes))
+                         fall_rate(data, episodes), reached_episodes(test))
     for worst in row["worst_episodes"]:
         worst.update(steady_state_spread(test, worst["test_episode"]))
     print(f"H={history:2d} episodes={episodes:5d}: max held-out episode MAE {row['ours']:.4f} "

@@ -14,6 +14,10 @@ from tools.paper.claims import claim, over_seeds
 ROW_KEYS = ("ours", "paper", "p95", "median", "seeds", "fall_rate")
 WORST_SHOWN = 3  # episodes listed per row as the ones that set the max
 COMPONENTS = ("wz", "vx", "vy")
+REACHED_FRACTION = 0.10  # issue 17: "the max over those it reached within 10 %"
+REACHED_FLOOR = 0.1  # |command| below which 10 % of 0.1 (1 cm/s) is the tolerance: a standing command can be reached
+REACHED_RULE = (f"|mean velocity after the transient - command| <= {REACHED_FRACTION:.0%} of max(|command|, "
+                f"{REACHED_FLOOR:g}) (norm over [wz, vx, vy])")
 
 
 def _per_seed_figures(episode_mae: np.ndarray) -> dict:
@@ -24,11 +28,13 @@ def _per_seed_figures(episode_mae: np.ndarray) -> dict:
 
 
 def row_from_seeds(per_seed: list[dict], test_commands: np.ndarray, test_index: np.ndarray, paper: float,
-                   fall_rate: float) -> dict:
+                   fall_rate: float, reached: np.ndarray | None = None) -> dict:
     """One row: ``ours`` (mean over seeds of the max), p95, median, spread, worst episodes, fall rate.
 
     ``per_seed`` items hold ``seed`` and ``episode_mae`` (test episodes x 3, rows in the order of
     ``test_commands`` / ``test_index``), plus any training figures to keep (parameters, ...).
+    ``reached`` (bool per test episode): the episodes whose robot reached its command (``reached_command``);
+    the row then also gives the max over those (``max_reached``), beside the paper's max over all.
     """
     if not per_seed:
         raise ValueError("a row needs at least one training seed")
@@ -53,7 +59,25 @@ def row_from_seeds(per_seed: list[dict], test_commands: np.ndarray, test_index: 
         "fall_rate": float(fall_rate),
         "worst_episode_command": worst[0]["command"], "worst_episodes": worst,
         "beats_paper": bool(np.mean([f["max"] for f in figures]) <= paper),
+        **_reached_figures(per_seed, reached),
     }
+
+
+def _reached_figures(per_seed: list[dict], reached: np.ndarray | None) -> dict:
+    """Max over the test episodes the robot reached within REACHED_FRACTION of its command (mean over seeds)."""
+    if reached is None:
+        return {}
+    if not reached.any():
+        return {"max_reached": None, "reached_episodes": 0, "reached_rule": REACHED_RULE}
+    maxima = [float(item["episode_mae"].mean(axis=1)[reached].max()) for item in per_seed]
+    return {"max_reached": float(np.mean(maxima)), "reached_episodes": int(reached.sum()),
+            "reached_rule": REACHED_RULE}
+
+
+def reached_command(mean_velocity: np.ndarray, commands: np.ndarray) -> np.ndarray:
+    """Per episode: the mean velocity after the transient within REACHED_FRACTION of the command (vector norm)."""
+    gap = np.linalg.norm(mean_velocity - commands, axis=1)
+    return gap <= REACHED_FRACTION * np.maximum(np.linalg.norm(commands, axis=1), REACHED_FLOOR)
 
 
 def missing_row(paper: float, reason: str) -> dict:
@@ -70,6 +94,11 @@ def _row_claim(table: str, key: str, row: dict) -> dict:
     spread = row["seeds"]["max"]
     detail = (f"mean over {spread['n']} seeds, sd {spread['std']:.4f}, range {spread['min']:.4f}-{spread['max']:.4f}"
               f"; p95 {row['p95']:.4f}, median {row['median']:.4f}; worst command {row['worst_episode_command']}")
+    if "max_reached" in row:
+        reached = "none" if row["max_reached"] is None else f"{row['max_reached']:.4f}"
+        detail += f"; max over the {row['reached_episodes']} episodes reached within 10 % of the command: {reached}"
+    else:
+        detail += "; max over the episodes reached within 10 % of the command: needs rerun (make tables)"
     return claim(name, str(row["paper"]), row["ours"], row["ours"] <= row["paper"], detail)
 
 

@@ -44,12 +44,16 @@ def windows(path: str, history_steps: int, episodes: int | None = None):
 
 
 def run(data: str, out: str | None = None, history_steps: int = 10, episodes: int | None = None,
-        iterations: int = 15_000, seed: int = 0, test_data: str | None = None, quiet: bool = False) -> dict:
-    """Train one model; return its metrics (and save it when ``out`` is given)."""
+        iterations: int = 15_000, seed: int = 0, test_data: str | None = None, quiet: bool = False,
+        options: dict | None = None) -> dict:
+    """Train one model; return its metrics (and save it when ``out`` is given).
+
+    ``options``: further TrainConfig fields (the ablation's normalisation, schedule, weight decay, early stopping).
+    """
     torch.set_num_threads(1)
     (observations, targets, episode_id), meta, used = windows(data, history_steps, episodes)
     mlp_config = MlpConfig(history_steps=history_steps)
-    config = TrainConfig(iterations=iterations, seed=seed)
+    config = TrainConfig(iterations=iterations, seed=seed, **(options or {}))
     start = time.perf_counter()
     result = train_steady_state_mlp(observations.astype(np.float32), targets, episode_id, mlp_config, config,
                                     progress=not quiet)
@@ -59,6 +63,7 @@ def run(data: str, out: str | None = None, history_steps: int = 10, episodes: in
         "max_test_episode_mae": result.test_report.max_episode_mae,
         "max_test_episode_mae_per_component": result.test_report.max_episode_mae_per_component.tolist(),
         "test_episodes": int(result.split.test.size), "best_iteration": result.best_iteration,
+        "iterations_run": result.validation_history[-1][0] if result.validation_history else 0,
         "train_s": round(time.perf_counter() - start, 1),
     }
     if test_data:

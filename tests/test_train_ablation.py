@@ -1,0 +1,39 @@
+"""The training ablation runner on a small synthetic dataset: every variant trains, on the same held-out episodes."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from tools.pipeline import train_ablation
+from tools.pipeline.datasets import DATASET_FORMAT_VERSION, save_dataset
+
+STEPS, HZ = 400, 100.0
+
+
+def _dataset(path, seed: int, episodes: int) -> str:
+    """Constant-command episodes whose velocity follows the command (a steady-state map to learn)."""
+    rng = np.random.default_rng(seed)
+    commands = rng.normal(0.0, 0.5, (episodes, 3))
+    command = np.repeat(commands[:, None, :], STEPS, axis=1)
+    phase = np.tile(np.linspace(0.0, 1.0, STEPS)[None, :, None], (episodes, 1, 4))
+    velocity = 0.9 * command + rng.normal(0.0, 0.01, command.shape)
+    arrays = {"command": command, "contact_phase": phase, "velocity": velocity, "time_s": np.arange(STEPS) / HZ,
+              "episode_index": np.arange(episodes), "episode_command": commands}
+    save_dataset(path, arrays, {"format_version": DATASET_FORMAT_VERSION, "seed": seed, "episodes_attempted": episodes,
+                                "transient_s": 1.0, "created_utc": "synthetic"})
+    return str(path)
+
+
+def test_every_variant_trains_and_is_scored_on_the_same_held_out_episodes(tmp_path):
+    data, test = _dataset(tmp_path / "train.npz", 0, 12), _dataset(tmp_path / "test.npz", 1, 4)
+    variants = {name: train_ablation.VARIANTS[name] for name in ("paper_recipe", "cosine_lr", "longer_training")}
+    result = train_ablation.run(data, test, None, seeds=(0,), variants=variants, iterations=40,
+                                out=str(tmp_path / "ablation.json"))
+    assert json.loads((tmp_path / "ablation.json").read_text())["provenance"]["seeds"] == [0]
+    rows = result["variants"]
+    assert rows["longer_training"]["options"]["iterations"] == train_ablation.LONGER * 40
+    for row in rows.values():
+        assert 0 < row["mean"]["heldout_median_episode_mae"] <= row["mean"]["heldout_max_episode_mae"]
+    assert rows["cosine_lr"]["per_seed"][0]["iterations_run"] == 40
