@@ -114,3 +114,23 @@ def test_the_threshold_comes_from_the_undisturbed_run_and_the_previous_measure_s
     assert previous > 5 * current  # the earlier floor window (2-4 s) sees the start-up's sloshing
     with pytest.raises(ValueError, match="unknown sway measure"):
         figure7.run([0], measure="newest", plot_path=None)
+
+
+def _conditions(amplitude_ratio: float, error_ratio: float) -> dict:
+    """Figure 7 summaries of one condition with the given with / without ratios."""
+    def summary(amplitude, error):
+        return {"amplitude_mps": {"mean": amplitude}, "mean_error_after_pulse": {"mean": error}, "falls": 0}
+    return {"conditions": {"standing": {"without": summary(0.01, 0.1),
+                                        "with": summary(0.01 * amplitude_ratio, 0.1 * error_ratio)}}}
+
+
+def test_validation_claims_fail_on_a_box_where_adaptation_makes_the_sway_worse():
+    from tools.paper import figure7_validation as validation
+
+    tuned = validation.ratios(_conditions(0.85, 0.82))
+    worse = validation.box_claims("small", 2.73, validation.ratios(_conditions(1.4, 0.9)), tuned)
+    by_label = {record["name"].rsplit(": ", 1)[1]: record for record in worse}
+    assert not by_label["amplitude lower with adaptation"]["holds"]
+    assert by_label["paper_measure lower with adaptation"]["holds"]
+    assert "tuned case (seed 0, tuned box): 0.850" in by_label["amplitude lower with adaptation"]["detail"]
+    assert [seed + validation.SEED_OFFSET for seed in (0, 1, 2)] == [3, 4, 5]  # never the tuned seed 0
