@@ -26,7 +26,6 @@ water itself stops sloshing on the robot, against the box alone.
 from __future__ import annotations
 
 import argparse
-import json
 import pathlib
 import sys
 from dataclasses import dataclass
@@ -37,7 +36,7 @@ from adapter.policy import OperatorSwitches
 from common.timing import ADAPTER_PERIOD_S
 from robot_sim.payload import slosh_model
 from robot_sim.scenario import load_scenario
-from tools.pipeline import parallel
+from tools.pipeline import parallel, provenance
 from tools.paper.claims import claim, over_seeds
 from tools.pipeline.experiment_runs import ExperimentRun, run_experiment_batch
 from tools.paper.slosh_on_robot import BAND_HALF_WIDTH, BAND_ORDER, BAND_WIDE, band_envelope, water_decay
@@ -61,6 +60,8 @@ RETURN_S = 1.0  # after a pulse ends the robot takes about 1 s back to the comma
 GUARD_S = 0.5  # and up to this long before the next pulse (edge of the filtered stretch)
 AMPLITUDE_WINDOW_S = (RETURN_S, 3.0)  # after the pulse ends: sway amplitude and decay fit
 CLAIM_SWAY_S = 2.0
+TUNING_NOTE = ("the adaptation's command-change slew rate (0.5 m/s^2) was chosen on seed 0 of this box: judged on "
+               "other boxes and unseen seeds in Figure 7 validation (tools.paper.figure7_validation)")
 FLOOR_TEXT = {"undisturbed_run": "a run without pulses, same times", "before_first_pulse": "2-4 s, before the first pulse"}
 
 
@@ -210,16 +211,19 @@ def _claims(conditions: dict, floor_source: str = "undisturbed_run") -> list[dic
             f"mean over seeds and pulses of the time the sway envelope stays above {THRESHOLD_OVER_FLOOR:g}x "
             f"the undisturbed trot's ({FLOOR_TEXT[floor_source]}; at least {THRESHOLD_MIN_MPS * 1000:g} mm/s; "
             f"{RETURN_S:g} s: below it once the robot is back at the command); "
-            f"{without['falls']} of {without['runs']} runs fell"))
+            f"{without['falls']} of {without['runs']} runs fell",
+            f"ours: {CLAIM_SWAY_S:g} s, for the paper's words (swayed back and forth after the perturbation)"))
         ours = with_["amplitude_mps"]["mean"] / without["amplitude_mps"]["mean"]
         claims.append(claim(
             f"{name}: sway amplitude lower with adaptation", "oscillations smaller with adaptation (Fig. 7 d-f)",
-            ours, ours < 1.0, "ratio with/without of the mean sway envelope 1-3 s after each pulse, mean over seeds"))
+            ours, ours < 1.0, "ratio with/without of the mean sway envelope 1-3 s after each pulse, mean over seeds; "
+            f"{TUNING_NOTE}", "the paper's words (smaller): a ratio below 1"))
         ours = with_["mean_error_after_pulse"]["mean"] / without["mean_error_after_pulse"]["mean"]
         claims.append(claim(
             f"{name}: 0.5 s averaged tracking error after a pulse lower with adaptation",
             "tracking error (0.5 s average) smaller with adaptation (Fig. 7)", ours, ours < 1.0,
-            "ratio with/without of the mean of |v_y - u_y| averaged over 0.5 s, 0-2.5 s after each pulse"))
+            "ratio with/without of the mean of |v_y - u_y| averaged over 0.5 s, 0-2.5 s after each pulse; "
+            f"{TUNING_NOTE}", "the paper's words (smaller): a ratio below 1"))
     return claims
 
 
@@ -231,6 +235,7 @@ def run(seeds: list[int], policy: str = "mpc", scenario_path: str = SCENARIO, la
         raise ValueError("Figure 7 needs at least one seed, e.g. --seeds 0 1 2")
     if measure not in MEASURES:
         raise ValueError(f"unknown sway measure {measure!r}; known: {', '.join(MEASURES)}")
+    block = provenance.record(seeds=seeds, configs=[scenario_path])
     band = MEASURES[measure][1]
     frequency = sloshing_frequency_hz(scenario_path)
     keyed = _runs(list(seeds), policy, scenario_path, lateral_mps)
@@ -254,7 +259,7 @@ def run(seeds: list[int], policy: str = "mpc", scenario_path: str = SCENARIO, la
                         "sway_band_hz": [(1 - band[0]) * frequency, (1 + band[0]) * frequency],
                         "sway_band_order": band[1]},
               "conditions": conditions, "claims": _claims(conditions, MEASURES[measure][0]),
-              "water_on_robot": water_decay(scenario_path, seeds[0], lateral_mps)}
+              "water_on_robot": water_decay(scenario_path, seeds[0], lateral_mps), "provenance": block}
     if plot_path is not None:
         _plot(curves, frequency, plot_path, band)
     return result
@@ -322,8 +327,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     result = run(args.seeds, args.policy, args.scenario, args.pulse, args.workers, args.ray,
                  args.output.with_suffix(".png"), args.measure)
-    args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(json.dumps(result, indent=2) + "\n")
+    provenance.write_json(result, args.output)
     for record in result["claims"]:
         print(f"{record['name']}: {record['ours']:.3g} holds={record['holds']}")
     return 0
