@@ -28,9 +28,10 @@ watch: setup
 test: setup
 	$(PY) -m pytest -q -n auto --maxprocesses 4 --dist loadgroup tests
 
-## Benchmarks: print figures and write bench/results.json.
+## Benchmarks: print figures, write bench/results.json and bench/runs/, and the table of docs/performance.md.
 bench: setup
 	$(PY) -m tools.bench.run --out bench/results.json
+	$(PY) -m tools.bench.bench_table
 
 ## Soak: 60 minutes of robot time, lockstep, mpc+finetune, the paper's disturbances; results/soak.json and .png.
 soak: setup

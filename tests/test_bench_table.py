@@ -1,4 +1,4 @@
-"""The README benchmark table is rendered from the kept bench runs."""
+"""The benchmark table of docs/performance.md is rendered from the kept bench runs."""
 
 from __future__ import annotations
 
@@ -24,9 +24,9 @@ def test_table_shows_latest_value_and_range(tmp_path):
     old_code = [{"sim_realtime_factor": 4.5}, {"sim_realtime_factor": 5.0}]
     bench = _bench_dir(tmp_path, [*old_code, {"sim_realtime_factor": 17.5}, {"sim_realtime_factor": 19.0},
                                   {"sim_realtime_factor": 21.25}])
-    readme = tmp_path / "README.md"
+    readme = tmp_path / "performance.md"
     readme.write_text("intro\n<!-- bench-table -->\nold table\n<!-- /bench-table -->\nafter\n")
-    subprocess.run([sys.executable, "-m", "tools.bench.bench_table", "--readme", str(readme), "--bench-dir", str(bench)],
+    subprocess.run([sys.executable, "-m", "tools.bench.bench_table", "--doc", str(readme), "--bench-dir", str(bench)],
                    check=True, capture_output=True, timeout=60)
     text = readme.read_text()
     assert "old table" not in text and text.startswith("intro\n") and text.endswith("after\n")
@@ -41,3 +41,10 @@ def test_missing_markers_say_what_to_add(tmp_path):
     readme.write_text("no markers here\n")
     with pytest.raises(SystemExit, match="markers"):
         bench_table.run(str(readme), str(bench))
+
+
+def test_the_committed_table_is_the_one_the_kept_runs_give():
+    doc = bench_table.pathlib.Path(bench_table.TABLE_DOC).read_text()
+    latest, runs = bench_table.load_runs()
+    committed = doc.split(bench_table.START, 1)[1].split(bench_table.END, 1)[0].strip()
+    assert committed == bench_table.render(latest, runs)  # rerun `python -m tools.bench.bench_table` if this fails

@@ -1,7 +1,8 @@
-"""The README's benchmark table, written from the committed bench runs (`python -m tools.bench.bench_table`).
+"""The benchmark table of docs/performance.md, written from the kept bench runs (`python -m tools.bench.bench_table`).
 
 `make bench` writes `bench/results.json` (the latest run) and keeps a copy of every run in
-`bench/runs/`. This tool renders the table between the `<!-- bench-table -->` markers in README.md:
+`bench/runs/`. This tool renders the table between the `<!-- bench-table -->` markers of
+docs/performance.md (``--doc`` another file):
 each figure of the latest run, its goal, and its range over the newest kept runs (the repeats of
 the present code) and over all of them, so the spread of this noisy shared machine is in the
 table, not in prose.
@@ -15,6 +16,7 @@ import pathlib
 import sys
 
 BENCH_DIR = pathlib.Path("bench")
+TABLE_DOC = "docs/performance.md"  # the page that holds the table between the markers
 START, END = "<!-- bench-table -->", "<!-- /bench-table -->"
 RECENT_RUNS = 3  # the newest runs, usually the repeated runs of the code on main
 # (key, what it measures, goal as text; empty when the figure has no goal)
@@ -88,14 +90,14 @@ def render(latest: dict, runs: list[dict], recent: int = RECENT_RUNS) -> str:
     return "\n".join(lines)
 
 
-def run(readme: str = "README.md", bench_dir: str = str(BENCH_DIR)) -> str:
-    """Rewrite the table in ``readme`` between the markers; return the table."""
+def run(doc: str = TABLE_DOC, bench_dir: str = str(BENCH_DIR)) -> str:
+    """Rewrite the table in ``doc`` between the markers; return the table."""
     latest, runs = load_runs(pathlib.Path(bench_dir))
     table = render(latest, runs)
-    path = pathlib.Path(readme)
+    path = pathlib.Path(doc)
     text = path.read_text()
     if START not in text or END not in text:
-        raise SystemExit(f"{readme}: no {START} ... {END} markers to write the table between")
+        raise SystemExit(f"{doc}: no {START} ... {END} markers to write the table between")
     head, rest = text.split(START, 1)
     path.write_text(f"{head}{START}\n{table}\n{END}{rest.split(END, 1)[1]}")
     return table
@@ -104,10 +106,11 @@ def run(readme: str = "README.md", bench_dir: str = str(BENCH_DIR)) -> str:
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--readme", default="README.md")
+    parser.add_argument("--doc", "--readme", dest="doc", default=TABLE_DOC,
+                        help=f"markdown file with the table markers (default {TABLE_DOC})")
     parser.add_argument("--bench-dir", default=str(BENCH_DIR))
     args = parser.parse_args(argv)
-    print(run(args.readme, args.bench_dir))
+    print(run(args.doc, args.bench_dir))
     return 0
 
 
