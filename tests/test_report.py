@@ -142,7 +142,12 @@ def test_report_lists_claims_panels_and_what_is_missing(tmp_path):
     assert (tmp_path / "REPORT.md").read_text().endswith(text)
     updated = readme.read_text()
     assert updated.startswith("intro\n") and updated.endswith(f"{report.END}\nrest\n") and "PREVIOUS-BLOCK" not in updated
-    assert f"![Figure 6]({tmp_path}/impulse.png)" in updated
+    block = updated.split(report.START, 1)[1].split(report.END, 1)[0]
+    assert f"[{tmp_path}/REPORT.md]({tmp_path}/REPORT.md)" in block  # README links the full report
+    assert "| Figure 6 | impulse rejection at three operating points | 1 of 2 claims hold; seeds [0, 1, 2]; " in block
+    assert "**missing**: no results/figure2.json" in block
+    assert "lower with adaptation" not in block and "![Figure 6]" not in block  # claims and panels stay in REPORT.md
+    assert "Figure 6 has no results yet" in block  # this impulse.json has no per-point tables
 
 
 def test_report_refuses_a_readme_without_markers_and_a_bad_claim(tmp_path):
@@ -196,3 +201,18 @@ def test_report_names_the_shipped_models_distribution_and_says_when_it_cannot(tm
     manifest.write_text(json.dumps({"written_by_run": True, "distribution": "paper", "episodes": 12000, "mlp": {},
                                     "provenance": {"commit": "abcdef0123456"}}))
     assert "12000 episodes" in report.models_line(manifest) and "commit abcdef0123" in report.models_line(manifest)
+
+
+def test_readme_headline_is_figure6_cut_per_point_from_the_json(tmp_path):
+    local = figure6.summarise(synthetic_scores({"without": [0.10, 0.11, 0.12], "free": [0.07, 0.08, 0.09],
+                                                "paper": [0.075, 0.085, 0.095]}), [0, 1, 2])
+    wire = figure6.summarise(synthetic_scores({"without": [0.10, 0.11, 0.12], "free": [0.05, 0.055, 0.06],
+                                               "paper": [0.075, 0.085, 0.095]}), [0, 1, 2])
+    points = {point: {"command": [0.0, 1.0, 0.0]} for point in POINTS}
+    results = {"impulse": {"seeds": [0, 1, 2], "operating_points": points, "in_process": local, "wire": wire}}
+    block = report.render_summary(results, "results/REPORT.md")
+    rows = [line for line in block.splitlines() if line.startswith("| forward trot")]
+    assert rows == ["| forward trot [0.0, 1.0, 0.0] | 0.1100 | 0.0800 | 27.3 % | 50.0 % |"]  # 1 - 0.08/0.11, 1 - 0.055/0.11
+    assert "[results/REPORT.md](results/REPORT.md)" in block and len(block.splitlines()) < 40
+    del results["impulse"]["wire"]
+    assert "| n/a |" in report.render_summary(results, "results/REPORT.md")
