@@ -15,8 +15,9 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[dev,cluster]'
 	touch $(STAMP)
 
-## The main job: the Figure 6 forward trot over LCM (robot, adapter, timeline; lockstep), 4 kicks, without and
-## with adaptation; out/demo.mp4 (side by side), out/demo.png (lateral error) and the post-kick error cut.
+## The main job: robot, adapter and timeline over LCM (lockstep), forward 0.5, then 1.0 (2-8 s), then 0.5 m/s,
+## the Figure 6 lateral kicks at 5, 10, 15, 20 s (3 of 4 at 0.5 m/s), without and with adaptation;
+## out/demo.mp4 (side by side), out/demo.png (lateral error) and the post-kick error cut. See docs/demo.md.
 demo: setup
 	$(PY) -m tools.paper.demo --duration 24
 

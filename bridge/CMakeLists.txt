@@ -4,7 +4,7 @@
 #
 # The message classes are generated at build time from ../lcm_types/*.lcm, the same files the
 # committed Python bindings come from, so the C++ and Python sides cannot drift apart.
-cmake_minimum_required(VERSION 3.13)
+cmake_minimum_required(VERSION 3.20)  # ctest --test-dir needs 3.20; Debian 12 ships 3.25
 project(cheetah_bridge LANGUAGES CXX)
 
 set(CMAKE_CXX_STANDARD 17)

@@ -26,10 +26,11 @@ ALL_CHANNELS: tuple[str, ...] = (
     GROUND_TRUTH,
 )
 
-# Nominal publish rates, Hz (operator commands are sent on change and at least this often).
+# Nominal publish rates, Hz. Operator commands: one per 20 ms of robot time (the adapter period), so
+# 50 Hz at real time; before any robot state arrives, one every 0.1 s of wall time.
 NOMINAL_RATE_HZ: dict[str, float] = {
     ADAPTER_STATE: 500.0,
-    OPERATOR_COMMAND: 10.0,
+    OPERATOR_COMMAND: 50.0,
     ADAPTER_TAPE: 50.0,
     ADAPTER_STATUS: 50.0,
     GROUND_TRUTH: 500.0,

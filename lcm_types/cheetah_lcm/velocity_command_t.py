@@ -10,7 +10,9 @@ import struct
 class velocity_command_t(object):
     """
     Operator velocity command u, published on channel "operator_command" by the operator or a
-    scenario script (on change and at least every 0.1 s). The robot executes it through its command
+    scenario script: one per 20 ms of robot time (50 Hz at real time), stamped with the robot's time,
+    every 0.1 s of wall time until a robot state arrives, and at once on a change (the keyboard
+    operator). The robot executes it through its command
     mux; the adapter reads it as the MLP's input u and reads the switches in flags.
     """
 
