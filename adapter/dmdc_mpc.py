@@ -16,7 +16,7 @@ one step earlier. Fixing ``du_0`` is done through the bounds: its box rows get `
 0.1 s, so right after one the error is the base controller's own lag behind the new command, and the
 MPC answers it with a 0.2 s burst of du at the box bound: a command step sharper than the base
 controller's. That burst's energy around 2-3 Hz sets a lightly damped payload mode (the box of water,
-2.4 Hz) sloshing at 2.5 times the amplitude the base controller alone leaves (README, Figure 7). So
+2.4 Hz) sloshing at 2.5 times the amplitude the base controller alone leaves (docs/experiments.md, Figure 7). So
 while the command is changing (``command_change_hold_s`` after each change), du may slew only at
 ``command_change_offset_rate``; disturbances under a steady command keep the full rate.)
 

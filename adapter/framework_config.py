@@ -46,7 +46,7 @@ class FrameworkConfig:
     # (mu = 0.25), so a tape never asks for a faster velocity change than the feet can give; yaw: the same
     # acceleration at the feet's ~0.25 m lever arm, 8 rad/s^2.
     # While the operator command changes, 0.5 m/s^2 (yaw: 2 rad/s^2 at the same lever arm), so the tape does
-    # not sharpen a command step into a payload-shaking burst (adapter.dmdc_mpc; README, Figure 7).
+    # not sharpen a command step into a payload-shaking burst (adapter.dmdc_mpc; docs/experiments.md, Figure 7).
     mpc: MpcConfig = field(default_factory=lambda: MpcConfig(max_offset=(0.5, 0.5, 0.4),
                                                              max_offset_rate=(8.0, 2.0, 2.0),
                                                              command_change_offset_rate=(2.0, 0.5, 0.5)))

@@ -11,8 +11,8 @@ thread, which takes each packet off the socket and wakes the loop through a pipe
 it, as interrupt threads sit above the tasks they serve. At the same priority on the same CPU a
 SCHED_FIFO loop that polls (the robot's lockstep wait) shuts its own receive thread out until it
 sleeps: each lockstep answer then waited out the whole poll window, and lockstep ran at about
-4.5x real time where it runs at about 8x with the receive thread above the loop (README, "Real
-time and the round trip"). Threads started later inherit the loop's priority.
+4.5x real time where it runs at about 8x with the receive thread above the loop (bench/HISTORY.md,
+"Lockstep"). Threads started later inherit the loop's priority.
 The kernel's real-time throttling (``/proc/sys/kernel/sched_rt_runtime_us``, 95 % by default)
 keeps a runaway real-time loop from locking the machine.
 
@@ -21,7 +21,7 @@ as long as it runs (``hold_idle_latency``), as real-time Linux setups and cyclic
 then stay in their shallowest state (on this VM, polling instead of halting the vCPU), so a thread
 woken by its socket or timer runs at once instead of after the CPU's exit from idle. On the 2-core
 VM that is what takes the robot's real-time overruns on a quiet host from about 15 to about 3 per
-second (README, "Real time and the round trip"); it costs the host the idle CPUs' power.
+second (bench/HISTORY.md, "The quiet host"); it costs the host the idle CPUs' power.
 """
 
 from __future__ import annotations

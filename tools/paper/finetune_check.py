@@ -52,7 +52,7 @@ LATE_AFTER_S = 20.0  # s: the diagnosis also scores the late part, where a learn
 
 
 LOAD_REASON = ("the finetuned MLP has learnt the loaded robot's steady state and the DMDc-MPC does not bring the "
-               "robot back to the nominal one (README, MLP finetuning)")
+               "robot back to the nominal one (docs/notes/finetuning.md)")
 
 
 def speed_error(arrays: dict) -> dict:
