@@ -1,9 +1,14 @@
-"""The manual holds together: README within its length, its quick start first, links and named code that exist."""
+"""The manual holds together: README within its length, its quick start first, and every link, named module,
+path and command option in README, docs/ and bench/HISTORY.md real."""
 
 from __future__ import annotations
 
 import ast
+import contextlib
+import functools
+import importlib
 import importlib.util
+import io
 import pathlib
 import re
 
@@ -111,8 +116,43 @@ def test_every_named_module_and_path_exists(page):
     assert not bad and not missing, f"{page.name}: stale names {bad}, missing paths {missing}"
 
 
+COMMAND = re.compile(r"python -m ((?:%s)(?:\.\w+)+)([^`|;#&\n]*)" % "|".join(PACKAGES))
+OPTION = re.compile(r"(?<![\w-])(--[a-z][a-z0-9-]*)")
+
+
+@functools.cache
+def known_options(module: str) -> frozenset[str]:
+    """The options a command-line tool takes, read from its own ``--help`` (its ``main`` run in process)."""
+    output = io.StringIO()
+    with contextlib.redirect_stdout(output), pytest.raises(SystemExit):
+        importlib.import_module(module).main(["--help"])
+    return frozenset(OPTION.findall(output.getvalue()))
+
+
+def documented_commands(text: str) -> list[tuple[str, set[str]]]:
+    """(module, options) of every `python -m` command of the project in a page, continuation lines joined."""
+    joined = re.sub(r"\\\n\s*", " ", text)
+    return [(module, set(OPTION.findall(rest))) for module, rest in COMMAND.findall(joined)]
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda page: str(page.relative_to(REPO_ROOT)))
+def test_every_documented_option_is_one_the_tool_takes(page):
+    wrong = {}
+    for module, options in documented_commands(page.read_text()):
+        missing = sorted(options - {"--help"} - known_options(module)) if options else []
+        if missing:
+            wrong.setdefault(module, set()).update(missing)
+    assert not wrong, f"{page.name}: options the tools do not take: {wrong}"
+
+
 def test_the_checks_catch_a_stale_module_a_missing_name_and_a_broken_anchor(tmp_path):
     assert unresolved("tools.bench_cmpc") == "no such module"  # the path before tools/ became packages
     assert unresolved("tools.paper.report.no_such_function") == "tools.paper.report has no top-level no_such_function"
     assert unresolved("tools.paper.report.render_summary") is None
     assert "quick-start" in anchors(README) and "no-such-heading" not in anchors(README)
+    commands = documented_commands("`python -m tools.paper.experiments all --chunk-size 4`")
+    assert commands == [("tools.paper.experiments", {"--chunk-size"})]
+    assert "--chunk-size" not in known_options("tools.paper.experiments")  # a documented error of issue 19
+    assert "--chunk-size" in known_options("tools.pipeline.walk_check")
+    assert "--ordinary-scheduling" not in known_options("tools.paper.impulse_wire")
+    assert "--ordinary-scheduling" in known_options("tools.paper.figure6")
