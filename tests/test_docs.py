@@ -27,9 +27,12 @@ DOTTED = re.compile(r"(?<![\w./])((?:%s)(?:\.[A-Za-z_]\w*)+)" % "|".join(PACKAGE
 PATH = re.compile(r"(?<![\w./])((?:%s|config|tests|bridge|results|bench|docs)/[\w./-]*\w)" % "|".join(PACKAGES))
 
 
+OUTPUTS = ("results/",)  # what a run writes may be named before it has run (linked files are checked as links)
+
+
 def _exists(path: str) -> bool:
     """A path of the repository, or the stem of one (``results/soak`` for .json and .png, a binary's source)."""
-    return (REPO_ROOT / path).exists() or any(REPO_ROOT.glob(f"{path}.*"))
+    return path.startswith(OUTPUTS) or (REPO_ROOT / path).exists() or any(REPO_ROOT.glob(f"{path}.*"))
 
 
 def slug(heading: str) -> str:
