@@ -40,7 +40,8 @@ add_custom_command(
   COMMENT "lcm-gen --cpp: ${LCM_TYPES}")
 add_custom_target(cheetah_lcm_types DEPENDS ${LCM_HEADERS})
 
-add_library(cheetah_bridge STATIC src/command_mux.cpp src/safety.cpp src/wire.cpp src/robot_bridge.cpp)
+add_library(cheetah_bridge STATIC src/command_mux.cpp src/safety.cpp src/wire.cpp src/robot_bridge.cpp
+            src/operator_watchdog.cpp)
 add_dependencies(cheetah_bridge cheetah_lcm_types)
 target_include_directories(cheetah_bridge PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_include_directories(cheetah_bridge SYSTEM PUBLIC ${GENERATED_DIR} ${LCM_INCLUDE_DIR})
@@ -59,7 +60,10 @@ foreach(tool mux_replay fake_robot)
 endforeach()
 
 enable_testing()
-add_executable(test_bridge tests/test_bridge.cpp)
-target_link_libraries(test_bridge PRIVATE cheetah_bridge)
-target_compile_options(test_bridge PRIVATE -Wall -Wextra -Wpedantic -Werror)
+foreach(test test_bridge test_watchdog)
+  add_executable(${test} tests/${test}.cpp)
+  target_link_libraries(${test} PRIVATE cheetah_bridge)
+  target_compile_options(${test} PRIVATE -Wall -Wextra -Wpedantic -Werror)
+endforeach()
 add_test(NAME bridge_unit COMMAND test_bridge)
+add_test(NAME bridge_watchdog COMMAND test_watchdog)

@@ -10,3 +10,8 @@ max_delta_u_step: [0.5, 0.25, 0.25]
 hold_s: 1.0
 # E-stop: latched damped stand-down, joint torque -kd qd (N m s/rad); cleared by restarting the robot process.
 estop_joint_damping_nms: 2.0
+# Operator watchdog, real-time robot only: no operator_command for operator_timeout_s (s) ramps the command
+# to zero at operator_stop_deceleration [rad/s^2, m/s^2, m/s^2] and trots in place, STATUS_OPERATOR_TIMEOUT,
+# tapes ignored; a fresh command resumes. 0 s turns it off.
+operator_timeout_s: 0.5
+operator_stop_deceleration: [4.0, 2.0, 2.0]

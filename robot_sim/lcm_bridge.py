@@ -50,6 +50,7 @@ _WIRE_STATUS = {
     RobotStatus.FALLEN: robot_state_t.STATUS_FALLEN,
     RobotStatus.ESTOP: robot_state_t.STATUS_ESTOP,
     RobotStatus.SAFETY_FALLBACK: robot_state_t.STATUS_SAFETY_FALLBACK,
+    RobotStatus.OPERATOR_TIMEOUT: robot_state_t.STATUS_OPERATOR_TIMEOUT,
 }
 
 

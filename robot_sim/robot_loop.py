@@ -6,6 +6,9 @@ Every ``adapter_period_s`` of robot time (a "lockstep point") the state is the o
 answers. Clock modes:
 
 - realtime: monotonic deadlines (``DeadlinePacer``); messages are handled while waiting in select.
+  The operator watchdog runs here only (``robot_sim.operator_watchdog``): once an operator has
+  spoken, a silence longer than ``safety.operator_timeout_s`` ramps the command to zero, drops and
+  ignores tapes and publishes STATUS_OPERATOR_TIMEOUT until a command comes again.
 - fast: no waiting; queued messages are handled once per tick.
 - lockstep: at every lockstep point the loop waits, with a timeout, for the tape answering that
   state (and, with ``sync_operator``, for an operator command stamped at or after it); on a timeout
@@ -27,40 +30,21 @@ import math
 import time
 from collections.abc import Callable
 from typing import ContextManager
-from dataclasses import dataclass, field
 
 import numpy as np
 
-from common.timing import ADAPTER_PERIOD_S
-from robot_sim.command_mux import VALIDATION_FAILURES, CommandMux, CommandMuxConfig, CommandTape, TapeOutcome
+from robot_sim.command_mux import VALIDATION_FAILURES, CommandMux, CommandTape, TapeOutcome
 from robot_sim.lcm_bridge import (ClockMode, OperatorCommand, RobotLink, encode_state, ground_truth_message,
                                   mark_resent, state_flags)
+from robot_sim.operator_watchdog import OperatorWatchdog
 from robot_sim.pacing import DeadlinePacer
+from robot_sim.robot_loop_config import RobotLoopConfig
 from robot_sim.robot_loop_stats import LoopStats, progress_line
 from robot_sim.safety import SafeMux, SafetyChecker
 from robot_sim.simulation import RobotStatus, Simulation
 
 MICROSECONDS_PER_SECOND = 1_000_000
 ROUNDTRIP_PENDING_LIMIT = 50  # lockstep-point states remembered for the round-trip figure
-
-
-@dataclass(frozen=True)
-class RobotLoopConfig:
-    """Timing of the robot process loop (section ``robot_process`` of a link profile)."""
-
-    adapter_period_s: float = ADAPTER_PERIOD_S  # the adapter answers one state per period: lockstep points
-    lockstep_timeout_s: float = 0.1  # wait for an answer before resending the state
-    # Lockstep only: poll without blocking this long before sleeping in select. Sleeping for every
-    # answer costs this VM more than the poll (two-process lockstep 1.9x -> 2.5x real time when
-    # the host is idle, no gain when it is loaded); 0 always sleeps.
-    lockstep_poll_s: float = 0.001
-    lockstep_resends: int = 3  # resends of one state before counting a miss
-    max_consecutive_misses: int = 3  # then the adapter is taken as gone until a tape arrives
-    startup_wait_s: float = 30.0  # lockstep: how long the first state waits for the adapter
-    max_catch_up_ticks: int = 10  # realtime: deadlines given up beyond this lag
-    receive_buffer_bytes: int = 2_097_152  # LCM recv_buf_size when running faster than real time
-    report_every_s: float = 2.0  # robot time between progress lines (0: none)
-    command_mux: CommandMuxConfig = field(default_factory=CommandMuxConfig)
 
 
 class RobotLoop:
@@ -78,6 +62,7 @@ class RobotLoop:
         self.ticks_per_answer = _whole_ticks(config.adapter_period_s, sim.control_dt)
         self.mux = CommandMux(config.command_mux)
         self.safety = SafeMux(self.mux, SafetyChecker(sim.scenario.safety))
+        self.watchdog = OperatorWatchdog(sim.scenario.safety, enabled=mode is ClockMode.REALTIME)
         self.link = link_factory(on_operator=self._on_operator, on_tape=self._on_tape)
         self.stats = LoopStats()
         self._operator: OperatorCommand | None = None
@@ -91,9 +76,12 @@ class RobotLoop:
 
     # ---- incoming -------------------------------------------------------------------------
     def _on_operator(self, command: OperatorCommand) -> None:
-        """Latest operator command wins; an e-stop latches."""
+        """Latest operator command wins; an e-stop latches; a tripped watchdog resumes."""
         self._operator = command
         self._operator_absent = False
+        if self.watchdog.tripped:
+            self._log(f"operator command again at {self._now_us / MICROSECONDS_PER_SECOND:.3f} s: resumed")
+        self.watchdog.heard(self._now_us)
         if command.estop and not self._estop:
             self._estop = True
             self.sim.estop()
@@ -110,7 +98,7 @@ class RobotLoop:
         if self._adapter_absent:
             self._adapter_absent = False
             self._log(f"adapter back at robot time {self._now_us / MICROSECONDS_PER_SECOND:.3f} s")
-        if self._estop:
+        if self._estop or self.watchdog.tripped:
             return
         outcome = self.safety.offer(tape, self._now_us)  # None: ignored in safety fallback
         if outcome in VALIDATION_FAILURES or outcome in (TapeOutcome.FROM_FUTURE, TapeOutcome.STALE):
@@ -139,6 +127,7 @@ class RobotLoop:
         self.stats.robot_time_s = self.stats.ticks * self.sim.control_dt
         self.stats.pacing = pacer.stats
         self.stats.finish(self.mux, self.link)
+        self.stats.operator_timeouts = self.watchdog.trips
         return self.stats
 
     def _tick(self, tick: int, overran: bool):
@@ -146,7 +135,7 @@ class RobotLoop:
         self._now_us = tick * self.dt_us
         if self.mode is ClockMode.FAST:
             self.link.handle(0.0)
-        operator = np.zeros(3) if (self._operator is None or self._estop) else self._operator.command
+        operator = self._operator_command()
         was_fallback = self.safety.fallback
         estimate = None if self.sim.state is None else self.sim.state.estimate  # checked before control
         playback = self.safety.command(operator, self._now_us, estimate)
@@ -160,7 +149,7 @@ class RobotLoop:
         utime = round(state.time_s * MICROSECONDS_PER_SECOND)
         if utime != self._now_us:
             raise RuntimeError(f"simulation time {state.time_s} s does not match tick {tick} ({self._now_us} us)")
-        status = _status(self.sim.fallen, self._estop, self.safety.fallback)
+        status = _status(self.sim.fallen, self._estop, self.safety.fallback, self.watchdog.tripped)
         message = encode_state(state, utime, tick, playback, self.mode, state_flags(playback, overrun=overran),
                                status)
         if tick % self.ticks_per_answer == 0:
@@ -172,12 +161,26 @@ class RobotLoop:
             self.link.publish_ground_truth(ground_truth_message(truth, utime, tick, *_disturbance(self.sim)))
         self.stats.count_tick(playback, state)
         self.stats.safety_fallback_ticks += self.safety.fallback
+        self.stats.operator_timeout_ticks += self.watchdog.tripped
         every_us = round(self.config.report_every_s * MICROSECONDS_PER_SECOND)
         if every_us > 0 and self._now_us % every_us == 0:
             recent = self.stats.roundtrip_ms[self._roundtrips_reported:]
             self._roundtrips_reported = len(self.stats.roundtrip_ms)
             self._log(progress_line(state, playback, recent))
         return message
+
+    def _operator_command(self) -> np.ndarray:
+        """The operator command of this tick: zero before any and after an e-stop; the watchdog's ramp when silent."""
+        operator = np.zeros(3) if (self._operator is None or self._estop) else self._operator.command
+        was_tripped = self.watchdog.tripped
+        operator = self.watchdog.command(operator, self._now_us)
+        if self.watchdog.tripped:
+            self.mux.reset()  # tapes are ignored while the operator is silent
+            if not was_tripped:
+                self._log(f"no operator command for {self.watchdog.timeout_us / MICROSECONDS_PER_SECOND:g} s at "
+                          f"{self._now_us / MICROSECONDS_PER_SECOND:.3f} s: ramping the command to zero, tapes "
+                          f"ignored, until the operator sends again")
+        return operator
 
     def _log_fallback(self) -> None:
         """One line when the robot enters or leaves safety fallback."""
@@ -271,12 +274,14 @@ class RobotLoop:
             self._log("operator did not follow robot time: operator sync suspended until it sends again")
 
 
-def _status(fallen: bool, estop: bool, fallback: bool) -> RobotStatus | None:
-    """The published status when the loop overrides the simulation's: fallen, e-stop, safety fallback."""
+def _status(fallen: bool, estop: bool, fallback: bool, operator_timeout: bool = False) -> RobotStatus | None:
+    """The published status when the loop overrides the simulation's: fallen, e-stop, operator timeout, fallback."""
     if fallen:
         return RobotStatus.FALLEN
     if estop:
         return RobotStatus.ESTOP
+    if operator_timeout:
+        return RobotStatus.OPERATOR_TIMEOUT
     return RobotStatus.SAFETY_FALLBACK if fallback else None
 
 

@@ -47,6 +47,8 @@ class LoopStats:
     stopped_early: bool = False
     safety_fallbacks: int = 0  # times the robot entered safety fallback
     safety_fallback_ticks: int = 0  # ticks run in safety fallback
+    operator_timeouts: int = 0  # times the operator watchdog tripped (real time only)
+    operator_timeout_ticks: int = 0  # ticks run with the watchdog tripped
     roundtrip_ms: array.array = field(default_factory=lambda: array.array("d"))  # 8 bytes a value, kept all run
     pacing: PacingStats = field(default_factory=PacingStats)
     final_state: RobotState | None = None
@@ -99,6 +101,7 @@ class LoopStats:
             "received": self.received, "fell": self.fell, "fall_reason": self.fall_reason,
             "stopped_early": self.stopped_early, "safety_fallbacks": self.safety_fallbacks,
             "safety_fallback_ticks": self.safety_fallback_ticks,
+            "operator_timeouts": self.operator_timeouts, "operator_timeout_ticks": self.operator_timeout_ticks,
             "final_position": final.estimate.position.tolist() if final else None,
             "final_velocity_body": final.estimate.velocity_body.tolist() if final else None,
             "final_command_operator": final.command_operator.tolist() if final else None,

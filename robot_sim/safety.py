@@ -54,14 +54,23 @@ class SafetyConfig:
     hold_s: float = 1.0  # s without any failure before tapes are played again
     # E-stop: damped stand-down, leg torque = -kd qd only (Cheetah-Software's damping mode)
     estop_joint_damping_nms: float = 2.0  # N m s/rad at each joint
+    # Operator watchdog (robot_sim/operator_watchdog.py), real-time robot only: no operator command for
+    # this long (s, robot time) ramps the command to zero and trots in place; 0 turns it off.
+    operator_timeout_s: float = 0.5
+    # ... at this rate per axis: rad/s^2, m/s^2, m/s^2 (1 m/s stops in 0.5 s after the timeout)
+    operator_stop_deceleration: tuple[float, float, float] = (4.0, 2.0, 2.0)
 
     def __post_init__(self) -> None:
-        for name in ("max_roll_rad", "max_pitch_rad", "hold_s", "estop_joint_damping_nms"):
+        for name in ("max_roll_rad", "max_pitch_rad", "hold_s", "estop_joint_damping_nms", "operator_timeout_s"):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"{name} must not be negative, got {getattr(self, name)}")
         for name in ("max_delta_u", "max_delta_u_step"):
             if len(getattr(self, name)) != COMMAND_SIZE or min(getattr(self, name)) < 0.0:
                 raise ValueError(f"{name} must be {COMMAND_SIZE} non-negative limits, got {getattr(self, name)}")
+        deceleration = self.operator_stop_deceleration
+        if len(deceleration) != COMMAND_SIZE or not all(math.isfinite(rate) and rate > 0.0 for rate in deceleration):
+            raise ValueError(f"operator_stop_deceleration must be {COMMAND_SIZE} positive finite rates "
+                             f"[rad/s^2, m/s^2, m/s^2], got {deceleration}")
 
 
 def check_state(config: SafetyConfig, estimate: StateEstimate) -> SafetyReason | None:

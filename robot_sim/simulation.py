@@ -45,6 +45,7 @@ class RobotStatus(enum.IntEnum):
     FALLEN = 2
     ESTOP = 3
     SAFETY_FALLBACK = 4  # set by the robot loops (robot_sim/safety.py), never by the simulation
+    OPERATOR_TIMEOUT = 5  # set by the real-time robot loop (robot_sim/operator_watchdog.py), never by the simulation
 
 
 @dataclass(frozen=True)

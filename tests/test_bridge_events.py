@@ -30,6 +30,7 @@ from robot_sim.simulation import RobotState, RobotStatus
 CONTROL_DT_US = 2000  # the robot loop's clock: tick k runs at k * 2 ms
 TICKS_PER_ANSWER = 10
 CONTROLLER_OK, CONTROLLER_STANDING_UP, CONTROLLER_FALLEN = 0, 1, 2
+KEEPALIVE_TICKS = 10  # a live operator sends every 20 ms, as the timeline and teleop do
 TAPE_HEADER_BYTES = 53  # fingerprint, 4 int64, step_s, policy, num_steps
 NUM_STEPS_OFFSET = 49
 
@@ -81,20 +82,31 @@ def operator_bytes(command, flags: int = 0, utime: int = 0, sequence: int = 0) -
 
 
 class EventScript:
-    """Builds an event script tick by tick, keeping the operator command on the wire and in the ticks equal."""
+    """Builds an event script tick by tick, keeping the operator command on the wire and in the ticks equal.
+
+    Once the operator has spoken it sends its command again every KEEPALIVE_TICKS ticks, as a live
+    operator does, unless the script is ``silent`` (the operator watchdog's case)."""
 
     def __init__(self, seed: int = 0):
         self.lines: list[str] = []
         self.tick = 0
         self.command = (0.0, 0.0, 0.0)
+        self.flags = 0
         self.rng = np.random.default_rng(seed)
         self._operator_sequence = 0
+        self._live = False
 
     def operator(self, command, flags: int = 0) -> None:
         """The operator sends a command (and switches)."""
         self._operator_sequence += 1
         self.raw("operator", operator_bytes(command, flags, self.tick * CONTROL_DT_US, self._operator_sequence))
-        self.command = tuple(float(v) for v in command)
+        self.command, self.flags, self._live = tuple(float(v) for v in command), flags, True
+
+    def silent(self, ticks: int, **estimate_overrides) -> None:
+        """``ticks`` control ticks with no operator command at all."""
+        live, self._live = self._live, False
+        self.run(ticks, **estimate_overrides)
+        self._live = live
 
     def raw(self, kind: str, data: bytes) -> None:
         """Bytes as received on the tape or operator channel."""
@@ -106,6 +118,8 @@ class EventScript:
     def run(self, ticks: int, status: int = CONTROLLER_OK, overrun: int = 0, **estimate_overrides) -> None:
         """``ticks`` control ticks with a plausible trotting estimate (fields overridable)."""
         for _ in range(ticks):
+            if self._live and self.tick % KEEPALIVE_TICKS == 0:
+                self.operator(self.command, self.flags)
             self.lines.append(self._tick(status, overrun, estimate_overrides).line())
             self.tick += 1
 
@@ -189,12 +203,21 @@ def scripted_events() -> EventScript:
     script.run(3, rpy=[0.6, 0.0, 0.0])                   # roll beyond limit
     script.run(2, vWorld=[math.nan, 0.0, 0.0])           # non-finite estimate
     script.run(510)
-    script.tape(18, script.tick - 1, ramp(0.0, 0.1, 20))
+    script.operator([0.3, 0.5, -0.2])
+    script.tape(18, script.tick - 1, ramp(0.0, 0.1, 50))  # playing when the operator falls silent
+    script.silent(300)                                   # 0.5 s of silence: the watchdog trips, the tape is dropped
+    script.tape(19, script.tick - 1, ramp(0.0, 0.1, 20))  # ignored while the operator is silent
+    script.silent(100)                                   # the ramp reaches zero on every axis
+    script.silent(3, rpy=[0.6, 0.0, 0.0])                # a safety failure under the watchdog: its status wins
+    script.silent(20)
+    script.operator([0.0, 0.4, 0.0])                     # a fresh command: resumes, still in safety fallback
+    script.run(510)
+    script.tape(20, script.tick - 1, ramp(0.0, 0.1, 20))
     script.run(4, status=CONTROLLER_STANDING_UP)
     script.operator([0.2, 0.3, -0.1])
     script.run(6)
     script.operator([0.2, 0.3, -0.1], flags=velocity_command_t.FLAG_ESTOP)  # e-stop latches
-    script.tape(19, script.tick - 1, ramp(0.0, 0.1, 20))  # ignored after the e-stop
+    script.tape(21, script.tick - 1, ramp(0.0, 0.1, 20))  # ignored after the e-stop
     script.run(5)
     script.run(1, status=CONTROLLER_FALLEN)
     return script
@@ -206,9 +229,11 @@ def random_events(seed: int, ticks: int = 2000) -> EventScript:
     script = EventScript(seed=seed)
     rng = np.random.default_rng(seed + 100)
     script.operator([0.0, 0.4, 0.0])
-    sequence, last_tape = 0, None
+    sequence, last_tape, silence = 0, None, 0
     for _ in range(ticks):
         draw = rng.uniform()
+        if silence == 0 and rng.uniform() < 0.002:
+            silence = int(rng.integers(50, 500))  # the operator falls silent; over 250 ticks the watchdog trips
         if draw < 0.08:
             sequence += int(rng.integers(0, 2))  # sometimes the same number again
             answers = max(0, script.tick - int(rng.integers(-2, 40)))
@@ -230,7 +255,12 @@ def random_events(seed: int, ticks: int = 2000) -> EventScript:
         elif draw < 0.102:
             script.operator(rng.uniform(-0.3, 0.6, 3).round(3).tolist())
         spike = rng.uniform() < 0.0007
-        script.run(1, overrun=int(rng.uniform() < 0.01), **({"rpy": [0.0, 0.7, 0.0]} if spike else {}))
+        overrides = {"rpy": [0.0, 0.7, 0.0]} if spike else {}
+        if silence:
+            silence -= 1
+            script.silent(1, overrun=int(rng.uniform() < 0.01), **overrides)
+        else:
+            script.run(1, overrun=int(rng.uniform() < 0.01), **overrides)
     return script
 
 
@@ -316,7 +346,9 @@ class PythonRobotSide:
         for outcome, count in mux.outcomes.items():
             if count > outcomes_before.get(outcome, 0):
                 return outcome.value
-        return "ignored_estop" if self.loop._estop else "ignored_fallback"
+        if self.loop._estop:
+            return "ignored_estop"
+        return "ignored_operator_timeout" if self.loop.watchdog.tripped else "ignored_fallback"
 
     def tick(self, tick: Tick) -> str:
         """One control tick through RobotLoop._tick."""
@@ -376,11 +408,12 @@ def test_the_scripted_events_reach_every_outcome_and_bad_kind() -> None:
     bad_kinds = {"bad_too_short", "bad_truncated", "bad_trailing_bytes", "bad_bad_length", "bad_unknown_type",
                  "bad_wrong_type", "bad_non_finite"}
     assert bad_kinds <= tape_results, bad_kinds - tape_results
-    assert {"ignored_fallback", "ignored_estop"} <= tape_results
+    assert {"ignored_fallback", "ignored_estop", "ignored_operator_timeout"} <= tape_results
     assert _results(lines, "operator") == {"ok", "bad_truncated", "bad_non_finite"}
     statuses = {int(line.split()[10]) for line in lines if line.startswith("tick ")}
     assert statuses == {robot_state_t.STATUS_OK, robot_state_t.STATUS_STANDING_UP, robot_state_t.STATUS_FALLEN,
-                        robot_state_t.STATUS_ESTOP, robot_state_t.STATUS_SAFETY_FALLBACK}
+                        robot_state_t.STATUS_ESTOP, robot_state_t.STATUS_SAFETY_FALLBACK,
+                        robot_state_t.STATUS_OPERATOR_TIMEOUT}
     flags = 0
     for line in lines:
         if line.startswith("tick "):
@@ -395,10 +428,31 @@ def test_a_late_tape_plays_from_the_step_robot_time_has_reached() -> None:
     assert (lines[25][8], lines[25][9]) == ("2", "1")
 
 
+def test_a_silent_operator_ramps_the_command_to_zero_and_a_fresh_command_resumes() -> None:
+    """The scripted silence: 0.5 s of robot time after the last command the watchdog trips, the
+    command [0.3, 0.5, -0.2] falls at 4 rad/s^2 and 2 m/s^2 to zero, tapes are ignored, and a roll
+    spike under it shows the watchdog's status; the next command runs at once."""
+    ticks = [line.split() for line in play_in_python(scripted_events().text()) if line.startswith("tick ")]
+    status = [int(fields[10]) for fields in ticks]
+    tripped = [index for index, value in enumerate(status) if value == robot_state_t.STATUS_OPERATOR_TIMEOUT]
+    first, last = tripped[0], tripped[-1]
+    assert len(tripped) == last - first + 1  # one silence, ticks in a row
+    assert status[first - 1] == robot_state_t.STATUS_OK and status[last + 1] == robot_state_t.STATUS_SAFETY_FALLBACK
+    before = [float(value) for value in ticks[first - 1][2:5]]
+    assert before[0] == 0.3 and before[2] == -0.2 and float(ticks[first - 1][6]) > 0.0  # u + a playing tape
+    command = np.array([[float(value) for value in fields[2:5]] for fields in ticks[first:last + 1]])
+    assert ticks[first][8] == "-1"  # the tape is dropped on the tick that trips
+    np.testing.assert_allclose(command[1], [0.3 - 4.0 * 0.002, 0.5 - 2.0 * 0.002, -0.2 + 2.0 * 0.002], atol=1e-12)
+    assert np.all(np.abs(command[125:]) == 0.0)  # 0.5 m/s at 2 m/s^2: 0.25 s, 125 ticks
+    assert np.all(np.diff(np.abs(command), axis=0) <= 0.0)
+    assert [float(value) for value in ticks[last + 1][2:5]] == [0.0, 0.4, 0.0]
+
+
 def test_the_random_events_play_tapes_and_fall_back() -> None:
     lines = play_in_python(random_events(seed=0).text())
     tape_results = [line.split()[1] for line in lines if line.startswith("tape ")]
     assert tape_results.count("accepted") > 30 and "duplicate" in tape_results and "stale" in tape_results
     assert "ignored_fallback" in tape_results and "beyond_limit" in tape_results
+    assert "ignored_operator_timeout" in tape_results
     playing = sum(1 for line in lines if line.startswith("tick ") and int(line.split()[11]) & robot_state_t.FLAG_TAPE_PLAYING)
     assert playing > 300

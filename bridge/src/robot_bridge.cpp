@@ -24,9 +24,10 @@ void copy_to(double (&target)[N], const std::array<double, N>& source) {
 
 }  // namespace
 
-int8_t wire_status(ControllerStatus controller, bool estop, bool fallback) {
+int8_t wire_status(ControllerStatus controller, bool estop, bool fallback, bool operator_timeout) {
   if (controller == ControllerStatus::kFallen) return robot_state_t::STATUS_FALLEN;
   if (estop) return robot_state_t::STATUS_ESTOP;
+  if (operator_timeout) return robot_state_t::STATUS_OPERATOR_TIMEOUT;
   if (fallback) return robot_state_t::STATUS_SAFETY_FALLBACK;
   return controller == ControllerStatus::kStandingUp ? robot_state_t::STATUS_STANDING_UP : robot_state_t::STATUS_OK;
 }
@@ -41,7 +42,22 @@ int32_t state_flags(const MuxOutput& playback, bool resent, bool overrun) {
   return flags;
 }
 
-BridgeCore::BridgeCore(const BridgeConfig& config) : config_(config), safe_mux_(config.mux, config.safety) {}
+namespace {
+
+// The watchdog runs for an operator on LCM in real time only, as the simulator's robot loop runs it.
+OperatorWatchdogConfig watchdog_config(const BridgeConfig& config) {
+  OperatorWatchdogConfig watchdog;
+  watchdog.enabled = config.operator_source == OperatorSource::kLcm &&
+                     config.clock_mode == robot_state_t::CLOCK_REAL_TIME;
+  watchdog.timeout_s = config.safety.operator_timeout_s;
+  watchdog.deceleration = config.safety.operator_stop_deceleration;
+  return watchdog;
+}
+
+}  // namespace
+
+BridgeCore::BridgeCore(const BridgeConfig& config)
+    : config_(config), safe_mux_(config.mux, config.safety), watchdog_(watchdog_config(config)) {}
 
 std::string BridgeCore::receive_tape(const void* data, size_t size) {
   const Decoded<CommandTape> decoded = decode_tape(data, size);
@@ -52,6 +68,7 @@ std::string BridgeCore::receive_tape(const void* data, size_t size) {
   const CommandTape& tape = *decoded.value;
   if (tape.answers_sequence > latest_answer_) latest_answer_ = tape.answers_sequence;
   if (estop_) return "ignored_estop";
+  if (watchdog_.tripped()) return "ignored_operator_timeout";
   const std::optional<TapeOutcome> outcome = safe_mux_.offer(tape, now_us_);
   if (!outcome) return "ignored_fallback";
   if (is_validation_failure(*outcome) || *outcome == TapeOutcome::kFromFuture || *outcome == TapeOutcome::kStale) {
@@ -68,7 +85,14 @@ std::string BridgeCore::receive_operator(const void* data, size_t size) {
   }
   operator_ = decoded.value;
   if (operator_->estop()) estop_ = true;
+  watchdog_.heard(now_us_);
   return "ok";
+}
+
+Command BridgeCore::operator_command(const TickInput& input) const {
+  if (estop_) return Command{};
+  if (config_.operator_source == OperatorSource::kTickInput) return input.command_operator;
+  return operator_ ? operator_->command : Command{};
 }
 
 TickOutput BridgeCore::tick(const TickInput& input, robot_state_t* message) {
@@ -78,17 +102,20 @@ TickOutput BridgeCore::tick(const TickInput& input, robot_state_t* message) {
                                 "timed on it); restart the bridge when the robot clock restarts");
   }
   for (double value : input.command_operator) {
-    if (!std::isfinite(value)) {
+    if (config_.operator_source == OperatorSource::kTickInput && !std::isfinite(value)) {
       throw std::invalid_argument("operator command must be 3 finite numbers [yaw rate rad/s, v_x m/s, v_y m/s]");
     }
   }
   if (input.estop) estop_ = true;
   now_us_ = input.utime;
-  const Command command_operator = estop_ ? Command{} : input.command_operator;
+  const Command command_operator = watchdog_.command(operator_command(input), now_us_);
+  if (watchdog_.tripped()) safe_mux_.drop_tape();  // tapes are ignored while the operator is silent
   TickOutput out;
   out.playback = safe_mux_.command(command_operator, now_us_, &input.estimate);
   out.command = estop_ ? add(Command{}, command_operator) : add(command_operator, out.playback.delta_u);
-  out.status = wire_status(input.status, estop_, safe_mux_.fallback());
+  out.operator_timeout = watchdog_.tripped();
+  out.command_operator = command_operator;
+  out.status = wire_status(input.status, estop_, safe_mux_.fallback(), out.operator_timeout);
   out.flags = state_flags(out.playback, false, input.deadline_overrun);
   out.estop = estop_;
   out.sequence = sequence_++;

@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "check.hpp"
 #include "cheetah_bridge/robot_bridge.hpp"
 #include "cheetah_lcm/command_tape_t.hpp"
 #include "cheetah_lcm/velocity_command_t.hpp"
@@ -15,16 +16,6 @@
 using namespace cheetah_bridge;
 
 namespace {
-
-int failures = 0;
-
-#define CHECK(condition)                                                                  \
-  do {                                                                                    \
-    if (!(condition)) {                                                                   \
-      ++failures;                                                                         \
-      std::cerr << __FILE__ << ":" << __LINE__ << ": check failed: " #condition << '\n'; \
-    }                                                                                     \
-  } while (0)
 
 const Command kOperator{0.1, 0.5, 0.0};
 constexpr int64_t kStepUs = 20000;
@@ -221,11 +212,5 @@ int main() {
       {"core e-stop and published state", test_core_estop_and_published_state},
       {"core refuses bad ticks", test_core_refuses_bad_ticks},
   };
-  for (const auto& [name, test] : tests) {
-    const int before = failures;
-    test();
-    std::cout << (failures == before ? "ok   " : "FAIL ") << name << '\n';
-  }
-  std::cout << (failures ? "FAILED: " : "passed: ") << failures << " failed checks\n";
-  return failures ? 1 : 0;
+  return cheetah_bridge_test::run_tests(tests);
 }

@@ -36,6 +36,7 @@ void print_counts(const BridgeCore& core) {
 
 int replay(std::istream& input) {
   BridgeConfig config;
+  config.operator_source = OperatorSource::kLcm;  // u from the operator bytes, watched, as the Python robot loop
   BridgeCore core(config);
   cheetah_lcm::robot_state_t message;
   for_each_event(input, [&](const std::string& kind, Tokens& tokens, int line_number) {

@@ -50,9 +50,11 @@ class robot_state_t(object):
     """ fall detected; commands ignored """
     STATUS_SAFETY_FALLBACK = 5
     """ emergency stop; actuators off or damped """
+    STATUS_OPERATOR_TIMEOUT = 6
+    """ safety check failed: tapes ignored, u alone """
     CLOCK_REAL_TIME = 0
     """
-    safety check failed: tapes ignored, u alone
+    no operator command for operator_timeout_s: u ramps to zero, tapes ignored
     clock_mode: how the robot process paces itself.
     """
     CLOCK_AS_FAST_AS_POSSIBLE = 1

@@ -7,7 +7,8 @@ Keys (the panel lists them too):
   a / Left, d / Right   v_y  +/- 0.05 m/s (a: to the left)       space   zero command
   1  adaptation (DMDc-MPC tapes)   2  MLP finetuning   3  DMDc finetuning   (each toggles)
   x  e-stop: the robot latches a damped stand-down until its process restarts
-  Esc or Ctrl-C  quit (the robot, losing its operator, keeps the last command)
+  Esc or Ctrl-C  quit (a real-time robot, losing its operator, ramps to zero after 0.5 s and trots in place:
+                 its operator watchdog, robot_sim/operator_watchdog.py; a lockstep or fast robot keeps the last command)
 
 Commands go out as velocity_command_t on ``operator_command`` exactly as ``tools.operate.operator_timeline``
 sends a timeline's (its ``TimelinePublisher``): one per 20 ms of robot time, stamped with the

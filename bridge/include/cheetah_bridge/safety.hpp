@@ -35,6 +35,10 @@ struct SafetyConfig {
   Command max_delta_u{1.0, 0.6, 0.4};        // |du| per axis: rad/s, m/s, m/s
   Command max_delta_u_step{0.5, 0.25, 0.25};  // |du change| per tick, away from zero
   double hold_s = 1.0;          // s without any failure before tapes play again
+  // Operator watchdog (operator_watchdog.hpp), for an operator on LCM in real time: no command for this
+  // long (s, robot time) ramps u to zero at operator_stop_deceleration (rad/s^2, m/s^2, m/s^2); 0 turns it off.
+  double operator_timeout_s = 0.5;
+  Command operator_stop_deceleration{4.0, 2.0, 2.0};
 };
 
 // The state rules: a finite estimate, then roll and pitch.
@@ -71,6 +75,8 @@ class SafeMux {
   std::optional<TapeOutcome> offer(const CommandTape& tape, int64_t now_us);
   // The mux's command with the checker applied; in fallback the tape is dropped.
   MuxOutput command(const Command& command_operator, int64_t now_us, const Estimate* estimate);
+  // Forget the current tape (the operator watchdog drops it).
+  void drop_tape() { mux_.reset(); }
 
   bool fallback() const { return checker_.fallback(); }
   const CommandMux& mux() const { return mux_; }
