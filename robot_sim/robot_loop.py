@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import itertools
 import math
 import time
 from collections.abc import Callable
@@ -105,14 +106,15 @@ class RobotLoop:
             self.link.record_rejected_tape(tape, outcome.value)
 
     # ---- the loop -------------------------------------------------------------------------
-    def run(self, duration_s: float) -> LoopStats:
-        """Run ``duration_s`` of robot time (or until a fall or a stop request)."""
-        total_ticks = round(duration_s * MICROSECONDS_PER_SECOND / self.dt_us)
+    def run(self, duration_s: float | None) -> LoopStats:
+        """Run ``duration_s`` of robot time (None: until stopped), or until a fall or a stop request."""
+        ticks = itertools.count() if duration_s is None else range(round(duration_s * MICROSECONDS_PER_SECOND /
+                                                                           self.dt_us))
         pacer = DeadlinePacer(self.sim.control_dt, self.config.max_catch_up_ticks)
         overran = False
         started = time.perf_counter()
         pacer.start(time.monotonic())
-        for tick in range(total_ticks):
+        for tick in ticks:
             if self._stop_requested():
                 self.stats.stopped_early = True
                 break

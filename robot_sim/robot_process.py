@@ -1,7 +1,7 @@
 """The robot process: the simulated Mini Cheetah on LCM, as the real robot would be.
 
     python -m robot_sim.robot_process --scenario config/scenarios/x.yaml --seed 0 --mode lockstep \
-        --duration 10 [--lcm-url URL] [--config PROFILE] [--ground-truth] [--sync-operator] [--viewer] \
+        [--duration SECONDS] [--lcm-url URL] [--config PROFILE] [--ground-truth] [--sync-operator] [--viewer] \
         [--rt-priority [N]] [--cpus LIST]
 
 Stands the robot up, then publishes robot_state_t on ``adapter_state`` every control tick
@@ -11,6 +11,7 @@ simulation (needs a display; ``robot_sim/viewer.py``). ``--rt-priority`` runs th
 SCHED_FIFO, as a real robot's controller runs (``common/realtime.py``), and ``--cpus`` pins it.
 Prints a summary (and a JSON line) at the end. Exit status: 0 walked, 1 fell, 2 start-up failure
 (multicast, config, real-time scheduling refused), 3 error during the run.
+It runs until stopped unless ``--duration`` gives seconds of robot time (0 or inf: until stopped).
 SIGINT and SIGTERM end the run cleanly after the current tick.
 """
 
@@ -21,6 +22,7 @@ import functools
 import sys
 import traceback
 
+from common.duration import add_duration_argument, describe
 from common.lcm_url import add_lcm_url_argument
 from common.link_profile import load_profile
 from common.realtime import (ROBOT_RT_PRIORITY, RealtimeRefused, RealtimeRequest, add_realtime_arguments,
@@ -35,10 +37,10 @@ MODES = ("realtime", "fast", "lockstep")  # names of lcm_bridge.ClockMode member
 PROFILE_SECTION = "robot_process"
 
 
-def run(*, scenario: str | None, seed: int, mode: str, duration_s: float, lcm_url: str | None,
+def run(*, scenario: str | None, seed: int, mode: str, duration_s: float | None, lcm_url: str | None,
         profile: str | None = None, ground_truth: bool = False, sync_operator: bool = False,
         viewer: bool = False, realtime: RealtimeRequest = RealtimeRequest()) -> int:
-    """Build, self-test, stand up and run the robot; returns the exit status."""
+    """Build, self-test, stand up and run the robot (``duration_s`` None: until stopped); returns the exit status."""
     # numpy and the simulation are imported here, after main() limited the native threads.
     from robot_sim.lcm_bridge import ClockMode, RobotLink
     from robot_sim.robot_loop import RobotLoop, RobotLoopConfig
@@ -70,7 +72,7 @@ def run(*, scenario: str | None, seed: int, mode: str, duration_s: float, lcm_ur
         return EXIT_STARTUP_FAILED
     link_factory = functools.partial(RobotLink, url)
     link_factory = link_factory if window is None else viewed_link_factory(link_factory, window)
-    say(f"robot: stood up; {mode} mode, {duration_s:g} s, seed {seed}, LCM {url}")
+    say(f"robot: stood up; {mode} mode, {describe(duration_s)}, seed {seed}, LCM {url}")
     loop = RobotLoop(sim, link_factory, clock_mode, loop_config, ground_truth=ground_truth,
                      sync_operator=sync_operator, stop_requested=stop, log=say, shield=stop.deferred)
     try:
@@ -127,7 +129,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--scenario", default=None, help="scenario YAML (default: the base configs)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--mode", choices=MODES, default="realtime")
-    parser.add_argument("--duration", type=float, default=10.0, help="robot time to run, s")
+    add_duration_argument(parser)
     add_lcm_url_argument(parser)
     parser.add_argument("--config", default=None, help="link profile YAML (e.g. config/real_robot.yaml)")
     parser.add_argument("--ground-truth", action="store_true", help="also publish the ground_truth debug channel")

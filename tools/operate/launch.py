@@ -1,12 +1,13 @@
 """Launch robot, adapter and operator timeline together, show their output, stop them together.
 
-    python -m tools.operate.launch --timeline config/timelines/forward_1ms.yaml --mode lockstep --duration 10 \
+    python -m tools.operate.launch --timeline config/timelines/forward_1ms.yaml --mode lockstep [--duration 10] \
         [--policy passthrough] [--scenario FILE] [--seed 0] [--lcm-url URL] [--config PROFILE] [--ground-truth]
         [--link-faults config/link_faults/loss20.yaml]
 
 Each part runs as its own process (``robot_sim.robot_process``, ``adapter.adapter_process``,
 ``tools.operate.operator_timeline``) and its output is shown prefixed with its name. The run ends when
-the robot has run ``--duration`` seconds of robot time (or fell, or a part failed); then the
+the robot has run ``--duration`` seconds of robot time (or fell, or a part failed; without
+``--duration``, or with 0 or inf, it runs until Ctrl-C or SIGTERM); then the
 others are stopped with SIGINT, then SIGTERM, then SIGKILL, each with a bounded wait. Ctrl-C stops
 everything the same way. In lockstep mode robot and adapter wait for the timeline's commands
 (``--sync-operator``), so the whole run is deterministic for a seed.
@@ -26,6 +27,7 @@ import pathlib
 import sys
 import time
 
+from common.duration import add_duration_argument, as_argument
 from common.lcm_url import add_lcm_url_argument, multicast_self_test, resolve_lcm_url
 from common.link_profile import load_profile
 from common.realtime import ADAPTER_RT_PRIORITY, ROBOT_RT_PRIORITY, two_process_options
@@ -42,7 +44,7 @@ READY_LINES = {"adapter": "waiting for robot states"}  # part -> line it prints 
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 
 
-def part_commands(*, timeline: str, mode: str, duration_s: float, lcm_url: str, policy: str,
+def part_commands(*, timeline: str, mode: str, duration_s: float | None, lcm_url: str, policy: str,
                   policy_config: str | None, scenario: str | None, seed: int, profile: str | None,
                   ground_truth: bool, adapter: bool, link_faults: str | None = None,
                   viewer: bool = False, realtime_scheduling: bool = False) -> dict[str, list[str]]:
@@ -67,7 +69,7 @@ def part_commands(*, timeline: str, mode: str, duration_s: float, lcm_url: str, 
                                             *adapter_rt,
                                             *(["--policy-config", policy_config] if policy_config else []))
     commands["operator"] = python_module("tools.operate.operator_timeline", "--timeline", timeline, *common)
-    commands["robot"] = python_module("robot_sim.robot_process", "--mode", mode, "--duration", str(duration_s),
+    commands["robot"] = python_module("robot_sim.robot_process", "--mode", mode, "--duration", as_argument(duration_s),
                                       "--seed", str(seed), *common, *sync, *robot_rt,
                                       *(["--scenario", scenario] if scenario else []),
                                       *(["--ground-truth"] if ground_truth else []),
@@ -132,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--timeline", default=str(REPO_ROOT / "config" / "timelines" / "forward_1ms.yaml"))
     parser.add_argument("--mode", choices=("realtime", "fast", "lockstep"), default="lockstep")
-    parser.add_argument("--duration", type=float, default=10.0, help="robot time to run, s")
+    add_duration_argument(parser)
     parser.add_argument("--policy", default="passthrough")
     parser.add_argument("--policy-config", default=None)
     parser.add_argument("--scenario", default=None)
