@@ -1,9 +1,12 @@
 """Choose the LCM URL and check that UDP multicast works on this host.
 
-The URL comes from, in order: an explicit argument (``--lcm-url``), the ``LCM_DEFAULT_URL``
-environment variable (the same variable the LCM library reads), a config value, and finally
-``DEFAULT_LCM_URL``, whose ``ttl=0`` keeps every packet on this host. A real robot is reached by
-passing its network's URL explicitly; nothing here ever raises the TTL on its own.
+The URL comes from, in order: the command line (``--lcm-url``), the ``lcm_url`` of the link profile
+given with ``--config``, the ``LCM_DEFAULT_URL`` environment variable (the same variable the LCM
+library reads), and finally ``DEFAULT_LCM_URL``, whose ``ttl=0`` keeps every packet on this host.
+What the user names for this run wins over what the shell happens to hold: a ``--config`` file
+outranks the environment, and a process says in one line when it set an ``$LCM_DEFAULT_URL``
+aside (``overridden_environment_note``). A real robot is reached by passing its network's URL
+explicitly; nothing here ever raises the TTL on its own.
 
 The multicast self-test publishes on the URL's group, interface options and TTL but on a port of
 its own (``SELF_TEST_PORT``), so its ``LCM_SELF_TEST_*`` messages never reach the run's
@@ -32,17 +35,48 @@ LCM_DEFAULT_GROUP = "239.255.76.67"  # what LCM uses for a udpm:// URL without a
 SELF_TEST_PORT = 7661  # no project URL uses it; the port below it when a URL does
 
 
-def resolve_lcm_url(
-    explicit: str | None = None,
-    config_url: str | None = None,
-    environ: Mapping[str, str] | None = None,
-) -> str:
-    """The LCM URL to use: explicit, then $LCM_DEFAULT_URL, then config, then the ttl=0 default."""
+PRECEDENCE = "--lcm-url, then --config's lcm_url, then $LCM_DEFAULT_URL, then the ttl=0 default"
+
+
+def _candidates(explicit: str | None, config_url: str | None,
+                environ: Mapping[str, str] | None) -> list[tuple[str, str | None]]:
+    """(source, URL) in the order of precedence, the default last."""
     environ = os.environ if environ is None else environ
-    for candidate in (explicit, environ.get(LCM_URL_ENVIRONMENT_VARIABLE), config_url):
-        if candidate:
-            return candidate
-    return DEFAULT_LCM_URL
+    return [("--lcm-url", explicit), ("--config", config_url),
+            (f"${LCM_URL_ENVIRONMENT_VARIABLE}", environ.get(LCM_URL_ENVIRONMENT_VARIABLE)),
+            ("the default", DEFAULT_LCM_URL)]
+
+
+def resolve_lcm_url_source(explicit: str | None = None, config_url: str | None = None,
+                           environ: Mapping[str, str] | None = None) -> tuple[str, str]:
+    """(URL, where it came from): --lcm-url, then --config, then $LCM_DEFAULT_URL, then the default."""
+    return next((url, source) for source, url in _candidates(explicit, config_url, environ) if url)
+
+
+def resolve_lcm_url(explicit: str | None = None, config_url: str | None = None,
+                    environ: Mapping[str, str] | None = None) -> str:
+    """The LCM URL to use: explicit, then config, then $LCM_DEFAULT_URL, then the ttl=0 default."""
+    return resolve_lcm_url_source(explicit, config_url, environ)[0]
+
+
+def overridden_environment_note(explicit: str | None = None, config_url: str | None = None,
+                                environ: Mapping[str, str] | None = None) -> str | None:
+    """One line when $LCM_DEFAULT_URL is set to another URL than the one used, else None."""
+    environ = os.environ if environ is None else environ
+    set_url = environ.get(LCM_URL_ENVIRONMENT_VARIABLE)
+    url, source = resolve_lcm_url_source(explicit, config_url, environ)
+    if not set_url or set_url == url:
+        return None
+    return (f"LCM URL {url} from {source}; ${LCM_URL_ENVIRONMENT_VARIABLE}={set_url} is set aside "
+            f"(precedence: {PRECEDENCE})")
+
+
+def resolve_lcm_url_saying(explicit: str | None, config_url: str | None, tool: str) -> str:
+    """``resolve_lcm_url``, first printing ``overridden_environment_note``'s line (prefixed with ``tool``) if any."""
+    note = overridden_environment_note(explicit, config_url)
+    if note is not None:
+        print(f"{tool}: {note}", flush=True)
+    return resolve_lcm_url(explicit, config_url)
 
 
 def url_ttl(url: str) -> int | None:
@@ -59,7 +93,8 @@ def add_lcm_url_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--lcm-url",
         default=None,
-        help=f"LCM URL (default: ${LCM_URL_ENVIRONMENT_VARIABLE}, else {DEFAULT_LCM_URL})",
+        help=f"LCM URL (default: the --config profile's lcm_url where the tool takes --config, else "
+             f"${LCM_URL_ENVIRONMENT_VARIABLE}, else {DEFAULT_LCM_URL})",
     )
 
 

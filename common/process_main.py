@@ -7,7 +7,7 @@ import traceback
 from collections.abc import Callable
 from typing import Any, Protocol
 
-from common.lcm_url import multicast_self_test, resolve_lcm_url
+from common.lcm_url import multicast_self_test, overridden_environment_note, resolve_lcm_url
 from common.link_profile import with_receive_buffer
 from common.stop_flag import StopFlag
 
@@ -39,7 +39,10 @@ def say(text: str) -> None:
 
 
 def checked_url(lcm_url: str | None, profile_url: str | None, receive_buffer_bytes: int | None) -> str | None:
-    """The URL to use (command line, else profile, else default), self-tested; None after saying why not."""
+    """The URL to use (command line, profile, $LCM_DEFAULT_URL, default), self-tested; None after saying why not."""
+    note = overridden_environment_note(lcm_url, profile_url)
+    if note is not None:
+        say(note)
     url = resolve_lcm_url(lcm_url, profile_url)
     if receive_buffer_bytes is not None:
         url = with_receive_buffer(url, receive_buffer_bytes)

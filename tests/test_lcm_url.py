@@ -16,11 +16,43 @@ UNOPENABLE_URL = "udpm://239.255.76.999:7667?ttl=0"
 
 
 def test_resolution_order() -> None:
+    """--lcm-url, then --config's lcm_url, then $LCM_DEFAULT_URL, then the ttl=0 default."""
     environ = {lcm_url.LCM_URL_ENVIRONMENT_VARIABLE: "memq://from-env"}
-    assert lcm_url.resolve_lcm_url("memq://explicit", "memq://config", environ) == "memq://explicit"
-    assert lcm_url.resolve_lcm_url(None, "memq://config", environ) == "memq://from-env"
+    assert lcm_url.resolve_lcm_url_source("memq://explicit", "memq://config", environ) == ("memq://explicit",
+                                                                                          "--lcm-url")
+    assert lcm_url.resolve_lcm_url_source(None, "memq://config", environ) == ("memq://config", "--config")
+    assert lcm_url.resolve_lcm_url_source(None, None, environ) == ("memq://from-env", "$LCM_DEFAULT_URL")
     assert lcm_url.resolve_lcm_url(None, "memq://config", {}) == "memq://config"
     assert lcm_url.resolve_lcm_url(None, None, {}) == lcm_url.DEFAULT_LCM_URL
+
+
+def test_a_set_aside_environment_url_is_said_in_one_line() -> None:
+    environ = {lcm_url.LCM_URL_ENVIRONMENT_VARIABLE: "memq://from-env"}
+    note = lcm_url.overridden_environment_note(None, "memq://config", environ)
+    assert note is not None and "\n" not in note
+    assert "memq://config from --config" in note and "$LCM_DEFAULT_URL=memq://from-env is set aside" in note
+    assert lcm_url.overridden_environment_note(None, None, environ) is None  # the environment won
+    assert lcm_url.overridden_environment_note(None, "memq://from-env", environ) is None  # the same URL
+    assert lcm_url.overridden_environment_note("memq://x", None, {}) is None  # nothing set
+
+
+def test_a_robot_given_a_config_uses_its_url_over_the_environment(tmp_path: pathlib.Path) -> None:
+    """The issue's case: $LCM_DEFAULT_URL set in the shell no longer outranks --config silently."""
+    import os
+    import random
+
+    ports = random.SystemRandom().sample(range(20_000, 60_000), 2)
+    profile_url, environment_url = (f"udpm://239.255.76.67:{port}?ttl=0" for port in ports)
+    profile = tmp_path / "profile.yaml"
+    profile.write_text(f"lcm_url: \"{profile_url}\"\n")
+    environment = {**os.environ, lcm_url.LCM_URL_ENVIRONMENT_VARIABLE: environment_url}
+    result = subprocess.run([sys.executable, "-m", "robot_sim.robot_process", "--mode", "fast", "--duration", "0.02",
+                             "--config", str(profile)], cwd=REPO_ROOT, env=environment, capture_output=True,
+                            text=True, timeout=120)
+    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
+    assert f"LCM URL {profile_url} from --config; $LCM_DEFAULT_URL={environment_url} is set aside" in result.stdout
+    started = next(line for line in result.stdout.splitlines() if line.startswith("robot: stood up"))
+    assert f"LCM {profile_url}" in started and environment_url not in started
 
 
 def test_default_url_stays_on_this_host() -> None:

@@ -28,7 +28,7 @@ import sys
 import time
 
 from common.duration import add_duration_argument, as_argument
-from common.lcm_url import add_lcm_url_argument, multicast_self_test, resolve_lcm_url
+from common.lcm_url import add_lcm_url_argument, multicast_self_test, resolve_lcm_url_saying
 from common.link_profile import load_profile
 from common.realtime import ADAPTER_RT_PRIORITY, ROBOT_RT_PRIORITY, two_process_options
 from common.stop_flag import SINGLE_THREAD_ENVIRONMENT, StopFlag
@@ -158,7 +158,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.realtime_scheduling and args.mode == "fast":
         parser.error("--realtime-scheduling is for --mode realtime or lockstep (the fast loop never sleeps, so it "
                      "would hold a CPU to itself); drop it or use another mode")
-    url = resolve_lcm_url(args.lcm_url, load_profile(args.config).lcm_url)
+    url = resolve_lcm_url_saying(args.lcm_url, load_profile(args.config).lcm_url, "[launch]")
     return run(timeout_s=args.timeout, timeline=args.timeline, mode=args.mode, duration_s=args.duration,
                lcm_url=url, policy=args.policy, policy_config=args.policy_config, scenario=args.scenario,
                seed=args.seed, profile=args.config, ground_truth=args.ground_truth, adapter=not args.no_adapter,

@@ -30,7 +30,7 @@ from lcm_types import channels
 from lcm_types.cheetah_lcm import robot_state_t, velocity_command_t
 from lcm_types.fixed_layout import FixedLayout
 from lcm_types.receiving import BadInputLog, handle_pending
-from common.lcm_url import add_lcm_url_argument, multicast_self_test, resolve_lcm_url
+from common.lcm_url import add_lcm_url_argument, multicast_self_test, resolve_lcm_url_saying
 from common.link_profile import DEFAULT_RECEIVE_BUFFER_BYTES, load_profile, with_receive_buffer
 from common.stop_flag import StopFlag
 
@@ -191,7 +191,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--config", default=None, help="link profile YAML (only its lcm_url is used)")
     parser.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds")
     args = parser.parse_args(argv)
-    url = resolve_lcm_url(args.lcm_url, load_profile(args.config).lcm_url)
+    url = resolve_lcm_url_saying(args.lcm_url, load_profile(args.config).lcm_url, "operator_timeline")
     return run(timeline=args.timeline, lcm_url=url, duration_s=args.duration)
 
 

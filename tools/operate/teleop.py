@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from common.lcm_url import add_lcm_url_argument, multicast_self_test, resolve_lcm_url
+from common.lcm_url import add_lcm_url_argument, multicast_self_test, resolve_lcm_url_saying
 from common.link_profile import DEFAULT_RECEIVE_BUFFER_BYTES, load_profile, with_receive_buffer
 from common.stop_flag import StopFlag
 from lcm_types import channels
@@ -242,7 +242,7 @@ def main(argv: list[str] | None = None) -> int:
     add_lcm_url_argument(parser)
     parser.add_argument("--config", default=None, help="link profile YAML (only its lcm_url is used)")
     args = parser.parse_args(argv)
-    return run(lcm_url=resolve_lcm_url(args.lcm_url, load_profile(args.config).lcm_url))
+    return run(lcm_url=resolve_lcm_url_saying(args.lcm_url, load_profile(args.config).lcm_url, "teleop"))
 
 
 if __name__ == "__main__":
