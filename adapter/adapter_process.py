@@ -138,7 +138,8 @@ def build_parser() -> argparse.ArgumentParser:
     """The command-line options."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--policy", default="passthrough",
-                        help="registered policy name (adapter.policy.policy_names()), e.g. passthrough")
+                        help="registered policy name (adapter.policy.policy_names()), e.g. passthrough, or your "
+                             "own as module:factory (factory(config) returns the policy; docs/operating.md)")
     parser.add_argument("--policy-config", default=None, help="YAML mapping of the policy's options")
     add_lcm_url_argument(parser)
     parser.add_argument("--config", default=None, help="link profile YAML (e.g. config/real_robot.yaml)")

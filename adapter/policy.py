@@ -4,7 +4,11 @@ A policy sees only plain values (``Observation``), never LCM types or MuJoCo. Th
 calls ``act`` once per adapter tick (50 Hz of robot time) with the state it answers, and ``reset``
 when the robot (re)starts. Policies take time from ``Observation.time_s`` and never read a clock.
 New policies register a factory with ``register_policy`` and are built with ``make_policy``;
-``passthrough`` (delta_u = 0, the paper's "without adaptation" baseline) is built in.
+``passthrough`` (delta_u = 0, the paper's "without adaptation" baseline) is built in. A name of
+the form ``module:factory`` that is not registered is a user's own policy: ``make_policy`` imports
+the module (from the current directory or ``PYTHONPATH``), calls ``factory(config)`` and checks
+that what it returns has ``reset()`` and ``act(observation)``; each failure is a ValueError saying
+what was wrong and what to do.
 """
 
 from __future__ import annotations
@@ -207,8 +211,33 @@ def _resolve(factory: PolicyFactory | str) -> PolicyFactory:
 
 
 def make_policy(name: str, config: Mapping[str, Any] | None = None) -> Policy:
-    """Build policy ``name`` from a config mapping (unknown keys are errors)."""
+    """Build policy ``name`` (registered, or a user's ``module:factory``) from a config mapping."""
     factories = {**_BUILT_IN, **_registered}
-    if name not in factories:
-        raise ValueError(f"unknown policy {name!r}; known: {', '.join(policy_names())}")
-    return _resolve(factories[name])(dict(config or {}))
+    if name in factories:
+        return _resolve(factories[name])(dict(config or {}))
+    if ":" in name:
+        return _user_policy(name, dict(config or {}))
+    raise ValueError(f"unknown policy {name!r}; known: {', '.join(policy_names())}, or your own as "
+                     f"module:factory (a function taking the --policy-config mapping and returning a policy)")
+
+
+def _user_policy(name: str, config: dict[str, Any]) -> Policy:
+    """``factory(config)`` of ``module:factory``, checked to be a policy; ValueError saying what is wrong."""
+    module_name, _, attribute = name.partition(":")
+    if not module_name or not attribute.isidentifier():
+        raise ValueError(f"policy {name!r}: give it as module:factory, e.g. my_policy:make_policy")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as error:
+        raise ValueError(f"policy {name!r}: cannot import module {module_name!r} ({error}); run from the directory "
+                         f"that holds {module_name.replace('.', '/')}.py or add that directory to PYTHONPATH") from error
+    factory = getattr(module, attribute, None)
+    if not callable(factory):
+        what = "has no attribute" if factory is None else "has a non-callable"
+        raise ValueError(f"policy {name!r}: module {module_name!r} ({getattr(module, '__file__', '?')}) {what} "
+                         f"{attribute!r}; define def {attribute}(config) returning the policy")
+    policy = factory(config)
+    if not isinstance(policy, Policy):
+        raise ValueError(f"policy {name!r}: {attribute}(config) returned {type(policy).__name__}, not a policy; "
+                         f"return an object with reset() and act(observation) -> PolicyOutput (adapter.policy.Policy)")
+    return policy
