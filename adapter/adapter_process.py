@@ -82,7 +82,7 @@ def run_offline(*, log_path: pathlib.Path, policy: str, out_path: pathlib.Path |
     plot_path = plot_path or out_path.with_name(out_path.name + ".png")
     started = time.perf_counter()
     try:
-        result = offline.replay(log_path, chosen, config, log=say)
+        result = offline.replay(log_path, chosen, config, log=lambda line: say(f"adapter: {line}"))
     except (OSError, ValueError) as error:
         say(f"adapter: cannot replay {log_path}: {error}")
         return EXIT_RUN_FAILED

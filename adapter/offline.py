@@ -3,10 +3,15 @@
 The log's events are handed one at a time, in log order, to the very ``AdapterLoop`` and
 ``AdapterLink`` decode path that serve live runs; only the LCM handle is replaced by
 ``LogReplayHandle``, which reads the log and keeps what the loop publishes instead of sending it
-(nothing goes on the network). The loop runs with ``sync_operator``: for a state recorded in
-lockstep it reads on in the log until the operator command stamped with that state's robot time,
-as a lockstep adapter started with ``--sync-operator`` waits for it, so the tapes of a log
-recorded from such a run are those of the live run. The recorded run's own tapes and statuses
+(nothing goes on the network). The policy's operator command u is the one each robot_state_t
+carries (``command_operator``), live and offline. The ``operator_command`` channel adds the
+operator's switches and, for a lockstep log, the synchronisation: when the log has it, the loop
+runs with ``sync_operator`` and a lockstep state reads on in the log until the operator command
+stamped with its robot time, as a lockstep adapter started with ``--sync-operator`` waits for it,
+so the tapes of a log recorded from such a run are those of the live run. A log without it (the
+demo logs only ``adapter_state`` and ``ground_truth``) is replayed without that wait, with the
+switches off, and the replay says so in one line; it warns when it answers fewer states than
+the log's robot time spans (``adapter.offline_survey``). The recorded run's own tapes and statuses
 are left out of the output; every other channel of the log is kept, so the output log reads like
 a live run of the new policy (``tools.operate.log_to_arrays`` and ``tools.operate.render`` take it as it is).
 """
@@ -24,7 +29,9 @@ import numpy as np
 
 from adapter.adapter_loop import AdapterLoop, AdapterLoopConfig
 from adapter.adapter_stats import AdapterStats
+from adapter.answering import Arrival
 from adapter.lcm_bridge import AdapterLink
+from adapter.offline_survey import LogContents, source_line, survey, tick_warning
 from adapter.policy import Policy
 from lcm_types import channels
 from lcm_types.cheetah_lcm import adapter_status_t, command_tape_t, robot_state_t
@@ -110,6 +117,7 @@ class Replay:
     output: list[LoggedEvent]
     stats: AdapterStats
     events_read: int
+    contents: LogContents | None = None
 
     def messages(self, channel: str, message_type: type) -> list[Any]:
         """The decoded output messages on ``channel``."""
@@ -118,18 +126,27 @@ class Replay:
 
 def replay(log_path: str | pathlib.Path, policy: Policy, config: AdapterLoopConfig,
            log: Callable[[str], None] = print) -> Replay:
-    """Run ``policy`` over every state and operator command of the log at ``log_path``."""
+    """Run ``policy`` over every state (and operator command, when logged) of the log at ``log_path``."""
+    contents = survey(log_path, config.period_s)
+    if not contents.states:
+        raise ValueError(f"no robot states on '{channels.ADAPTER_STATE}' (the log holds "
+                         f"{', '.join(sorted(contents.channel_counts)) or 'nothing'}); log that channel")
+    log(source_line(log_path, contents))
     event_log = lcm.EventLog(str(log_path), "r")
     try:
         handle = LogReplayHandle(iter(event_log))
         offline_config = dataclasses.replace(config, operator_sync_timeout_s=NO_OPERATOR_TIMEOUT_S,
                                              waiting_status_period_s=NEVER_S)
         loop = AdapterLoop(policy, lambda **callbacks: OfflineLink("", lcm_handle=handle, **callbacks),
-                           offline_config, sync_operator=True, stop_requested=lambda: handle.exhausted, log=log)
+                           offline_config, sync_operator=contents.operator_commands > 0,
+                           stop_requested=lambda: handle.exhausted, log=log)
         stats = loop.run(None)
     finally:
         event_log.close()
-    return Replay(handle.output, stats, handle.events_read)
+    warning = tick_warning(stats.arrivals[Arrival.NEW_TICK] + stats.arrivals[Arrival.RESTART], contents)
+    if warning is not None:
+        log(warning)
+    return Replay(handle.output, stats, handle.events_read, contents)
 
 
 def write_log(result: Replay, path: pathlib.Path) -> None:

@@ -1,5 +1,7 @@
 """Offline replay: a log recorded by lcm-logger from a live lockstep run, replayed with ``--offline``, gives the
-live run's tapes; a ``file://`` URL is refused at start-up with a pointer to ``--offline`` and lcm-logplayer."""
+live run's tapes, with or without its operator_command channel (a log like ``make demo``'s holds only
+adapter_state and ground_truth); a replay that answers too few states warns; a ``file://`` URL is refused
+at start-up with a pointer to ``--offline`` and lcm-logplayer."""
 
 from __future__ import annotations
 
@@ -10,6 +12,7 @@ import time
 
 import lcm
 import numpy as np
+import pytest
 
 from lcm_process_support import REPO_ROOT, SHORT_TIMELINE, TEST_ENVIRONMENT, private_url, process_group, require_multicast
 from lcm_types import channels
@@ -63,7 +66,7 @@ def _record_lockstep_run(url: str, log_path: pathlib.Path) -> dict:
             time.sleep(0.05)
         launch = group.start("launch", python_module(
             "tools.operate.launch", "--lcm-url", url, "--timeline", SHORT_TIMELINE, "--mode", "lockstep", "--duration",
-            str(DURATION_S), "--policy", POLICY, "--timeout", str(WALL_TIMEOUT_S)))
+            str(DURATION_S), "--policy", POLICY, "--timeout", str(WALL_TIMEOUT_S), "--ground-truth"))
         assert launch.wait(WALL_TIMEOUT_S + 10.0) == 0, launch.output[-3000:]
         time.sleep(0.3)  # the logger flushes every 100 ms
         logger.stop()
@@ -90,15 +93,28 @@ def _record_complete_lockstep_run(url: str, log_path: pathlib.Path) -> None:
                          f"{summary['ticks']} states and {len(tapes)} of {summary['tapes_accepted']} tapes logged")
 
 
-def test_offline_tapes_equal_the_live_lockstep_run(tmp_path: pathlib.Path) -> None:
+@pytest.fixture(scope="module")
+def recorded_run(tmp_path_factory) -> pathlib.Path:
+    """The log of a live lockstep run (robot with ground truth, adapter, timeline) holding every state and tape."""
     url = private_url()
     require_multicast(url)
-    log_path, out_path, plot_path = tmp_path / "run.lcm", tmp_path / "replay.lcm", tmp_path / "replay.png"
+    log_path = tmp_path_factory.mktemp("recorded") / "run.lcm"
     _record_complete_lockstep_run(url, log_path)
-    result = subprocess.run(python_module("adapter.adapter_process", "--offline", str(log_path), "--policy", POLICY,
-                                          "--out", str(out_path), "--plot", str(plot_path)),
+    return log_path
+
+
+def _offline(log_path: pathlib.Path, policy: str, out_path: pathlib.Path, *extra: str) -> subprocess.CompletedProcess:
+    result = subprocess.run(python_module("adapter.adapter_process", "--offline", str(log_path), "--policy", policy,
+                                          "--out", str(out_path), *extra),
                             cwd=REPO_ROOT, env=TEST_ENVIRONMENT, capture_output=True, text=True, timeout=WALL_TIMEOUT_S)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    return result
+
+
+def test_offline_tapes_equal_the_live_lockstep_run(recorded_run: pathlib.Path, tmp_path: pathlib.Path) -> None:
+    log_path, out_path, plot_path = recorded_run, tmp_path / "replay.lcm", tmp_path / "replay.png"
+    result = _offline(log_path, POLICY, out_path, "--plot", str(plot_path))
+    assert "u from each state's command_operator, the switches from operator_command" in result.stdout
     live, replayed = _tapes(log_path), _tapes(out_path)
     expected_ticks = round(DURATION_S / 0.02)
     assert len(live) >= expected_ticks - 1, sorted(live)
@@ -113,6 +129,60 @@ def test_offline_tapes_equal_the_live_lockstep_run(tmp_path: pathlib.Path) -> No
     assert max(np.abs(live[s].delta_u).max() for s in adapting) > 1e-3
     assert plot_path.stat().st_size > 10_000
     assert not any(name.startswith(SELF_TEST_CHANNEL_PREFIX) for name in _channels(log_path))  # self-test elsewhere
+
+
+def _copy_channels(source: pathlib.Path, target: pathlib.Path, keep: set[str]) -> None:
+    """The events of ``source`` on the ``keep`` channels, in order, as a new log."""
+    reader, writer = lcm.EventLog(str(source), "r"), lcm.EventLog(str(target), "w", overwrite=True)
+    for event in reader:
+        if event.channel in keep:
+            writer.write_event(event.timestamp, event.channel, event.data)
+    reader.close()
+    writer.close()
+
+
+def test_a_demo_like_log_without_operator_commands_replays_one_tick_per_lockstep_point(
+        recorded_run: pathlib.Path, tmp_path: pathlib.Path) -> None:
+    """The issue's case: the demo logs adapter_state and ground_truth only. The replay says it takes u from the
+    states and the switches as off, answers every lockstep point once, and (the switches being unused by the
+    policy) gives the live run's tapes."""
+    demo_like = tmp_path / "demo_like.lcmlog"
+    _copy_channels(recorded_run, demo_like, {channels.GROUND_TRUTH, channels.ADAPTER_STATE})  # tools.paper.demo's
+    assert _channels(demo_like) == {channels.GROUND_TRUTH, channels.ADAPTER_STATE}
+    result = _offline(demo_like, "mpc", tmp_path / "mpc.npz")
+    said = [line for line in result.stdout.splitlines() if "has no operator_command channel" in line]
+    assert len(said) == 1 and "command_operator" in said[0] and "switches" in said[0], result.stdout
+    assert "warning" not in result.stdout
+    lockstep_points = sorted(s for s in _state_sequences(demo_like) if s % 10 == 0)
+    with np.load(tmp_path / "mpc.npz") as arrays:
+        assert list(arrays["answers_sequence"]) == lockstep_points  # one tick per lockstep point
+        assert (arrays["tape_policy"] == command_tape_t.POLICY_DMDC_MPC).sum() > len(lockstep_points) // 4
+        assert np.abs(arrays["velocity_steady_state"]).max() > 0.1  # the MLP's estimate, not zeros
+    _offline(demo_like, POLICY, tmp_path / "same.lcm")
+    live, replayed = _tapes(recorded_run), _tapes(tmp_path / "same.lcm")
+    assert set(replayed) == set(live)
+    for sequence, tape in live.items():
+        np.testing.assert_allclose(replayed[sequence].delta_u, tape.delta_u, rtol=0.0, atol=TOLERANCE)
+
+
+def test_a_replay_that_answers_too_few_states_warns(tmp_path: pathlib.Path) -> None:
+    """A lockstep log whose one operator command never reaches the states' time: the replay waits through the
+    log for it (as a synced adapter would) and answers one state of eleven, and says so."""
+    from lcm_types.cheetah_lcm import velocity_command_t
+
+    log_path = tmp_path / "stuck.lcm"
+    _write_fake_lockstep_log(log_path, states=101)
+    stuck = tmp_path / "stuck_operator.lcm"
+    reader, writer = lcm.EventLog(str(log_path), "r"), lcm.EventLog(str(stuck), "w", overwrite=True)
+    writer.write_event(0, channels.OPERATOR_COMMAND, velocity_command_t().encode())  # stamped 0, never again
+    for event in reader:
+        if event.channel == channels.ADAPTER_STATE:
+            writer.write_event(event.timestamp, event.channel, event.data)
+    reader.close()
+    writer.close()
+    result = _offline(stuck, "passthrough", tmp_path / "stuck.npz")
+    warnings = [line for line in result.stdout.splitlines() if "warning: the replay answered" in line]
+    assert len(warnings) == 1 and "11 adapter periods" in warnings[0], result.stdout
 
 
 def test_offline_writes_npz(tmp_path: pathlib.Path) -> None:
