@@ -53,7 +53,7 @@ target_link_libraries(cheetah_bridge PUBLIC ${LCM_LIBRARY})
 target_compile_options(cheetah_bridge PUBLIC -fno-strict-aliasing)
 target_compile_options(cheetah_bridge PRIVATE -Wall -Wextra -Wpedantic -Werror)
 
-foreach(tool mux_replay fake_robot)
+foreach(tool mux_replay fake_robot bridge_limits)
   add_executable(${tool} tools/${tool}.cpp)
   target_link_libraries(${tool} PRIVATE cheetah_bridge)
   target_compile_options(${tool} PRIVATE -Wall -Wextra -Wpedantic -Werror)

@@ -130,6 +130,40 @@ def test_the_comparison_sees_one_ulp(build_dir: pathlib.Path) -> None:
         _assert_same_lines(_play_in_cpp(build_dir, text), python)
 
 
+# ---- one source for the limits -----------------------------------------------------------------
+
+def test_the_generated_limits_header_is_the_yaml_of_today() -> None:
+    """bridge/include/cheetah_bridge/safety_limits.hpp is what gen_bridge_limits makes of config/safety.yaml."""
+    from tools.operate import gen_bridge_limits
+
+    assert gen_bridge_limits.run(check=True) == 0, "run: python -m tools.operate.gen_bridge_limits"
+    changed = dataclasses.replace(_safety_yaml(), max_roll_rad=0.45)
+    assert "max_roll_rad = 0.45;" in gen_bridge_limits.header_text(changed)  # the check can fail
+
+
+def _safety_yaml():
+    from common.typed_config import load_yaml
+    from robot_sim.safety import SafetyConfig
+
+    return load_yaml(SafetyConfig, REPO_ROOT / "config" / "safety.yaml")
+
+
+def test_the_compiled_bridge_limits_equal_config_safety_yaml(build_dir: pathlib.Path) -> None:
+    """The bridge's SafetyConfig{} and the mux's max_delta_u, as compiled, are the YAML's numbers exactly."""
+    import json
+
+    from robot_sim.command_mux import CommandMuxConfig
+
+    result = subprocess.run([str(build_dir / "bridge_limits")], capture_output=True, text=True, timeout=30)
+    assert result.returncode == 0, result.stderr
+    compiled, yaml_limits = json.loads(result.stdout), dataclasses.asdict(_safety_yaml())
+    mux_limit = compiled.pop("mux_max_delta_u")
+    assert set(compiled) == set(yaml_limits) - {"estop_joint_damping_nms"}  # the bridge does not damp itself
+    for key, value in compiled.items():
+        assert value == (list(yaml_limits[key]) if isinstance(value, list) else yaml_limits[key]), key
+    assert mux_limit == list(yaml_limits["max_delta_u"]) == list(CommandMuxConfig().max_delta_u)
+
+
 def test_mux_replay_names_a_bad_line(build_dir: pathlib.Path) -> None:
     result = subprocess.run([str(build_dir / "mux_replay"), "-"], input="tick 0 0 0 0 1.0\n", capture_output=True,
                             text=True, timeout=30)

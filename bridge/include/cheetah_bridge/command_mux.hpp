@@ -16,6 +16,8 @@
 #include <string>
 #include <vector>
 
+#include "cheetah_bridge/safety_limits.hpp"
+
 namespace cheetah_bridge {
 
 constexpr int kCommandSize = 3;  // [omega_z rad/s, v_x m/s, v_y m/s], heading frame
@@ -25,7 +27,7 @@ constexpr int64_t kMicrosecondsPerSecond = 1000000;
 using Command = std::array<double, kCommandSize>;
 
 struct CommandMuxConfig {
-  Command max_delta_u{1.0, 0.6, 0.4};  // largest |delta_u| per component: rad/s, m/s, m/s
+  Command max_delta_u = safety_yaml::max_delta_u;  // largest |delta_u| per component: rad/s, m/s, m/s (safety.yaml)
   int64_t max_tape_steps = 200;        // longer tapes are rejected (command_tape_t::MAX_STEPS)
   double max_step_s = 1.0;             // longest accepted tape step, s
 };

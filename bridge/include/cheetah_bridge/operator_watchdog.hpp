@@ -11,13 +11,14 @@
 #include <optional>
 
 #include "cheetah_bridge/command_mux.hpp"
+#include "cheetah_bridge/safety_limits.hpp"
 
 namespace cheetah_bridge {
 
 struct OperatorWatchdogConfig {
   bool enabled = true;      // false: never trips (lockstep replays, a controller-owned remote)
-  double timeout_s = 0.5;   // s of robot time without an operator command; 0 turns it off
-  Command deceleration{4.0, 2.0, 2.0};  // ramp to zero per axis: rad/s^2, m/s^2, m/s^2 (all > 0)
+  double timeout_s = safety_yaml::operator_timeout_s;  // s of robot time without an operator command; 0: off
+  Command deceleration = safety_yaml::operator_stop_deceleration;  // ramp to zero: rad/s^2, m/s^2, m/s^2 (> 0)
 };
 
 // Each axis of start moved towards zero by deceleration * elapsed_s, stopping at zero.

@@ -3,12 +3,14 @@
 // The state is checked before control (finite estimate, roll, pitch) and the played offset
 // after the mux (per-axis limit, rate away from zero). On any failure the robot is in fallback:
 // the tape is dropped, offered tapes are ignored and the operator command runs alone; fallback
-// ends once no rule has failed for hold_s. Pure logic: time is an argument.
+// ends once no rule has failed for hold_s. Pure logic: time is an argument. The limits' defaults
+// are config/safety.yaml's, through the generated safety_limits.hpp: one source for both robot sides.
 #pragma once
 
 #include <optional>
 
 #include "cheetah_bridge/command_mux.hpp"
+#include "cheetah_bridge/safety_limits.hpp"
 
 namespace cheetah_bridge {
 
@@ -29,16 +31,16 @@ enum class SafetyReason { kNonFiniteEstimate, kRoll, kPitch, kDeltaULimit, kDelt
 const char* reason_text(SafetyReason reason);
 
 struct SafetyConfig {
-  bool enabled = true;          // false: no checks, never in fallback
-  double max_roll_rad = 0.5;    // |roll| of the estimate
-  double max_pitch_rad = 0.5;   // |pitch| of the estimate
-  Command max_delta_u{1.0, 0.6, 0.4};        // |du| per axis: rad/s, m/s, m/s
-  Command max_delta_u_step{0.5, 0.25, 0.25};  // |du change| per tick, away from zero
-  double hold_s = 1.0;          // s without any failure before tapes play again
+  bool enabled = safety_yaml::enabled;                    // false: no checks, never in fallback
+  double max_roll_rad = safety_yaml::max_roll_rad;        // |roll| of the estimate, rad
+  double max_pitch_rad = safety_yaml::max_pitch_rad;      // |pitch| of the estimate, rad
+  Command max_delta_u = safety_yaml::max_delta_u;         // |du| per axis: rad/s, m/s, m/s
+  Command max_delta_u_step = safety_yaml::max_delta_u_step;  // |du change| per tick, away from zero
+  double hold_s = safety_yaml::hold_s;                    // s without any failure before tapes play again
   // Operator watchdog (operator_watchdog.hpp), for an operator on LCM in real time: no command for this
   // long (s, robot time) ramps u to zero at operator_stop_deceleration (rad/s^2, m/s^2, m/s^2); 0 turns it off.
-  double operator_timeout_s = 0.5;
-  Command operator_stop_deceleration{4.0, 2.0, 2.0};
+  double operator_timeout_s = safety_yaml::operator_timeout_s;
+  Command operator_stop_deceleration = safety_yaml::operator_stop_deceleration;
 };
 
 // The state rules: a finite estimate, then roll and pitch.
