@@ -32,11 +32,14 @@ class OperatorWatchdog:
         self.heard_us: int | None = None  # robot time the latest command was heard (None: not armed yet)
         self.tripped = False
         self.trips = 0  # times it tripped this run
+        self.longest_silence_us = 0  # longest robot time between two commands heard, us
         self._tripped_us = 0
         self._last_command = (0.0,) * COMMAND_SIZE
 
     def heard(self, now_us: int) -> None:
         """An operator command arrived at robot time ``now_us``: armed, and cleared if it had tripped."""
+        if self.heard_us is not None:
+            self.longest_silence_us = max(self.longest_silence_us, now_us - self.heard_us)
         self.heard_us = now_us
         self.tripped = False
 

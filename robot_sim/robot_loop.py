@@ -130,6 +130,7 @@ class RobotLoop:
         self.stats.pacing = pacer.stats
         self.stats.finish(self.mux, self.link)
         self.stats.operator_timeouts = self.watchdog.trips
+        self.stats.operator_longest_silence_s = self.watchdog.longest_silence_us / MICROSECONDS_PER_SECOND
         return self.stats
 
     def _tick(self, tick: int, overran: bool):
@@ -160,7 +161,8 @@ class RobotLoop:
                 self._published_at.popitem(last=False)
         self.link.publish_state(message)
         if truth is not None:
-            self.link.publish_ground_truth(ground_truth_message(truth, utime, tick, *_disturbance(self.sim)))
+            # the simulator's external trunk force and torque (world frame) and gravity
+            self.link.publish_ground_truth(ground_truth_message(truth, utime, tick, *self.sim.plant.disturbance()))
         self.stats.count_tick(playback, state)
         self.stats.safety_fallback_ticks += self.safety.fallback
         self.stats.operator_timeout_ticks += self.watchdog.tripped
@@ -293,8 +295,3 @@ def _whole_ticks(period_s: float, control_dt_s: float) -> int:
     if ratio < 1 or abs(ratio - round(ratio)) > 1e-9:
         raise ValueError(f"adapter period {period_s} s is not a whole number of control ticks of {control_dt_s} s")
     return int(round(ratio))
-
-
-def _disturbance(sim: Simulation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """External trunk force and torque (world frame) and gravity, from the simulator, for ground truth."""
-    return sim.plant.disturbance()

@@ -49,6 +49,7 @@ class LoopStats:
     safety_fallback_ticks: int = 0  # ticks run in safety fallback
     operator_timeouts: int = 0  # times the operator watchdog tripped (real time only)
     operator_timeout_ticks: int = 0  # ticks run with the watchdog tripped
+    operator_longest_silence_s: float = 0.0  # longest robot time between two operator commands
     roundtrip_ms: array.array = field(default_factory=lambda: array.array("d"))  # 8 bytes a value, kept all run
     pacing: PacingStats = field(default_factory=PacingStats)
     final_state: RobotState | None = None
@@ -102,6 +103,7 @@ class LoopStats:
             "stopped_early": self.stopped_early, "safety_fallbacks": self.safety_fallbacks,
             "safety_fallback_ticks": self.safety_fallback_ticks,
             "operator_timeouts": self.operator_timeouts, "operator_timeout_ticks": self.operator_timeout_ticks,
+            "operator_longest_silence_s": round(self.operator_longest_silence_s, 6),
             "final_position": final.estimate.position.tolist() if final else None,
             "final_velocity_body": final.estimate.velocity_body.tolist() if final else None,
             "final_command_operator": final.command_operator.tolist() if final else None,

@@ -3,13 +3,14 @@ whose operator is killed (commanded and true speed near zero within 1.5 s, back 
 
 The cross-language check (the same bits in C++) is in tests/test_bridge.py. The no-false-trip run
 is 60 s of real time (about 70 s of wall time with start-up): a robot alone with a light operator
-thread, the cheapest live operator there is.
+process (a dozen lines publishing at 50 Hz), the cheapest live operator there is.
 """
 
 from __future__ import annotations
 
 import re
 import signal
+import sys
 import threading
 import time
 
@@ -20,12 +21,13 @@ import pytest
 from lcm_process_support import (StateWatcher, private_url, process_group, require_multicast, robot_argv,
                                  timeline_argv)
 from lcm_types import channels
-from lcm_types.cheetah_lcm import ground_truth_t, robot_state_t, velocity_command_t
+from lcm_types.cheetah_lcm import ground_truth_t, robot_state_t
 from lcm_types.receiving import handle_pending
 from robot_sim.operator_watchdog import OperatorWatchdog, ramp_to_zero, seconds_to_stop
 from robot_sim.robot_loop_stats import parse_summary
 from robot_sim.safety import SafetyConfig
 from robot_sim.scenario import load_scenario
+from tools.operate.process_group import wait_for_line
 
 TICK_US = 2000
 WALK = """- {t: 0.0, command: [0.0, 1.0, 0.0]}\n"""
@@ -188,38 +190,37 @@ def test_lockstep_and_fast_robots_never_trip(mode: str) -> None:
 
 
 
-def _light_operator(url: str, stop: threading.Event, sent: list[int]) -> None:
-    """velocity_command_t [0, 0.3, 0] every OPERATOR_PERIOD_S on monotonic deadlines until ``stop``."""
-    handle, message = lcm.LCM(url), velocity_command_t()
-    message.command = [0.0, 0.3, 0.0]
-    next_s = time.monotonic()
-    while not stop.is_set():
-        message.sequence, message.utime = sent[0], time.monotonic_ns() // 1000
-        handle.publish(channels.OPERATOR_COMMAND, message.encode())
-        sent[0] += 1
-        next_s += OPERATOR_PERIOD_S
-        stop.wait(max(0.0, next_s - time.monotonic()))
+LIGHT_OPERATOR = """
+import sys, time
+import lcm
+from lcm_types.cheetah_lcm import velocity_command_t
+handle, message = lcm.LCM(sys.argv[1]), velocity_command_t()
+message.command = [0.0, 0.3, 0.0]
+next_s = time.monotonic()
+while True:
+    message.sequence += 1
+    handle.publish("operator_command", message.encode())
+    next_s += float(sys.argv[2])
+    time.sleep(max(0.0, next_s - time.monotonic()))
+"""
 
 
 def test_a_live_operator_never_trips_the_watchdog_in_60_s_of_real_time() -> None:
-    """60 s with commands every 20 ms: no trip. Then the operator stops, and the same run trips once, late."""
+    """60 s with commands every 20 ms from a process of their own: no trip. Then the operator is killed, and the
+    same run trips once, after it. Robot time is read from the robot's own progress lines (every 2 s)."""
     url = private_url()
     require_multicast(url)
-    stop, sent = threading.Event(), [0]
     with process_group() as group:
         robot = group.start("robot", robot_argv(url, "realtime", LIVE_S + 1.5))
-        operator = threading.Thread(target=_light_operator, args=(url, stop, sent), daemon=True)
-        operator.start()
-        states = StateWatcher(url)
-        try:
-            _wait_for_robot_time(states, LIVE_S, robot)
-        finally:
-            stop.set()  # silence from here: the watchdog must trip in this very run
-            states.close()
-        operator.join(timeout=2.0)
+        operator = group.start("operator", [sys.executable, "-c", LIGHT_OPERATOR, url, str(OPERATOR_PERIOD_S)])
+        assert wait_for_line(robot, f"t={LIVE_S:6.2f} s", WALL_TIMEOUT_S + LIVE_S), robot.output[-3000:]
+        operator.process.send_signal(signal.SIGKILL)  # silence from here: the watchdog must trip in this very run
         assert robot.wait(WALL_TIMEOUT_S) == 0, robot.output[-3000:]
     summary = parse_summary(robot.output)
     trips = [float(match.group(1)) for match in TRIP_LINE.finditer(robot.output)]
-    assert summary["operator_timeouts"] == 1 and len(trips) == 1, robot.output[-3000:]
+    print(f"60 s live operator: {summary['received']['operator_command']} commands, longest silence "
+          f"{summary['operator_longest_silence_s']:.3f} s, trips at {trips} s of robot time")
+    assert summary["operator_timeouts"] == 1 and len(trips) == 1, (trips, summary["operator_longest_silence_s"])
     assert trips[0] >= LIVE_S, f"tripped at {trips[0]} s of robot time with the operator still sending"
+    assert summary["operator_longest_silence_s"] <= 0.5
     assert summary["received"]["operator_command"] > 0.9 * LIVE_S / OPERATOR_PERIOD_S, summary["received"]
