@@ -1,13 +1,13 @@
-# Link profile for a real Mini Cheetah tethered to this laptop over ethernet (tools/link_profile.py).
+# Link profile for a real Mini Cheetah tethered to this laptop over ethernet (common/link_profile.py).
 # Select it on purpose: python -m adapter.adapter_process --policy passthrough --config config/real_robot.yaml
 # This is the only file in the project whose LCM URL has a TTL above 0: packets leave this host.
 #
 # Before the first run, route multicast through the ethernet interface that faces the robot
 # (replace enp0s31f6 with yours; the robot is 10.0.0.34, give the laptop e.g. 10.0.0.2/24):
 #   sudo ip link set enp0s31f6 multicast on
-#   sudo ip route add 224.0.0.0/4 dev enp0s31f6
+#   sudo ip route replace 224.0.0.0/4 dev enp0s31f6   (replace: the loopback fix's route may exist)
 # then check that multicast comes back:
-#   python -m tools.lcm_url --lcm-url "udpm://239.255.76.67:7667?ttl=1"
+#   python -m common.lcm_url --lcm-url "udpm://239.255.76.67:7667?ttl=1"
 # What the robot-side bridge must publish and subscribe is in docs/real_robot.md.
 description: Real Mini Cheetah on its ethernet interface, one router hop (ttl=1), adapter at 50 Hz.
 

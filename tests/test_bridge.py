@@ -26,6 +26,7 @@ from lcm_process_support import (REPO_ROOT, adapter_argv, private_url, process_g
                                  timeline_argv)
 from robot_sim.robot_loop_stats import parse_summary as parse_robot_summary
 from test_bridge_events import play_in_python, random_events, scripted_events
+from tools.operate import bridge_replay
 from tools.operate.process_group import wait_for_line
 
 LCM_HEADER_DIRS = (pathlib.Path("/usr/include"), pathlib.Path("/usr/local/include"))
@@ -278,8 +279,10 @@ def simulator_run(build_dir: pathlib.Path, tmp_path_factory) -> SimulatorRun:
         if sorted(states) == list(range(ticks)):
             break
     assert sorted(states) == list(range(ticks)), f"lcm-logger missed simulator states in {LOGGER_ATTEMPTS} runs"
-    replay = directory / "replay.txt"
-    replay.write_text("".join(_replay_line(states[sequence]) + "\n" for sequence in range(ticks)))
+    assert all(robot_state_t.decode(states[sequence]).status == robot_state_t.STATUS_OK for sequence in range(ticks))
+    replay = directory / "replay.txt"  # with the tool docs/real_robot.md's dry run uses
+    assert bridge_replay.run(log_path=directory / "sim.lcmlog", out=replay) == 0
+    assert replay.read_text() == "".join(_replay_line(states[sequence]) + "\n" for sequence in range(ticks))
     return SimulatorRun(ticks, states, tapes, summary, adapter_summary, replay, timeline)
 
 
@@ -363,3 +366,49 @@ def test_the_fake_robot_refuses_a_url_that_leaves_the_host(build_dir: pathlib.Pa
     result = subprocess.run([str(build_dir / "fake_robot"), "--lcm-url", leaves_the_host,
                              "--replay", str(replay)], capture_output=True, text=True, timeout=30)
     assert result.returncode == 2 and "ttl=0" in result.stderr
+
+
+def test_the_fake_robot_on_an_lcm_operator_stops_when_the_operator_goes_silent(build_dir: pathlib.Path,
+                                                                                tmp_path: pathlib.Path) -> None:
+    """The watchdog's dry run in C++: a real-time fake robot taking u from operator_command (--operator lcm).
+    A light operator sends 1 m/s for 1 s and stops; the bridge publishes STATUS_OPERATOR_TIMEOUT and ramps
+    the executed command to zero within 1 s of the silence (0.5 s timeout, 0.5 s ramp at 2 m/s^2)."""
+    import threading
+
+    from lcm_process_support import StateWatcher
+    from lcm_types.cheetah_lcm import velocity_command_t
+
+    url = private_url()
+    require_multicast(url)
+    replay = tmp_path / "standing.txt"  # 3 s of a robot standing still: the estimate does not matter here
+    replay.write_text("".join(f"tick {tick * 2000} 0 0 0" + " 0.0" * 21 + " 1.0 0.0 0.0 0.0" + " 0.0" * 8 + "\n"
+                              for tick in range(1500)))
+    watcher, handle, stop = StateWatcher(url), lcm.LCM(url), threading.Event()
+
+    def operator() -> None:
+        command = velocity_command_t()
+        command.command = [0.0, 1.0, 0.0]
+        while not stop.wait(0.02):
+            handle.publish(channels.OPERATOR_COMMAND, command.encode())
+
+    sender = threading.Thread(target=operator, daemon=True)
+    try:
+        fake = subprocess.Popen([str(build_dir / "fake_robot"), "--lcm-url", url, "--replay", str(replay), "--mode",
+                                 "realtime", "--operator", "lcm"], stdout=subprocess.PIPE, text=True)
+        sender.start()
+        deadline = time.monotonic() + 30.0
+        while (not watcher.states or watcher.latest_time_s < 1.0) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        stop.set()
+        silent_from_s = watcher.latest_time_s
+        output, _ = fake.communicate(timeout=60)
+    finally:
+        stop.set()
+        watcher.close()
+    summary = parse_summary(output, FAKE_ROBOT_SUMMARY)
+    assert fake.returncode == 0 and summary["operator_timeouts"] == 1, output
+    walking = [s for s in watcher.states if 0.5 <= s.utime * 1e-6 <= silent_from_s - 0.05]
+    assert walking and all(s.command_total[1] == 1.0 and s.status == robot_state_t.STATUS_OK for s in walking)
+    stopped = [s for s in watcher.states if s.utime * 1e-6 >= silent_from_s + 1.05]
+    assert stopped and all(s.command_total == (0.0, 0.0, 0.0) for s in stopped)
+    assert all(s.status == robot_state_t.STATUS_OPERATOR_TIMEOUT for s in stopped)

@@ -158,3 +158,17 @@ def test_the_sender_writes_the_base_command_timeline_and_keeps_its_policy(tmp_pa
     refused = subprocess.run(python_module("tools.pipeline.kick_tapes", "--policy", "mpc"), cwd=REPO_ROOT,
                              env=TEST_ENVIRONMENT, capture_output=True, text=True, timeout=WALL_TIMEOUT_S)
     assert refused.returncode == 2 and "--policy is this tool's own" in refused.stderr
+
+
+def test_the_shipped_hardware_policy_configs_load() -> None:
+    """docs/real_robot.md's first kicks and first MPC: a quarter of the kicks, a 0.1 box, the rest as shipped."""
+    from adapter.framework_policy import FrameworkConfig
+    from adapter.policy import make_policy
+    from lcm_process_support import REPO_ROOT
+
+    def load(name: str) -> dict:
+        return yaml.safe_load((REPO_ROOT / "config" / "policies" / name).read_text())
+
+    assert build_kick_policy(load("kicks_first_hardware.yaml")).config.amplitude_scale == 0.25
+    mpc = make_policy("mpc", load("hardware_first_mpc.yaml")).config.mpc
+    assert mpc.max_offset == (0.1, 0.1, 0.1) and mpc.max_offset_rate == FrameworkConfig().mpc.max_offset_rate

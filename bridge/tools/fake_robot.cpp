@@ -1,8 +1,9 @@
 // A fake robot: replays recorded estimator states through RobotBridge over LCM, as a
 // Cheetah-Software controller would call it, in lockstep with the adapter.
 //
-//   fake_robot --lcm-url URL --replay FILE [--mode lockstep|realtime] [--ticks-per-answer 10]
-//              [--timeout-ms 100] [--resends 3] [--startup-wait-s 30] [--max-consecutive-misses 3]
+//   fake_robot --lcm-url URL --replay FILE [--mode lockstep|realtime] [--operator replay|lcm]
+//              [--ticks-per-answer 10] [--timeout-ms 100] [--resends 3] [--startup-wait-s 30]
+//              [--max-consecutive-misses 3]
 //
 // FILE holds "tick" lines (tools/replay_format.hpp): the clock, estimate, contact phases and
 // operator command of each control tick, e.g. taken from a simulator run. The bridge computes the
@@ -13,7 +14,9 @@
 // runs as on hardware instead: one tick per control period on steady-clock deadlines (the period
 // is the replay's utime step), the bridge handling received messages at the start of each tick,
 // a late tick flagged as a deadline overrun on the next, at most 10 ticks of catch-up, and no
-// waiting for the adapter. Ends with a line
+// waiting for the adapter. --operator lcm takes u from operator_command on the wire instead of the
+// replay (OperatorSource::kLcm), with the operator watchdog in realtime mode: the dry run of a robot
+// driven by teleop or a timeline. Ends with a line
 // "fake robot summary json: {...}". Exit status 0 replayed, 2 bad arguments or file, 3 LCM error.
 #include <chrono>
 #include <cmath>
@@ -32,6 +35,7 @@ struct Options {
   std::string lcm_url;
   std::string replay;
   bool realtime = false;
+  bool operator_from_lcm = false;
   int64_t ticks_per_answer = 10;
   int timeout_ms = 100;
   int resends = 3;
@@ -170,6 +174,10 @@ Options parse(int argc, char** argv) {
       if (value != "lockstep" && value != "realtime") throw std::invalid_argument("--mode must be lockstep or realtime");
       options.realtime = value == "realtime";
     }
+    else if (name == "--operator") {
+      if (value != "replay" && value != "lcm") throw std::invalid_argument("--operator must be replay or lcm");
+      options.operator_from_lcm = value == "lcm";
+    }
     else if (name == "--ticks-per-answer") options.ticks_per_answer = std::stoll(value);
     else if (name == "--timeout-ms") options.timeout_ms = std::stoi(value);
     else if (name == "--resends") options.resends = std::stoi(value);
@@ -193,7 +201,8 @@ void print_summary(const Counts& counts, const RobotBridge& bridge) {
             << ", \"resends\": " << counts.resends << ", \"overruns\": " << counts.overruns
             << ", \"dropped_ticks\": " << counts.dropped_ticks << ", \"published\": " << bridge.published()
             << ", \"max_abs_delta_u\": " << number_text(counts.max_abs_delta_u) << ", \"expirations\": "
-            << mux.expirations() << ", \"outcomes\": {";
+            << mux.expirations() << ", \"operator_timeouts\": " << bridge.core().watchdog().trips()
+            << ", \"outcomes\": {";
   const char* separator = "";
   for (const auto& [outcome, count] : mux.outcomes()) {
     std::cout << separator << '"' << outcome_name(outcome) << "\": " << count;
@@ -227,6 +236,7 @@ int main(int argc, char** argv) {
     config.clock_mode = options.realtime ? cheetah_lcm::robot_state_t::CLOCK_REAL_TIME
                                          : cheetah_lcm::robot_state_t::CLOCK_LOCKSTEP;
     config.receive_every_tick = options.realtime;
+    config.operator_source = options.operator_from_lcm ? OperatorSource::kLcm : OperatorSource::kTickInput;
     RobotBridge bridge(config);
     Replay replay(options, bridge);
     replay.run(ticks);
