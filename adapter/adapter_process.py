@@ -82,7 +82,7 @@ def run_offline(*, log_path: pathlib.Path, policy: str, out_path: pathlib.Path |
     plot_path = plot_path or out_path.with_name(out_path.name + ".png")
     started = time.perf_counter()
     try:
-        result = offline.replay(log_path, chosen, config, log=say)
+        result = offline.replay(log_path, chosen, config, log=lambda line: say(f"adapter: {line}"))
     except (OSError, ValueError) as error:
         say(f"adapter: cannot replay {log_path}: {error}")
         return EXIT_RUN_FAILED
@@ -138,7 +138,8 @@ def build_parser() -> argparse.ArgumentParser:
     """The command-line options."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--policy", default="passthrough",
-                        help="registered policy name (adapter.policy.policy_names()), e.g. passthrough")
+                        help="registered policy name (adapter.policy.policy_names()), e.g. passthrough, or your "
+                             "own as module:factory (factory(config) returns the policy; docs/operating.md)")
     parser.add_argument("--policy-config", default=None, help="YAML mapping of the policy's options")
     add_lcm_url_argument(parser)
     parser.add_argument("--config", default=None, help="link profile YAML (e.g. config/real_robot.yaml)")

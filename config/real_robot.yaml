@@ -5,7 +5,7 @@
 # Before the first run, route multicast through the ethernet interface that faces the robot
 # (replace enp0s31f6 with yours; the robot is 10.0.0.34, give the laptop e.g. 10.0.0.2/24):
 #   sudo ip link set enp0s31f6 multicast on
-#   sudo ip route add 224.0.0.0/4 dev enp0s31f6
+#   sudo ip route replace 224.0.0.0/4 dev enp0s31f6   (replace: the loopback fix's route may exist)
 # then check that multicast comes back:
 #   python -m common.lcm_url --lcm-url "udpm://239.255.76.67:7667?ttl=1"
 # What the robot-side bridge must publish and subscribe is in docs/real_robot.md.

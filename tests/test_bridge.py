@@ -26,6 +26,7 @@ from lcm_process_support import (REPO_ROOT, adapter_argv, private_url, process_g
                                  timeline_argv)
 from robot_sim.robot_loop_stats import parse_summary as parse_robot_summary
 from test_bridge_events import play_in_python, random_events, scripted_events
+from tools.operate import bridge_replay
 from tools.operate.process_group import wait_for_line
 
 LCM_HEADER_DIRS = (pathlib.Path("/usr/include"), pathlib.Path("/usr/local/include"))
@@ -128,6 +129,40 @@ def test_the_comparison_sees_one_ulp(build_dir: pathlib.Path) -> None:
     python[index] = " ".join(fields)
     with pytest.raises(AssertionError, match="executed command differs"):
         _assert_same_lines(_play_in_cpp(build_dir, text), python)
+
+
+# ---- one source for the limits -----------------------------------------------------------------
+
+def test_the_generated_limits_header_is_the_yaml_of_today() -> None:
+    """bridge/include/cheetah_bridge/safety_limits.hpp is what gen_bridge_limits makes of config/safety.yaml."""
+    from tools.operate import gen_bridge_limits
+
+    assert gen_bridge_limits.run(check=True) == 0, "run: python -m tools.operate.gen_bridge_limits"
+    changed = dataclasses.replace(_safety_yaml(), max_roll_rad=0.45)
+    assert "max_roll_rad = 0.45;" in gen_bridge_limits.header_text(changed)  # the check can fail
+
+
+def _safety_yaml():
+    from common.typed_config import load_yaml
+    from robot_sim.safety import SafetyConfig
+
+    return load_yaml(SafetyConfig, REPO_ROOT / "config" / "safety.yaml")
+
+
+def test_the_compiled_bridge_limits_equal_config_safety_yaml(build_dir: pathlib.Path) -> None:
+    """The bridge's SafetyConfig{} and the mux's max_delta_u, as compiled, are the YAML's numbers exactly."""
+    import json
+
+    from robot_sim.command_mux import CommandMuxConfig
+
+    result = subprocess.run([str(build_dir / "bridge_limits")], capture_output=True, text=True, timeout=30)
+    assert result.returncode == 0, result.stderr
+    compiled, yaml_limits = json.loads(result.stdout), dataclasses.asdict(_safety_yaml())
+    mux_limit = compiled.pop("mux_max_delta_u")
+    assert set(compiled) == set(yaml_limits) - {"estop_joint_damping_nms"}  # the bridge does not damp itself
+    for key, value in compiled.items():
+        assert value == (list(yaml_limits[key]) if isinstance(value, list) else yaml_limits[key]), key
+    assert mux_limit == list(yaml_limits["max_delta_u"]) == list(CommandMuxConfig().max_delta_u)
 
 
 def test_mux_replay_names_a_bad_line(build_dir: pathlib.Path) -> None:
@@ -244,8 +279,10 @@ def simulator_run(build_dir: pathlib.Path, tmp_path_factory) -> SimulatorRun:
         if sorted(states) == list(range(ticks)):
             break
     assert sorted(states) == list(range(ticks)), f"lcm-logger missed simulator states in {LOGGER_ATTEMPTS} runs"
-    replay = directory / "replay.txt"
-    replay.write_text("".join(_replay_line(states[sequence]) + "\n" for sequence in range(ticks)))
+    assert all(robot_state_t.decode(states[sequence]).status == robot_state_t.STATUS_OK for sequence in range(ticks))
+    replay = directory / "replay.txt"  # with the tool docs/real_robot.md's dry run uses
+    assert bridge_replay.run(log_path=directory / "sim.lcmlog", out=replay) == 0
+    assert replay.read_text() == "".join(_replay_line(states[sequence]) + "\n" for sequence in range(ticks))
     return SimulatorRun(ticks, states, tapes, summary, adapter_summary, replay, timeline)
 
 
@@ -329,3 +366,49 @@ def test_the_fake_robot_refuses_a_url_that_leaves_the_host(build_dir: pathlib.Pa
     result = subprocess.run([str(build_dir / "fake_robot"), "--lcm-url", leaves_the_host,
                              "--replay", str(replay)], capture_output=True, text=True, timeout=30)
     assert result.returncode == 2 and "ttl=0" in result.stderr
+
+
+def test_the_fake_robot_on_an_lcm_operator_stops_when_the_operator_goes_silent(build_dir: pathlib.Path,
+                                                                                tmp_path: pathlib.Path) -> None:
+    """The watchdog's dry run in C++: a real-time fake robot taking u from operator_command (--operator lcm).
+    A light operator sends 1 m/s for 1 s and stops; the bridge publishes STATUS_OPERATOR_TIMEOUT and ramps
+    the executed command to zero within 1 s of the silence (0.5 s timeout, 0.5 s ramp at 2 m/s^2)."""
+    import threading
+
+    from lcm_process_support import StateWatcher
+    from lcm_types.cheetah_lcm import velocity_command_t
+
+    url = private_url()
+    require_multicast(url)
+    replay = tmp_path / "standing.txt"  # 3 s of a robot standing still: the estimate does not matter here
+    replay.write_text("".join(f"tick {tick * 2000} 0 0 0" + " 0.0" * 21 + " 1.0 0.0 0.0 0.0" + " 0.0" * 8 + "\n"
+                              for tick in range(1500)))
+    watcher, handle, stop = StateWatcher(url), lcm.LCM(url), threading.Event()
+
+    def operator() -> None:
+        command = velocity_command_t()
+        command.command = [0.0, 1.0, 0.0]
+        while not stop.wait(0.02):
+            handle.publish(channels.OPERATOR_COMMAND, command.encode())
+
+    sender = threading.Thread(target=operator, daemon=True)
+    try:
+        fake = subprocess.Popen([str(build_dir / "fake_robot"), "--lcm-url", url, "--replay", str(replay), "--mode",
+                                 "realtime", "--operator", "lcm"], stdout=subprocess.PIPE, text=True)
+        sender.start()
+        deadline = time.monotonic() + 30.0
+        while (not watcher.states or watcher.latest_time_s < 1.0) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        stop.set()
+        silent_from_s = watcher.latest_time_s
+        output, _ = fake.communicate(timeout=60)
+    finally:
+        stop.set()
+        watcher.close()
+    summary = parse_summary(output, FAKE_ROBOT_SUMMARY)
+    assert fake.returncode == 0 and summary["operator_timeouts"] == 1, output
+    walking = [s for s in watcher.states if 0.5 <= s.utime * 1e-6 <= silent_from_s - 0.05]
+    assert walking and all(s.command_total[1] == 1.0 and s.status == robot_state_t.STATUS_OK for s in walking)
+    stopped = [s for s in watcher.states if s.utime * 1e-6 >= silent_from_s + 1.05]
+    assert stopped and all(s.command_total == (0.0, 0.0, 0.0) for s in stopped)
+    assert all(s.status == robot_state_t.STATUS_OPERATOR_TIMEOUT for s in stopped)

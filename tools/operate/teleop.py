@@ -7,7 +7,8 @@ Keys (the panel lists them too):
   a / Left, d / Right   v_y  +/- 0.05 m/s (a: to the left)       space   zero command
   1  adaptation (DMDc-MPC tapes)   2  MLP finetuning   3  DMDc finetuning   (each toggles)
   x  e-stop: the robot latches a damped stand-down until its process restarts
-  Esc or Ctrl-C  quit (the robot, losing its operator, keeps the last command)
+  Esc or Ctrl-C  quit (a real-time robot, losing its operator, ramps to zero after 0.5 s and trots in place:
+                 its operator watchdog, robot_sim/operator_watchdog.py; a lockstep or fast robot keeps the last command)
 
 Commands go out as velocity_command_t on ``operator_command`` exactly as ``tools.operate.operator_timeline``
 sends a timeline's (its ``TimelinePublisher``): one per 20 ms of robot time, stamped with the
@@ -29,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from common.lcm_url import add_lcm_url_argument, multicast_self_test, resolve_lcm_url
+from common.lcm_url import add_lcm_url_argument, multicast_self_test, resolve_lcm_url_saying
 from common.link_profile import DEFAULT_RECEIVE_BUFFER_BYTES, load_profile, with_receive_buffer
 from common.stop_flag import StopFlag
 from lcm_types import channels
@@ -241,7 +242,7 @@ def main(argv: list[str] | None = None) -> int:
     add_lcm_url_argument(parser)
     parser.add_argument("--config", default=None, help="link profile YAML (only its lcm_url is used)")
     args = parser.parse_args(argv)
-    return run(lcm_url=resolve_lcm_url(args.lcm_url, load_profile(args.config).lcm_url))
+    return run(lcm_url=resolve_lcm_url_saying(args.lcm_url, load_profile(args.config).lcm_url, "teleop"))
 
 
 if __name__ == "__main__":
