@@ -28,7 +28,7 @@ import lcm
 
 DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
 LCM_URL_ENVIRONMENT_VARIABLE = "LCM_DEFAULT_URL"
-MULTICAST_FIX = "sudo ip link set lo multicast on; sudo ip route add 224.0.0.0/4 dev lo"
+MULTICAST_FIX = "sudo ip link set lo multicast on; sudo ip route replace 224.0.0.0/4 dev lo"
 SELF_TEST_CHANNEL_PREFIX = "LCM_SELF_TEST_"
 SELF_TEST_RESEND_S = 0.2
 LCM_DEFAULT_GROUP = "239.255.76.67"  # what LCM uses for a udpm:// URL without an address

@@ -70,7 +70,7 @@ def test_memq_always_passes() -> None:
 def test_failure_is_one_line_with_the_fix() -> None:
     ok, message = lcm_url.multicast_self_test(UNOPENABLE_URL, timeout_s=0.2)
     assert not ok
-    assert "\n" not in message and "sudo ip route add 224.0.0.0/4 dev lo" in message
+    assert "\n" not in message and "sudo ip route replace 224.0.0.0/4 dev lo" in message
 
 
 def test_local_multicast_result_is_reported() -> None:
