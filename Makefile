@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 
-.PHONY: setup test bench soak demo watch walk-check models experiments report tables clean
+.PHONY: setup test bench soak demo watch walk-check models experiments report tables suite clean
 
 setup: $(STAMP)
 
@@ -55,6 +55,10 @@ report: setup
 ## make tables TABLES_ARGS=--quick uses the data already on disk only; rows without data are marked missing.
 tables: setup
 	$(PY) -m tools.paper.paper_tables $(TABLES_ARGS)
+
+## Disturbance suite (config/suite.yaml: tuning and validation cases), guard on and off: results/suite.json and .png.
+suite: setup
+	nice -n 10 $(PY) -m tools.paper.disturbance_suite.cli --workers 2
 
 clean:
 	rm -rf $(VENV) build out .pytest_cache

@@ -17,15 +17,22 @@ from robot_sim.payload import WaterBoxConfig
 
 @dataclass(frozen=True)
 class ImpulseEvent:
-    """An impulse J (N s) applied over one physics step through the trunk CoM.
+    """An impulse J (N s) applied through the trunk CoM over one physics step, or spread over ``duration_s``.
 
     ``frame: heading`` gives J in the robot's heading frame at the moment it fires (x forward,
     y left, z up), so a "lateral kick" stays lateral while the robot turns; ``world`` is fixed.
+    With ``duration_s`` > 0 the event is a constant push of force J / duration_s (N) for that long,
+    its direction fixed in the world at the moment it starts.
     """
 
     time_s: float
     impulse_ns: tuple[float, float, float]
     frame: Literal["world", "heading"] = "world"
+    duration_s: float = 0.0  # s, 0: over one physics step (a kick); > 0: a constant push this long
+
+    def __post_init__(self) -> None:
+        if self.duration_s < 0.0:
+            raise ValueError(f"impulse duration_s must not be negative, got {self.duration_s} s")
 
 
 @dataclass(frozen=True)
@@ -91,6 +98,11 @@ class DisturbanceSchedule:
 
     def impulse_due(self, time_s: float, yaw_rad: float = 0.0) -> np.ndarray | None:
         """The world-frame impulse to apply during the physics step starting at t, if one is due."""
+        due = self.event_due(time_s, yaw_rad)
+        return None if due is None else due[0]
+
+    def event_due(self, time_s: float, yaw_rad: float = 0.0) -> tuple[np.ndarray, int] | None:
+        """The world-frame impulse due at t and the number of physics steps it is spread over."""
         if self._next_impulse >= len(self._impulses):
             return None
         event = self._impulses[self._next_impulse]
@@ -101,4 +113,4 @@ class DisturbanceSchedule:
         if event.frame == "heading":
             c, s = np.cos(yaw_rad), np.sin(yaw_rad)
             impulse[:2] = (c * impulse[0] - s * impulse[1], s * impulse[0] + c * impulse[1])
-        return impulse
+        return impulse, max(1, int(round(event.duration_s / self.dt)))

@@ -207,10 +207,10 @@ class Plant:
         """Set the world gravity vector for the next steps."""
         self.model.opt.gravity[:] = gravity_mps2
 
-    def apply_impulse(self, impulse_ns: np.ndarray) -> None:
-        """Apply impulse J (N s) through the trunk CoM over the next physics step."""
-        self.data.xfrc_applied[self.trunk_id, :3] = np.asarray(impulse_ns) / self.dt
-        self._impulse_steps_left = 1
+    def apply_impulse(self, impulse_ns: np.ndarray, steps: int = 1) -> None:
+        """Apply impulse J (N s) through the trunk CoM, spread evenly over the next ``steps`` physics steps."""
+        self.data.xfrc_applied[self.trunk_id, :3] = np.asarray(impulse_ns) / (self.dt * steps)
+        self._impulse_steps_left = steps
 
     def step(self, desired_torque_nm: np.ndarray) -> None:
         """One physics step with the motor model between desired (12,) and produced torque."""

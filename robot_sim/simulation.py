@@ -242,9 +242,9 @@ class Simulation:
                 gravity = self.disturbances.gravity(t)
                 if gravity is not None:
                     plant.set_gravity(gravity)
-                impulse = self.disturbances.impulse_due(t, plant.true_yaw())
-                if impulse is not None:
-                    plant.apply_impulse(impulse)
+                due = self.disturbances.event_due(t, plant.true_yaw())
+                if due is not None:
+                    plant.apply_impulse(*due)
             self._plant_step(torque)
         if self.locomotion_start_s is not None:
             self._check_fall()

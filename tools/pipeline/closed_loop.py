@@ -43,7 +43,7 @@ class _Sample:
 
 COLUMNS = ("time_s", "u_wz", "u_vx", "u_vy", "du_wz", "du_vx", "du_vy", "v_wz", "v_vx", "v_vy",
            "true_wz", "true_vx", "true_vy", "vss_wz", "vss_vx", "vss_vy", "e_wz", "e_vx", "e_vy",
-           "mode", "mlp_gain", "dmdc_gain", "solve_ms")
+           "mode", "mlp_gain", "dmdc_gain", "solve_ms", "flags")  # flags: the policy's StatusFlag bits
 
 
 @dataclass
@@ -115,7 +115,7 @@ class ClosedLoop:
         s = output.status
         self.record.rows.append((state.time_s, *self.operator, *(state.command_total - state.command_operator),
                                  *velocity, *true_velocity_components(sim), *s.velocity_steady_state, *s.error,
-                                 int(s.mode), s.mlp_gain_norm, s.dmdc_gain_norm, s.solve_time_ms))
+                                 int(s.mode), s.mlp_gain_norm, s.dmdc_gain_norm, s.solve_time_ms, int(s.flags)))
         return False
 
 
