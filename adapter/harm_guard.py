@@ -8,15 +8,21 @@ checks four signs of harm over a short window:
   the window (the MPC answering a measurement it cannot trust with bang-bang tapes; after a kick
   on good ground the tape answers with one sign and decays);
 - ERROR_GROWTH: the error energy grows while |du| is large (the tape is not reducing the error);
-- ATTITUDE: roll or pitch (from the IMU orientation filter, not leg odometry) beyond a limit;
+- ATTITUDE: roll or pitch (from the IMU orientation filter, not leg odometry) GROWING away from
+  its own slow baseline while du acts, or beyond a hard limit at any time. A load's steady roll
+  is the baseline, and a start-up tilt that decays is not growth, so neither trips;
 - SLIP: the leg-odometry velocity changes faster than a trotting body can accelerate for a
   sustained time (median over a window, so a single kick does not count), i.e. feet slipping.
 
-On any of them the gain on the tape ramps to zero over `fade_out_s`; the guard re-engages only
-after every sign has been clear for `hold_s` (and no slip seen for `slip_hold_s`: on slippery
-ground the odometry, hence the error, cannot be trusted), ramping the gain back up over `fade_in_s`. It
-starts disengaged (SETTLING), so the start-up transient passes before the first tape. While
-disengaged, learning is frozen. The MPC keeps solving in the shadow, so chattering is still seen.
+On any of them the gain on the tape ramps to zero over `fade_out_s`; the guard re-engages after
+every sign has been clear for `hold_s`, ramping the gain back up over `fade_in_s`. A slip trip
+also holds the guard off for a slip hold that starts at `slip_hold_s` and doubles with each
+further slip trip within `slip_memory_s` (up to `slip_hold_max_s`): one slip-like transient costs
+seconds, ground that keeps slipping keeps the framework off, where its error cannot be trusted.
+It starts disengaged (SETTLING): signs seen before the first engagement (the stand-up and first
+strides) delay it until they clear but never count towards the slip hold, so a start-up
+transient cannot latch the guard. While disengaged, learning is frozen. The MPC keeps solving in
+the shadow, so chattering is still seen.
 """
 
 from __future__ import annotations
@@ -52,21 +58,35 @@ class HarmGuardConfig:
     max_reversals: int = 2  # sign reversals of a hard-acting du_0 component within the window that trip
     error_growth_ratio: float = 3.0  # newest half-window error energy over oldest half
     min_error_energy: float = 0.05  # (m/s)^2, newest half-window mean |e|^2 below which growth is ignored
-    max_attitude_rad: float = 0.21  # |roll| or |pitch| beyond this trips (12 deg)
-    clear_attitude_rad: float = 0.14  # |roll| and |pitch| below this count as clear (8 deg)
+    # Attitude: a hard limit that trips at any time, and growth away from a slow baseline while du acts.
+    # Before issue 16 any |roll|, |pitch| > 0.21 rad (12 deg) tripped; a loaded robot leaving its stand-up
+    # rolled 14 deg and latched the guard. 20 deg is where the base controller itself is far from its trot.
+    max_attitude_rad: float = 0.35  # |roll| or |pitch| beyond this trips at any time (20 deg)
+    gait_cycle_s: float = 0.26  # s, one trot cycle: the attitude is averaged over it (the trot's rocking)
+    attitude_baseline_s: float = 2.0  # s, time constant of the attitude's baseline (a load's steady tilt)
+    attitude_growth_rad: float = 0.1  # |att| above |baseline| by this while du acts trips (5.7 deg)
+    attitude_clear_rad: float = 0.05  # |att| above |baseline| by less counts as clear (2.9 deg)
+    acting_level: float = 0.25  # |du| / bound above which du counts as acting, for attitude growth
     slip_window_s: float = 0.2  # s, window of the leg-odometry acceleration median
     max_slip_acceleration: float = 5.0  # m/s^2, median |dv/dt| of horizontal leg odometry
     hold_s: float = 1.0  # s, every sign clear for this long before (re-)engaging
-    slip_hold_s: float = 30.0  # s, no slip for this long before (re-)engaging: odometry, hence e, not trusted
+    slip_hold_s: float = 2.0  # s, no slip for this long after a first slip trip before re-engaging
+    slip_hold_max_s: float = 30.0  # s, the slip hold doubles with each slip trip up to this
+    slip_memory_s: float = 30.0  # s, a slip trip within this of the last one doubles the hold
     fade_out_s: float = 0.2  # s, gain 1 -> 0
+    slip_fade_out_s: float = 0.02  # s, gain 1 -> 0 while feet slip: one adapter tick, the tape is cut at once
     fade_in_s: float = 0.5  # s, gain 0 -> 1
 
     def __post_init__(self) -> None:
-        for name in ("window_s", "slip_window_s", "fade_out_s", "fade_in_s"):
+        for name in ("window_s", "slip_window_s", "fade_out_s", "slip_fade_out_s", "fade_in_s", "attitude_baseline_s",
+                     "gait_cycle_s"):
             if getattr(self, name) <= 0.0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
-        if self.hold_s < 0.0:
-            raise ValueError(f"hold_s must not be negative, got {self.hold_s}")
+        for name in ("hold_s", "slip_hold_s", "slip_memory_s"):
+            if getattr(self, name) < 0.0:
+                raise ValueError(f"{name} must not be negative, got {getattr(self, name)}")
+        if self.slip_hold_max_s < self.slip_hold_s:
+            raise ValueError(f"slip_hold_max_s {self.slip_hold_max_s} s must not be below slip_hold_s {self.slip_hold_s} s")
 
 
 @dataclass(frozen=True)
@@ -87,6 +107,7 @@ class HarmGuard:
         self.bounds = np.asarray(bounds, dtype=float)
         self.step_s = step_s
         self.window_ticks = max(2, int(round(config.window_s / step_s)))
+        self.cycle_ticks = max(1, int(round(config.gait_cycle_s / step_s)))
         self.reset()
 
     def reset(self) -> None:
@@ -95,8 +116,12 @@ class HarmGuard:
         self.energies: collections.deque = collections.deque(maxlen=self.window_ticks)
         self.gain = 0.0 if self.config.enabled else 1.0
         self.engaged = not self.config.enabled
+        self.ever_engaged = False  # signs before the first engagement are the start-up's
         self.clear_since_s: float | None = None
         self.last_slip_s: float | None = None
+        self.slip_hold_now_s = 0.0  # s, the slip hold in force (0 until a slip trip after start-up)
+        self.baseline: np.ndarray | None = None  # slow |roll|, |pitch| baseline, rad
+        self.attitudes: collections.deque = collections.deque(maxlen=self.cycle_ticks)
         self.latched = GuardReason.NONE  # signs of the last trip, reported until re-engaged
 
     def update(self, time_s: float, tape: np.ndarray, error: np.ndarray, rpy: np.ndarray,
@@ -108,39 +133,69 @@ class HarmGuard:
         """
         if not self.config.enabled:
             return GuardDecision(np.ones(len(tape)), True, GuardReason.NONE, "")
-        self.offsets.append(np.asarray(tape[0], dtype=float) / self.bounds)
+        offset = np.asarray(tape[0], dtype=float) / self.bounds
+        self.offsets.append(offset)
         self.energies.append(float(np.dot(error, error)))
-        reasons = self._signs(rpy, velocity_history, time_history)
-        attitude_clear = np.max(np.abs(rpy[:2])) < self.config.clear_attitude_rad
-        if reasons or not attitude_clear:
+        growth = self._attitude_growth(np.abs(np.asarray(rpy[:2], dtype=float)))
+        reasons = self._signs(rpy, growth, offset, velocity_history, time_history)
+        if reasons or growth > self.config.attitude_clear_rad:
             self.clear_since_s = None
         elif self.clear_since_s is None:
             self.clear_since_s = time_s
         if GuardReason.SLIP in reasons:
-            self.last_slip_s = time_s
+            self._note_slip(time_s)
         if reasons:
             self.engaged, self.latched = False, reasons
         elif not self.engaged and self._held(time_s):
-            self.engaged, self.latched = True, GuardReason.NONE
+            self.engaged, self.ever_engaged, self.latched = True, True, GuardReason.NONE
         reported = GuardReason.NONE if self.engaged else reasons or self.latched | GuardReason.SETTLING
         return self._ramp(len(tape), reported)
 
+    def _note_slip(self, time_s: float) -> None:
+        """A slip sign now: after start-up, start or double the slip hold (a sign held over ticks counts once)."""
+        config, previous = self.config, self.last_slip_s
+        self.last_slip_s = time_s
+        if not self.ever_engaged:
+            return
+        if previous is not None and time_s - previous <= 1.5 * self.step_s:
+            return  # the same slip continuing
+        recent = previous is not None and time_s - previous <= config.slip_memory_s and self.slip_hold_now_s > 0.0
+        self.slip_hold_now_s = min(2.0 * self.slip_hold_now_s, config.slip_hold_max_s) if recent else config.slip_hold_s
+
     def _held(self, time_s: float) -> bool:
-        """Every sign clear for hold_s, and no slip for slip_hold_s."""
+        """Every sign clear for hold_s, and no slip for the slip hold in force."""
         if self.clear_since_s is None or time_s - self.clear_since_s < self.config.hold_s:
             return False
-        return self.last_slip_s is None or time_s - self.last_slip_s >= self.config.slip_hold_s
+        return self.last_slip_s is None or time_s - self.last_slip_s >= self.slip_hold_now_s
 
-    def _signs(self, rpy: np.ndarray, velocity_history: np.ndarray, time_history: np.ndarray | None) -> GuardReason:
+    def _attitude_growth(self, attitude: np.ndarray) -> float:
+        """How far |roll| or |pitch|, averaged over one gait cycle, stands above its baseline (rad).
+
+        The gait-cycle mean removes the trot's own rocking. The baseline follows that mean down at
+        once and up with attitude_baseline_s: a start-up tilt that decays leaves no growth behind, a
+        load's steady tilt becomes the baseline, and a roll that builds up within a second stands out.
+        """
+        self.attitudes.append(attitude)
+        mean = np.mean(self.attitudes, axis=0)
+        if self.baseline is None:
+            self.baseline = mean.copy()
+        growth = float(np.max(mean - self.baseline))
+        rising = min(1.0, self.step_s / self.config.attitude_baseline_s) * (mean - self.baseline)
+        self.baseline = np.minimum(mean, self.baseline + rising)
+        return growth
+
+    def _signs(self, rpy: np.ndarray, growth: float, offset: np.ndarray, velocity_history: np.ndarray,
+               time_history: np.ndarray | None) -> GuardReason:
         """The signs of harm present on this tick."""
-        reasons = GuardReason.NONE
+        config, reasons = self.config, GuardReason.NONE
         if self._chattering():
             reasons |= GuardReason.CHATTER
         if self._error_growing():
             reasons |= GuardReason.ERROR_GROWTH
-        if np.max(np.abs(rpy[:2])) > self.config.max_attitude_rad:
+        acting = np.max(np.abs(offset)) >= config.acting_level
+        if np.max(np.abs(rpy[:2])) > config.max_attitude_rad or (acting and growth > config.attitude_growth_rad):
             reasons |= GuardReason.ATTITUDE
-        if self.slip_acceleration(velocity_history, time_history) > self.config.max_slip_acceleration:
+        if self.slip_acceleration(velocity_history, time_history) > config.max_slip_acceleration:
             reasons |= GuardReason.SLIP
         return reasons
 
@@ -187,6 +242,8 @@ class HarmGuard:
         """Move the gain one tick along its ramp; gains over the tape continue the ramp."""
         if self.engaged:
             rate = self.step_s / self.config.fade_in_s
+        elif GuardReason.SLIP in reasons and GuardReason.SETTLING not in reasons:
+            rate = -self.step_s / self.config.slip_fade_out_s
         else:
             rate = -self.step_s / self.config.fade_out_s
         self.gain = float(np.clip(self.gain + rate, 0.0, 1.0))

@@ -70,16 +70,38 @@ def test_gains_over_the_tape_continue_the_ramp():
     assert np.allclose(decision.gains, np.clip(0.9 - 0.1 * np.arange(HORIZON), 0.0, 1.0))
 
 
-def test_attitude_trips_and_hysteresis_holds_before_re_engaging():
-    guard = _guard(hold_s=1.0, max_attitude_rad=0.21, clear_attitude_rad=0.14)
+def test_attitude_beyond_the_hard_limit_trips_and_re_engages_after_the_hold():
+    """Premise changed in issue 16: the hard limit is 20 deg (was 12 deg with an 8 deg clear level)."""
+    guard = _guard(hold_s=1.0, max_attitude_rad=0.35)
     t = _settle(guard)
-    assert GuardReason.ATTITUDE in _tick(guard, t, rpy=(0.25, 0.0, 0.0)).reasons
-    for k in range(1, 100):  # 0.18 rad: below the trip level, above the clear level: stays out
-        decision = _tick(guard, t + k * STEP_S, rpy=(0.18, 0.0, 0.0))
-    assert not decision.engaged and GuardReason.SETTLING in decision.reasons
-    t += 100 * STEP_S
-    engaged_at = next(k for k in range(200) if _tick(guard, t + k * STEP_S).engaged)
-    assert engaged_at * STEP_S == pytest.approx(1.0)
+    assert GuardReason.ATTITUDE in _tick(guard, t, rpy=(0.4, 0.0, 0.0)).reasons
+    engaged_at = next(k for k in range(1, 200) if _tick(guard, t + k * STEP_S, lateral=0.05).engaged)
+    assert engaged_at * STEP_S == pytest.approx(1.0 + STEP_S)  # clear from the next tick on, then the hold
+
+
+def test_a_steady_tilt_under_a_load_is_not_harm():
+    """A roll the robot holds (a load off the centre) becomes the baseline: du may act on it."""
+    guard = _guard()
+    for k in range(500):  # 10 s at a steady 5 deg roll, du acting hard
+        decision = _tick(guard, k * STEP_S, lateral=0.3, rpy=(0.09, 0.02, 0.0))
+    assert decision.engaged and decision.reasons == GuardReason.NONE
+
+
+def test_attitude_growing_while_du_acts_trips():
+    guard = _guard()
+    t = _settle(guard)
+    rolls = 0.03 + np.linspace(0.0, 0.2, 25)  # 0.2 rad more roll in 0.5 s, below the hard limit
+    reasons = [_tick(guard, t + k * STEP_S, lateral=0.3, rpy=(roll, 0.0, 0.0)).reasons for k, roll in enumerate(rolls)]
+    assert GuardReason.ATTITUDE in reasons[-1] and max(rolls) < 0.35
+
+
+def test_attitude_growing_while_du_rests_does_not_trip():
+    """A kick rolls the robot before the tape answers: not the tape's harm."""
+    guard = _guard()
+    t = _settle(guard)
+    rolls = 0.03 + np.linspace(0.0, 0.2, 25)
+    reasons = [_tick(guard, t + k * STEP_S, lateral=0.02, rpy=(roll, 0.0, 0.0)).reasons for k, roll in enumerate(rolls)]
+    assert all(r == GuardReason.NONE for r in reasons)
 
 
 def test_error_growing_while_the_tape_pushes_hard_trips():
@@ -126,3 +148,26 @@ def test_lost_states_do_not_inflate_the_slip_acceleration():
     assert guard.slip_acceleration(velocity, times) == pytest.approx(3.0)
     assert guard.slip_acceleration(velocity[kept], times[kept]) == pytest.approx(3.0)
     assert guard.slip_acceleration(velocity[kept]) > 4.0  # what a fixed 500 Hz step would have read
+
+
+def test_repeated_slip_doubles_the_hold_and_a_single_one_costs_seconds():
+    guard = _guard(hold_s=1.0, slip_hold_s=2.0, slip_hold_max_s=30.0)
+    t = _settle(guard)
+    swings = np.column_stack([np.zeros(101), np.ones(101), 0.3 * np.sin(np.arange(101) * 2 * np.pi / 25)])
+    holds = []
+    for _ in range(3):
+        assert GuardReason.SLIP in _tick(guard, t, history=swings).reasons
+        k = next(k for k in range(1, 2000) if _tick(guard, t + k * STEP_S).engaged)
+        holds.append(round(k * STEP_S, 6))
+        t += (k + 1) * STEP_S
+    assert holds == [2.0, 4.0, 8.0]
+
+
+def test_slip_during_the_start_up_does_not_latch():
+    """Signs before the first engagement only delay it: the hold is hold_s after they clear."""
+    guard = _guard(hold_s=1.0, slip_hold_s=2.0)
+    swings = np.column_stack([np.zeros(101), np.ones(101), 0.3 * np.sin(np.arange(101) * 2 * np.pi / 25)])
+    for k in range(25):  # 0.5 s of start-up slip
+        assert GuardReason.SLIP in _tick(guard, k * STEP_S, history=swings).reasons
+    engaged_at = next(k for k in range(25, 500) if _tick(guard, k * STEP_S).engaged)
+    assert engaged_at * STEP_S == pytest.approx(1.5)
