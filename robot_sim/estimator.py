@@ -43,12 +43,22 @@ class EstimatorConfig:
     trust_window: float = 0.2  # 1, fraction of stance at each end over which contact trust ramps
     high_suspect_number: float = 100.0  # 1, noise of a zero-trust foot is (1 + this) times nominal
     initial_covariance: float = 100.0  # m^2 and (m/s)^2, diagonal of the initial state covariance
+    # Slip gate: a stance foot whose estimated world speed (predicted body velocity plus the leg's
+    # kinematic velocity) stands above the stillest stance foot's is slipping; its trust falls linearly
+    # from 1 at the first excess speed to 0 at the second (inf, inf: off). 0.3 m/s is above the 99th percentile of a trusted
+    # stance foot's speed on the undisturbed forward trot at friction 0.5 (0.20-0.23 m/s after the
+    # first second; measured on passthrough runs, no suite case).
+    slip_gate_start_mps: float = float("inf")
+    slip_gate_full_mps: float = float("inf")
 
     def __post_init__(self) -> None:
         if self.dt_s <= 0.0:
             raise ValueError(f"dt_s must be positive, got {self.dt_s}")
         if not 0.0 < self.trust_window <= 0.5:
             raise ValueError(f"trust_window must be in (0, 0.5], got {self.trust_window}")
+        if not 0.0 < self.slip_gate_start_mps <= self.slip_gate_full_mps:
+            raise ValueError(f"slip gate speeds must satisfy 0 < start ({self.slip_gate_start_mps}) <= full "
+                             f"({self.slip_gate_full_mps}) m/s")
 
 
 @dataclass(frozen=True)
@@ -226,10 +236,32 @@ class LinearKFEstimator:
         R_wb, omega_body, accel_world, *_, contact_phase = self._inputs.load(arrays)
         self.step_checked(R_wb, omega_body, accel_world, self._feet_input, contact_phase)
 
-    def _set_noise(self, contact_phase: np.ndarray) -> tuple[list[float], list[float]]:
-        """Write this tick's noise scales (trust law); return fused-velocity weights and 1 - trust."""
+    def _slip_gates(self, R_wb: np.ndarray, omega_body: np.ndarray, accel_world: np.ndarray,
+                    feet_body: np.ndarray, contact_phase: np.ndarray) -> list[float]:
+        """Per-foot trust factor in [0, 1]: how far a stance foot's horizontal world speed stands above the stillest's.
+
+        Speeds are taken under the predicted body velocity; measuring each against the stillest stance
+        foot means a drifting body estimate, which moves every foot alike, never gates them all.
+        """
         config = self._config
-        trust = [_trust(phase, config.trust_window) for phase in contact_phase.tolist()]
+        if config.slip_gate_start_mps == float("inf"):
+            return [1.0] * NUM_LEGS
+        velocity = self._X_axes[:, VELOCITY] + config.dt_s * accel_world
+        feet = feet_body[NUM_LEGS:] + np.cross(omega_body, feet_body[:NUM_LEGS])  # (4, 3) body frame
+        world = velocity[:2] + feet.dot(R_wb.T)[:, :2]
+        speeds = np.hypot(world[:, 0], world[:, 1]).tolist()
+        stance = [v for v, phase in zip(speeds, contact_phase.tolist()) if _trust(phase, config.trust_window) > 0.0]
+        stillest = min(stance) if stance else 0.0
+        start, full = config.slip_gate_start_mps, config.slip_gate_full_mps
+        excess = [v - stillest for v in speeds]
+        if full <= start:
+            return [1.0 if v < start else 0.0 for v in excess]
+        return [min(1.0, max(0.0, (full - v) / (full - start))) for v in excess]
+
+    def _set_noise(self, contact_phase: np.ndarray, gates: list[float]) -> tuple[list[float], list[float]]:
+        """Write this tick's noise scales (trust law times slip gate); return fused-velocity weights and 1 - trust."""
+        config = self._config
+        trust = [_trust(phase, config.trust_window) * g for phase, g in zip(contact_phase.tolist(), gates)]
         suspicion = [1.0 + config.high_suspect_number * (1.0 - t) for t in trust]
         information = sum([1.0 / s for s in suspicion])  # of the four velocity rows, in 1 / R_velocity
         self._noise_scales[:] = suspicion + [config.foot_sensor_noise_velocity / information]
@@ -238,7 +270,8 @@ class LinearKFEstimator:
     def step_checked(self, R_wb: np.ndarray, omega_body: np.ndarray, accel_world: np.ndarray,
                      feet_body: np.ndarray, contact_phase: np.ndarray) -> None:
         """Update from inputs already checked; feet_body (8, 3) stacks foot positions and foot velocities."""
-        velocity_weights, distrust = self._set_noise(contact_phase)
+        gates = self._slip_gates(R_wb, omega_body, accel_world, feet_body, contact_phase)
+        velocity_weights, distrust = self._set_noise(contact_phase, gates)
         np.matmul(self._prior_input[:, None], self._prior_map, out=self._prior_output[:, None])
         # Predict the state: p += dt v, v += dt a, feet constant.
         dt = self._config.dt_s

@@ -198,18 +198,50 @@ def _prior(P_flat, suspicion, fused_variance, vertical, params, P_prior, CP, S):
 
 
 @njit(cache=True)
+def _slip_gates(X, R, omega_body, accel_world, contact, phase, window, dt, start, full, gates):
+    """Per-foot trust factor from the foot's horizontal world speed above the stillest stance foot's
+    (LinearKFEstimator._slip_gates)."""
+    vx, vy = X[0, 1] + dt * accel_world[0], X[1, 1] + dt * accel_world[1]
+    wx, wy, wz = omega_body[0], omega_body[1], omega_body[2]
+    speeds = np.empty(NUM_LEGS)
+    stillest = np.inf
+    for leg in range(NUM_LEGS):
+        px, py, pz = contact[leg, 0], contact[leg, 1], contact[leg, 2]
+        fx = wy * pz - wz * py + contact[leg, 3]
+        fy = wz * px - wx * pz + contact[leg, 4]
+        fz = wx * py - wy * px + contact[leg, 5]
+        ux = vx + R[0, 0] * fx + R[0, 1] * fy + R[0, 2] * fz
+        uy = vy + R[1, 0] * fx + R[1, 1] * fy + R[1, 2] * fz
+        speeds[leg] = math.sqrt(ux * ux + uy * uy)
+        if _trust(phase[leg], window) > 0.0 and speeds[leg] < stillest:
+            stillest = speeds[leg]
+    if stillest == np.inf:
+        stillest = 0.0
+    for leg in range(NUM_LEGS):
+        excess = speeds[leg] - stillest
+        if full > start:
+            gates[leg] = min(1.0, max(0.0, (full - excess) / (full - start)))
+        else:
+            gates[leg] = 1.0 if excess < start else 0.0
+
+
+@njit(cache=True)
 def kf_update(X, prior_input, R, omega_body, accel_world, contact, phase, params):
     """One predict/correct step of the linear KF on the reference filter's arrays (LinearKFEstimator.step_checked).
 
     X (4, 6) rows x, y, z, 0; prior_input (2, 42) = [vec P, noise scales, 1] per block; contact (4, 6)
     foot positions and velocities relative to the trunk; params = [dt, trust window, high suspect
-    number, foot velocity sensor noise, unused (3), then the noise values `_prior` reads].
+    number, foot velocity sensor noise, slip gate start and full speeds (m/s, inf: off), unused, then the
+    noise values `_prior` reads].
     """
     dt, window, suspect, velocity_noise = params[0], params[1], params[2], params[3]
     trust, suspicion = np.empty(NUM_LEGS), np.empty(NUM_LEGS)
+    gates = np.ones(NUM_LEGS)
+    if params[4] != np.inf:
+        _slip_gates(X, R, omega_body, accel_world, contact, phase, window, dt, params[4], params[5], gates)
     information = 0.0
     for leg in range(NUM_LEGS):
-        trust[leg] = _trust(phase[leg], window)
+        trust[leg] = _trust(phase[leg], window) * gates[leg]
         suspicion[leg] = 1.0 + suspect * (1.0 - trust[leg])
         information += 1.0 / suspicion[leg]
     fused_variance = velocity_noise / information
@@ -315,7 +347,8 @@ class CompiledEstimator:
         self._hips = np.ascontiguousarray(hip_positions, dtype=float)
         dt = config.dt_s
         self._kf_params = np.array([
-            dt, config.trust_window, config.high_suspect_number, config.foot_sensor_noise_velocity, 0.0, 0.0, 0.0,
+            dt, config.trust_window, config.high_suspect_number, config.foot_sensor_noise_velocity,
+            config.slip_gate_start_mps, config.slip_gate_full_mps, 0.0,
             dt / 20.0 * config.imu_process_noise_position, dt * 9.8 / 20.0 * config.imu_process_noise_velocity,
             dt * config.foot_process_noise_position, config.foot_sensor_noise_position,
             config.foot_height_sensor_noise, kf.PADDING_VARIANCE])

@@ -42,6 +42,15 @@ def test_compiled_trajectory_equals_the_reference_over_one_second():
     np.testing.assert_allclose(compiled.estimator.kf.covariance, reference.estimator.kf.covariance, rtol=1e-9, atol=1e-12)
 
 
+def test_compiled_trajectory_equals_the_reference_with_the_slip_gate_on_slippery_ground():
+    reference, compiled = _pair({"estimator": SLIP_GATE, "robot": {"ground_friction": 0.3}})
+    for _ in range(ONE_SECOND_TICKS // 2):
+        a, b = reference.step(COMMAND), compiled.step(COMMAND)
+    np.testing.assert_allclose(compiled.plant.data.qpos, reference.plant.data.qpos, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(b.estimate.velocity_world, a.estimate.velocity_world, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(compiled.estimator.kf.covariance, reference.estimator.kf.covariance, rtol=1e-9, atol=1e-12)
+
+
 def test_compiled_trajectory_equals_the_reference_with_encoder_noise():
     reference, compiled = _pair({"imu": {"encoder_angle_noise_rad": 0.001, "encoder_speed_noise_rps": 0.01}})
     for _ in range(100):
@@ -49,10 +58,15 @@ def test_compiled_trajectory_equals_the_reference_with_encoder_noise():
     np.testing.assert_allclose(compiled.plant.data.qpos, reference.plant.data.qpos, rtol=0, atol=1e-9)
 
 
-def test_compiled_estimator_matches_the_reference_filter_on_random_inputs():
+SLIP_GATE = {"slip_gate_start_mps": 0.3, "slip_gate_full_mps": 0.6}
+
+
+@pytest.mark.parametrize("gate", [{}, SLIP_GATE, {"slip_gate_start_mps": 0.5, "slip_gate_full_mps": 0.5}],
+                         ids=["no gate", "slip gate", "hard slip gate"])
+def test_compiled_estimator_matches_the_reference_filter_on_random_inputs(gate):
     """Kinematics, orientation and one KF step on arbitrary (not walking) inputs, from the same P and X."""
     rng = np.random.default_rng(0)
-    config, geometry = EstimatorConfig(), LegGeometry()
+    config, geometry = EstimatorConfig(**gate), LegGeometry()
     hips = geometry.hip_positions()
     reference_kf = LinearKFEstimator(config)
     compiled = CompiledEstimator(LinearKFEstimator(config), geometry, hips, 0.02)
