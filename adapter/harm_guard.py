@@ -17,8 +17,9 @@ checks four signs of harm over a short window:
 On any of them the gain on the tape ramps to zero over `fade_out_s`; the guard re-engages after
 every sign has been clear for `hold_s`, ramping the gain back up over `fade_in_s`. A slip trip
 also holds the guard off for a slip hold that starts at `slip_hold_s` and doubles with each
-further slip trip within `slip_memory_s` (up to `slip_hold_max_s`): one slip-like transient costs
-seconds, ground that keeps slipping keeps the framework off, where its error cannot be trusted.
+further slip trip within `slip_memory_s` (up to `slip_hold_max_s`): one slip costs seconds, ground
+that keeps slipping keeps the framework off, where its error cannot be trusted. While feet slip the
+tape is cut at once (`slip_fade_out_s`), not faded.
 It starts disengaged (SETTLING): signs seen before the first engagement (the stand-up and first
 strides) delay it until they clear but never count towards the slip hold, so a start-up
 transient cannot latch the guard. While disengaged, learning is frozen. The MPC keeps solving in
@@ -70,7 +71,11 @@ class HarmGuardConfig:
     slip_window_s: float = 0.2  # s, window of the leg-odometry acceleration median
     max_slip_acceleration: float = 5.0  # m/s^2, median |dv/dt| of horizontal leg odometry
     hold_s: float = 1.0  # s, every sign clear for this long before (re-)engaging
-    slip_hold_s: float = 2.0  # s, no slip for this long after a first slip trip before re-engaging
+    # Slip after the start-up: on good ground (friction 0.5) the Figure 6 kicks do not trip it; on friction 0.3
+    # they do, about 0.3 s after each kick, and the tape answering them then raised the post-kick error by
+    # 13-26 % over passthrough. A first hold of 8 s spans the next kick 5 s later (chosen on the friction
+    # sweep's forward-trot friction-0.3 cell, seeds 0-2; judged on the suite's validation cases).
+    slip_hold_s: float = 8.0  # s, no slip for this long after a first slip trip before re-engaging
     slip_hold_max_s: float = 30.0  # s, the slip hold doubles with each slip trip up to this
     slip_memory_s: float = 30.0  # s, a slip trip within this of the last one doubles the hold
     fade_out_s: float = 0.2  # s, gain 1 -> 0

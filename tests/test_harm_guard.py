@@ -163,6 +163,13 @@ def test_repeated_slip_doubles_the_hold_and_a_single_one_costs_seconds():
     assert holds == [2.0, 4.0, 8.0]
 
 
+def test_a_slip_cuts_the_tape_at_once():
+    guard = _guard()
+    t = _settle(guard)
+    swings = np.column_stack([np.zeros(101), np.ones(101), 0.3 * np.sin(np.arange(101) * 2 * np.pi / 25)])
+    assert _tick(guard, t, history=swings).gains[0] == 0.0
+
+
 def test_slip_during_the_start_up_does_not_latch():
     """Signs before the first engagement only delay it: the hold is hold_s after they clear."""
     guard = _guard(hold_s=1.0, slip_hold_s=2.0)

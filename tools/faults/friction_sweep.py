@@ -25,7 +25,7 @@ from robot_sim.batch import SimulationCache
 from tools.pipeline import parallel
 from tools.pipeline.closed_loop import constant_command
 from tools.pipeline.experiment_runs import RESULTS, ExperimentRun, run_experiment
-from tools.pipeline.impulse_protocol import OPERATING_POINTS, impulse_schedule, kick_response
+from tools.pipeline.impulse_protocol import OPERATING_POINTS, impulse_schedule, kick_response, kick_times
 
 FRICTIONS = (0.25, 0.3, 0.35, 0.4, 0.5)
 SWEEP_POINTS = ("forward_trot", "lateral_trot")
@@ -40,13 +40,16 @@ SweepJob = tuple[float, str, str, int, float]  # friction, operating point, poli
 
 
 def run_one(job: SweepJob, simulations: SimulationCache | None = None) -> dict:
-    """One run of the sweep: falls and post-kick error (over the kicks inside the run)."""
+    """One run of the sweep: falls and post-kick error (over the kicks inside the run).
+
+    Each seed's kicks land at that seed's gait phases, as in Figure 6 (impulse_protocol.kick_times).
+    """
     friction, point, policy, seed, duration_s = job
     command, axis = OPERATING_POINTS[point]
-    overrides = {"disturbances": {"impulses": impulse_schedule(axis)}, "robot": {"ground_friction": friction}}
+    overrides = {"disturbances": {"impulses": impulse_schedule(axis, seed)}, "robot": {"ground_friction": friction}}
     experiment = ExperimentRun(policy, constant_command(command), duration_s, seed, scenario_overrides=overrides)
     arrays, fell = run_experiment(experiment, simulations)
-    error = kick_response(arrays, axis)["mean_avg"] if not fell else None
+    error = kick_response(arrays, axis, kick_times(seed))["mean_avg"] if not fell else None
     fall_time = float(arrays["time_s"][-1]) if fell and len(arrays["time_s"]) else None
     return {"friction": friction, "point": point, "policy": policy, "seed": seed, "fell": fell,
             "fall_time_s": fall_time, "post_kick_error": error}
