@@ -20,6 +20,7 @@ from tools.paper.disturbance_suite.cases import SPLITS, SUITE_FILE, load_suite
 from tools.paper.disturbance_suite.claims import cells, split_claims
 from tools.paper.disturbance_suite.plot import plot
 from tools.paper.disturbance_suite.runs import POLICIES, SuiteJob, run_batch
+from tools.paper.disturbance_suite.table import table
 from tools.pipeline import parallel
 from tools.pipeline.provenance_local import provenance
 
@@ -78,13 +79,23 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--policies", nargs="+", default=list(POLICIES), choices=list(POLICIES))
     parser.add_argument("--suite", type=pathlib.Path, default=SUITE_FILE)
     parser.add_argument("--out", type=pathlib.Path, default=RESULTS / "suite.json")
+    parser.add_argument("--show", type=pathlib.Path, default=None, help="print the tables of an existing suite JSON")
     parallel.add_arguments(parser, chunk_size=False)
     args = parser.parse_args(argv)
+    if args.show is not None:
+        return show(json.loads(args.show.read_text()))
     summary = run(tuple(args.splits), args.cases, tuple(args.policies), args.suite, args.out, args.workers, args.ray)
-    for split in args.splits:
-        print(f"--- {split}")
-        print("\n".join(claim_lines(summary["claims"][split])))
-    print(f"wall {summary['wall_s']:.0f} s for {len(summary['runs'])} runs")
+    return show(summary)
+
+
+def show(summary: dict) -> int:
+    """Print each split's table and claims, and the run time."""
+    for split, claims in summary["claims"].items():
+        print(f"--- {split} (seeds {summary['seeds'][split]})")
+        if claims:
+            print(table(summary, split))
+        print("\n".join(claim_lines(claims)))
+    print(f"wall {summary['wall_s']:.0f} s for {len(summary['runs'])} runs on {summary['workers']} workers")
     return 0
 
 
