@@ -50,7 +50,12 @@ class FrameworkConfig:
     mpc: MpcConfig = field(default_factory=lambda: MpcConfig(max_offset=(0.5, 0.5, 0.4),
                                                              max_offset_rate=(8.0, 2.0, 2.0),
                                                              command_change_offset_rate=(2.0, 0.5, 0.5)))
-    mlp_filter: FinetuneConfig = field(default_factory=FinetuneConfig)
+    # MLP finetuning R2 = 1e5 (m/s)^2, 100 x the paper's 1e3: at the paper's value the filter follows the lateral
+    # trot's stride-to-stride sway and, under a steady load, made mpc+finetune worse than mpc (planar error
+    # 0.0149 against 0.0124 m/s); at 1e5 it was 0.0105, and 5 % worse than at 1e3 under a forward load and a
+    # roll tilt (0.0203 vs 0.0194, 0.143 vs 0.138). Chosen on the suite's tuning cases load_2.5kg_right_lat,
+    # load_2kg_offcentre_fwd and tilt_roll5_fwdslow (seeds 0, 1); judged on its validation cases.
+    mlp_filter: FinetuneConfig = field(default_factory=lambda: FinetuneConfig(measurement_noise=1e5))
     dmdc_filter: RlsConfig = field(default_factory=RlsConfig)  # paper: R1 = 1e-3 I, R2 = 1e5
     dmdc_covariance_scale: float = 1.0  # P0 = scale Z Z^T (paper)
     harm_guard: HarmGuardConfig = field(default_factory=HarmGuardConfig)  # do-no-harm guard on the tape
