@@ -26,6 +26,9 @@ from tools.pipeline import parallel
 from tools.pipeline.closed_loop import constant_command
 from tools.pipeline.experiment_runs import RESULTS, ExperimentRun, run_experiment
 from tools.pipeline.impulse_protocol import OPERATING_POINTS, impulse_schedule, kick_response, kick_times
+from tools.pipeline.provenance_local import provenance
+
+CONFIGS = ("config/robot.yaml", "config/estimator.yaml", "config/controller.yaml", "config/safety.yaml")
 
 FRICTIONS = (0.25, 0.3, 0.35, 0.4, 0.5)
 SWEEP_POINTS = ("forward_trot", "lateral_trot")
@@ -96,7 +99,8 @@ def run(frictions=FRICTIONS, points=SWEEP_POINTS, policies=POLICIES, seeds: int 
     """Run the sweep, write the JSON and PNG, return the summary."""
     jobs = [(*cell, duration_s) for cell in itertools.product(frictions, points, policies, range(seeds))]
     runs = parallel.run_jobs(run_sweep_batch, jobs, workers, ray_address)
-    summary = {**summarise(runs), "seeds": seeds, "duration_s": duration_s, "runs": runs}
+    summary = {"provenance": provenance(list(CONFIGS), list(range(seeds))), **summarise(runs), "seeds": seeds,
+               "duration_s": duration_s, "runs": runs}
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "friction_sweep.json").write_text(json.dumps(summary, indent=2) + "\n")
     plot(summary, list(frictions), list(points), list(policies), out_dir / "friction_sweep.png")
