@@ -98,8 +98,9 @@ def run(frictions=FRICTIONS, points=SWEEP_POINTS, policies=POLICIES, seeds: int 
         ray_address: str | None = None, duration_s: float = DURATION_S, out_dir: pathlib.Path = RESULTS) -> dict:
     """Run the sweep, write the JSON and PNG, return the summary."""
     jobs = [(*cell, duration_s) for cell in itertools.product(frictions, points, policies, range(seeds))]
+    origin = provenance(list(CONFIGS), list(range(seeds)))  # before the runs: the code that runs them
     runs = parallel.run_jobs(run_sweep_batch, jobs, workers, ray_address)
-    summary = {"provenance": provenance(list(CONFIGS), list(range(seeds))), **summarise(runs), "seeds": seeds,
+    summary = {"provenance": origin, **summarise(runs), "seeds": seeds,
                "duration_s": duration_s, "runs": runs}
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "friction_sweep.json").write_text(json.dumps(summary, indent=2) + "\n")

@@ -51,13 +51,14 @@ def run(splits=SPLITS, case_names=None, policies=tuple(POLICIES), suite_file: pa
     jobs = jobs_for(suite, splits, case_names, policies)
     if not jobs:
         raise ValueError(f"no suite case matches {case_names}; names are in {suite_file}")
+    origin = provenance([suite_file, *BASE_CONFIGS], {s: list(getattr(suite, s).seeds) for s in splits})  # the code that runs
     started = time.monotonic()
     runs = parallel.run_jobs(run_batch, jobs, workers, ray_address)
     wall_s = time.monotonic() - started
     table = cells(runs)
     has_all = all(p in policies for p in POLICIES)
     claims = {split: split_claims(runs, table, split) if has_all else [] for split in splits}
-    summary = {"provenance": provenance([suite_file, *BASE_CONFIGS], {s: list(getattr(suite, s).seeds) for s in splits}),
+    summary = {"provenance": origin,
                "suite_file": str(suite_file), "duration_s": suite.duration_s, "startup_s": suite.startup_s,
                "wall_s": wall_s, "workers": workers, "seeds": {s: list(getattr(suite, s).seeds) for s in splits},
                "cases": {s: list(dict.fromkeys(r["case"] for r in runs if r["split"] == s)) for s in splits},
