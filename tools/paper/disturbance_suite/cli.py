@@ -80,11 +80,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--policies", nargs="+", default=list(POLICIES), choices=list(POLICIES))
     parser.add_argument("--suite", type=pathlib.Path, default=SUITE_FILE)
     parser.add_argument("--out", type=pathlib.Path, default=RESULTS / "suite.json")
-    parser.add_argument("--show", type=pathlib.Path, default=None, help="print the tables of an existing suite JSON")
+    parser.add_argument("--show", type=pathlib.Path, default=None, help="print the tables of an existing suite JSON and redraw its PNG")
     parallel.add_arguments(parser, chunk_size=False)
     args = parser.parse_args(argv)
-    if args.show is not None:
-        return show(json.loads(args.show.read_text()))
+    if args.show is not None:  # print it, and draw its PNG again beside it
+        summary = json.loads(args.show.read_text())
+        plot(summary, args.show.with_suffix(".png"))
+        return show(summary)
     summary = run(tuple(args.splits), args.cases, tuple(args.policies), args.suite, args.out, args.workers, args.ray)
     return show(summary)
 

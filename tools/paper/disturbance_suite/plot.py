@@ -7,6 +7,9 @@ import pathlib
 import numpy as np
 
 COLUMNS = ("mpc", "mpc_unguarded", "mpc+finetune", "mpc+finetune_unguarded")
+COLOURS = {"mpc": "tab:blue", "mpc_unguarded": "tab:orange", "mpc+finetune": "tab:green",
+           "mpc+finetune_unguarded": "tab:red"}
+CLIP_PERCENT = 100  # cuts beyond +-100 % are drawn at the edge and labelled
 
 
 def plot(summary: dict, path: pathlib.Path) -> None:
@@ -27,12 +30,18 @@ def plot(summary: dict, path: pathlib.Path) -> None:
             cells = [summary["cells"][f"{name}/{column}"] for name in names]
             cuts = [np.nan if cell["cut_planar"] is None else 100 * cell["cut_planar"] for cell in cells]
             offset = x + (p - (len(COLUMNS) - 1) / 2) * width
-            bars = axes[0, c].bar(offset, np.clip(np.nan_to_num(cuts), -100, 100), width, label=column)
+            colour = COLOURS[column]
+            axes[0, c].bar(offset, np.clip(np.nan_to_num(cuts), -CLIP_PERCENT, CLIP_PERCENT), width, label=column,
+                           color=colour)
+            for x_bar, cut in zip(offset, cuts):
+                if abs(np.nan_to_num(cut)) > CLIP_PERCENT:
+                    axes[0, c].text(x_bar, np.sign(cut) * CLIP_PERCENT * 0.92, f"{cut:.0f}", fontsize=6, ha="center",
+                                    rotation=90)
             falls = [i for i, cell in enumerate(cells) if cell["falls"]]
-            axes[0, c].plot(offset[falls], np.zeros(len(falls)), "x", color=bars.patches[0].get_facecolor(), ms=9, mew=2)
+            axes[0, c].plot(offset[falls], np.zeros(len(falls)), "x", color=colour, ms=9, mew=2)
             if "unguarded" not in column:
                 engaged = [np.nan if cell["engaged_fraction"] is None else 100 * cell["engaged_fraction"] for cell in cells]
-                axes[1, c].bar(offset, engaged, width, label=column)
+                axes[1, c].bar(offset, engaged, width, label=column, color=colour)
         axes[0, c].axhline(25, color="k", ls=":", lw=1)
         axes[1, c].axhline(80, color="k", ls=":", lw=1)
         for r in range(2):
@@ -46,6 +55,7 @@ def plot(summary: dict, path: pathlib.Path) -> None:
     axes[0, 0].set_ylim(-100, 100)
     axes[0, 1].set_ylim(-100, 100)
     axes[0, 0].legend(fontsize=7)
+    axes[1, 0].legend(fontsize=7)
     figure.tight_layout()
     figure.savefig(path, dpi=90)
     plt.close(figure)
