@@ -78,6 +78,10 @@ class HarmGuardConfig:
     slip_hold_s: float = 8.0  # s, no slip for this long after a first slip trip before re-engaging
     slip_hold_max_s: float = 30.0  # s, the slip hold doubles with each slip trip up to this
     slip_memory_s: float = 30.0  # s, a slip trip within this of the last one doubles the hold
+    # A slip in the start-up cannot tell slippery ground from a load's first strides (both slide); 0 lets it
+    # only delay the first engagement. A robot expected on slippery ground may set 30 s, the guard before
+    # issue 16: on friction 0.3 it kept the framework off (equal to passthrough), and off under such loads.
+    startup_slip_hold_s: float = 0.0  # s, hold after a start-up slip before the first engagement
     fade_out_s: float = 0.2  # s, gain 1 -> 0
     slip_fade_out_s: float = 0.02  # s, gain 1 -> 0 while feet slip: one adapter tick, the tape is cut at once
     fade_in_s: float = 0.5  # s, gain 0 -> 1
@@ -87,7 +91,7 @@ class HarmGuardConfig:
                      "gait_cycle_s"):
             if getattr(self, name) <= 0.0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
-        for name in ("hold_s", "slip_hold_s", "slip_memory_s"):
+        for name in ("hold_s", "slip_hold_s", "slip_memory_s", "startup_slip_hold_s"):
             if getattr(self, name) < 0.0:
                 raise ValueError(f"{name} must not be negative, got {getattr(self, name)}")
         if self.slip_hold_max_s < self.slip_hold_s:
@@ -160,7 +164,8 @@ class HarmGuard:
         """A slip sign now: after start-up, start or double the slip hold (a sign held over ticks counts once)."""
         config, previous = self.config, self.last_slip_s
         self.last_slip_s = time_s
-        if not self.ever_engaged:
+        if not self.ever_engaged:  # the start-up: a load's first strides slide too (docs/guard.md)
+            self.slip_hold_now_s = max(self.slip_hold_now_s, config.startup_slip_hold_s)
             return
         if previous is not None and time_s - previous <= 1.5 * self.step_s:
             return  # the same slip continuing

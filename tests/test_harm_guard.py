@@ -178,3 +178,13 @@ def test_slip_during_the_start_up_does_not_latch():
         assert GuardReason.SLIP in _tick(guard, k * STEP_S, history=swings).reasons
     engaged_at = next(k for k in range(25, 500) if _tick(guard, k * STEP_S).engaged)
     assert engaged_at * STEP_S == pytest.approx(1.5)
+
+
+def test_a_start_up_slip_can_be_made_to_hold_the_guard_off():
+    """startup_slip_hold_s: the guard before issue 16 (a start-up slip held it off for 30 s) as an option."""
+    guard = _guard(hold_s=1.0, startup_slip_hold_s=5.0)
+    swings = np.column_stack([np.zeros(101), np.ones(101), 0.3 * np.sin(np.arange(101) * 2 * np.pi / 25)])
+    for k in range(25):
+        _tick(guard, k * STEP_S, history=swings)
+    engaged_at = next(k for k in range(25, 1000) if _tick(guard, k * STEP_S).engaged)
+    assert engaged_at * STEP_S == pytest.approx(24 * STEP_S + 5.0)
