@@ -62,6 +62,8 @@ class HarmGuardConfig:
     # Attitude: a hard limit that trips at any time, and growth away from a slow baseline while du acts.
     # Before issue 16 any |roll|, |pitch| > 0.21 rad (12 deg) tripped; a loaded robot leaving its stand-up
     # rolled 14 deg and latched the guard. 20 deg is where the base controller itself is far from its trot.
+    # These levels were set by reasoning and checked on the recorded loaded start-up
+    # (tests/data/guard_load_startup.npz, not a suite case); no suite result was used to choose them.
     max_attitude_rad: float = 0.35  # |roll| or |pitch| beyond this trips at any time (20 deg)
     gait_cycle_s: float = 0.26  # s, one trot cycle: the attitude is averaged over it (the trot's rocking)
     attitude_baseline_s: float = 2.0  # s, time constant of the attitude's baseline (a load's steady tilt)
@@ -72,9 +74,10 @@ class HarmGuardConfig:
     max_slip_acceleration: float = 5.0  # m/s^2, median |dv/dt| of horizontal leg odometry
     hold_s: float = 1.0  # s, every sign clear for this long before (re-)engaging
     # Slip after the start-up: on good ground (friction 0.5) the Figure 6 kicks do not trip it; on friction 0.3
-    # they do, about 0.3 s after each kick, and the tape answering them then raised the post-kick error by
-    # 13-26 % over passthrough. A first hold of 8 s spans the next kick 5 s later (chosen on the friction
-    # sweep's forward-trot friction-0.3 cell, seeds 0-2; judged on the suite's validation cases).
+    # they do, about 0.3 s after each kick. With a 2 s hold the tape answering each kick raised the post-kick
+    # error 13-26 % over passthrough; a first hold of 8 s spans the next kick 5 s later (4-20 %, all of it the
+    # first kick). Chosen on the friction sweep's forward-trot friction-0.3 cell, seeds 0-2; judged on the
+    # suite's validation cases.
     slip_hold_s: float = 8.0  # s, no slip for this long after a first slip trip before re-engaging
     slip_hold_max_s: float = 30.0  # s, the slip hold doubles with each slip trip up to this
     slip_memory_s: float = 30.0  # s, a slip trip within this of the last one doubles the hold
@@ -83,7 +86,9 @@ class HarmGuardConfig:
     # issue 16: on friction 0.3 it kept the framework off (equal to passthrough), and off under such loads.
     startup_slip_hold_s: float = 0.0  # s, hold after a start-up slip before the first engagement
     fade_out_s: float = 0.2  # s, gain 1 -> 0
-    slip_fade_out_s: float = 0.02  # s, gain 1 -> 0 while feet slip: one adapter tick, the tape is cut at once
+    # While feet slip the tape is cut in one adapter tick; a 0.2 s fade measured the same on the friction-0.3
+    # forward cell (first-kick error 0.211/0.214 against 0.213 m/s, seeds 1 and 2).
+    slip_fade_out_s: float = 0.02  # s, gain 1 -> 0 while feet slip
     fade_in_s: float = 0.5  # s, gain 0 -> 1
 
     def __post_init__(self) -> None:
