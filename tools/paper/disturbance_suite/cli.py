@@ -62,7 +62,8 @@ def run(splits=SPLITS, case_names=None, policies=tuple(POLICIES), suite_file: pa
                "suite_file": str(suite_file), "duration_s": suite.duration_s, "startup_s": suite.startup_s,
                "wall_s": wall_s, "workers": workers, "seeds": {s: list(getattr(suite, s).seeds) for s in splits},
                "cases": {s: list(dict.fromkeys(r["case"] for r in runs if r["split"] == s)) for s in splits},
-               "claims": claims, "cells": table, "runs": runs}
+               "claims": [record for split in splits for record in claims[split]],  # flat, as tools.paper.report reads
+               "claims_by_split": claims, "cells": table, "runs": runs}
     for split in splits:
         check_claims(claims[split], str(out))
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -93,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def show(summary: dict) -> int:
     """Print each split's table and claims, and the run time."""
-    for split, claims in summary["claims"].items():
+    for split, claims in summary["claims_by_split"].items():
         print(f"--- {split} (seeds {summary['seeds'][split]})")
         if claims:
             print(table(summary, split))

@@ -47,7 +47,7 @@ def plot(summary: dict, path: pathlib.Path) -> None:
         for r in range(2):
             axes[r, c].set_xticks(x, names, rotation=60, ha="right", fontsize=7)
             axes[r, c].grid(alpha=0.3)
-        holds = ", ".join(f"{'ok' if record['holds'] else 'FAIL'}" for record in summary["claims"][split])
+        holds = ", ".join(f"{'ok' if record['holds'] else 'FAIL'}" for record in summary["claims_by_split"][split])
         axes[0, c].set_title(f"{split} (seeds {summary['seeds'][split]}): planar error cut, % (x: a fall)\n"
                              f"claims a-d, ft: {holds}", fontsize=9)
         axes[1, c].set_title(f"{split}: guard engaged after start-up, %", fontsize=9)
