@@ -42,6 +42,8 @@ FIGURES = (
            "tools.paper.finetune_check:run", "python -m tools.paper.experiments finetune"),
     Figure("tables", "Tables 1 and 2", "steady-state MLP test error by dataset size and history length", None,
            "make tables"),
+    Figure("suite", "Disturbance suite", "unexpected disturbances, tuning and validation cases kept apart", None,
+           "make suite"),
 )
 BY_NAME = {figure.name: figure for figure in FIGURES}
 
