@@ -28,9 +28,10 @@ is ``du_H``, so the consistent sum is over ``du_0 .. du_{H-1}``.)
 
 Condensed: stacking ``Z = Phi z_0 + Gamma U`` gives ``1/2 U^T G U + (F z_0)^T U`` with
 ``G = Gamma^T Qbar Gamma + Rbar`` and ``F = Gamma^T Qbar Phi``. G and F depend only on (A, B, Q, R),
-so they are built once per model change; a tick only changes the linear term (OSQP ``update(q=...)``,
-warm-started from the previous tape shifted by one step). A model change (recursive DMDc) updates
-G through ``update(Px=...)`` on a fixed dense upper-triangle pattern, without a new set-up.
+so they are built once per model change; a tick only changes the linear term and the bounds. The QP
+goes to a persistent solver workspace (``adapter.mpc_solvers``: daqp, the framework's default, or OSQP,
+the oracle, warm-started from the previous tape shifted by one step and refined on its active set); a
+model change (recursive DMDc) passes the new G to the same workspace, without a new set-up.
 """
 
 from __future__ import annotations
@@ -39,23 +40,20 @@ import enum
 from dataclasses import dataclass
 
 import numpy as np
-import osqp
 import scipy.linalg.lapack
-import scipy.sparse
 
 from common.timing import ADAPTER_PERIOD_S
 from adapter.delay_embedding import ERROR_DIM
 from adapter.dmdc import DmdcModel
-from adapter.mpc_active_set import refine_on_box, refine_on_rows
 from adapter.mpc_condensed import condensed_matrices, state_weight_matrix, weight_root
-
+from adapter.mpc_solvers import make_qp_solver
 
 
 class MpcStatus(str, enum.Enum):
     """Outcome of one DMDc-MPC solve."""
 
     SOLVED = "solved"
-    SOLVER_FAILED = "solver_failed"  # OSQP did not report 'solved'; the tape is zero
+    SOLVER_FAILED = "solver_failed"  # the QP solver did not report an optimum; the tape is zero
     INVALID_STATE = "invalid_state"  # z_0 was not finite; the tape is zero
 
 
@@ -81,6 +79,11 @@ class MpcConfig:
     max_iterations: int = 4000  # OSQP max_iter
     polish: bool = False  # OSQP polishing; off: osqp 1.1.3 prints "Polishing not needed" to stdout even when quiet
     refine_active_set: bool = True  # re-solve exactly on OSQP's active set (our own polish, silent)
+    solver: str = "osqp"  # QP solver (adapter.mpc_solvers): "osqp", the oracle, or "daqp" (the framework's default)
+
+    def __post_init__(self) -> None:
+        if self.solver not in ("osqp", "daqp"):
+            raise ValueError(f"unknown DMDc-MPC solver '{self.solver}': use 'daqp' or 'osqp'")
 
 
 @dataclass(frozen=True, eq=False)  # holds arrays: compare fields explicitly
@@ -96,26 +99,37 @@ class MpcResult:
 
 
 class DmdcMpc:
-    """Condensed DMDc-MPC with a persistent OSQP solver and a cached unconstrained solution."""
+    """Condensed DMDc-MPC with a persistent QP solver (``config.solver``) and a cached unconstrained solution.
+
+    ``compiled``: G, F and the tick's q, l, u come from numba kernels (``adapter.mpc_kernel``); False
+    keeps the numpy path, their oracle.
+    """
 
     def __init__(
-        self, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, max_offset: np.ndarray, config: MpcConfig
+        self, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, max_offset: np.ndarray, config: MpcConfig,
+        compiled: bool = False,
     ) -> None:
         self.config = config
+        self._kernel = None
+        if compiled:
+            from adapter import mpc_kernel  # noqa: PLC0415 - numba only for the compiled path
+
+            self._kernel = mpc_kernel
         self.horizon = config.horizon_steps
         self.state_dim, self.input_dim = B.shape
         self._state_weight_root = weight_root(np.asarray(Q, dtype=np.float64))
         self._stacked_offset_weight = np.kron(np.eye(self.horizon), np.asarray(R, dtype=np.float64))
         self.max_offset = np.broadcast_to(np.asarray(max_offset, dtype=np.float64), (self.input_dim,)).copy()
         num_variables = self.horizon * self.input_dim
-        self._upper_cols, self._upper_rows = np.tril_indices(num_variables)  # CSC order of the upper triangle
         self._stacked_bound = np.tile(self.max_offset, self.horizon)
         self._constraints, self._rate_step = self._constraint_rows(num_variables)
         self._change_step = self._command_change_step()
+        self._no_rate = np.zeros(0)
         self._build_condensed(A, B)
-        self._solver = self._setup_solver(num_variables)
-        self._last_primal = np.zeros(num_variables)
-        self._last_dual = np.zeros(self._constraints.shape[0])
+        lower, upper = self._bounds(np.zeros(self.input_dim))
+        fixed_rows = self.input_dim if config.fix_first_step else 0
+        self._qp = make_qp_solver(config.solver, self._hessian, self._constraints, lower, upper,
+                                  (self.horizon, self.input_dim), config, fixed_rows)
 
     @property
     def rate_limited(self) -> bool:
@@ -170,11 +184,11 @@ class DmdcMpc:
         return np.concatenate([lower, start - rate]), np.concatenate([upper, start + rate])
 
     def set_model(self, A: np.ndarray, B: np.ndarray) -> None:
-        """Use new A, B (e.g. after a recursive DMDc update): rebuild G, F and update OSQP in place."""
+        """Use new A, B (e.g. after a recursive DMDc update): rebuild G, F and update the solver in place."""
         if A.shape != (self.state_dim, self.state_dim) or B.shape != (self.state_dim, self.input_dim):
             raise ValueError(f"model shapes changed: A {A.shape}, B {B.shape}")
         self._build_condensed(A, B)
-        self._solver.update(Px=self._hessian[self._upper_rows, self._upper_cols])
+        self._qp.set_hessian(self._hessian)
 
     def solve(self, initial_state: np.ndarray, playing: np.ndarray | None = None,
               command_changing: bool = False) -> MpcResult:
@@ -188,30 +202,30 @@ class DmdcMpc:
         playing = np.zeros(self.input_dim) if playing is None else np.asarray(playing, dtype=np.float64)
         if not (np.isfinite(initial_state).all() and np.isfinite(playing).all()):
             return self._zero_result(MpcStatus.INVALID_STATE, "not run", 0, 0.0)
-        playing = np.clip(playing, -self.max_offset, self.max_offset)
-        linear_term = self._linear_map @ initial_state
-        lower, upper = self._bounds(playing, command_changing)
-        if self._bounds_move:
-            self._solver.update(q=linear_term, l=lower, u=upper)
-        else:
-            self._solver.update(q=linear_term)
-        self._solver.warm_start(x=self._shifted(self._last_primal), y=self._shifted(self._last_dual))
-        result = self._solver.solve(raise_error=False)
-        info = result.info
-        if info.status_val != osqp.SolverStatus.OSQP_SOLVED or not np.isfinite(result.x).all():
-            self._last_primal[:] = 0.0
-            self._last_dual[:] = 0.0
-            return self._zero_result(MpcStatus.SOLVER_FAILED, info.status, info.iter, info.run_time)
-        self._last_primal[:] = result.x
-        self._last_dual[:] = result.y
-        primal, refined = result.x, False
-        if self.config.refine_active_set and self._bounds_move:
-            primal, refined = refine_on_rows(self._hessian, self._constraints, linear_term, primal, lower, upper)
-        elif self.config.refine_active_set:
-            primal, refined = refine_on_box(self._hessian, linear_term, primal, self._stacked_bound,
-                                             self._unconstrained)
-        tape = np.clip(primal.reshape(self.horizon, self.input_dim), -self.max_offset, self.max_offset)
-        return MpcResult(tape, MpcStatus.SOLVED, info.status, info.iter, info.run_time, refined)
+        playing = np.minimum(np.maximum(playing, -self.max_offset), self.max_offset)  # np.clip, in fewer calls
+        linear_term, lower, upper = self._qp_vectors(initial_state, playing, command_changing)
+        answer = self._solve_qp(linear_term, lower, upper)
+        if answer.primal is None:
+            return self._zero_result(MpcStatus.SOLVER_FAILED, answer.status, answer.iterations, answer.time_s)
+        tape = np.minimum(np.maximum(answer.primal.reshape(self.horizon, self.input_dim), -self.max_offset),
+                          self.max_offset)
+        return MpcResult(tape, MpcStatus.SOLVED, answer.status, answer.iterations, answer.time_s, answer.refined)
+
+    def _qp_vectors(self, initial_state: np.ndarray, playing: np.ndarray,
+                    command_changing: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The tick's linear term q = F z_0 and constraint bounds (l, u)."""
+        if self._kernel is None:
+            return (self._linear_map @ initial_state, *self._bounds(playing, command_changing))
+        rate = self._no_rate
+        if self._rate_step is not None:
+            rate = self._change_step if command_changing and self._change_step is not None else self._rate_step
+        return self._kernel.qp_vectors(self._linear_map, np.ascontiguousarray(initial_state, dtype=np.float64),
+                                       playing, self._stacked_bound, self.config.fix_first_step, rate, self.input_dim)
+
+    def _solve_qp(self, linear_term: np.ndarray, lower: np.ndarray, upper: np.ndarray):
+        """The configured solver's answer (adapter.mpc_solvers.QpAnswer) for this tick's q, l, u."""
+        return self._qp.solve(self._hessian, linear_term, lower, upper, self._bounds_move, self._unconstrained,
+                              self._stacked_bound)
 
     def solve_unconstrained(self, initial_state: np.ndarray) -> np.ndarray:
         """Exact minimiser without the box limits, from the cached Cholesky factor of G, shape (H, m)."""
@@ -229,52 +243,23 @@ class DmdcMpc:
 
     def _build_condensed(self, A: np.ndarray, B: np.ndarray) -> None:
         """Compute G and F; G's Cholesky factor follows lazily on first use."""
-        self._hessian, self._linear_map = condensed_matrices(
-            A, B, self._state_weight_root, self._stacked_offset_weight, self.horizon
-        )
+        build = condensed_matrices if self._kernel is None else self._kernel.condensed_matrices
+        if self._kernel is not None:
+            A, B = np.ascontiguousarray(A, dtype=np.float64), np.ascontiguousarray(B, dtype=np.float64)
+        self._hessian, self._linear_map = build(A, B, self._state_weight_root, self._stacked_offset_weight,
+                                                self.horizon)
         self._hessian_factor: np.ndarray | None = None
-
-    def _setup_solver(self, num_variables: int) -> osqp.OSQP:
-        """One OSQP set-up on the dense upper-triangle pattern of G with the constraint rows C U in [l, u]."""
-        column_starts = np.concatenate([[0], np.cumsum(np.arange(1, num_variables + 1))])
-        hessian = scipy.sparse.csc_matrix(
-            (self._hessian[self._upper_rows, self._upper_cols], self._upper_rows, column_starts),
-            shape=(num_variables, num_variables),
-        )
-        solver = osqp.OSQP()
-        lower, upper = self._bounds(np.zeros(self.input_dim))
-        solver.setup(
-            hessian,
-            np.zeros(num_variables),
-            scipy.sparse.csc_matrix(self._constraints),
-            lower,
-            upper,
-            verbose=False,
-            eps_abs=self.config.absolute_tolerance,
-            eps_rel=self.config.relative_tolerance,
-            max_iter=self.config.max_iterations,
-            polishing=self.config.polish,
-            warm_starting=True,
-        )
-        return solver
-
-    def _shifted(self, stacked: np.ndarray) -> np.ndarray:
-        """Receding-horizon warm start: in each block of H steps drop the first step and append a zero step."""
-        blocks = stacked.reshape(-1, self.horizon, self.input_dim)
-        shifted = np.zeros_like(blocks)
-        shifted[:, :-1] = blocks[:, 1:]
-        return shifted.reshape(stacked.shape)
 
     def _zero_result(self, status: MpcStatus, solver_status: str, iterations: int, time_s: float) -> MpcResult:
         """A zero tape with a failure status."""
         return MpcResult(np.zeros((self.horizon, self.input_dim)), status, solver_status, iterations, time_s)
 
 
-def build_dmdc_mpc(model: DmdcModel, config: MpcConfig) -> DmdcMpc:
+def build_dmdc_mpc(model: DmdcModel, config: MpcConfig, compiled: bool = False) -> DmdcMpc:
     """Wire a DmdcMpc for a DMDc model on a newest-first delay embedding of [omega_z, v_x, v_y] errors."""
     n_delays, remainder = divmod(model.state_dim, ERROR_DIM)
     if remainder or model.input_dim != ERROR_DIM:
         raise ValueError(f"model sizes n={model.state_dim}, m={model.input_dim} do not fit a {ERROR_DIM}-D embedding")
     state_weight = state_weight_matrix(np.asarray(config.error_weight), n_delays, config.weight_all_delays)
     offset_weight = np.diag(np.asarray(config.offset_weight, dtype=np.float64))
-    return DmdcMpc(model.A, model.B, state_weight, offset_weight, np.asarray(config.max_offset), config)
+    return DmdcMpc(model.A, model.B, state_weight, offset_weight, np.asarray(config.max_offset), config, compiled)

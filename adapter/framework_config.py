@@ -15,6 +15,7 @@ from adapter.rls import RlsConfig
 
 MODELS_DIR = pathlib.Path(__file__).resolve().parent / "models"
 SteadyStateReference = Literal["nominal", "learned"]
+ReferenceJacobian = Literal["difference", "analytic"]
 REFERENCE_ITERATIONS = 2  # Gauss-Newton steps per tick for du_ss, warm-started from the last tick's
 
 
@@ -47,19 +48,29 @@ class FrameworkConfig:
     # acceleration at the feet's ~0.25 m lever arm, 8 rad/s^2.
     # While the operator command changes, 0.5 m/s^2 (yaw: 2 rad/s^2 at the same lever arm), so the tape does
     # not sharpen a command step into a payload-shaking burst (adapter.dmdc_mpc; README, Figure 7).
+    # The QP on daqp: it measured fastest and matches OSQP, the oracle (docs/performance_adapter.md).
     mpc: MpcConfig = field(default_factory=lambda: MpcConfig(max_offset=(0.5, 0.5, 0.4),
                                                              max_offset_rate=(8.0, 2.0, 2.0),
-                                                             command_change_offset_rate=(2.0, 0.5, 0.5)))
+                                                             command_change_offset_rate=(2.0, 0.5, 0.5),
+                                                             solver="daqp"))
     mlp_filter: FinetuneConfig = field(default_factory=FinetuneConfig)
     dmdc_filter: RlsConfig = field(default_factory=RlsConfig)  # paper: R1 = 1e-3 I, R2 = 1e5
     dmdc_covariance_scale: float = 1.0  # P0 = scale Z Z^T (paper)
     harm_guard: HarmGuardConfig = field(default_factory=HarmGuardConfig)  # do-no-harm guard on the tape
     reference: SteadyStateReference = "nominal"  # what the MPC regulates to once the MLP learns (module docstring)
     reference_iterations: int = REFERENCE_ITERATIONS  # Gauss-Newton steps per tick inverting the learned map
+    # Jacobian of that inversion: the finite difference of the first implementation, or the exact derivative
+    # (compiled only; it moves du_ss by the difference's error, so it is not the default)
+    reference_jacobian: ReferenceJacobian = "difference"
+    compiled: bool = True  # numba kernels for the MLP, the filters and the MPC's numpy; False: the numpy oracle
 
     def __post_init__(self) -> None:
         if self.reference not in ("nominal", "learned"):
             raise ValueError(f"unknown reference '{self.reference}': use 'nominal' (regulate to the pretrained "
                              "steady state of u, the default) or 'learned' (to the finetuned one)")
+        if self.reference_jacobian not in ("difference", "analytic"):
+            raise ValueError(f"unknown reference_jacobian '{self.reference_jacobian}': use 'difference' or 'analytic'")
+        if self.reference_jacobian == "analytic" and not self.compiled:
+            raise ValueError("reference_jacobian: analytic needs compiled: true (the kernel computes it)")
         if self.reference_iterations < 1:
             raise ValueError(f"reference_iterations must be at least 1, got {self.reference_iterations}")

@@ -47,7 +47,7 @@ from adapter.policy import (COMMAND_SIZE, AdapterMode, FilterFigures, Observatio
                             StatusFlag, TapeSource)
 from adapter.rls import RecursiveLeastSquares
 from adapter.safety import AdapterSafety, SafetyFault
-from adapter.steady_state_mlp import MlpNumpy, load_mlp
+from adapter.mlp_numpy import load_mlp_numpy
 from common.timing import ROBOT_RATE_HZ
 from common.typed_config import from_mapping
 
@@ -63,9 +63,9 @@ class FrameworkPolicy:
 
     def __init__(self, config: FrameworkConfig):
         self.config = config
-        network, meta = load_mlp(config.mlp_model)
+        network, _ = load_mlp_numpy(config.mlp_model)  # no torch at run time
         self.history_steps = network.config.history_steps
-        self.mlp = FinetunedSteadyStateEstimator(MlpNumpy(network), config.mlp_filter)
+        self.mlp = FinetunedSteadyStateEstimator(network, config.mlp_filter, config.compiled)
         self.steady_command = SteadyCommandGate(config.mlp_filter.settle_s)
         self.command_change = CommandChangeWatch(config.mpc.command_change_hold_s, COMMAND_CHANGE_TOLERANCE)
         self.max_offset = np.asarray(config.mpc.max_offset, dtype=float)  # the MPC's |du| box, for du_ss and the tape
@@ -90,8 +90,8 @@ class FrameworkPolicy:
         self.dmdc_filter = RecursiveLeastSquares(
             self.dmdc_model.stacked_weights(),
             rls_initial_covariance(self.dmdc_model, "gram", self.config.dmdc_covariance_scale),
-            self.config.dmdc_filter)
-        self.mpc = build_dmdc_mpc(self.dmdc_model, self.config.mpc)
+            self.config.dmdc_filter, self.config.compiled)
+        self.mpc = build_dmdc_mpc(self.dmdc_model, self.config.mpc, self.config.compiled)
         return n // COMMAND_SIZE
 
     def reset(self) -> None:
@@ -142,7 +142,7 @@ class FrameworkPolicy:
             result = self.mpc.solve(self.previous_z, playing - self.offset, changing)  # in the input du - du_ss
             solve_ms = result.solve_time_s * 1e3
             if result.status == MpcStatus.SOLVED:
-                tape = np.clip(result.tape + self.offset, -self.max_offset, self.max_offset)
+                tape = np.minimum(np.maximum(result.tape + self.offset, -self.max_offset), self.max_offset)
                 source = TapeSource.DMDC_MPC
             else:
                 flags |= StatusFlag.SOLVER_FAILED
@@ -166,8 +166,8 @@ class FrameworkPolicy:
         history = observation.history
         # du that drove z_{t-1} -> z_t: the commands executed over the last adapter period; the state
         # at t already carries the command for [t, t + dt), so the window ends one state earlier.
-        executed = history.command_total - history.command_operator
-        applied = executed[-self.period_states - 1:-1].mean(axis=0)
+        window = slice(-self.period_states - 1, -1)
+        applied = (history.command_total[window] - history.command_operator[window]).mean(axis=0)
         z = self.embedding.push(error)
         learning = learning and not self.frozen_reason
         flags = StatusFlag.NONE if learning else StatusFlag.LEARNING_FROZEN
@@ -192,7 +192,8 @@ class FrameworkPolicy:
             return estimate
         self.offset = self.mlp.command_offset_for(commands, contacts, estimate.pretrained_velocity, self.offset,
                                                   self.max_offset,
-                                                  self.config.reference_iterations)
+                                                  self.config.reference_iterations,
+                                                  self.config.reference_jacobian == "analytic")
         return self.mlp.estimate_for(commands + self.offset, contacts)
 
     def steady_state_estimates(self, observation: Observation) -> SteadyStateEstimates | None:
@@ -224,8 +225,9 @@ class FrameworkPolicy:
     def _apply_guard(self, decision: GuardDecision, tape: np.ndarray, source: TapeSource,
                      flags: StatusFlag) -> tuple[np.ndarray, TapeSource, StatusFlag]:
         """The tape scaled by the guard's gains, and the guard's flags."""
+        reasons = int(decision.reasons)
         for reason, flag in GUARD_FLAGS.items():
-            if reason in decision.reasons:
+            if reasons & reason:
                 flags |= flag
         if not decision.engaged:
             flags |= StatusFlag.GUARD_DISENGAGED | StatusFlag.LEARNING_FROZEN

@@ -50,8 +50,8 @@ from typing import Literal
 
 import numpy as np
 
+from adapter.mlp_numpy import OUTPUT_DIM, MlpNumpy
 from adapter.rls import RecursiveLeastSquares, RlsConfig
-from adapter.steady_state_mlp import OUTPUT_DIM, MlpNumpy
 
 FinetuneForm = Literal["correction", "replace"]
 FinetuneRegressor = Literal["executed", "operator", "compensated"]
@@ -106,9 +106,13 @@ class SteadyStateEstimate:
 
 
 class FinetunedSteadyStateEstimator:
-    """MLP numpy inference with an RLS-finetuned last layer in correction or replace form."""
+    """MLP numpy inference with an RLS-finetuned last layer in correction or replace form.
 
-    def __init__(self, network: MlpNumpy, config: FinetuneConfig) -> None:
+    ``compiled``: the estimate, the inversion and the filter run as numba kernels (``adapter.mlp_kernel``,
+    ``adapter.rls_kernel``); False keeps the numpy path, their oracle.
+    """
+
+    def __init__(self, network: MlpNumpy, config: FinetuneConfig, compiled: bool = False) -> None:
         if config.form not in ("correction", "replace"):
             raise ValueError(f"unknown finetune form '{config.form}', use 'correction' or 'replace'")
         self.network = network
@@ -118,7 +122,13 @@ class FinetunedSteadyStateEstimator:
             initial_weights=np.zeros((num_features, OUTPUT_DIM)),
             initial_covariance=config.initial_variance * np.eye(num_features),
             config=config.rls_config(),
+            compiled=compiled,
         )
+        self._kernel = None
+        if compiled:
+            from adapter.mlp_kernel import CompiledMlp  # noqa: PLC0415 - numba only for the compiled path
+
+            self._kernel = CompiledMlp(network)
 
     @property
     def num_features(self) -> int:
@@ -133,6 +143,8 @@ class FinetunedSteadyStateEstimator:
 
     def estimate(self, observation: np.ndarray) -> SteadyStateEstimate:
         """Run the MLP once and return the finetuned and pretrained estimates with the features."""
+        if self._kernel is not None:
+            return self._estimate_compiled(np.ascontiguousarray(observation, dtype=np.float64))
         embedding = self.network.embedding(observation)
         pretrained = self.network.head(embedding)
         features = self.features(embedding)
@@ -140,16 +152,31 @@ class FinetunedSteadyStateEstimator:
         velocity = pretrained + learned if self.config.form == "correction" else learned
         return SteadyStateEstimate(velocity=velocity, pretrained_velocity=pretrained, features=features)
 
+    def _estimate_compiled(self, observation: np.ndarray) -> SteadyStateEstimate:
+        """``estimate`` by the kernel."""
+        from adapter import mlp_kernel  # noqa: PLC0415 - loaded by __init__ already
+
+        kernel = self._kernel
+        velocity, pretrained, features = mlp_kernel.estimate(
+            observation, kernel.net, kernel.head_weight, kernel.head_bias, self.filter.weights,
+            self.config.use_bias_feature, self.config.form == "replace")
+        return SteadyStateEstimate(velocity=velocity, pretrained_velocity=pretrained, features=features)
+
     def estimate_for(self, commands: np.ndarray, contacts: np.ndarray) -> SteadyStateEstimate:
         """``estimate`` on a command history (H+1, 3) and contact-phase history (H+1, 4)."""
         return self.estimate(np.concatenate([commands.ravel(), contacts.ravel()]))
 
     def command_offset_for(self, commands: np.ndarray, contacts: np.ndarray, target: np.ndarray,
-                           start: np.ndarray, limit: np.ndarray, iterations: int) -> np.ndarray:
+                           start: np.ndarray, limit: np.ndarray, iterations: int, analytic: bool = False) -> np.ndarray:
         """du in [-limit, limit] with finetuned v_ss_hat(commands + du) = ``target``: damped Gauss-Newton from ``start``.
 
-        The Jacobian is taken by finite differences of a constant shift of the whole command history.
+        The Jacobian is taken by finite differences of a constant shift of the whole command history,
+        or (``analytic``, compiled path only) exactly, by forward-mode differentiation (adapter.mlp_kernel).
         """
+        if self._kernel is not None:
+            return self._offset_compiled(commands, contacts, target, start, limit, iterations, analytic)
+        if analytic:
+            raise ValueError("the analytic Jacobian needs the compiled path (FinetunedSteadyStateEstimator(compiled=True))")
         offset = np.clip(np.asarray(start, dtype=float), -limit, limit)
         for _ in range(iterations):
             current = self.estimate_for(commands + offset, contacts).velocity
@@ -159,6 +186,18 @@ class FinetunedSteadyStateEstimator:
             normal = jacobian.T @ jacobian + INVERSION_DAMPING * np.eye(len(offset))
             offset = np.clip(offset + np.linalg.solve(normal, jacobian.T @ (target - current)), -limit, limit)
         return offset
+
+    def _offset_compiled(self, commands: np.ndarray, contacts: np.ndarray, target: np.ndarray, start: np.ndarray,
+                         limit: np.ndarray, iterations: int, analytic: bool) -> np.ndarray:
+        """``command_offset_for`` by the kernel: every iteration and MLP evaluation in one call."""
+        from adapter import mlp_kernel  # noqa: PLC0415 - loaded by __init__ already
+
+        kernel, as_array = self._kernel, np.ascontiguousarray
+        return mlp_kernel.command_offset(
+            as_array(commands, dtype=np.float64), as_array(contacts, dtype=np.float64),
+            as_array(target, dtype=np.float64), as_array(start, dtype=np.float64), as_array(limit, dtype=np.float64),
+            iterations, kernel.net, kernel.head_weight, kernel.head_bias, self.filter.weights,
+            self.config.use_bias_feature, self.config.form == "replace", JACOBIAN_STEP, INVERSION_DAMPING, analytic)
 
     def update(self, estimate: SteadyStateEstimate, velocity_measured: np.ndarray) -> bool:
         """One eq. 6 update pairing ``estimate``'s features with the measured ``v``; False if frozen/skipped."""

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from adapter.steady_state_mlp import COMMAND_DIM, CONTACT_DIM, flatten_observation
+from adapter.mlp_numpy import COMMAND_DIM, CONTACT_DIM, flatten_observation
 
 MLP_RATE_HZ = 100.0  # the MLP's history samples
 

@@ -62,10 +62,19 @@ class RlsConfig:
 
 
 class RecursiveLeastSquares:
-    """Multi-output RLS filter for weights W (p, q) with ``y = W^T psi``."""
+    """Multi-output RLS filter for weights W (p, q) with ``y = W^T psi``.
 
-    def __init__(self, initial_weights: np.ndarray, initial_covariance: np.ndarray, config: RlsConfig) -> None:
+    ``compiled``: updates run as one numba kernel (``adapter.rls_kernel``); False keeps the numpy path, its oracle.
+    """
+
+    def __init__(self, initial_weights: np.ndarray, initial_covariance: np.ndarray, config: RlsConfig,
+                 compiled: bool = False) -> None:
         self.config = config
+        self._kernel = None
+        if compiled:
+            from adapter.rls_kernel import rls_update  # noqa: PLC0415 - numba only for the compiled path
+
+            self._kernel, self._figures = rls_update, np.zeros(6)
         self.frozen = config.frozen
         self._initial_weights = np.array(initial_weights, dtype=np.float64, ndmin=2)
         self._initial_covariance = np.array(initial_covariance, dtype=np.float64)
@@ -93,6 +102,7 @@ class RecursiveLeastSquares:
         self.last_correction_fraction = 0.0
         self.last_feature_energy = 0.0
         self.last_skip_reason = ""
+        self._sizes: tuple[float, float] | None = None  # (trace P, ||W||) from the last compiled update
 
     @property
     def weights(self) -> np.ndarray:
@@ -111,11 +121,13 @@ class RecursiveLeastSquares:
     @property
     def covariance_trace(self) -> float:
         """trace(P), bounded by ``max_covariance_trace``."""
-        return float(self._covariance.trace())
+        return float(self._covariance.trace()) if self._sizes is None else self._sizes[0]
 
     @property
     def weight_norm(self) -> float:
         """Frobenius norm of W."""
+        if self._sizes is not None:
+            return self._sizes[1]
         return float(np.sqrt(np.einsum("ij,ij->", self._weights, self._weights)))
 
     @property
@@ -131,6 +143,8 @@ class RecursiveLeastSquares:
         """Apply one rank-one update with ``(psi, y)``; return False if frozen or skipped."""
         if self.frozen:
             return False
+        if self._kernel is not None:
+            return self._update_compiled(features, target)
         covariance_features = self._covariance @ features  # P psi
         innovation_variance = self.config.measurement_noise + features @ covariance_features
         residual = target - features @ self._weights
@@ -148,6 +162,22 @@ class RecursiveLeastSquares:
         self.last_gain_norm = float(np.sqrt(gain @ gain))
         self.last_correction_fraction = float(features @ gain)
         self.last_feature_energy = float(features @ features)
+        return True
+
+    def _update_compiled(self, features: np.ndarray, target: np.ndarray) -> bool:
+        """``update`` by the kernel, in place on W and P."""
+        features = np.ascontiguousarray(features, dtype=np.float64)
+        target = np.ascontiguousarray(target, dtype=np.float64)
+        figures = self._figures
+        if self._kernel(self._weights, self._covariance, features, target, self.config.measurement_noise,
+                        self.config.process_noise, self.max_covariance_trace, figures):
+            return self._skip(self._skip_reason(features, target, self.config.measurement_noise
+                                                + features @ self._covariance @ features))
+        self.num_updates += 1
+        self.num_trace_clips += int(figures[3])
+        self.last_gain_norm, self.last_correction_fraction, self.last_feature_energy = (
+            float(figures[0]), float(figures[1]), float(figures[2]))
+        self._sizes = (float(figures[4]), float(figures[5]))
         return True
 
     def _bound_trace(self) -> None:

@@ -7,6 +7,7 @@ holds no state and knows nothing of LCM; `FrameworkPolicy` acts on its answer.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -34,6 +35,8 @@ class AdapterSafety:
 
     def check(self, values: Mapping[str, np.ndarray]) -> SafetyFault | None:
         """The first failure among ``values`` (non-finite, then beyond its limit), or None."""
+        if self._all_clear(values):
+            return None
         for name, value in values.items():
             array = np.asarray(value, dtype=float)
             if not np.all(np.isfinite(array)):
@@ -44,3 +47,18 @@ class AdapterSafety:
             if limit is not None and array.size and np.max(np.abs(array)) > limit:
                 return SafetyFault(f"{name} {np.round(array, 2).tolist()} beyond {limit}", StatusFlag.LEARNING_FROZEN)
         return None
+
+    def _all_clear(self, values: Mapping[str, np.ndarray]) -> bool:
+        """The common case in two numpy calls a value: all finite (a finite sum) and within limits.
+
+        False only means "look closer": a sum can overflow, and ``check`` then names what failed, if anything.
+        """
+        for name, value in values.items():
+            array = np.asarray(value, dtype=float)
+            limit = self.limits.get(name)
+            if limit is None:
+                if not math.isfinite(array.sum()):
+                    return False
+            elif array.size and not np.abs(array).max() <= limit:  # NaN compares False
+                return False
+        return True

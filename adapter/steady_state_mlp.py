@@ -25,48 +25,17 @@ from __future__ import annotations
 import dataclasses
 import pathlib
 from collections.abc import Mapping
-from dataclasses import dataclass
 
 import numpy as np
 import torch
 from torch import nn
 
 from adapter.artifact_io import ArtifactFileError, read_artifact, require_array, write_artifact
+from adapter.mlp_numpy import (  # noqa: F401 - the model's sizes and numpy copy live there (torch-free); re-exported
+    COMMAND_DIM, CONFIG_METADATA_KEY, CONTACT_DIM, MLP_FILE_KIND, MLP_FORMAT_VERSION, MLP_REMEDY, NUM_NORM_LAYERS,
+    NUM_RELU_LAYERS, OUTPUT_DIM, MlpConfig, MlpNumpy, config_from_metadata, flatten_observation)
 
-COMMAND_DIM = 3  # [omega_z (rad/s), v_x (m/s), v_y (m/s)]
-CONTACT_DIM = 4  # contact phase of FR, FL, HR, HL in [0, 1)
-OUTPUT_DIM = 3  # [omega_z, v_x, v_y] steady-state estimate
-NUM_RELU_LAYERS = 2  # ReLU after the first two hidden layers
-NUM_NORM_LAYERS = 2  # LayerNorm after the last two hidden layers
 MIN_STANDARD_DEVIATION = 1e-6  # floor for standardising a (nearly) constant input or output
-MLP_FILE_KIND = "cheetah_adapt.steady_state_mlp"
-MLP_FORMAT_VERSION = 1
-MLP_REMEDY = "retrain with adapter.train_mlp and save with adapter.steady_state_mlp.save_mlp"
-CONFIG_METADATA_KEY = "mlp_config"
-
-
-@dataclass(frozen=True)
-class MlpConfig:
-    """Sizes of the steady-state MLP."""
-
-    history_steps: int = 10  # H: the input holds H+1 samples, 100 ms of history at 100 Hz
-    hidden_sizes: tuple[int, ...] = (16, 64, 16)
-    layer_norm_epsilon: float = 1e-5
-
-    @property
-    def input_dim(self) -> int:
-        """(H+1) * (3 + 4) = 77 for H = 10."""
-        return (self.history_steps + 1) * (COMMAND_DIM + CONTACT_DIM)
-
-    @property
-    def embedding_dim(self) -> int:
-        """Size of psi, the output of the last hidden layer."""
-        return self.hidden_sizes[-1]
-
-
-def flatten_observation(command_history: np.ndarray, contact_history: np.ndarray) -> np.ndarray:
-    """Flatten (H+1, 3) commands and (H+1, 4) contact phases, oldest first, into the MLP input."""
-    return np.concatenate([np.ravel(command_history), np.ravel(contact_history)])
 
 
 def count_parameters(config: MlpConfig) -> int:
@@ -129,75 +98,6 @@ class SteadyStateMlp(nn.Module):
         return sum(parameter.numel() for parameter in self.parameters() if parameter.requires_grad)
 
 
-@dataclass(frozen=True, eq=False)  # holds arrays
-class _NumpyLayer:
-    """One hidden layer of the numpy copy: affine, optional ReLU, optional LayerNorm (gain, shift)."""
-
-    weight: np.ndarray
-    bias: np.ndarray
-    relu: bool
-    norm_gain: np.ndarray | None
-    norm_shift: np.ndarray | None
-
-
-class MlpNumpy:
-    """Float64 numpy copy of a SteadyStateMlp for batch-1 inference in the adapter tick."""
-
-    def __init__(self, model: SteadyStateMlp) -> None:
-        self.config = model.config
-        tensors = {name: value.detach().double().numpy().copy() for name, value in model.state_dict().items()}
-        input_scale = tensors["input_scale"]
-        self._layers = self._collect_layers(model, tensors)
-        first = self._layers[0]
-        # Standardisation folded into the first layer: W (x - mean) / scale + b.
-        folded_weight = first.weight / input_scale
-        folded_bias = first.bias - folded_weight @ tensors["input_mean"]
-        self._layers[0] = dataclasses.replace(first, weight=folded_weight, bias=folded_bias)
-        self.head_weight = tensors["head.weight"].T * tensors["output_scale"]  # (p, 3), raw output units
-        self.head_bias = tensors["head.bias"] * tensors["output_scale"] + tensors["output_mean"]
-        self._epsilon = self.config.layer_norm_epsilon
-
-    @staticmethod
-    def _collect_layers(model: SteadyStateMlp, tensors: Mapping[str, np.ndarray]) -> list[_NumpyLayer]:
-        """Walk the torch Sequential and group Linear / ReLU / LayerNorm into layers."""
-        layers: list[_NumpyLayer] = []
-        for name, module in model.hidden.named_children():
-            if isinstance(module, nn.Linear):
-                weight, bias = tensors[f"hidden.{name}.weight"], tensors[f"hidden.{name}.bias"]
-                layers.append(_NumpyLayer(weight, bias, relu=False, norm_gain=None, norm_shift=None))
-            elif isinstance(module, nn.ReLU):
-                layers[-1] = dataclasses.replace(layers[-1], relu=True)
-            elif isinstance(module, nn.LayerNorm):
-                gain, shift = tensors[f"hidden.{name}.weight"], tensors[f"hidden.{name}.bias"]
-                layers[-1] = dataclasses.replace(layers[-1], norm_gain=gain, norm_shift=shift)
-        return layers
-
-    def embedding(self, observation: np.ndarray) -> np.ndarray:
-        """psi for one (input_dim,) observation."""
-        activation = observation
-        for layer in self._layers:
-            activation = layer.weight @ activation + layer.bias
-            if layer.relu:
-                activation = np.maximum(activation, 0.0)
-            if layer.norm_gain is not None:
-                centred = activation - activation.mean()
-                variance = centred @ centred / centred.size
-                activation = centred * (layer.norm_gain / np.sqrt(variance + self._epsilon)) + layer.norm_shift
-        return activation
-
-    def head(self, embedding: np.ndarray) -> np.ndarray:
-        """The pretrained last layer in raw units: ``v_ss_hat = W^T psi + b``."""
-        return embedding @ self.head_weight + self.head_bias
-
-    def last_layer_weights(self) -> tuple[np.ndarray, np.ndarray]:
-        """Copies of the last layer in raw output units: W (embedding_dim, 3) and b (3,)."""
-        return self.head_weight.copy(), self.head_bias.copy()
-
-    def predict(self, observation: np.ndarray) -> np.ndarray:
-        """Steady-state velocity estimate [omega_z, v_x, v_y] for one observation."""
-        return self.head(self.embedding(observation))
-
-
 def save_mlp(
     path: str | pathlib.Path, model: SteadyStateMlp, metadata: Mapping[str, object] | None = None
 ) -> pathlib.Path:
@@ -213,12 +113,7 @@ def load_mlp(
 ) -> tuple[SteadyStateMlp, dict[str, object]]:
     """Read a model saved by ``save_mlp``; raise ArtifactFileError naming the file on any mismatch."""
     arrays, metadata = read_artifact(path, MLP_FILE_KIND, MLP_FORMAT_VERSION, MLP_REMEDY)
-    raw_config = metadata.get(CONFIG_METADATA_KEY)
-    try:
-        config = MlpConfig(**{**raw_config, "hidden_sizes": tuple(raw_config["hidden_sizes"])})
-    except (TypeError, KeyError) as error:
-        problem = f"missing or invalid '{CONFIG_METADATA_KEY}' ({error})"
-        raise ArtifactFileError(f"{path}: {problem}; {MLP_REMEDY}") from error
+    config = config_from_metadata(path, metadata)
     if expected_input_dim is not None and config.input_dim != expected_input_dim:
         raise ArtifactFileError(
             f"{path}: model input size is {config.input_dim}, the adapter builds {expected_input_dim} "

@@ -27,6 +27,7 @@ limit_native_threads()  # one BLAS thread, as in the adapter process; must prece
 import numpy as np  # noqa: E402
 
 WARMUP_TICKS = 20  # as bench_adapter: after the histories have filled
+WARM_RUN_S = 4.0  # a first run of a throwaway policy loads every compiled kernel (numba's cache) before timing
 # part -> (attribute path from the policy to the object, method name)
 PART_METHODS: dict[str, tuple[str, str]] = {
     "mlp_estimate": ("mlp", "estimate"),
@@ -177,10 +178,18 @@ def timed_split(policy, run_s: float = 10.0) -> dict[str, float]:
     return {name: float(np.median(values)) * 1e3 for name, values in parts.items()}
 
 
+def warm_up(policy_name: str = "mpc+finetune", config: dict | None = None) -> None:
+    """Run a throwaway policy once so that kernels load (or compile) before anything is timed."""
+    from adapter.policy import make_policy
+
+    _closed_loop_run(make_policy(policy_name, config), WARM_RUN_S)
+
+
 def run(policy_name: str = "mpc+finetune", run_s: float = 10.0, top: int = 25, config: dict | None = None) -> str:
     """The profile's report: shares by part, the timer split, the top functions."""
     from adapter.policy import make_policy
 
+    warm_up(policy_name, config)
     profile = profile_run(make_policy(policy_name, config), run_s, top)
     split = timed_split(make_policy(policy_name, config), run_s)
     lines = [f"cProfile of act, {policy_name}, {run_s:g} s run: {profile['act_s'] * 1e3:.0f} ms profiled"]

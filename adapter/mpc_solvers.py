@@ -1,0 +1,148 @@
+"""QP solvers of the DMDc-MPC's condensed problem ``min 1/2 U^T G U + q^T U, l <= C U <= u``, behind one interface.
+
+C is the box rows (the identity, one per variable) and, with a rate limit, the step-difference
+rows below them; a fixed du_0 is a box row with ``l = u``. Each solver keeps one workspace for the
+life of the MPC: ``set_hessian`` after a model change, ``solve`` per tick.
+
+- ``osqp`` (the oracle, the first implementation): ADMM to 1e-6, warm-started from the previous
+  tape shifted by one step, then re-solved exactly on its active set and checked against the KKT
+  conditions (``adapter.mpc_active_set``). A new G costs a KKT refactorisation inside OSQP.
+- ``daqp`` (dual active-set for small dense QPs): the box as daqp's simple bounds, the rate rows as
+  general rows, a fixed du_0 as equality bounds; warm-started from the previous tick's active set.
+  Its answer is exact on its final active set, as the refined OSQP answer is.
+  ``tests/test_adapter_qp_solvers.py`` holds both to the same answers on recorded problems.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse
+
+from adapter.mpc_active_set import refine_on_box, refine_on_rows
+
+DAQP_OPTIMAL = 1  # daqp exit flag of an optimal solution
+DAQP_EQUALITY = 5  # daqp constraint sense: equality (an immutable active bound)
+DAQP_INEQUALITY = 0
+
+
+@dataclass(frozen=True, eq=False)  # holds arrays
+class QpAnswer:
+    """A solver's answer: the minimiser (None on failure), its status text, iterations, time, exactness."""
+
+    primal: np.ndarray | None
+    status: str
+    iterations: int
+    time_s: float
+    refined: bool
+
+
+class OsqpQp:
+    """OSQP on the dense upper triangle of G, warm-started, with the active-set refinement."""
+
+    def __init__(self, hessian: np.ndarray, constraints: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                 shape: tuple[int, int], config, fixed_rows: int = 0) -> None:
+        import osqp  # noqa: PLC0415 - only when this solver is chosen
+
+        self._osqp, self.config, (self.horizon, self.input_dim) = osqp, config, shape
+        self._constraints = constraints
+        size = hessian.shape[0]
+        self._upper_cols, self._upper_rows = np.tril_indices(size)  # CSC order of the upper triangle
+        column_starts = np.concatenate([[0], np.cumsum(np.arange(1, size + 1))])
+        pattern = scipy.sparse.csc_matrix(
+            (hessian[self._upper_rows, self._upper_cols], self._upper_rows, column_starts), shape=(size, size))
+        self._solver = osqp.OSQP()
+        self._solver.setup(pattern, np.zeros(size), scipy.sparse.csc_matrix(constraints), lower, upper,
+                           verbose=False, eps_abs=config.absolute_tolerance, eps_rel=config.relative_tolerance,
+                           max_iter=config.max_iterations, polishing=config.polish, warm_starting=True)
+        self._last_primal = np.zeros(size)
+        self._last_dual = np.zeros(constraints.shape[0])
+
+    def set_hessian(self, hessian: np.ndarray) -> None:
+        """A new G on the same pattern (OSQP refactors its KKT matrix)."""
+        self._solver.update(Px=hessian[self._upper_rows, self._upper_cols])
+
+    def solve(self, hessian: np.ndarray, linear_term: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+              bounds_move: bool, unconstrained: Callable[[np.ndarray], np.ndarray],
+              box: np.ndarray) -> QpAnswer:
+        """OSQP warm-started from the shifted last answer, then refined on its active set if configured."""
+        if bounds_move:
+            self._solver.update(q=linear_term, l=lower, u=upper)
+        else:
+            self._solver.update(q=linear_term)
+        self._solver.warm_start(x=self._shifted(self._last_primal), y=self._shifted(self._last_dual))
+        result = self._solver.solve(raise_error=False)
+        info = result.info
+        if info.status_val != self._osqp.SolverStatus.OSQP_SOLVED or not np.isfinite(result.x).all():
+            self._last_primal[:] = 0.0
+            self._last_dual[:] = 0.0
+            return QpAnswer(None, info.status, info.iter, info.run_time, False)
+        self._last_primal[:] = result.x
+        self._last_dual[:] = result.y
+        primal, refined = result.x, False
+        if self.config.refine_active_set and bounds_move:
+            primal, refined = refine_on_rows(hessian, self._constraints, linear_term, primal, lower, upper)
+        elif self.config.refine_active_set:
+            primal, refined = refine_on_box(hessian, linear_term, primal, box, unconstrained)
+        return QpAnswer(primal, info.status, info.iter, info.run_time, refined)
+
+    def _shifted(self, stacked: np.ndarray) -> np.ndarray:
+        """Receding-horizon warm start: in each block of H steps drop the first step and append a zero step."""
+        blocks = stacked.reshape(-1, self.horizon, self.input_dim)
+        shifted = np.zeros_like(blocks)
+        shifted[:, :-1] = blocks[:, 1:]
+        return shifted.reshape(stacked.shape)
+
+
+class DaqpQp:
+    """daqp with one workspace: the box as simple bounds, rate rows as general rows, warm-started active set."""
+
+    def __init__(self, hessian: np.ndarray, constraints: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                 shape: tuple[int, int], config, fixed_rows: int = 0) -> None:
+        import daqp  # noqa: PLC0415 - only when this solver is chosen
+
+        size = hessian.shape[0]
+        self._rows = np.ascontiguousarray(constraints[size:])  # below the identity: the rate rows, if any
+        self._sense = np.full(len(lower), DAQP_INEQUALITY, dtype=np.int32)
+        self._sense[:fixed_rows] = DAQP_EQUALITY  # the fixed du_0's box rows
+        self._model = daqp.Model()
+        self._model.settings = {"iter_limit": config.max_iterations}
+        exitflag, _ = self._model.setup(np.array(hessian), np.zeros(size), self._rows, np.array(upper),
+                                        np.array(lower), self._sense.copy())
+        if exitflag < 0:
+            raise ValueError(f"daqp could not set up the DMDc-MPC's QP (exit flag {exitflag}); use solver: osqp")
+        self._hessian_pending: np.ndarray | None = None
+
+    def set_hessian(self, hessian: np.ndarray) -> None:
+        """A new G, passed to daqp with the next solve's data."""
+        self._hessian_pending = hessian
+
+    def solve(self, hessian: np.ndarray, linear_term: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+              bounds_move: bool, unconstrained: Callable[[np.ndarray], np.ndarray],
+              box: np.ndarray) -> QpAnswer:
+        """daqp from the last tick's active set; exact on its final active set."""
+        pending, self._hessian_pending = self._hessian_pending, None
+        if pending is not None:
+            exitflag = self._model.update(H=pending, f=linear_term, bupper=upper, blower=lower)
+        else:
+            exitflag = self._model.update(f=linear_term, bupper=upper, blower=lower)
+        if exitflag < 0:
+            return QpAnswer(None, f"daqp update failed ({exitflag})", 0, 0.0, False)
+        primal, _, exitflag, info = self._model.solve()
+        if exitflag != DAQP_OPTIMAL or not np.isfinite(primal).all():
+            self._model.update(sense=self._sense.copy())  # start the next tick from a clean active set
+            return QpAnswer(None, f"daqp exit flag {exitflag}", int(info["iterations"]), info["solve_time"], False)
+        return QpAnswer(primal, "solved", int(info["iterations"]), info["solve_time"], True)
+
+
+SOLVERS = {"osqp": OsqpQp, "daqp": DaqpQp}
+
+
+def make_qp_solver(name: str, hessian: np.ndarray, constraints: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                   shape: tuple[int, int], config, fixed_rows: int = 0):
+    """The named solver set up on the MPC's problem of (horizon, input size) ``shape``; a clear error for an unknown name."""
+    if name not in SOLVERS:
+        raise ValueError(f"unknown DMDc-MPC solver {name!r}; choose one of {', '.join(sorted(SOLVERS))}")
+    return SOLVERS[name](hessian, constraints, lower, upper, shape, config, fixed_rows)
