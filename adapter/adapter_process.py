@@ -103,7 +103,9 @@ def run(*, policy: str, lcm_url: str | None, policy_config: str | None = None, p
     from adapter.lcm_bridge import AdapterLink
 
     from adapter.offline import log_url_refusal
+    from adapter import kernels
 
+    kernels.load_in_background()  # numba loads while the first states are answered on the numpy path
     built = _built(policy, policy_config, profile)
     if built is None:
         return EXIT_STARTUP_FAILED

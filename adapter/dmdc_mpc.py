@@ -40,7 +40,6 @@ import enum
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg.lapack
 
 from common.timing import ADAPTER_PERIOD_S
 from adapter.delay_embedding import ERROR_DIM
@@ -114,10 +113,10 @@ class DmdcMpc:
         if compiled:
             from adapter import mpc_kernel  # noqa: PLC0415 - numba only for the compiled path
 
-            self._kernel = mpc_kernel
+            self.use_kernels(mpc_kernel)
         self.horizon = config.horizon_steps
         self.state_dim, self.input_dim = B.shape
-        self._state_weight_root = weight_root(np.asarray(Q, dtype=np.float64))
+        self._state_weight_root = np.ascontiguousarray(weight_root(np.asarray(Q, dtype=np.float64)))
         self._stacked_offset_weight = np.kron(np.eye(self.horizon), np.asarray(R, dtype=np.float64))
         self.max_offset = np.broadcast_to(np.asarray(max_offset, dtype=np.float64), (self.input_dim,)).copy()
         num_variables = self.horizon * self.input_dim
@@ -130,6 +129,10 @@ class DmdcMpc:
         fixed_rows = self.input_dim if config.fix_first_step else 0
         self._qp = make_qp_solver(config.solver, self._hessian, self._constraints, lower, upper,
                                   (self.horizon, self.input_dim), config, fixed_rows)
+
+    def use_kernels(self, mpc_kernel) -> None:
+        """Build G, F and the tick's vectors by the compiled kernels (``adapter.mpc_kernel``) from now on."""
+        self._kernel = mpc_kernel
 
     @property
     def rate_limited(self) -> bool:
@@ -233,6 +236,8 @@ class DmdcMpc:
 
     def _unconstrained(self, linear_term: np.ndarray) -> np.ndarray:
         """``-G^-1 q`` with G's Cholesky factor, computed once per model on first use."""
+        import scipy.linalg.lapack  # noqa: PLC0415 - only OSQP's box refinement needs it; scipy costs 0.3 s at start
+
         if self._hessian_factor is None:
             factor, info = scipy.linalg.lapack.dpotrf(self._hessian, lower=0)  # LAPACK directly: 2 us, not 7
             if info != 0:

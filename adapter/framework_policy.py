@@ -30,8 +30,6 @@ filters bound their covariance; tapes are clipped to the MPC's box limits; and t
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
-from typing import Any
 
 import numpy as np
 
@@ -40,6 +38,7 @@ from adapter.dmdc import load_dmdc, rls_initial_covariance, split_stacked_weight
 from adapter.command_change import CommandChangeWatch
 from adapter.dmdc_mpc import MpcStatus, build_dmdc_mpc
 from adapter.framework_config import FrameworkConfig, SteadyStateEstimates
+from adapter import kernels
 from adapter.harm_guard import GuardDecision, GuardReason, HarmGuard
 from adapter.mlp_finetune import COMMAND_CHANGE_TOLERANCE, FinetunedSteadyStateEstimator, SteadyCommandGate
 from adapter.mlp_windows import MLP_RATE_HZ, HistoryWindow, sample_rows
@@ -49,13 +48,14 @@ from adapter.rls import RecursiveLeastSquares
 from adapter.safety import AdapterSafety, SafetyFault
 from adapter.mlp_numpy import load_mlp_numpy
 from common.timing import ROBOT_RATE_HZ
-from common.typed_config import from_mapping
 
 DEFAULT_DELAYS = 10  # N_e when no DMDc model is loaded (estimate-only policy)
 TIME_TOLERANCE_S = 1e-4  # robot time stamps closer than this are the same instant
-GUARD_FLAGS = {GuardReason.SETTLING: StatusFlag.GUARD_SETTLING, GuardReason.CHATTER: StatusFlag.GUARD_CHATTER,
-               GuardReason.ERROR_GROWTH: StatusFlag.GUARD_ERROR_GROWTH, GuardReason.ATTITUDE: StatusFlag.GUARD_ATTITUDE,
-               GuardReason.SLIP: StatusFlag.GUARD_SLIP}
+# guard reason -> status flag, as plain ints (enum arithmetic costs microseconds a tick)
+GUARD_BITS = tuple((int(reason), int(flag)) for reason, flag in (
+    (GuardReason.SETTLING, StatusFlag.GUARD_SETTLING), (GuardReason.CHATTER, StatusFlag.GUARD_CHATTER),
+    (GuardReason.ERROR_GROWTH, StatusFlag.GUARD_ERROR_GROWTH), (GuardReason.ATTITUDE, StatusFlag.GUARD_ATTITUDE),
+    (GuardReason.SLIP, StatusFlag.GUARD_SLIP)))
 
 
 class FrameworkPolicy:
@@ -65,7 +65,7 @@ class FrameworkPolicy:
         self.config = config
         network, _ = load_mlp_numpy(config.mlp_model)  # no torch at run time
         self.history_steps = network.config.history_steps
-        self.mlp = FinetunedSteadyStateEstimator(network, config.mlp_filter, config.compiled)
+        self.mlp = FinetunedSteadyStateEstimator(network, config.mlp_filter)
         self.steady_command = SteadyCommandGate(config.mlp_filter.settle_s)
         self.command_change = CommandChangeWatch(config.mpc.command_change_hold_s, COMMAND_CHANGE_TOLERANCE)
         self.max_offset = np.asarray(config.mpc.max_offset, dtype=float)  # the MPC's |du| box, for du_ss and the tape
@@ -79,7 +79,21 @@ class FrameworkPolicy:
         self.period_states = int(round(ROBOT_RATE_HZ * self.period_s))
         self.safety = AdapterSafety({"error": config.max_error})
         self.guard = HarmGuard(config.harm_guard, self.max_offset, config.mpc.step_s)
+        self.kernels_pending = config.compiled  # the numpy path runs until the kernels are in (adapter.kernels)
+        if kernels.loads_at_once():  # else the first tick starts the loader, once the process has its scheduling
+            self._take_kernels()
         self.reset()
+
+    def _take_kernels(self) -> None:
+        """Move the MLP, the filters and the MPC onto the compiled kernels once they are loaded."""
+        loaded = kernels.request() if self.kernels_pending else None
+        if loaded is None:
+            return
+        self.mlp.use_kernels(loaded.mlp, loaded.rls)
+        if self.needs_dmdc:
+            self.dmdc_filter.use_kernel(loaded.rls.rls_update)
+            self.mpc.use_kernels(loaded.mpc)
+        self.kernels_pending = False
 
     def _check_dmdc(self) -> int:
         """Build the DMDc filter and MPC; return the number of delays of the model's embedding."""
@@ -90,8 +104,8 @@ class FrameworkPolicy:
         self.dmdc_filter = RecursiveLeastSquares(
             self.dmdc_model.stacked_weights(),
             rls_initial_covariance(self.dmdc_model, "gram", self.config.dmdc_covariance_scale),
-            self.config.dmdc_filter, self.config.compiled)
-        self.mpc = build_dmdc_mpc(self.dmdc_model, self.config.mpc, self.config.compiled)
+            self.config.dmdc_filter)
+        self.mpc = build_dmdc_mpc(self.dmdc_model, self.config.mpc)
         return n // COMMAND_SIZE
 
     def reset(self) -> None:
@@ -113,6 +127,8 @@ class FrameworkPolicy:
     # ---- one tick --------------------------------------------------------------------------
     def act(self, observation: Observation) -> PolicyOutput:
         """The tape answering one observation."""
+        if self.kernels_pending:
+            self._take_kernels()
         use_mpc, mlp_on, dmdc_on = self._switches(observation)
         history = observation.history
         if not observation.robot_ok:
@@ -145,7 +161,7 @@ class FrameworkPolicy:
                 tape = np.minimum(np.maximum(result.tape + self.offset, -self.max_offset), self.max_offset)
                 source = TapeSource.DMDC_MPC
             else:
-                flags |= StatusFlag.SOLVER_FAILED
+                flags |= int(StatusFlag.SOLVER_FAILED)
         if self.needs_dmdc:  # the guard watches even while the MPC is switched off
             decision = self.guard.update(observation.time_s, tape, error, observation.rpy, history.velocity,
                                          history.time_s)
@@ -156,13 +172,13 @@ class FrameworkPolicy:
         if use_mpc and not self.guard.engaged and source == TapeSource.ZERO:
             mode = AdapterMode.SAFETY_HOLD
         dmdc_gain = self.dmdc_filter.last_gain_norm if self.needs_dmdc else 0.0
-        status = PolicyStatus(mode, flags, reference.velocity, error, solve_ms, self.mlp.filter.last_gain_norm,
+        status = PolicyStatus(mode, StatusFlag(flags), reference.velocity, error, solve_ms, self.mlp.filter.last_gain_norm,
                               dmdc_gain, self._filter_figures(), reason)
         return PolicyOutput(tape, status, source)
 
     def _learn(self, observation: Observation, rows: np.ndarray, estimate, error: np.ndarray, mlp_on: bool,
-               dmdc_on: bool, learning: bool) -> StatusFlag:
-        """Push the error into the embedding and run the finetuning that is on; return its flags."""
+               dmdc_on: bool, learning: bool) -> int:
+        """Push the error into the embedding and run the finetuning that is on; return its StatusFlag bits."""
         history = observation.history
         # du that drove z_{t-1} -> z_t: the commands executed over the last adapter period; the state
         # at t already carries the command for [t, t + dt), so the window ends one state earlier.
@@ -170,17 +186,17 @@ class FrameworkPolicy:
         applied = (history.command_total[window] - history.command_operator[window]).mean(axis=0)
         z = self.embedding.push(error)
         learning = learning and not self.frozen_reason
-        flags = StatusFlag.NONE if learning else StatusFlag.LEARNING_FROZEN
+        flags = int(StatusFlag.NONE if learning else StatusFlag.LEARNING_FROZEN)
         steady = self.steady_command.steady(observation.time_s, observation.command_operator)
         if mlp_on and learning:
             if steady:
                 self.mlp.update(self._regressor_estimate(history, rows, estimate), observation.velocity)
-            flags |= StatusFlag.MLP_FINETUNE_ON
+            flags |= int(StatusFlag.MLP_FINETUNE_ON)
         if dmdc_on and self.embedding.ready and self.previous_z is not None and learning:
             if self.dmdc_filter.update(np.concatenate([self.previous_z, applied - self.previous_offset]), z):
                 a_t, b_t = split_stacked_weights(self.dmdc_filter.weights, self.dmdc_model.state_dim)
                 self.mpc.set_model(a_t.T, b_t.T)
-            flags |= StatusFlag.DMDC_FINETUNE_ON
+            flags |= int(StatusFlag.DMDC_FINETUNE_ON)
         self.previous_z = z if self.embedding.ready else None
         self.previous_offset = self.offset
         return flags
@@ -191,8 +207,7 @@ class FrameworkPolicy:
             self.offset = np.zeros(COMMAND_SIZE)
             return estimate
         self.offset = self.mlp.command_offset_for(commands, contacts, estimate.pretrained_velocity, self.offset,
-                                                  self.max_offset,
-                                                  self.config.reference_iterations,
+                                                  self.max_offset, self.config.reference_iterations,
                                                   self.config.reference_jacobian == "analytic")
         return self.mlp.estimate_for(commands + self.offset, contacts)
 
@@ -223,14 +238,14 @@ class FrameworkPolicy:
         return executed
 
     def _apply_guard(self, decision: GuardDecision, tape: np.ndarray, source: TapeSource,
-                     flags: StatusFlag) -> tuple[np.ndarray, TapeSource, StatusFlag]:
-        """The tape scaled by the guard's gains, and the guard's flags."""
+                     flags: int) -> tuple[np.ndarray, TapeSource, int]:
+        """The tape scaled by the guard's gains, and the guard's flags (StatusFlag bits)."""
         reasons = int(decision.reasons)
-        for reason, flag in GUARD_FLAGS.items():
+        for reason, flag in GUARD_BITS:
             if reasons & reason:
                 flags |= flag
         if not decision.engaged:
-            flags |= StatusFlag.GUARD_DISENGAGED | StatusFlag.LEARNING_FROZEN
+            flags |= int(StatusFlag.GUARD_DISENGAGED | StatusFlag.LEARNING_FROZEN)
         tape = tape * decision.gains[:, None]
         if not np.any(tape):
             return np.zeros_like(tape), TapeSource.ZERO, flags
@@ -245,7 +260,11 @@ class FrameworkPolicy:
 
     def _mlp_rows(self, times: np.ndarray, now_s: float) -> np.ndarray | None:
         """History rows at the MLP's 100 Hz sample times ending now, or None while any is missing."""
-        return sample_rows(times, now_s, self.history_steps, TIME_TOLERANCE_S)
+        if self.mlp.kernels is None:
+            return sample_rows(times, now_s, self.history_steps, TIME_TOLERANCE_S)
+        rows, found = self.mlp.kernels.sample_rows(np.ascontiguousarray(times), now_s, self.history_steps, MLP_RATE_HZ,
+                                                   TIME_TOLERANCE_S)
+        return rows if found else None
 
     def _check_period(self, now_s: float) -> None:
         """Forget the last transition when this tick does not follow it by one adapter period."""
@@ -279,32 +298,3 @@ class FrameworkPolicy:
         status = PolicyStatus(mode=AdapterMode.SAFETY_HOLD, flags=fault.flag | StatusFlag.LEARNING_FROZEN,
                               filters=self._filter_figures(), reason=fault.reason)
         return PolicyOutput(np.zeros((self.config.mpc.horizon_steps, COMMAND_SIZE)), status)
-
-
-def _build(raw: Mapping[str, Any], **defaults: Any) -> FrameworkPolicy:
-    """A framework policy from a config mapping over the given defaults.
-
-    An ``mpc`` section changes only the keys it names: the framework's own MPC bounds and rate
-    limit stay unless it sets them (a bare ``MpcConfig`` would drop them).
-    """
-    raw = dict(raw)
-    if isinstance(raw.get("mpc"), Mapping):
-        raw["mpc"] = {**dataclasses.asdict(FrameworkConfig().mpc), **raw["mpc"]}
-    base = from_mapping(FrameworkConfig, raw, source="adapter policy config")
-    overrides = {key: value for key, value in defaults.items() if key not in raw}
-    return FrameworkPolicy(dataclasses.replace(base, **overrides))
-
-
-def build_mlp(raw: Mapping[str, Any]) -> FrameworkPolicy:
-    """`mlp`: steady-state estimate and error only; zero tapes."""
-    return _build(raw, use_mpc=False)
-
-
-def build_mpc(raw: Mapping[str, Any]) -> FrameworkPolicy:
-    """`mpc`: DMDc-MPC on the shipped models, no finetuning."""
-    return _build(raw, use_mpc=True)
-
-
-def build_mpc_finetune(raw: Mapping[str, Any]) -> FrameworkPolicy:
-    """`mpc+finetune`: DMDc-MPC with both models finetuned online."""
-    return _build(raw, use_mpc=True, mlp_finetune=True, dmdc_finetune=True)

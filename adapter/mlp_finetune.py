@@ -122,13 +122,17 @@ class FinetunedSteadyStateEstimator:
             initial_weights=np.zeros((num_features, OUTPUT_DIM)),
             initial_covariance=config.initial_variance * np.eye(num_features),
             config=config.rls_config(),
-            compiled=compiled,
         )
-        self._kernel = None
+        self._kernel = self.kernels = None
         if compiled:
-            from adapter.mlp_kernel import CompiledMlp  # noqa: PLC0415 - numba only for the compiled path
+            from adapter import mlp_kernel, rls_kernel  # noqa: PLC0415 - numba only for the compiled path
 
-            self._kernel = CompiledMlp(network)
+            self.use_kernels(mlp_kernel, rls_kernel)
+
+    def use_kernels(self, mlp_kernel, rls_kernel) -> None:
+        """Run on the compiled kernels from now on (the modules ``adapter.mlp_kernel`` and ``adapter.rls_kernel``)."""
+        self._kernel, self.kernels = mlp_kernel.CompiledMlp(self.network), mlp_kernel
+        self.filter.use_kernel(rls_kernel.rls_update)
 
     @property
     def num_features(self) -> int:
@@ -154,10 +158,8 @@ class FinetunedSteadyStateEstimator:
 
     def _estimate_compiled(self, observation: np.ndarray) -> SteadyStateEstimate:
         """``estimate`` by the kernel."""
-        from adapter import mlp_kernel  # noqa: PLC0415 - loaded by __init__ already
-
         kernel = self._kernel
-        velocity, pretrained, features = mlp_kernel.estimate(
+        velocity, pretrained, features = self.kernels.estimate(
             observation, kernel.net, kernel.head_weight, kernel.head_bias, self.filter.weights,
             self.config.use_bias_feature, self.config.form == "replace")
         return SteadyStateEstimate(velocity=velocity, pretrained_velocity=pretrained, features=features)
@@ -190,10 +192,8 @@ class FinetunedSteadyStateEstimator:
     def _offset_compiled(self, commands: np.ndarray, contacts: np.ndarray, target: np.ndarray, start: np.ndarray,
                          limit: np.ndarray, iterations: int, analytic: bool) -> np.ndarray:
         """``command_offset_for`` by the kernel: every iteration and MLP evaluation in one call."""
-        from adapter import mlp_kernel  # noqa: PLC0415 - loaded by __init__ already
-
         kernel, as_array = self._kernel, np.ascontiguousarray
-        return mlp_kernel.command_offset(
+        return self.kernels.command_offset(
             as_array(commands, dtype=np.float64), as_array(contacts, dtype=np.float64),
             as_array(target, dtype=np.float64), as_array(start, dtype=np.float64), as_array(limit, dtype=np.float64),
             iterations, kernel.net, kernel.head_weight, kernel.head_bias, self.filter.weights,

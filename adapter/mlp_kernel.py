@@ -130,6 +130,26 @@ def command_offset(commands, contacts, target, start, limit, iterations, net, he
     return offset
 
 
+@njit(cache=True)
+def sample_rows(times, now_s, history_steps, rate_hz, tolerance_s):
+    """(rows, found) of ``adapter.mlp_windows.sample_rows``: the same binary search (numpy's searchsorted, left)."""
+    rows = np.empty(history_steps + 1, dtype=np.int64)
+    count = times.size
+    for k in range(history_steps + 1):
+        wanted = now_s - (history_steps - k) / rate_hz
+        target, low, high = wanted - tolerance_s, 0, count
+        while low < high:
+            middle = (low + high) // 2
+            if times[middle] < target:
+                low = middle + 1
+            else:
+                high = middle
+        if low >= count or abs(times[low] - wanted) > tolerance_s:
+            return rows, False
+        rows[k] = low
+    return rows, True
+
+
 class CompiledMlp:
     """An MlpNumpy packed for the kernels: flat weights, biases, LayerNorm gains and shifts, a layout table."""
 

@@ -19,7 +19,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse
 
 from adapter.mpc_active_set import refine_on_box, refine_on_rows
 
@@ -45,6 +44,7 @@ class OsqpQp:
     def __init__(self, hessian: np.ndarray, constraints: np.ndarray, lower: np.ndarray, upper: np.ndarray,
                  shape: tuple[int, int], config, fixed_rows: int = 0) -> None:
         import osqp  # noqa: PLC0415 - only when this solver is chosen
+        import scipy.sparse  # noqa: PLC0415 - likewise (scipy costs 0.3 s at start)
 
         self._osqp, self.config, (self.horizon, self.input_dim) = osqp, config, shape
         self._constraints = constraints

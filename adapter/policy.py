@@ -179,9 +179,9 @@ PolicyFactory = Callable[[Mapping[str, Any]], Policy]
 # heavy policies (torch, solvers) cost nothing to the others. Add the paper's framework here.
 _BUILT_IN: dict[str, PolicyFactory | str] = {
     "passthrough": build_passthrough,
-    "mlp": "adapter.framework_policy:build_mlp",
-    "mpc": "adapter.framework_policy:build_mpc",
-    "mpc+finetune": "adapter.framework_policy:build_mpc_finetune",
+    "mlp": "adapter.framework_build:build_mlp",
+    "mpc": "adapter.framework_build:build_mpc",
+    "mpc+finetune": "adapter.framework_build:build_mpc_finetune",
 }
 _registered: dict[str, PolicyFactory | str] = {}
 

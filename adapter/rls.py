@@ -74,7 +74,7 @@ class RecursiveLeastSquares:
         if compiled:
             from adapter.rls_kernel import rls_update  # noqa: PLC0415 - numba only for the compiled path
 
-            self._kernel, self._figures = rls_update, np.zeros(6)
+            self.use_kernel(rls_update)
         self.frozen = config.frozen
         self._initial_weights = np.array(initial_weights, dtype=np.float64, ndmin=2)
         self._initial_covariance = np.array(initial_covariance, dtype=np.float64)
@@ -90,6 +90,10 @@ class RecursiveLeastSquares:
             else DEFAULT_TRACE_RATIO * max(initial_trace, num_features * config.process_noise)
         )
         self.reset()
+
+    def use_kernel(self, rls_update) -> None:
+        """Update by the compiled kernel (``adapter.rls_kernel.rls_update``) from now on."""
+        self._kernel, self._figures = rls_update, np.zeros(6)
 
     def reset(self) -> None:
         """Return to the initial weights and covariance; clear the counters."""

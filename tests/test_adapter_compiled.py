@@ -141,3 +141,21 @@ def test_compiled_condensed_matrices_and_bounds_equal_numpy():
             b = compiled._qp_vectors(z, playing, changing)
             np.testing.assert_allclose(b[0], a[0], rtol=0, atol=ROUNDING * scale)
             assert np.array_equal(b[1], a[1]) and np.array_equal(b[2], a[2])
+
+
+def test_compiled_sample_rows_equal_numpy_with_gaps_and_missing_samples():
+    from adapter.mlp_windows import MLP_RATE_HZ, sample_rows
+
+    rng = np.random.default_rng(7)
+    found = missing = 0
+    for _ in range(200):
+        times = np.round(np.arange(200) * 0.002 + rng.uniform(0.0, 5.0), 6)
+        times = np.delete(times, rng.choice(200, rng.integers(0, 4), replace=False))  # states lost on the link
+        now = times[-1] - rng.choice([0.0, 0.0, 0.002, 0.35])
+        expected = sample_rows(times, now, 10, 1e-4)
+        rows, ok = mlp_kernel.sample_rows(times, now, 10, MLP_RATE_HZ, 1e-4)
+        assert ok == (expected is not None)
+        if ok:
+            assert np.array_equal(rows, expected)
+        found, missing = found + ok, missing + (not ok)
+    assert found > 50 and missing > 20

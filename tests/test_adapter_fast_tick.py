@@ -24,12 +24,13 @@ class _Tapes:
     """A policy wrapper keeping every tape and du_ss."""
 
     def __init__(self, policy):
-        self.policy, self.tapes, self.offsets = policy, [], []
+        self.policy, self.tapes, self.offsets, self.pending = policy, [], [], []
 
     def reset(self) -> None:
         self.policy.reset()
 
     def act(self, observation):
+        self.pending.append(self.policy.kernels_pending)  # before the tick: it may take the kernels over
         output = self.policy.act(observation)
         self.tapes.append(output.tape.copy())
         self.offsets.append(self.policy.offset.copy())
@@ -76,3 +77,41 @@ def test_new_tick_equals_the_old_tick_on_a_tight_oracle():
     new, tight = _run({}), _run(OLD_TIGHT)
     np.testing.assert_allclose(new[0], tight[0], rtol=0, atol=TIGHT)
     np.testing.assert_allclose(new[1], tight[1], rtol=0, atol=TIGHT)
+
+
+BACKGROUND_RUN = """
+import json, sys
+import numpy as np
+from adapter import kernels
+kernels.load_in_background()
+from tests.test_adapter_fast_tick import _run_policy
+from adapter.policy import make_policy
+tapes, pending = _run_policy(make_policy("mpc+finetune"))
+print(json.dumps({"numpy_ticks": int(sum(pending)), "ticks": len(pending), "tapes": tapes.tolist()}))
+"""
+
+
+def _run_policy(policy) -> tuple[np.ndarray, list[bool]]:
+    """Tapes of a 1 m/s run with the kicks, for ``policy`` as built, and whether each tick still waited for kernels."""
+    sim = build_simulation(load_scenario(overrides={"disturbances": {"impulses": _kick_schedule()}}), seed=0)
+    sim.reset()
+    recorder = _Tapes(policy)
+    run_closed_loop(sim, recorder, constant_command([0.0, 1.0, 0.0]), RUN_S)
+    return np.array(recorder.tapes), recorder.pending
+
+
+def test_kernels_loaded_in_the_background_take_over_mid_run_with_the_same_tapes():
+    import json
+    import pathlib
+    import subprocess
+    import sys
+
+    root = pathlib.Path(__file__).resolve().parents[1]
+    out = subprocess.run([sys.executable, "-c", BACKGROUND_RUN], capture_output=True, text=True, timeout=300,
+                         cwd=root, check=True)
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    print(f"{result['numpy_ticks']} of {result['ticks']} ticks on the numpy path before the kernels took over")
+    assert 0 < result["numpy_ticks"] < result["ticks"]  # the switch happened during the run
+    at_once, pending = _run_policy(make_policy("mpc+finetune"))
+    assert not any(pending)
+    np.testing.assert_allclose(np.array(result["tapes"]), at_once, rtol=0, atol=1e-9)

@@ -12,6 +12,7 @@ named solver with a fresh workspace, in order, as the MPC would (warm starts inc
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -101,17 +102,20 @@ def solver_config(form: RecordedForm, solver: str, tight: bool = False) -> MpcCo
     return dataclasses.replace(form.config, **changes)
 
 
-def replay(form: RecordedForm, solver: str, tight: bool = False) -> tuple[list[np.ndarray | None], list[float]]:
-    """Each problem's minimiser (None where the solver failed) and wall time of set-hessian + solve, s."""
+def replay_steps(form: RecordedForm, solver: str, tight: bool = False) -> Iterator[tuple[np.ndarray | None, float]]:
+    """Each problem's minimiser (None where the solver failed) and the wall time of set-hessian + solve, s, in order."""
     first = form.problems[0]
     qp = make_qp_solver(solver, first[0], form.constraints, first[2], first[3], form.shape,
                         solver_config(form, solver, tight), form.fixed_rows)
-    answers, times = [], []
     for hessian, linear_term, lower, upper in form.problems:
         unconstrained = _unconstrained(hessian)
         start = time.perf_counter()
         qp.set_hessian(hessian)
         answer = qp.solve(hessian, linear_term, lower, upper, form.bounds_move, unconstrained, form.box)
-        times.append(time.perf_counter() - start)
-        answers.append(answer.primal)
-    return answers, times
+        yield answer.primal, time.perf_counter() - start
+
+
+def replay(form: RecordedForm, solver: str, tight: bool = False) -> tuple[list[np.ndarray | None], list[float]]:
+    """Every problem's minimiser (None where the solver failed) and solve wall time, s, from a fresh workspace."""
+    steps = list(replay_steps(form, solver, tight))
+    return [primal for primal, _ in steps], [seconds for _, seconds in steps]

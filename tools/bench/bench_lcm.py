@@ -41,7 +41,7 @@ from robot_sim.robot_loop_stats import parse_summary as parse_robot_summary
 from lcm_types.receiving import handle_pending
 from robot_sim.pacing import DeadlinePacer
 from common.lcm_url import multicast_self_test
-from common.realtime import (ADAPTER_RT_PRIORITY, ROBOT_RT_PRIORITY, RealtimeRefused, RealtimeRequest, apply_realtime,
+from common.realtime import (ADAPTER_RT_PRIORITY, ROBOT_RT_PRIORITY, RealtimeRefused, apply_realtime,
                              request_from_arguments, two_process_options)
 from tools.operate.process_group import ProcessGroup, python_module, wait_for_line
 from common.stop_flag import SINGLE_THREAD_ENVIRONMENT
@@ -80,12 +80,14 @@ def _private_url() -> str:
 
 def _two_process_run(mode: str, duration_s: float, seed: int,
                      scheduling: tuple[tuple[str, ...], tuple[str, ...]] = ORDINARY_SCHEDULING,
-                     ) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Robot (``mode``) + adapter + timeline, with (robot, adapter) scheduling options; returns their summaries."""
+                     adapter_args: tuple[str, ...] = ()) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Robot (``mode``) + adapter (passthrough unless ``adapter_args`` say) + timeline, with (robot, adapter)
+    scheduling options; returns their summaries."""
     url = _private_url()
     robot_options, adapter_options = scheduling
     with ProcessGroup(cwd=REPO_ROOT, env=ENVIRONMENT) as group:
-        adapter = group.start("adapter", python_module("adapter.adapter_process", "--lcm-url", url, *adapter_options))
+        adapter = group.start("adapter", python_module("adapter.adapter_process", "--lcm-url", url, *adapter_options,
+                                                       *adapter_args))
         group.start("operator", python_module("tools.operate.operator_timeline", "--lcm-url", url, "--timeline", TIMELINE))
         if not wait_for_line(adapter, "waiting for robot states", STARTUP_TIMEOUT_S):
             raise BenchError(f"adapter did not start:\n{adapter.output[-2000:]}")

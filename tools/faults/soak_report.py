@@ -53,7 +53,7 @@ def rss_growth_pct(samples: list[dict], name: str, warmup_s: float) -> float | N
 
 def filter_caps() -> dict[str, float]:
     """Trace caps of the DMDc and MLP filters of the ``mpc+finetune`` policy with the shipped models."""
-    from adapter.framework_policy import build_mpc_finetune
+    from adapter.framework_build import build_mpc_finetune
 
     policy = build_mpc_finetune({})
     return {"dmdc": policy.dmdc_filter.max_covariance_trace, "mlp": policy.mlp.filter.max_covariance_trace}

@@ -1,0 +1,115 @@
+"""When the adapter's compiled kernels load: at once (the default), or in a background thread (the adapter process).
+
+Importing numba and loading the first kernel from numba's on-disk cache take about a second here,
+which would hold back an adapter's first tape. ``load_in_background()`` (called by
+``adapter.adapter_process`` before it builds the policy) makes ``request`` start a thread that imports
+the kernels and loads every signature the tick uses; until it is done the framework policy ticks on
+the numpy path, which the kernels equal to rounding (``tests/test_adapter_compiled.py``), and takes
+the kernels over at the start of the first tick after. In-process runs keep the default, so a run
+is the same sequence of operations every time.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import threading
+import time
+from dataclasses import dataclass
+from types import ModuleType
+
+import numpy as np
+
+_LOCK = threading.Lock()
+_STATE: dict = {"background": False, "thread": None, "kernels": None, "error": None}
+
+
+@dataclass(frozen=True)
+class Kernels:
+    """The kernel modules: MLP (estimate, inversion, history rows), RLS update, MPC build."""
+
+    mlp: ModuleType
+    rls: ModuleType
+    mpc: ModuleType
+
+
+def load_in_background() -> None:
+    """From now on ``request`` loads the kernels in a background thread instead of at once."""
+    _STATE["background"] = True
+
+
+def loads_at_once() -> bool:
+    """Whether ``request`` loads the kernels at once (not in the background)."""
+    return not _STATE["background"]
+
+
+def request() -> Kernels | None:
+    """The kernels if loaded; otherwise load them now, or (background mode) start loading them and return None."""
+    with _LOCK:
+        if _STATE["kernels"] is not None or _STATE["error"] is not None:
+            return _STATE["kernels"]
+        if not _STATE["background"]:
+            _STATE["kernels"] = _load()
+            return _STATE["kernels"]
+        if _STATE["thread"] is None:
+            _STATE["thread"] = threading.Thread(target=_load_in_thread, name="kernel-loader", daemon=True)
+            _STATE["thread"].start()
+        return None
+
+
+def _load_in_thread() -> None:
+    """The background thread: load, or keep the error (the tick then stays on the numpy path) and say so."""
+    started, log = time.perf_counter(), logging.getLogger("adapter")
+    _demote()
+    try:
+        kernels = _load()
+    except Exception as error:  # noqa: BLE001 - any failure leaves the numpy path running, reported once
+        log.warning("compiled kernels not loaded (%s); the numpy tick runs on", error)
+        _STATE["error"] = error
+        return
+    _STATE["kernels"] = kernels
+    log.info("compiled kernels loaded in %.2f s (the numpy tick ran until then)", time.perf_counter() - started)
+
+
+def _demote() -> None:
+    """Run this thread under the ordinary scheduler on every CPU, so a real-time tick always preempts it.
+
+    A thread inherits its creator's SCHED_FIFO priority and CPU (``common.realtime``); the loader must
+    not compete with the loop it serves. Lowering one's own priority needs no permission.
+    """
+    try:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))  # 0: this thread (Linux)
+        os.sched_setaffinity(0, range(os.cpu_count() or 1))
+    except (AttributeError, OSError):  # not Linux, or CPUs outside this process's cgroup: keep what it has
+        pass
+
+
+def _load() -> Kernels:
+    """Import the kernel modules and run each once on small inputs of the tick's types (numba loads its cache)."""
+    from adapter import mlp_kernel, mpc_kernel, rls_kernel  # noqa: PLC0415 - the point of this module
+
+    kernels = Kernels(mlp_kernel, rls_kernel, mpc_kernel)
+    _warm(kernels)
+    return kernels
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    """``array`` as a read-only view, as the RLS filter hands out its weights."""
+    view = array.view()
+    view.flags.writeable = False
+    return view
+
+
+def _warm(kernels: Kernels) -> None:
+    """Call every kernel with arguments of the types the tick passes (sizes do not matter to numba)."""
+    vector, matrix = np.zeros(3), np.eye(3)
+    layout = np.array([[3, 7, 0, 0, 3]], dtype=np.int64)  # one layer, 7 inputs (1 command and 1 contact row), 3 out
+    net = (np.ones(21), np.zeros(3), np.ones(3), np.zeros(3), layout, 1e-5)
+    correction = _read_only(np.zeros((4, 3)))  # psi and the bias feature
+    kernels.mlp.estimate(np.zeros(7), net, matrix, vector, correction, True, False)
+    kernels.mlp.command_offset(np.zeros((1, 3)), np.zeros((1, 4)), vector, vector, np.ones(3), 1, net, matrix, vector,
+                               correction, True, False, 0.01, 1e-3, False)
+    kernels.mlp.sample_rows(np.arange(10) * 0.01, 0.09, 1, 100.0, 1e-4)
+    kernels.rls.rls_update(np.zeros((3, 2)), np.eye(3), np.ones(3), np.ones(2), 1.0, 0.1, 100.0, np.zeros(6))
+    kernels.mpc.condensed_matrices(matrix, matrix, matrix, np.eye(3), 1)
+    kernels.mpc.qp_vectors(matrix, vector, vector, np.ones(3), False, np.ones(3), 3)
