@@ -106,8 +106,8 @@ def _warm(kernels: Kernels) -> None:
     layout = np.array([[3, 7, 0, 0, 3]], dtype=np.int64)  # one layer, 7 inputs (1 command and 1 contact row), 3 out
     net = (np.ones(21), np.zeros(3), np.ones(3), np.zeros(3), layout, 1e-5)
     correction = _read_only(np.zeros((4, 3)))  # psi and the bias feature
-    kernels.mlp.estimate(np.zeros(7), net, matrix, vector, correction, True, False)
-    kernels.mlp.command_offset(np.zeros((1, 3)), np.zeros((1, 4)), vector, vector, np.ones(3), 1, net, matrix, vector,
+    kernels.mlp.estimate(np.zeros(7), *net, matrix, vector, correction, True, False)
+    kernels.mlp.command_offset(np.zeros(7), np.ones((3, 3)), vector, vector, np.ones(3), 1, *net, matrix, vector,
                                correction, True, False, 0.01, 1e-3, False)
     kernels.mlp.sample_rows(np.arange(10) * 0.01, 0.09, 1, 100.0, 1e-4)
     kernels.rls.rls_update(np.zeros((3, 2)), np.eye(3), np.ones(3), np.ones(2), 1.0, 0.1, 100.0, np.zeros(6))

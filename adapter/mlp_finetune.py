@@ -160,7 +160,7 @@ class FinetunedSteadyStateEstimator:
         """``estimate`` by the kernel."""
         kernel = self._kernel
         velocity, pretrained, features = self.kernels.estimate(
-            observation, kernel.net, kernel.head_weight, kernel.head_bias, self.filter.weights,
+            observation, *kernel.net, kernel.head_weight, kernel.head_bias, self.filter.weights,
             self.config.use_bias_feature, self.config.form == "replace")
         return SteadyStateEstimate(velocity=velocity, pretrained_velocity=pretrained, features=features)
 
@@ -193,11 +193,12 @@ class FinetunedSteadyStateEstimator:
                          limit: np.ndarray, iterations: int, analytic: bool) -> np.ndarray:
         """``command_offset_for`` by the kernel: every iteration and MLP evaluation in one call."""
         kernel, as_array = self._kernel, np.ascontiguousarray
+        observation = np.concatenate([np.ravel(commands), np.ravel(contacts)]).astype(np.float64, copy=False)
         return self.kernels.command_offset(
-            as_array(commands, dtype=np.float64), as_array(contacts, dtype=np.float64),
-            as_array(target, dtype=np.float64), as_array(start, dtype=np.float64), as_array(limit, dtype=np.float64),
-            iterations, kernel.net, kernel.head_weight, kernel.head_bias, self.filter.weights,
-            self.config.use_bias_feature, self.config.form == "replace", JACOBIAN_STEP, INVERSION_DAMPING, analytic)
+            observation, kernel.shift_map, as_array(target, dtype=np.float64), as_array(start, dtype=np.float64),
+            as_array(limit, dtype=np.float64), iterations, *kernel.net, kernel.head_weight, kernel.head_bias,
+            self.filter.weights, self.config.use_bias_feature, self.config.form == "replace", JACOBIAN_STEP,
+            INVERSION_DAMPING, analytic)
 
     def update(self, estimate: SteadyStateEstimate, velocity_measured: np.ndarray) -> bool:
         """One eq. 6 update pairing ``estimate``'s features with the measured ``v``; False if frozen/skipped."""

@@ -1,12 +1,16 @@
 """Compiled twin of the finetuned steady-state MLP: the estimate and the reference inversion in one call each.
 
-`CompiledMlp` packs an `MlpNumpy` (standardisation folded in) into flat arrays that numba loops
-over, so `estimate` is one call instead of some twenty numpy calls, and the reference inversion
-(`command_offset`: damped Gauss-Newton for du with v_ss_hat(u + du) = target) runs all its
-iterations and all its MLP evaluations in one call. The arithmetic is that of
-`adapter.mlp_numpy.MlpNumpy` and `adapter.mlp_finetune.FinetunedSteadyStateEstimator.command_offset_for`
-in the same order; matrix-vector products go to BLAS (numba's ``np.dot``) as numpy's ``@`` does, so
-the two agree to rounding (`tests/test_adapter_compiled.py` holds them together).
+`CompiledMlp` packs an `MlpNumpy` (standardisation folded in) into tuples of per-layer arrays that
+numba loops over, so `estimate` is one call instead of some twenty numpy calls, and the reference
+inversion (`command_offset`: damped Gauss-Newton for du with v_ss_hat(u + du) = target) runs all its
+iterations and all its MLP evaluations in one call. The inversion computes the first layer (77 inputs,
+the only wide one) once a call: a constant shift du of every command row moves its output by
+``S du``, S the sums of its command columns, so each further evaluation starts from ``W x + b + S du``
+(the numpy path recomputes ``W (x + du) + b``: the same number to rounding). Otherwise the arithmetic
+is that of `adapter.mlp_numpy.MlpNumpy` and
+`adapter.mlp_finetune.FinetunedSteadyStateEstimator.command_offset_for` in the same order; products go
+to BLAS (numba's ``np.dot``) as numpy's ``@`` does, so the two agree to rounding
+(`tests/test_adapter_compiled.py` holds them together).
 
 The Jacobian of the inversion is the finite difference of the numpy path by default (the same
 numbers). ``analytic=True`` takes the exact derivative by forward-mode differentiation through
@@ -28,42 +32,39 @@ OUT, IN, WEIGHT_AT, BIAS_AT, FLAGS = range(5)
 
 
 @njit(cache=True)
-def _layer(activation, weights, biases, gains, shifts, row, epsilon):
-    """One hidden layer (affine, ReLU, LayerNorm as flagged) on a vector; returns (output, pre-norm, scale)."""
-    out, width, weight_at, bias_at, flags = row[OUT], row[IN], row[WEIGHT_AT], row[BIAS_AT], row[FLAGS]
-    weight = weights[weight_at:weight_at + out * width].reshape(out, width)
-    value = np.dot(weight, activation) + biases[bias_at:bias_at + out]
+def _affine(weights, biases, row, activation):
+    """``W a + b`` of the layer in ``row`` of the layout (row-major weights in the flat array), by BLAS."""
+    out, width, weight_at, bias_at = row[OUT], row[IN], row[WEIGHT_AT], row[BIAS_AT]
+    matrix = weights[weight_at:weight_at + out * width].reshape(out, width)
+    return np.dot(matrix, activation) + biases[bias_at:bias_at + out]
+
+
+@njit(cache=True)
+def _finish_layer(value, gains, shifts, row, epsilon):
+    """ReLU and LayerNorm (as flagged) on a layer's affine output; returns (output, centred, scale) for the Jacobian."""
+    flags, bias_at, out = row[FLAGS], row[BIAS_AT], row[OUT]
     if flags & RELU_FLAG:
         value = np.maximum(value, 0.0)
     if not flags & NORM_FLAG:
         return value, value, 1.0
     centred = value - value.mean()
     scale = np.sqrt(np.dot(centred, centred) / out + epsilon)
-    normed = centred * (gains[bias_at:bias_at + out] / scale) + shifts[bias_at:bias_at + out]
-    return normed, centred, scale
+    return centred * (gains[bias_at:bias_at + out] / scale) + shifts[bias_at:bias_at + out], centred, scale
 
 
 @njit(cache=True)
-def _embedding(observation, weights, biases, gains, shifts, layout, epsilon):
-    """psi for one observation (MlpNumpy.embedding)."""
-    activation = observation
-    for index in range(layout.shape[0]):
-        activation, _, _ = _layer(activation, weights, biases, gains, shifts, layout[index], epsilon)
+def _from_first(first, weights, biases, gains, shifts, layout, epsilon):
+    """psi from the first layer's affine output (MlpNumpy.embedding after ``W x + b``)."""
+    activation, _, _ = _finish_layer(first, gains, shifts, layout[0], epsilon)
+    for index in range(1, layout.shape[0]):
+        value = _affine(weights, biases, layout[index], activation)
+        activation, _, _ = _finish_layer(value, gains, shifts, layout[index], epsilon)
     return activation
 
 
 @njit(cache=True)
-def _observation(commands, contacts, offset):
-    """The MLP input of a (H+1, 3) command history shifted by ``offset`` and a (H+1, 4) contact history."""
-    shifted = (commands + offset).ravel()
-    return np.concatenate((shifted, contacts.ravel()))
-
-
-@njit(cache=True)
-def estimate(observation, net, head_weight, head_bias, correction, bias_feature, replace):
-    """(finetuned v_ss_hat, pretrained v_ss_hat, features phi) of one observation (FinetunedSteadyStateEstimator.estimate)."""
-    weights, biases, gains, shifts, layout, epsilon = net
-    psi = _embedding(observation, weights, biases, gains, shifts, layout, epsilon)
+def _head(psi, head_weight, head_bias, correction, bias_feature, replace):
+    """(finetuned, pretrained, features) from psi."""
     pretrained = np.dot(psi, head_weight) + head_bias
     features = np.append(psi, 1.0) if bias_feature else psi
     learned = np.dot(features, correction)
@@ -71,58 +72,68 @@ def estimate(observation, net, head_weight, head_bias, correction, bias_feature,
 
 
 @njit(cache=True)
-def _velocity(commands, contacts, offset, net, head_weight, head_bias, correction, bias_feature, replace):
-    """The finetuned estimate for the command history shifted by ``offset``."""
-    velocity, _, _ = estimate(_observation(commands, contacts, offset), net, head_weight, head_bias, correction,
-                              bias_feature, replace)
-    return velocity
+def estimate(observation, weights, biases, gains, shifts, layout, epsilon, head_weight, head_bias, correction,
+             bias_feature, replace):
+    """(finetuned v_ss_hat, pretrained v_ss_hat, features phi) of one observation (FinetunedSteadyStateEstimator.estimate)."""
+    first = _affine(weights, biases, layout[0], observation)
+    psi = _from_first(first, weights, biases, gains, shifts, layout, epsilon)
+    return _head(psi, head_weight, head_bias, correction, bias_feature, replace)
 
 
 @njit(cache=True)
-def _analytic_jacobian(commands, contacts, offset, net, head_weight, correction, replace):
-    """d v_ss_hat / d du (3, 3) at ``offset``: forward-mode through the layers, a constant shift of every command row."""
-    weights, biases, gains, shifts, layout, epsilon = net
-    activation = _observation(commands, contacts, offset)
-    tangent = np.zeros((activation.size, COMMAND_DIM))
-    for sample in range(commands.shape[0]):
-        for axis in range(COMMAND_DIM):
-            tangent[sample * COMMAND_DIM + axis, axis] = 1.0
+def _analytic_jacobian(first, shift_map, weights, biases, gains, shifts, layout, epsilon, head_weight, correction,
+                       replace):
+    """d v_ss_hat / d du (3, 3) at the first-layer output ``first``: forward mode, d first / d du = ``shift_map``."""
+    value, tangent = first, shift_map.copy()
     for index in range(layout.shape[0]):
         row = layout[index]
-        out, width, weight_at, bias_at, flags = row[OUT], row[IN], row[WEIGHT_AT], row[BIAS_AT], row[FLAGS]
-        weight = weights[weight_at:weight_at + out * width].reshape(out, width)
-        pre = np.dot(weight, activation) + biases[bias_at:bias_at + out]
-        tangent = np.dot(weight, tangent)
-        if flags & RELU_FLAG:
-            for unit in range(out):
-                if pre[unit] <= 0.0:
-                    tangent[unit, :] = 0.0
-        activation, centred, scale = _layer(activation, weights, biases, gains, shifts, row, epsilon)
-        if flags & NORM_FLAG:
+        if index > 0:
+            moved = np.empty((row[OUT], COMMAND_DIM))
             for axis in range(COMMAND_DIM):
-                moved = tangent[:, axis] - tangent[:, axis].mean()
-                along = np.dot(centred, moved) / (out * scale * scale)
-                tangent[:, axis] = gains[bias_at:bias_at + out] / scale * (moved - centred * along)
+                moved[:, axis] = _affine(weights, np.zeros(biases.size), row, np.ascontiguousarray(tangent[:, axis]))
+            tangent = moved
+        if row[FLAGS] & RELU_FLAG:
+            for unit in range(value.size):
+                if value[unit] <= 0.0:
+                    tangent[unit, :] = 0.0
+        activation, centred, scale = _finish_layer(value, gains, shifts, row, epsilon)
+        if row[FLAGS] & NORM_FLAG:
+            gain = gains[row[BIAS_AT]:row[BIAS_AT] + row[OUT]]
+            for axis in range(COMMAND_DIM):
+                moved_axis = tangent[:, axis] - tangent[:, axis].mean()
+                along = np.dot(centred, moved_axis) / (row[OUT] * scale * scale)
+                tangent[:, axis] = gain / scale * (moved_axis - centred * along)
+        if index + 1 < layout.shape[0]:
+            value = _affine(weights, biases, layout[index + 1], activation)
     size = tangent.shape[0]
     output = correction[:size].copy() if replace else head_weight + correction[:size]
     return np.dot(output.T, tangent)
 
 
 @njit(cache=True)
-def command_offset(commands, contacts, target, start, limit, iterations, net, head_weight, head_bias, correction,
-                   bias_feature, replace, step, damping, analytic):
-    """du in [-limit, limit] with v_ss_hat(commands + du) = target (FinetunedSteadyStateEstimator.command_offset_for)."""
+def command_offset(observation, shift_map, target, start, limit, iterations, weights, biases, gains, shifts, layout,
+                   epsilon, head_weight, head_bias, correction, bias_feature, replace, step, damping, analytic):
+    """du in [-limit, limit] with v_ss_hat(u + du) = target (FinetunedSteadyStateEstimator.command_offset_for).
+
+    ``observation`` is the MLP input of the unshifted histories and ``shift_map`` the first layer's response
+    to a constant shift of every command row, so the first layer, the only wide one, runs once a call.
+    """
+    first = _affine(weights, biases, layout[0], observation)
     offset = np.minimum(np.maximum(start, -limit), limit)
     identity = np.eye(COMMAND_DIM)
     for _ in range(iterations):
-        current = _velocity(commands, contacts, offset, net, head_weight, head_bias, correction, bias_feature, replace)
+        here = first + np.dot(shift_map, offset)
+        psi = _from_first(here, weights, biases, gains, shifts, layout, epsilon)
+        current, _, _ = _head(psi, head_weight, head_bias, correction, bias_feature, replace)
         if analytic:
-            jacobian = _analytic_jacobian(commands, contacts, offset, net, head_weight, correction, replace)
+            jacobian = _analytic_jacobian(here, shift_map, weights, biases, gains, shifts, layout, epsilon,
+                                          head_weight, correction, replace)
         else:
             jacobian = np.empty((COMMAND_DIM, COMMAND_DIM))
-            for axis in range(COMMAND_DIM):  # (commands + offset) + step, in the numpy path's order
-                shifted = _velocity(commands + offset, contacts, step * identity[axis], net, head_weight, head_bias,
-                                    correction, bias_feature, replace)
+            for axis in range(COMMAND_DIM):
+                moved = first + np.dot(shift_map, offset + step * identity[axis])
+                psi = _from_first(moved, weights, biases, gains, shifts, layout, epsilon)
+                shifted, _, _ = _head(psi, head_weight, head_bias, correction, bias_feature, replace)
                 jacobian[:, axis] = (shifted - current) / step
         normal = np.dot(jacobian.T, jacobian) + damping * identity
         offset = offset + np.linalg.solve(normal, np.dot(jacobian.T, target - current))
@@ -151,7 +162,11 @@ def sample_rows(times, now_s, history_steps, rate_hz, tolerance_s):
 
 
 class CompiledMlp:
-    """An MlpNumpy packed for the kernels: flat weights, biases, LayerNorm gains and shifts, a layout table."""
+    """An MlpNumpy for the kernels: flat weights, biases, LayerNorm gains and shifts, a layout table, the shift map.
+
+    ``net`` is the kernels' network arguments in order (flat arrays, not a tuple: numba types a tuple
+    argument element by element at every call, some microseconds).
+    """
 
     def __init__(self, network: MlpNumpy) -> None:
         layers = network.layers
@@ -159,12 +174,12 @@ class CompiledMlp:
         weight_at = bias_at = 0
         for index, layer in enumerate(layers):
             out, width = layer.weight.shape
-            flags = RELU_FLAG * layer.relu + NORM_FLAG * (layer.norm_gain is not None)
-            layout[index] = (out, width, weight_at, bias_at, flags)
+            layout[index] = (out, width, weight_at, bias_at,
+                             RELU_FLAG * layer.relu + NORM_FLAG * (layer.norm_gain is not None))
             weight_at, bias_at = weight_at + out * width, bias_at + out
         zeros = [np.zeros(len(layer.bias)) for layer in layers]
         self.net = (
-            np.ascontiguousarray(np.concatenate([layer.weight.ravel() for layer in layers])),
+            np.concatenate([layer.weight.ravel() for layer in layers]),
             np.concatenate([layer.bias for layer in layers]),
             np.concatenate([zero if layer.norm_gain is None else layer.norm_gain for zero, layer in zip(zeros, layers)]),
             np.concatenate([zero if layer.norm_shift is None else layer.norm_shift
@@ -172,5 +187,8 @@ class CompiledMlp:
             layout,
             float(network.config.layer_norm_epsilon),
         )
+        first = layers[0].weight  # columns: (H+1) command rows of 3, then the contact rows
+        commands = (network.config.history_steps + 1) * COMMAND_DIM
+        self.shift_map = np.ascontiguousarray(first[:, :commands].reshape(len(first), -1, COMMAND_DIM).sum(axis=1))
         self.head_weight = np.ascontiguousarray(network.head_weight)
         self.head_bias = np.ascontiguousarray(network.head_bias)

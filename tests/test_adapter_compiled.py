@@ -85,7 +85,9 @@ def test_analytic_jacobian_is_the_derivative():
     for _ in range(20):
         commands, contacts = _histories(rng)
         offset = rng.uniform(-0.2, 0.2, 3)
-        jacobian = mlp_kernel._analytic_jacobian(commands, contacts, offset, kernel.net, kernel.head_weight,
+        observation = np.concatenate([(commands + offset).ravel(), contacts.ravel()])
+        first = mlp_kernel._affine(kernel.net[0], kernel.net[1], kernel.net[4][0], observation)
+        jacobian = mlp_kernel._analytic_jacobian(first, kernel.shift_map, *kernel.net, kernel.head_weight,
                                                  compiled.filter.weights, False)
         central = np.column_stack([
             (reference.estimate_for(commands + offset + step * e, contacts).velocity

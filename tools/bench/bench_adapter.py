@@ -107,6 +107,11 @@ def bench_mpc_solvers() -> dict:
     return results
 
 
+def adapter() -> dict:
+    """The adapter's figures alone (``python -m tools.bench.run --sections tools.bench.bench_adapter:adapter``)."""
+    return {**bench_adapter_tick(), **bench_mpc_solvers()}
+
+
 def run() -> dict:
     """Every section."""
-    return {**bench_adapter_tick(), **bench_mpc_solvers(), **bench_collection()}
+    return {**adapter(), **bench_collection()}

@@ -20,6 +20,7 @@ import argparse
 import json
 import pathlib
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -39,6 +40,7 @@ NO_TAPE = -1
 TAPE_GAP_S = 0.5  # the robot plays no tape for this long before the next adapter starts
 FIRST_TAPE_TIMEOUT_S = 30.0
 ROBOT_RUN_S = 600.0  # robot time of the real-time robot under the starts (stopped when they are done)
+BEFORE_COMMIT = "709676e"  # the adapter before the compiled tick, daqp and the torch-free start (issue 18)
 
 
 def _scheduling() -> tuple[tuple[tuple[str, ...], tuple[str, ...]], str]:
@@ -165,6 +167,20 @@ def run(runs: int = 3, lockstep_s: float = 10.0, realtime_s: float = 20.0, start
         old_root: str | None = None) -> dict[str, Any]:
     """Every figure of this module."""
     return {**lockstep_and_roundtrip(runs, lockstep_s, realtime_s), **first_tape_figures(starts, old_root)}
+
+
+def old_checkout(commit: str, folder: str) -> str:
+    """``commit``'s files in ``folder`` (git archive: no work tree or ref is touched); returns the folder."""
+    archive = subprocess.run(["git", "archive", commit], cwd=bench_lcm.REPO_ROOT, capture_output=True, check=True,
+                             timeout=120).stdout
+    subprocess.run(["tar", "-x", "-C", folder], input=archive, check=True, timeout=120)
+    return folder
+
+
+def run_with_old_adapter(commit: str = BEFORE_COMMIT) -> dict[str, Any]:
+    """``run()`` with the adapter of ``commit`` starting in alternation with this one's (``adapter_first_tape_s_old``)."""
+    with tempfile.TemporaryDirectory() as folder:
+        return run(old_root=old_checkout(commit, folder))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -30,7 +30,7 @@ INTERLEAVE_TICKS = 250  # 0.5 s of robot time per block when old and new path al
 COMMAND = np.array([0.3, 1.0, 0.1])  # turning trot with a lateral part
 SPARSE_MPC = {"locomotion": {"mpc": {"formulation": "sparse"}}}
 OPTIONAL_SECTIONS = ("tools.bench.bench_codec", "tools.bench.bench_lcm", "tools.bench.bench_link", "tools.bench.bench_adapter",
-                     "tools.bench.bench_cmpc")
+                     "tools.bench.bench_adapter_lcm", "tools.bench.bench_cmpc")
 
 
 class _TimedMpc:
@@ -105,18 +105,22 @@ def bench_against_reference(sim_seconds: float = SIM_SECONDS) -> dict:
     }
 
 
-def run(out: str | None = None, sections: tuple[str, ...] = OPTIONAL_SECTIONS) -> dict:
-    """Run every section, print each figure, and write the merged JSON if ``out`` is given."""
-    results = bench_simulation()
-    results.update(bench_against_reference())
+def run(out: str | None = None, sections: tuple[str, ...] = OPTIONAL_SECTIONS, simulation: bool = True) -> dict:
+    """Run every section, print each figure, and write the merged JSON if ``out`` is given.
+
+    A section is a module (its ``run()``) or ``module:function``; ``simulation=False`` skips the
+    robot-side sections that always run first.
+    """
+    results = {**bench_simulation(), **bench_against_reference()} if simulation else {}
     for name in sections:
+        module_name, _, function = name.partition(":")
         try:
-            module = importlib.import_module(name)
+            module = importlib.import_module(module_name)
         except ModuleNotFoundError as error:
-            if error.name != name:
+            if error.name != module_name:
                 raise
             continue
-        results.update(module.run())
+        results.update(getattr(module, function or "run")())
     for key, value in results.items():
         print(f"{key:32s} {value}")
     if out:
@@ -137,8 +141,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="bench/results.json")
     parser.add_argument("--only-sim", action="store_true", help="skip the LCM and adapter sections")
+    parser.add_argument("--sections", nargs="+", default=None, metavar="MODULE[:FUNCTION]",
+                        help="only these sections, without the simulation ones (e.g. tools.bench.bench_adapter:adapter)")
     args = parser.parse_args(argv)
-    run(args.out, () if args.only_sim else OPTIONAL_SECTIONS)
+    if args.sections:
+        run(args.out, tuple(args.sections), simulation=False)
+    else:
+        run(args.out, () if args.only_sim else OPTIONAL_SECTIONS)
     return 0
 
 
