@@ -78,11 +78,11 @@ class MpcConfig:
     max_iterations: int = 4000  # OSQP max_iter
     polish: bool = False  # OSQP polishing; off: osqp 1.1.3 prints "Polishing not needed" to stdout even when quiet
     refine_active_set: bool = True  # re-solve exactly on OSQP's active set (our own polish, silent)
-    solver: str = "osqp"  # QP solver (adapter.mpc_solvers): "osqp", the oracle, or "daqp" (the framework's default)
+    solver: str = "osqp"  # QP solver (adapter.mpc_solvers): "osqp", the oracle, "daqp" or "warm_daqp"
 
     def __post_init__(self) -> None:
-        if self.solver not in ("osqp", "daqp"):
-            raise ValueError(f"unknown DMDc-MPC solver '{self.solver}': use 'daqp' or 'osqp'")
+        if self.solver not in ("osqp", "daqp", "warm_daqp"):
+            raise ValueError(f"unknown DMDc-MPC solver '{self.solver}': use 'warm_daqp', 'daqp' or 'osqp'")
 
 
 @dataclass(frozen=True, eq=False)  # holds arrays: compare fields explicitly

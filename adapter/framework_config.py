@@ -48,11 +48,11 @@ class FrameworkConfig:
     # acceleration at the feet's ~0.25 m lever arm, 8 rad/s^2.
     # While the operator command changes, 0.5 m/s^2 (yaw: 2 rad/s^2 at the same lever arm), so the tape does
     # not sharpen a command step into a payload-shaking burst (adapter.dmdc_mpc; README, Figure 7).
-    # The QP on daqp: it measured fastest and matches OSQP, the oracle (docs/performance_adapter.md).
+    # The QP on warm_daqp: it measured fastest and matches OSQP, the oracle (docs/performance_adapter.md).
     mpc: MpcConfig = field(default_factory=lambda: MpcConfig(max_offset=(0.5, 0.5, 0.4),
                                                              max_offset_rate=(8.0, 2.0, 2.0),
                                                              command_change_offset_rate=(2.0, 0.5, 0.5),
-                                                             solver="daqp"))
+                                                             solver="warm_daqp"))
     mlp_filter: FinetuneConfig = field(default_factory=FinetuneConfig)
     dmdc_filter: RlsConfig = field(default_factory=RlsConfig)  # paper: R1 = 1e-3 I, R2 = 1e5
     dmdc_covariance_scale: float = 1.0  # P0 = scale Z Z^T (paper)

@@ -26,11 +26,12 @@ _STATE: dict = {"background": False, "thread": None, "kernels": None, "error": N
 
 @dataclass(frozen=True)
 class Kernels:
-    """The kernel modules: MLP (estimate, inversion, history rows), RLS update, MPC build."""
+    """The kernel modules: MLP (estimate, inversion, history rows), RLS update, MPC build, QP warm start."""
 
     mlp: ModuleType
     rls: ModuleType
     mpc: ModuleType
+    warm: ModuleType
 
 
 def load_in_background() -> None:
@@ -86,9 +87,9 @@ def _demote() -> None:
 
 def _load() -> Kernels:
     """Import the kernel modules and run each once on small inputs of the tick's types (numba loads its cache)."""
-    from adapter import mlp_kernel, mpc_kernel, rls_kernel  # noqa: PLC0415 - the point of this module
+    from adapter import mlp_kernel, mpc_kernel, mpc_warm_kernel, rls_kernel  # noqa: PLC0415 - the point of this module
 
-    kernels = Kernels(mlp_kernel, rls_kernel, mpc_kernel)
+    kernels = Kernels(mlp_kernel, rls_kernel, mpc_kernel, mpc_warm_kernel)
     _warm(kernels)
     return kernels
 
@@ -113,3 +114,8 @@ def _warm(kernels: Kernels) -> None:
     kernels.rls.rls_update(np.zeros((3, 2)), np.eye(3), np.ones(3), np.ones(2), 1.0, 0.1, 100.0, np.zeros(6))
     kernels.mpc.condensed_matrices(matrix, matrix, matrix, np.eye(3), 1)
     kernels.mpc.qp_vectors(matrix, vector, vector, np.ones(3), False, np.ones(3), 3)
+    sides, rows = np.zeros(6, dtype=np.int64), np.vstack([matrix, matrix])
+    factor = kernels.warm.hessian_factor(np.eye(3))
+    kernels.warm.warm_solve(factor, vector, rows, -np.ones(6), np.ones(6), kernels.warm.shifted_sides(sides, 1, 3),
+                            np.zeros(6, dtype=np.bool_), 2)
+    kernels.warm.active_sides(rows, vector, -np.ones(6), np.ones(6))

@@ -10,11 +10,16 @@ life of the MPC: ``set_hessian`` after a model change, ``solve`` per tick.
 - ``daqp`` (dual active-set for small dense QPs): the box as daqp's simple bounds, the rate rows as
   general rows, a fixed du_0 as equality bounds; warm-started from the previous tick's active set.
   Its answer is exact on its final active set, as the refined OSQP answer is.
-  ``tests/test_adapter_qp_solvers.py`` holds both to the same answers on recorded problems.
+- ``warm_daqp``: a few primal-dual active-set steps from the last tick's active set (shifted one step),
+  each solved exactly, the answer kept only when the KKT conditions certify it (compiled,
+  ``adapter.mpc_warm_kernel``); daqp when they do not. The active set moves little from tick to
+  tick, so most solves skip daqp's set-up of the new G.
+``tests/test_adapter_qp_solvers.py`` holds every solver to a tight OSQP on recorded problems.
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -25,6 +30,7 @@ from adapter.mpc_active_set import refine_on_box, refine_on_rows
 DAQP_OPTIMAL = 1  # daqp exit flag of an optimal solution
 DAQP_EQUALITY = 5  # daqp constraint sense: equality (an immutable active bound)
 DAQP_INEQUALITY = 0
+WARM_STEPS = 6  # active-set steps from the last tick's set before warm_daqp hands the QP to daqp
 
 
 @dataclass(frozen=True, eq=False)  # holds arrays
@@ -137,7 +143,57 @@ class DaqpQp:
         return QpAnswer(primal, "solved", int(info["iterations"]), info["solve_time"], True)
 
 
-SOLVERS = {"osqp": OsqpQp, "daqp": DaqpQp}
+class WarmActiveSetQp:
+    """The last tick's active set first (compiled KKT-checked solve, adapter.mpc_warm_kernel); daqp when it fails."""
+
+    def __init__(self, hessian: np.ndarray, constraints: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                 shape: tuple[int, int], config, fixed_rows: int = 0) -> None:
+        self._kernel, self._shape = None, shape  # adapter.mpc_warm_kernel once adapter.kernels has it loaded
+        self._daqp = DaqpQp(hessian, constraints, lower, upper, shape, config, fixed_rows)
+        self._constraints = np.ascontiguousarray(constraints, dtype=np.float64)
+        equal = constraints[:fixed_rows]  # the fixed du_0's box rows; a later row equal to one is redundant
+        self._never_active = np.array([index >= fixed_rows and any(np.array_equal(row, e) for e in equal)
+                                       for index, row in enumerate(constraints)], dtype=np.bool_)
+        self._factor: np.ndarray | None = None
+        self._sides = np.zeros(constraints.shape[0], dtype=np.int64)
+        self.certified = self.fallbacks = 0  # how often the warm start held, and how often daqp ran
+
+    def _loaded_kernel(self):
+        """The warm-start kernel module if adapter.kernels has it (loading it now unless it loads in the background)."""
+        from adapter import kernels  # noqa: PLC0415 - numba only when this solver is chosen
+
+        loaded = kernels.request()
+        self._kernel = None if loaded is None else loaded.warm
+        return self._kernel
+
+    def set_hessian(self, hessian: np.ndarray) -> None:
+        """A new G: its factor is taken at the next solve; daqp gets it only if it runs."""
+        self._factor = None
+        self._daqp.set_hessian(hessian)
+
+    def solve(self, hessian: np.ndarray, linear_term: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+              bounds_move: bool, unconstrained: Callable[[np.ndarray], np.ndarray],
+              box: np.ndarray) -> QpAnswer:
+        """The warm guesses (shifted one step, then as they were), certified by KKT; else daqp."""
+        kernel, started = self._kernel or self._loaded_kernel(), time.perf_counter()
+        if kernel is None:  # still loading in the background: daqp alone meanwhile
+            return self._daqp.solve(hessian, linear_term, lower, upper, bounds_move, unconstrained, box)
+        if self._factor is None:
+            self._factor = kernel.hessian_factor(np.ascontiguousarray(hessian))
+        guess = kernel.shifted_sides(self._sides, *self._shape)
+        primal, certified, sides, steps = kernel.warm_solve(self._factor, linear_term, self._constraints, lower, upper,
+                                                            guess, self._never_active, WARM_STEPS)
+        if certified:
+            self._sides, self.certified = sides, self.certified + 1
+            return QpAnswer(primal, "solved", steps, time.perf_counter() - started, True)
+        self.fallbacks += 1
+        answer = self._daqp.solve(hessian, linear_term, lower, upper, bounds_move, unconstrained, box)
+        if answer.primal is not None:
+            self._sides = kernel.active_sides(self._constraints, answer.primal, lower, upper)
+        return answer
+
+
+SOLVERS = {"osqp": OsqpQp, "daqp": DaqpQp, "warm_daqp": WarmActiveSetQp}
 
 
 def make_qp_solver(name: str, hessian: np.ndarray, constraints: np.ndarray, lower: np.ndarray, upper: np.ndarray,

@@ -54,7 +54,7 @@ def old_run():
 
 def test_the_default_tick_is_the_new_one():
     policy = make_policy("mpc+finetune")
-    assert policy.config.compiled and policy.config.mpc.solver == "daqp"
+    assert policy.config.compiled and policy.config.mpc.solver == "warm_daqp"
     assert policy.mpc._kernel is not None and policy.mlp._kernel is not None
 
 

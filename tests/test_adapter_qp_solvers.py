@@ -59,5 +59,20 @@ def test_daqp_holds_a_fixed_first_step_exactly(recorded):
 
 
 def test_unknown_solver_is_named():
-    with pytest.raises(ValueError, match="unknown DMDc-MPC solver 'cvx'"):
+    with pytest.raises(ValueError, match="unknown DMDc-MPC solver .cvx."):
         MpcConfig(solver="cvx")
+
+
+def test_warm_start_certifies_most_solves_and_daqp_takes_the_rest(recorded):
+    from tools.bench.adapter_qp_problems import make_qp_solver, solver_config
+
+    for name, form in recorded.items():
+        first = form.problems[0]
+        qp = make_qp_solver("warm_daqp", first[0], form.constraints, first[2], first[3], form.shape,
+                            solver_config(form, "warm_daqp"), form.fixed_rows)
+        for hessian, linear_term, lower, upper in form.problems:
+            qp.set_hessian(hessian)
+            assert qp.solve(hessian, linear_term, lower, upper, form.bounds_move, None, form.box).primal is not None
+        print(f"{name}: {qp.certified} warm-started, {qp.fallbacks} by daqp")
+        assert qp.certified + qp.fallbacks == len(form.problems)
+        assert qp.certified > 0.6 * len(form.problems)

@@ -101,9 +101,11 @@ def bench_mpc_solvers() -> dict:
                 times[solver].append(next(steps)[1])
     results = {f"adapter_mpc_solve_ms_p50_{solver}": round(float(np.median(values)) * 1e3, 4)
                for solver, values in times.items()}
-    results["adapter_mpc_problems"] = len(times["daqp"])
-    results["adapter_mpc_solver_speedup_daqp_over_osqp"] = round(
-        float(np.median(times["osqp"]) / np.median(times["daqp"])), 2)
+    results["adapter_mpc_problems"] = len(times["osqp"])
+    for solver in SOLVERS:
+        if solver != "osqp":
+            results[f"adapter_mpc_solver_speedup_{solver}_over_osqp"] = round(
+                float(np.median(times["osqp"]) / np.median(times[solver])), 2)
     return results
 
 
