@@ -29,8 +29,6 @@ filters bound their covariance; tapes are clipped to the MPC's box limits; and t
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 
 from adapter.delay_embedding import DelayEmbedding
@@ -40,7 +38,8 @@ from adapter.dmdc_mpc import MpcStatus, build_dmdc_mpc
 from adapter.framework_config import FrameworkConfig, SteadyStateEstimates
 from adapter import kernels
 from adapter.harm_guard import GuardDecision, GuardReason, HarmGuard
-from adapter.mlp_finetune import COMMAND_CHANGE_TOLERANCE, FinetunedSteadyStateEstimator, SteadyCommandGate
+from adapter.mlp_finetune import (COMMAND_CHANGE_TOLERANCE, FinetunedSteadyStateEstimator, SteadyCommandGate,
+                                  SteadyStateEstimate)
 from adapter.mlp_windows import MLP_RATE_HZ, HistoryWindow, sample_rows
 from adapter.policy import (COMMAND_SIZE, AdapterMode, FilterFigures, Observation, PolicyOutput, PolicyStatus,
                             StatusFlag, TapeSource)
@@ -183,7 +182,8 @@ class FrameworkPolicy:
         # du that drove z_{t-1} -> z_t: the commands executed over the last adapter period; the state
         # at t already carries the command for [t, t + dt), so the window ends one state earlier.
         window = slice(-self.period_states - 1, -1)
-        applied = (history.command_total[window] - history.command_operator[window]).mean(axis=0)
+        executed = history.command_total[window] - history.command_operator[window]
+        applied = np.add.reduce(executed, axis=0) / len(executed)  # .mean(axis=0), the same sum and divide
         z = self.embedding.push(error)
         learning = learning and not self.frozen_reason
         flags = int(StatusFlag.NONE if learning else StatusFlag.LEARNING_FROZEN)
@@ -234,7 +234,7 @@ class FrameworkPolicy:
             return estimate
         executed = self.mlp.estimate_for(history.command_total[rows], history.contact_phase[rows])
         if self.config.mlp_filter.regressor == "compensated":  # operator's features, the tape's effect removed
-            return dataclasses.replace(estimate, pretrained_velocity=executed.pretrained_velocity)
+            return SteadyStateEstimate(estimate.velocity, executed.pretrained_velocity, estimate.features)
         return executed
 
     def _apply_guard(self, decision: GuardDecision, tape: np.ndarray, source: TapeSource,

@@ -63,6 +63,54 @@ def _from_first(first, weights, biases, gains, shifts, layout, epsilon):
 
 
 @njit(cache=True)
+def _affine_columns(weights, biases, row, columns):
+    """``W X + b`` for the layer in ``row`` on k columns side by side (X: (width, k)): loops whose inner runs along k."""
+    out, width, weight_at, bias_at = row[OUT], row[IN], row[WEIGHT_AT], row[BIAS_AT]
+    count = columns.shape[1]
+    value = np.zeros((out, count))
+    for unit in range(out):
+        start = weight_at + unit * width
+        for j in range(width):
+            weight = weights[start + j]
+            for c in range(count):
+                value[unit, c] += weight * columns[j, c]
+        for c in range(count):
+            value[unit, c] += biases[bias_at + unit]
+    return value
+
+
+@njit(cache=True)
+def _velocities(first, weights, biases, gains, shifts, layout, epsilon, head_weight, head_bias, correction,
+                bias_feature, replace):
+    """Finetuned v_ss_hat (k, 3) of k first-layer outputs side by side (first: (n, k))."""
+    activation = first
+    for index in range(layout.shape[0]):
+        row = layout[index]
+        out, bias_at, flags = row[OUT], row[BIAS_AT], row[FLAGS]
+        if index > 0:
+            activation = _affine_columns(weights, biases, row, activation)
+        if flags & RELU_FLAG:
+            activation = np.maximum(activation, 0.0)
+        if flags & NORM_FLAG:
+            for c in range(activation.shape[1]):
+                centred = activation[:, c] - activation[:, c].mean()
+                scale = np.sqrt(np.dot(centred, centred) / out + epsilon)
+                for unit in range(out):
+                    activation[unit, c] = centred[unit] * (gains[bias_at + unit] / scale) + shifts[bias_at + unit]
+    count, size = activation.shape[1], activation.shape[0]
+    velocities = np.zeros((count, COMMAND_DIM))
+    for c in range(count):
+        for axis in range(COMMAND_DIM):
+            learned = correction[size, axis] if bias_feature else 0.0
+            pretrained = 0.0
+            for unit in range(size):
+                learned += activation[unit, c] * correction[unit, axis]
+                pretrained += activation[unit, c] * head_weight[unit, axis]
+            velocities[c, axis] = learned if replace else pretrained + head_bias[axis] + learned
+    return velocities
+
+
+@njit(cache=True)
 def _head(psi, head_weight, head_bias, correction, bias_feature, replace):
     """(finetuned, pretrained, features) from psi."""
     pretrained = np.dot(psi, head_weight) + head_bias
@@ -116,25 +164,30 @@ def command_offset(observation, shift_map, target, start, limit, iterations, wei
     """du in [-limit, limit] with v_ss_hat(u + du) = target (FinetunedSteadyStateEstimator.command_offset_for).
 
     ``observation`` is the MLP input of the unshifted histories and ``shift_map`` the first layer's response
-    to a constant shift of every command row, so the first layer, the only wide one, runs once a call.
+    to a constant shift of every command row, so the first layer, the only wide one, runs once a call;
+    the point and its three finite-difference neighbours go through the other layers side by side.
     """
     first = _affine(weights, biases, layout[0], observation)
     offset = np.minimum(np.maximum(start, -limit), limit)
     identity = np.eye(COMMAND_DIM)
+    points = np.empty((first.size, COMMAND_DIM + 1))  # the offset, then one step along each command axis
     for _ in range(iterations):
         here = first + np.dot(shift_map, offset)
-        psi = _from_first(here, weights, biases, gains, shifts, layout, epsilon)
-        current, _, _ = _head(psi, head_weight, head_bias, correction, bias_feature, replace)
         if analytic:
+            psi = _from_first(here, weights, biases, gains, shifts, layout, epsilon)
+            current, _, _ = _head(psi, head_weight, head_bias, correction, bias_feature, replace)
             jacobian = _analytic_jacobian(here, shift_map, weights, biases, gains, shifts, layout, epsilon,
                                           head_weight, correction, replace)
         else:
+            points[:, 0] = here
+            for axis in range(COMMAND_DIM):
+                points[:, axis + 1] = first + np.dot(shift_map, offset + step * identity[axis])
+            velocities = _velocities(points, weights, biases, gains, shifts, layout, epsilon, head_weight,
+                                     head_bias, correction, bias_feature, replace)
+            current = velocities[0].copy()
             jacobian = np.empty((COMMAND_DIM, COMMAND_DIM))
             for axis in range(COMMAND_DIM):
-                moved = first + np.dot(shift_map, offset + step * identity[axis])
-                psi = _from_first(moved, weights, biases, gains, shifts, layout, epsilon)
-                shifted, _, _ = _head(psi, head_weight, head_bias, correction, bias_feature, replace)
-                jacobian[:, axis] = (shifted - current) / step
+                jacobian[:, axis] = (velocities[axis + 1] - current) / step
         normal = np.dot(jacobian.T, jacobian) + damping * identity
         offset = offset + np.linalg.solve(normal, np.dot(jacobian.T, target - current))
         offset = np.minimum(np.maximum(offset, -limit), limit)
