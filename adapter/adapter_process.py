@@ -23,6 +23,7 @@ import argparse
 import functools
 import pathlib
 import sys
+import threading
 import time
 
 import yaml
@@ -37,6 +38,7 @@ from common.stop_flag import limit_native_threads
 from common.typed_config import ConfigError
 
 PROFILE_SECTION = "adapter_process"
+KERNEL_GRACE_S = 0.2  # s without a first state after which the kernels load anyway (a lockstep robot starting)
 DEFAULT_RT_PRIORITY = ADAPTER_RT_PRIORITY  # common.realtime: the robot above the adapter
 
 
@@ -131,6 +133,10 @@ def run(*, policy: str, lcm_url: str | None, policy_config: str | None = None, p
             say(f"adapter: {error}")
             loop.link.close()
             return EXIT_STARTUP_FAILED
+    if getattr(chosen, "kernels_pending", False):  # a policy on compiled kernels (the framework's): load them after
+        timer = threading.Timer(KERNEL_GRACE_S, kernels.request)  # its first tick, or now if states do not come
+        timer.daemon = True
+        timer.start()
     say(f"adapter: policy {policy}, LCM {url}; waiting for robot states")
     stats = run_loop("adapter", loop, duration_s, stop, lambda stats: stats.report())
     return EXIT_RUN_FAILED if stats is None else EXIT_OK

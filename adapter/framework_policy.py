@@ -125,9 +125,14 @@ class FrameworkPolicy:
 
     # ---- one tick --------------------------------------------------------------------------
     def act(self, observation: Observation) -> PolicyOutput:
-        """The tape answering one observation."""
+        """The tape answering one observation (the kernels, once loaded, take over after a tick: not before the first)."""
+        output = self._tick(observation)
         if self.kernels_pending:
             self._take_kernels()
+        return output
+
+    def _tick(self, observation: Observation) -> PolicyOutput:
+        """``act`` on the current path."""
         use_mpc, mlp_on, dmdc_on = self._switches(observation)
         history = observation.history
         if not observation.robot_ok:

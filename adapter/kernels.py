@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import logging
 import os
+import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -20,6 +21,7 @@ from types import ModuleType
 
 import numpy as np
 
+LOADING_SWITCH_INTERVAL_S = 2e-4  # interpreter switch interval while the loader runs (Python's default: 5 ms)
 _LOCK = threading.Lock()
 _STATE: dict = {"background": False, "thread": None, "kernels": None, "error": None}
 
@@ -62,26 +64,31 @@ def _load_in_thread() -> None:
     """The background thread: load, or keep the error (the tick then stays on the numpy path) and say so."""
     started, log = time.perf_counter(), logging.getLogger("adapter")
     _demote()
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(LOADING_SWITCH_INTERVAL_S)  # the loop gets the interpreter back within this
     try:
         kernels = _load()
     except Exception as error:  # noqa: BLE001 - any failure leaves the numpy path running, reported once
         log.warning("compiled kernels not loaded (%s); the numpy tick runs on", error)
         _STATE["error"] = error
         return
+    finally:
+        sys.setswitchinterval(interval)
     _STATE["kernels"] = kernels
     log.info("compiled kernels loaded in %.2f s (the numpy tick ran until then)", time.perf_counter() - started)
 
 
 def _demote() -> None:
-    """Run this thread under the ordinary scheduler on every CPU, so a real-time tick always preempts it.
+    """Run this thread under the ordinary scheduler, so a real-time tick always preempts it.
 
-    A thread inherits its creator's SCHED_FIFO priority and CPU (``common.realtime``); the loader must
-    not compete with the loop it serves. Lowering one's own priority needs no permission.
+    A thread inherits its creator's SCHED_FIFO priority (``common.realtime``); the loader must not
+    compete with the loop it serves. It keeps the loop's CPUs: on the robot's CPU a preempted loader
+    holding the interpreter lock would stall the adapter until the robot yields (lockstep never does).
+    Lowering one's own priority needs no permission.
     """
     try:
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))  # 0: this thread (Linux)
-        os.sched_setaffinity(0, range(os.cpu_count() or 1))
-    except (AttributeError, OSError):  # not Linux, or CPUs outside this process's cgroup: keep what it has
+    except (AttributeError, OSError):  # not Linux: keep what it has
         pass
 
 
