@@ -5,6 +5,16 @@ from __future__ import annotations
 import numpy as np
 
 
+def as_floats(command) -> tuple[float, ...]:
+    """A command as plain floats (the watches compare a 3-vector each tick; numpy costs microseconds there)."""
+    return tuple(np.asarray(command, dtype=float).tolist())
+
+
+def moved(command: tuple[float, ...], previous: tuple[float, ...], tolerance: float) -> bool:
+    """Whether any component moved by more than ``tolerance`` (NaN does not count, as with numpy's compare)."""
+    return any(abs(now - before) > tolerance for now, before in zip(command, previous))
+
+
 class CommandChangeWatch:
     """Whether the operator command changed within ``hold_s`` (``solve``'s ``command_changing``).
 
@@ -20,13 +30,14 @@ class CommandChangeWatch:
 
     def reset(self) -> None:
         """Start of a run: no command seen yet."""
-        self._command: np.ndarray | None = None
+        self._command: tuple[float, ...] | None = None
         self._changed_s = -np.inf
 
     def changing(self, time_s: float, command: np.ndarray) -> bool:
         """Record the command at ``time_s``; True while its last change is less than ``hold_s`` old."""
-        if self._command is not None and np.any(np.abs(command - self._command) > self.tolerance):
+        command = as_floats(command)
+        if self._command is not None and moved(command, self._command, self.tolerance):
             self._changed_s = time_s
-        self._command = np.array(command, dtype=float)
+        self._command = command
         return time_s - self._changed_s < self.hold_s
 

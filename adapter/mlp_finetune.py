@@ -50,6 +50,7 @@ from typing import Literal
 
 import numpy as np
 
+from adapter.command_change import as_floats, moved
 from adapter.mlp_numpy import OUTPUT_DIM, MlpNumpy
 from adapter.rls import RecursiveLeastSquares, RlsConfig
 
@@ -218,11 +219,12 @@ class SteadyCommandGate:
 
     def reset(self) -> None:
         """Forget the command: the next one starts a new settling period."""
-        self._command: np.ndarray | None = None
+        self._command: tuple[float, ...] | None = None
         self._since_s = 0.0
 
     def steady(self, time_s: float, command: np.ndarray) -> bool:
         """Record the command at ``time_s``; True once it has stayed within tolerance for ``settle_s``."""
-        if self._command is None or np.any(np.abs(command - self._command) > self.tolerance):
-            self._command, self._since_s = np.array(command, dtype=float), time_s
+        command = as_floats(command)
+        if self._command is None or moved(command, self._command, self.tolerance):
+            self._command, self._since_s = command, time_s
         return time_s - self._since_s >= self.settle_s
