@@ -30,7 +30,7 @@ EPISODES_PER_CORE = 25  # enough that the workers' start-up (imports, kernel cac
 TICK_RUN_S = 10.0
 BLOCK_TICKS = 250  # 0.5 s of robot time per block when the old and new tick alternate
 WARMUP_ACTS = 20  # after the histories have filled
-OLD_TICK = {"compiled": False, "mpc": {"solver": "osqp"}}  # the tick before the compiled kernels and daqp
+OLD_TICK = tick_profile.OLD_TICK  # the tick before the compiled kernels and daqp
 
 
 class _TimedPolicy:

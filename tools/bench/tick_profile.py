@@ -1,6 +1,6 @@
 """Where an adapter tick's time goes: a cProfile of ``act`` and a timer split by part, over the bench's run.
 
-    python -m tools.bench.tick_profile [--policy mpc+finetune] [--run-s 10] [--top 25] [--reference]
+    python -m tools.bench.tick_profile [--policy mpc+finetune] [--run-s 10] [--top 25] [--old-tick]
 
 Both run the bench's in-process closed loop (`tools.bench.bench_adapter`: shipped models, 1 m/s).
 ``profile_run`` enables cProfile only inside ``act`` and reports each part's cumulative share of
@@ -27,6 +27,7 @@ limit_native_threads()  # one BLAS thread, as in the adapter process; must prece
 import numpy as np  # noqa: E402
 
 WARMUP_TICKS = 20  # as bench_adapter: after the histories have filled
+OLD_TICK = {"compiled": False, "mpc": {"solver": "osqp"}}  # the tick before the compiled kernels and daqp (kept)
 WARM_RUN_S = 4.0  # a first run of a throwaway policy loads every compiled kernel (numba's cache) before timing
 # part -> (attribute path from the policy to the object, method name)
 PART_METHODS: dict[str, tuple[str, str]] = {
@@ -42,14 +43,15 @@ PART_METHODS: dict[str, tuple[str, str]] = {
 # part called inside a part (the MLP evaluations of the inversion and of learning) counts as the outer.
 NESTED = (("learning", "mpc_set_model"), ("mpc", "qp_solve"))
 # cProfile: (file suffix, function, caller or "" for any) whose cumulative time is each part; the first found
+# (the policy's act calls _tick since the compiled kernels; before, act did the work itself)
 PROFILE_FUNCTIONS: dict[str, tuple[tuple[str, str, str], ...]] = {
-    "mlp_estimate": (("mlp_finetune.py", "estimate", "act"),),
+    "mlp_estimate": (("mlp_finetune.py", "estimate", "_tick"), ("mlp_finetune.py", "estimate", "act")),
     "reference_inversion": (("framework_policy.py", "_reference", ""),),
     "learning": (("framework_policy.py", "_learn", ""),),
     "mpc_set_model": (("dmdc_mpc.py", "set_model", "_learn"), ("dmdc_mpc.py", "set_model", "update_model")),
-    "mpc": (("dmdc_mpc.py", "solve", "act"),),
+    "mpc": (("dmdc_mpc.py", "solve", "_tick"), ("dmdc_mpc.py", "solve", "act")),
     "qp_solve": (("dmdc_mpc.py", "_solve_qp", ""), ("osqp/interface.py", "solve", "solve")),  # old path: OSQP inline
-    "harm_guard": (("harm_guard.py", "update", "act"),),
+    "harm_guard": (("harm_guard.py", "update", "_tick"), ("harm_guard.py", "update", "act")),
     "act": (("framework_policy.py", "act", ""),),
 }
 
@@ -205,8 +207,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--policy", default="mpc+finetune")
     parser.add_argument("--run-s", type=float, default=10.0)
     parser.add_argument("--top", type=int, default=25)
+    parser.add_argument("--old-tick", action="store_true", help="profile the kept numpy/OSQP tick (the oracle)")
     args = parser.parse_args(argv)
-    print(run(args.policy, args.run_s, args.top))
+    print(run(args.policy, args.run_s, args.top, OLD_TICK if args.old_tick else None))
     return 0
 
 
