@@ -54,7 +54,7 @@ ROWS = (
     ("state_encode_us_p50_struct", "the struct encode, us", ""),
     ("state_decode_speedup", "robot_state_t decode and check: generated class over one struct, interleaved", ""),
     ("state_decode_us_p50_struct", "the struct decode, us", ""),
-    ("adapter_tick_ms_p50", "`mpc+finetune` policy tick (compiled kernels, daqp), in-process run at 1 m/s", "<= 0.5"),
+    ("adapter_tick_ms_p50", "`mpc+finetune` policy tick (compiled kernels, warm_daqp), in-process run at 1 m/s", "<= 0.5"),
     ("adapter_tick_ms_p99", "", ""),
     ("adapter_tick_ms_p50_old", "the old tick (numpy, OSQP), interleaved in the same run", ""),
     ("adapter_tick_speedup", "old tick median over new", ""),
