@@ -110,10 +110,6 @@ class DmdcMpc:
     ) -> None:
         self.config = config
         self._kernel = None
-        if compiled:
-            from adapter import mpc_kernel  # noqa: PLC0415 - numba only for the compiled path
-
-            self.use_kernels(mpc_kernel)
         self.horizon = config.horizon_steps
         self.state_dim, self.input_dim = B.shape
         self._state_weight_root = np.ascontiguousarray(weight_root(np.asarray(Q, dtype=np.float64)))
@@ -129,10 +125,17 @@ class DmdcMpc:
         fixed_rows = self.input_dim if config.fix_first_step else 0
         self._qp = make_qp_solver(config.solver, self._hessian, self._constraints, lower, upper,
                                   (self.horizon, self.input_dim), config, fixed_rows)
+        if compiled:
+            from adapter import mpc_kernel, mpc_warm_kernel  # noqa: PLC0415 - numba only for the compiled path
 
-    def use_kernels(self, mpc_kernel) -> None:
-        """Build G, F and the tick's vectors by the compiled kernels (``adapter.mpc_kernel``) from now on."""
+            self.use_kernels(mpc_kernel, mpc_warm_kernel)
+
+    def use_kernels(self, mpc_kernel, mpc_warm_kernel) -> None:
+        """Compiled kernels from now on: G, F and the tick's vectors (``adapter.mpc_kernel``), and the QP's warm
+        start where the solver has one (``adapter.mpc_warm_kernel``, solver warm_daqp)."""
         self._kernel = mpc_kernel
+        if hasattr(self._qp, "use_kernel"):
+            self._qp.use_kernel(mpc_warm_kernel)
 
     @property
     def rate_limited(self) -> bool:

@@ -91,7 +91,7 @@ class FrameworkPolicy:
         self.mlp.use_kernels(loaded.mlp, loaded.rls)
         if self.needs_dmdc:
             self.dmdc_filter.use_kernel(loaded.rls.rls_update)
-            self.mpc.use_kernels(loaded.mpc)
+            self.mpc.use_kernels(loaded.mpc, loaded.warm)
         self.kernels_pending = False
 
     def _check_dmdc(self) -> int:

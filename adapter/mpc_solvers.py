@@ -148,7 +148,7 @@ class WarmActiveSetQp:
 
     def __init__(self, hessian: np.ndarray, constraints: np.ndarray, lower: np.ndarray, upper: np.ndarray,
                  shape: tuple[int, int], config, fixed_rows: int = 0) -> None:
-        self._kernel, self._shape = None, shape  # adapter.mpc_warm_kernel once adapter.kernels has it loaded
+        self._kernel, self._shape = None, shape  # adapter.mpc_warm_kernel once given (use_kernel)
         self._daqp = DaqpQp(hessian, constraints, lower, upper, shape, config, fixed_rows)
         self._constraints = np.ascontiguousarray(constraints, dtype=np.float64)
         equal = constraints[:fixed_rows]  # the fixed du_0's box rows; a later row equal to one is redundant
@@ -158,13 +158,9 @@ class WarmActiveSetQp:
         self._sides = np.zeros(constraints.shape[0], dtype=np.int64)
         self.certified = self.fallbacks = 0  # how often the warm start held, and how often daqp ran
 
-    def _loaded_kernel(self):
-        """The warm-start kernel module if adapter.kernels has it (loading it now unless it loads in the background)."""
-        from adapter import kernels  # noqa: PLC0415 - numba only when this solver is chosen
-
-        loaded = kernels.request()
-        self._kernel = None if loaded is None else loaded.warm
-        return self._kernel
+    def use_kernel(self, mpc_warm_kernel) -> None:
+        """Warm-start with the compiled kernel (``adapter.mpc_warm_kernel``) from now on; until then daqp alone."""
+        self._kernel = mpc_warm_kernel
 
     def set_hessian(self, hessian: np.ndarray) -> None:
         """A new G: its factor is taken at the next solve; daqp gets it only if it runs."""
@@ -175,8 +171,8 @@ class WarmActiveSetQp:
               bounds_move: bool, unconstrained: Callable[[np.ndarray], np.ndarray],
               box: np.ndarray) -> QpAnswer:
         """The warm guesses (shifted one step, then as they were), certified by KKT; else daqp."""
-        kernel, started = self._kernel or self._loaded_kernel(), time.perf_counter()
-        if kernel is None:  # still loading in the background: daqp alone meanwhile
+        kernel, started = self._kernel, time.perf_counter()
+        if kernel is None:  # no kernel (the numpy path, or still loading in the background): daqp alone
             return self._daqp.solve(hessian, linear_term, lower, upper, bounds_move, unconstrained, box)
         if self._factor is None:
             self._factor = kernel.hessian_factor(np.ascontiguousarray(hessian))

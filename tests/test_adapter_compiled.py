@@ -161,3 +161,12 @@ def test_compiled_sample_rows_equal_numpy_with_gaps_and_missing_samples():
             assert np.array_equal(rows, expected)
         found, missing = found + ok, missing + (not ok)
     assert found > 50 and missing > 20
+
+
+def test_the_numpy_path_loads_no_numba_even_on_warm_daqp():
+    code = ("import sys, numpy as np; from adapter.policy import make_policy; "
+            "p = make_policy('mpc+finetune', {'compiled': False}); assert p.config.mpc.solver == 'warm_daqp'; "
+            "r = p.mpc.solve(np.full(p.mpc.state_dim, 0.3)); assert r.status == 'solved'; "
+            "print('numba' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert out.stdout.strip() == "False"

@@ -64,11 +64,11 @@ def test_unknown_solver_is_named():
 
 
 def test_warm_start_certifies_most_solves_and_daqp_takes_the_rest(recorded):
-    from tools.bench.adapter_qp_problems import make_qp_solver, solver_config
+    from tools.bench.adapter_qp_problems import compiled_qp_solver, solver_config
 
     for name, form in recorded.items():
         first = form.problems[0]
-        qp = make_qp_solver("warm_daqp", first[0], form.constraints, first[2], first[3], form.shape,
+        qp = compiled_qp_solver("warm_daqp", first[0], form.constraints, first[2], first[3], form.shape,
                             solver_config(form, "warm_daqp"), form.fixed_rows)
         for hessian, linear_term, lower, upper in form.problems:
             qp.set_hessian(hessian)

@@ -102,11 +102,21 @@ def solver_config(form: RecordedForm, solver: str, tight: bool = False) -> MpcCo
     return dataclasses.replace(form.config, **changes)
 
 
+def compiled_qp_solver(name: str, *args):
+    """``make_qp_solver`` with its compiled kernel, if it has one (warm_daqp), as the framework runs it."""
+    from adapter import mpc_warm_kernel
+
+    qp = make_qp_solver(name, *args)
+    if hasattr(qp, "use_kernel"):
+        qp.use_kernel(mpc_warm_kernel)
+    return qp
+
+
 def replay_steps(form: RecordedForm, solver: str, tight: bool = False) -> Iterator[tuple[np.ndarray | None, float]]:
     """Each problem's minimiser (None where the solver failed) and the wall time of set-hessian + solve, s, in order."""
     first = form.problems[0]
-    qp = make_qp_solver(solver, first[0], form.constraints, first[2], first[3], form.shape,
-                        solver_config(form, solver, tight), form.fixed_rows)
+    qp = compiled_qp_solver(solver, first[0], form.constraints, first[2], first[3], form.shape,
+                            solver_config(form, solver, tight), form.fixed_rows)
     for hessian, linear_term, lower, upper in form.problems:
         unconstrained = _unconstrained(hessian)
         start = time.perf_counter()
