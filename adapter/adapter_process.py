@@ -23,6 +23,7 @@ import argparse
 import functools
 import pathlib
 import sys
+import threading
 import time
 
 import yaml
@@ -37,6 +38,7 @@ from common.stop_flag import limit_native_threads
 from common.typed_config import ConfigError
 
 PROFILE_SECTION = "adapter_process"
+KERNEL_GRACE_S = 0.2  # s without a first state after which the kernels load anyway (a lockstep robot starting)
 DEFAULT_RT_PRIORITY = ADAPTER_RT_PRIORITY  # common.realtime: the robot above the adapter
 
 
@@ -103,7 +105,9 @@ def run(*, policy: str, lcm_url: str | None, policy_config: str | None = None, p
     from adapter.lcm_bridge import AdapterLink
 
     from adapter.offline import log_url_refusal
+    from adapter import kernels
 
+    kernels.load_in_background()  # numba loads while the first states are answered on the numpy path
     built = _built(policy, policy_config, profile)
     if built is None:
         return EXIT_STARTUP_FAILED
@@ -129,6 +133,10 @@ def run(*, policy: str, lcm_url: str | None, policy_config: str | None = None, p
             say(f"adapter: {error}")
             loop.link.close()
             return EXIT_STARTUP_FAILED
+    if getattr(chosen, "kernels_pending", False):  # a policy on compiled kernels (the framework's): load them after
+        timer = threading.Timer(KERNEL_GRACE_S, kernels.request)  # its first tick, or now if states do not come
+        timer.daemon = True
+        timer.start()
     say(f"adapter: policy {policy}, LCM {url}; waiting for robot states")
     stats = run_loop("adapter", loop, duration_s, stop, lambda stats: stats.report())
     return EXIT_RUN_FAILED if stats is None else EXIT_OK

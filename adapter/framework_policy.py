@@ -29,10 +29,6 @@ filters bound their covariance; tapes are clipped to the MPC's box limits; and t
 
 from __future__ import annotations
 
-import dataclasses
-from collections.abc import Mapping
-from typing import Any
-
 import numpy as np
 
 from adapter.delay_embedding import DelayEmbedding
@@ -40,22 +36,25 @@ from adapter.dmdc import load_dmdc, rls_initial_covariance, split_stacked_weight
 from adapter.command_change import CommandChangeWatch
 from adapter.dmdc_mpc import MpcStatus, build_dmdc_mpc
 from adapter.framework_config import FrameworkConfig, SteadyStateEstimates
+from adapter import kernels
 from adapter.harm_guard import GuardDecision, GuardReason, HarmGuard
-from adapter.mlp_finetune import COMMAND_CHANGE_TOLERANCE, FinetunedSteadyStateEstimator, SteadyCommandGate
+from adapter.mlp_finetune import (COMMAND_CHANGE_TOLERANCE, FinetunedSteadyStateEstimator, SteadyCommandGate,
+                                  SteadyStateEstimate)
 from adapter.mlp_windows import MLP_RATE_HZ, HistoryWindow, sample_rows
 from adapter.policy import (COMMAND_SIZE, AdapterMode, FilterFigures, Observation, PolicyOutput, PolicyStatus,
                             StatusFlag, TapeSource)
 from adapter.rls import RecursiveLeastSquares
 from adapter.safety import AdapterSafety, SafetyFault
-from adapter.steady_state_mlp import MlpNumpy, load_mlp
+from adapter.mlp_numpy import load_mlp_numpy
 from common.timing import ROBOT_RATE_HZ
-from common.typed_config import from_mapping
 
 DEFAULT_DELAYS = 10  # N_e when no DMDc model is loaded (estimate-only policy)
 TIME_TOLERANCE_S = 1e-4  # robot time stamps closer than this are the same instant
-GUARD_FLAGS = {GuardReason.SETTLING: StatusFlag.GUARD_SETTLING, GuardReason.CHATTER: StatusFlag.GUARD_CHATTER,
-               GuardReason.ERROR_GROWTH: StatusFlag.GUARD_ERROR_GROWTH, GuardReason.ATTITUDE: StatusFlag.GUARD_ATTITUDE,
-               GuardReason.SLIP: StatusFlag.GUARD_SLIP}
+# guard reason -> status flag, as plain ints (enum arithmetic costs microseconds a tick)
+GUARD_BITS = tuple((int(reason), int(flag)) for reason, flag in (
+    (GuardReason.SETTLING, StatusFlag.GUARD_SETTLING), (GuardReason.CHATTER, StatusFlag.GUARD_CHATTER),
+    (GuardReason.ERROR_GROWTH, StatusFlag.GUARD_ERROR_GROWTH), (GuardReason.ATTITUDE, StatusFlag.GUARD_ATTITUDE),
+    (GuardReason.SLIP, StatusFlag.GUARD_SLIP)))
 
 
 class FrameworkPolicy:
@@ -63,9 +62,9 @@ class FrameworkPolicy:
 
     def __init__(self, config: FrameworkConfig):
         self.config = config
-        network, meta = load_mlp(config.mlp_model)
+        network, _ = load_mlp_numpy(config.mlp_model)  # no torch at run time
         self.history_steps = network.config.history_steps
-        self.mlp = FinetunedSteadyStateEstimator(MlpNumpy(network), config.mlp_filter)
+        self.mlp = FinetunedSteadyStateEstimator(network, config.mlp_filter)
         self.steady_command = SteadyCommandGate(config.mlp_filter.settle_s)
         self.command_change = CommandChangeWatch(config.mpc.command_change_hold_s, COMMAND_CHANGE_TOLERANCE)
         self.max_offset = np.asarray(config.mpc.max_offset, dtype=float)  # the MPC's |du| box, for du_ss and the tape
@@ -79,7 +78,21 @@ class FrameworkPolicy:
         self.period_states = int(round(ROBOT_RATE_HZ * self.period_s))
         self.safety = AdapterSafety({"error": config.max_error})
         self.guard = HarmGuard(config.harm_guard, self.max_offset, config.mpc.step_s)
+        self.kernels_pending = config.compiled  # the numpy path runs until the kernels are in (adapter.kernels)
+        if kernels.loads_at_once():  # else the first tick starts the loader, once the process has its scheduling
+            self._take_kernels()
         self.reset()
+
+    def _take_kernels(self) -> None:
+        """Move the MLP, the filters and the MPC onto the compiled kernels once they are loaded."""
+        loaded = kernels.request() if self.kernels_pending else None
+        if loaded is None:
+            return
+        self.mlp.use_kernels(loaded.mlp, loaded.rls)
+        if self.needs_dmdc:
+            self.dmdc_filter.use_kernel(loaded.rls.rls_update)
+            self.mpc.use_kernels(loaded.mpc, loaded.warm)
+        self.kernels_pending = False
 
     def _check_dmdc(self) -> int:
         """Build the DMDc filter and MPC; return the number of delays of the model's embedding."""
@@ -112,7 +125,14 @@ class FrameworkPolicy:
 
     # ---- one tick --------------------------------------------------------------------------
     def act(self, observation: Observation) -> PolicyOutput:
-        """The tape answering one observation."""
+        """The tape answering one observation (the kernels, once loaded, take over after a tick: not before the first)."""
+        output = self._tick(observation)
+        if self.kernels_pending:
+            self._take_kernels()
+        return output
+
+    def _tick(self, observation: Observation) -> PolicyOutput:
+        """``act`` on the current path."""
         use_mpc, mlp_on, dmdc_on = self._switches(observation)
         history = observation.history
         if not observation.robot_ok:
@@ -142,10 +162,10 @@ class FrameworkPolicy:
             result = self.mpc.solve(self.previous_z, playing - self.offset, changing)  # in the input du - du_ss
             solve_ms = result.solve_time_s * 1e3
             if result.status == MpcStatus.SOLVED:
-                tape = np.clip(result.tape + self.offset, -self.max_offset, self.max_offset)
+                tape = np.minimum(np.maximum(result.tape + self.offset, -self.max_offset), self.max_offset)
                 source = TapeSource.DMDC_MPC
             else:
-                flags |= StatusFlag.SOLVER_FAILED
+                flags |= int(StatusFlag.SOLVER_FAILED)
         if self.needs_dmdc:  # the guard watches even while the MPC is switched off
             decision = self.guard.update(observation.time_s, tape, error, observation.rpy, history.velocity,
                                          history.time_s)
@@ -156,31 +176,32 @@ class FrameworkPolicy:
         if use_mpc and not self.guard.engaged and source == TapeSource.ZERO:
             mode = AdapterMode.SAFETY_HOLD
         dmdc_gain = self.dmdc_filter.last_gain_norm if self.needs_dmdc else 0.0
-        status = PolicyStatus(mode, flags, reference.velocity, error, solve_ms, self.mlp.filter.last_gain_norm,
+        status = PolicyStatus(mode, StatusFlag(flags), reference.velocity, error, solve_ms, self.mlp.filter.last_gain_norm,
                               dmdc_gain, self._filter_figures(), reason)
         return PolicyOutput(tape, status, source)
 
     def _learn(self, observation: Observation, rows: np.ndarray, estimate, error: np.ndarray, mlp_on: bool,
-               dmdc_on: bool, learning: bool) -> StatusFlag:
-        """Push the error into the embedding and run the finetuning that is on; return its flags."""
+               dmdc_on: bool, learning: bool) -> int:
+        """Push the error into the embedding and run the finetuning that is on; return its StatusFlag bits."""
         history = observation.history
         # du that drove z_{t-1} -> z_t: the commands executed over the last adapter period; the state
         # at t already carries the command for [t, t + dt), so the window ends one state earlier.
-        executed = history.command_total - history.command_operator
-        applied = executed[-self.period_states - 1:-1].mean(axis=0)
+        window = slice(-self.period_states - 1, -1)
+        executed = history.command_total[window] - history.command_operator[window]
+        applied = np.add.reduce(executed, axis=0) / len(executed)  # .mean(axis=0), the same sum and divide
         z = self.embedding.push(error)
         learning = learning and not self.frozen_reason
-        flags = StatusFlag.NONE if learning else StatusFlag.LEARNING_FROZEN
+        flags = int(StatusFlag.NONE if learning else StatusFlag.LEARNING_FROZEN)
         steady = self.steady_command.steady(observation.time_s, observation.command_operator)
         if mlp_on and learning:
             if steady:
                 self.mlp.update(self._regressor_estimate(history, rows, estimate), observation.velocity)
-            flags |= StatusFlag.MLP_FINETUNE_ON
+            flags |= int(StatusFlag.MLP_FINETUNE_ON)
         if dmdc_on and self.embedding.ready and self.previous_z is not None and learning:
             if self.dmdc_filter.update(np.concatenate([self.previous_z, applied - self.previous_offset]), z):
                 a_t, b_t = split_stacked_weights(self.dmdc_filter.weights, self.dmdc_model.state_dim)
                 self.mpc.set_model(a_t.T, b_t.T)
-            flags |= StatusFlag.DMDC_FINETUNE_ON
+            flags |= int(StatusFlag.DMDC_FINETUNE_ON)
         self.previous_z = z if self.embedding.ready else None
         self.previous_offset = self.offset
         return flags
@@ -191,8 +212,8 @@ class FrameworkPolicy:
             self.offset = np.zeros(COMMAND_SIZE)
             return estimate
         self.offset = self.mlp.command_offset_for(commands, contacts, estimate.pretrained_velocity, self.offset,
-                                                  self.max_offset,
-                                                  self.config.reference_iterations)
+                                                  self.max_offset, self.config.reference_iterations,
+                                                  self.config.reference_jacobian == "analytic")
         return self.mlp.estimate_for(commands + self.offset, contacts)
 
     def steady_state_estimates(self, observation: Observation) -> SteadyStateEstimates | None:
@@ -218,17 +239,18 @@ class FrameworkPolicy:
             return estimate
         executed = self.mlp.estimate_for(history.command_total[rows], history.contact_phase[rows])
         if self.config.mlp_filter.regressor == "compensated":  # operator's features, the tape's effect removed
-            return dataclasses.replace(estimate, pretrained_velocity=executed.pretrained_velocity)
+            return SteadyStateEstimate(estimate.velocity, executed.pretrained_velocity, estimate.features)
         return executed
 
     def _apply_guard(self, decision: GuardDecision, tape: np.ndarray, source: TapeSource,
-                     flags: StatusFlag) -> tuple[np.ndarray, TapeSource, StatusFlag]:
-        """The tape scaled by the guard's gains, and the guard's flags."""
-        for reason, flag in GUARD_FLAGS.items():
-            if reason in decision.reasons:
+                     flags: int) -> tuple[np.ndarray, TapeSource, int]:
+        """The tape scaled by the guard's gains, and the guard's flags (StatusFlag bits)."""
+        reasons = int(decision.reasons)
+        for reason, flag in GUARD_BITS:
+            if reasons & reason:
                 flags |= flag
         if not decision.engaged:
-            flags |= StatusFlag.GUARD_DISENGAGED | StatusFlag.LEARNING_FROZEN
+            flags |= int(StatusFlag.GUARD_DISENGAGED | StatusFlag.LEARNING_FROZEN)
         tape = tape * decision.gains[:, None]
         if not np.any(tape):
             return np.zeros_like(tape), TapeSource.ZERO, flags
@@ -243,7 +265,11 @@ class FrameworkPolicy:
 
     def _mlp_rows(self, times: np.ndarray, now_s: float) -> np.ndarray | None:
         """History rows at the MLP's 100 Hz sample times ending now, or None while any is missing."""
-        return sample_rows(times, now_s, self.history_steps, TIME_TOLERANCE_S)
+        if self.mlp.kernels is None:
+            return sample_rows(times, now_s, self.history_steps, TIME_TOLERANCE_S)
+        rows, found = self.mlp.kernels.sample_rows(np.ascontiguousarray(times), now_s, self.history_steps, MLP_RATE_HZ,
+                                                   TIME_TOLERANCE_S)
+        return rows if found else None
 
     def _check_period(self, now_s: float) -> None:
         """Forget the last transition when this tick does not follow it by one adapter period."""
@@ -277,32 +303,3 @@ class FrameworkPolicy:
         status = PolicyStatus(mode=AdapterMode.SAFETY_HOLD, flags=fault.flag | StatusFlag.LEARNING_FROZEN,
                               filters=self._filter_figures(), reason=fault.reason)
         return PolicyOutput(np.zeros((self.config.mpc.horizon_steps, COMMAND_SIZE)), status)
-
-
-def _build(raw: Mapping[str, Any], **defaults: Any) -> FrameworkPolicy:
-    """A framework policy from a config mapping over the given defaults.
-
-    An ``mpc`` section changes only the keys it names: the framework's own MPC bounds and rate
-    limit stay unless it sets them (a bare ``MpcConfig`` would drop them).
-    """
-    raw = dict(raw)
-    if isinstance(raw.get("mpc"), Mapping):
-        raw["mpc"] = {**dataclasses.asdict(FrameworkConfig().mpc), **raw["mpc"]}
-    base = from_mapping(FrameworkConfig, raw, source="adapter policy config")
-    overrides = {key: value for key, value in defaults.items() if key not in raw}
-    return FrameworkPolicy(dataclasses.replace(base, **overrides))
-
-
-def build_mlp(raw: Mapping[str, Any]) -> FrameworkPolicy:
-    """`mlp`: steady-state estimate and error only; zero tapes."""
-    return _build(raw, use_mpc=False)
-
-
-def build_mpc(raw: Mapping[str, Any]) -> FrameworkPolicy:
-    """`mpc`: DMDc-MPC on the shipped models, no finetuning."""
-    return _build(raw, use_mpc=True)
-
-
-def build_mpc_finetune(raw: Mapping[str, Any]) -> FrameworkPolicy:
-    """`mpc+finetune`: DMDc-MPC with both models finetuned online."""
-    return _build(raw, use_mpc=True, mlp_finetune=True, dmdc_finetune=True)
