@@ -107,7 +107,8 @@ def run(*, policy: str, lcm_url: str | None, policy_config: str | None = None, p
     from adapter.offline import log_url_refusal
     from adapter import kernels
 
-    kernels.load_in_background()  # numba loads while the first states are answered on the numpy path
+    if not sync_operator:  # numba loads while the first states are answered on the numpy path; in lockstep
+        kernels.load_in_background()  # the kernels load before the first tick, so every run is the same
     built = _built(policy, policy_config, profile)
     if built is None:
         return EXIT_STARTUP_FAILED

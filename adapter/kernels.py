@@ -2,7 +2,7 @@
 
 Importing numba and loading the first kernel from numba's on-disk cache take about a second here,
 which would hold back an adapter's first tape. ``load_in_background()`` (called by
-``adapter.adapter_process`` before it builds the policy) makes ``request`` start a thread that imports
+``adapter.adapter_process`` before it builds the policy, unless it answers a lockstep robot) makes ``request`` start a thread that imports
 the kernels and loads every signature the tick uses; until it is done the framework policy ticks on
 the numpy path, which the kernels equal to rounding (``tests/test_adapter_compiled.py``), and takes
 the kernels over at the start of the first tick after. In-process runs keep the default, so a run
