@@ -177,8 +177,8 @@ def state_shapes(config: MlpConfig) -> dict[str, tuple[int, ...]]:
     return shapes
 
 
-def load_mlp_numpy(path: str | pathlib.Path, expected_input_dim: int | None = None) -> tuple[MlpNumpy, dict]:
-    """A model saved by ``save_mlp`` as an MlpNumpy, without torch; ArtifactFileError naming the file on a mismatch."""
+def read_mlp_artifact(path: str | pathlib.Path, expected_input_dim: int | None = None) -> tuple[dict, dict, MlpConfig]:
+    """The arrays, metadata and config of a saved model; ArtifactFileError naming the file on a size mismatch."""
     arrays, metadata = read_artifact(path, MLP_FILE_KIND, MLP_FORMAT_VERSION, MLP_REMEDY)
     config = config_from_metadata(path, metadata)
     if expected_input_dim is not None and config.input_dim != expected_input_dim:
@@ -186,5 +186,11 @@ def load_mlp_numpy(path: str | pathlib.Path, expected_input_dim: int | None = No
             f"{path}: model input size is {config.input_dim}, the adapter builds {expected_input_dim} "
             f"(check history_steps); {MLP_REMEDY}"
         )
+    return arrays, metadata, config
+
+
+def load_mlp_numpy(path: str | pathlib.Path, expected_input_dim: int | None = None) -> tuple[MlpNumpy, dict]:
+    """A model saved by ``save_mlp`` as an MlpNumpy, without torch; ArtifactFileError naming the file on a mismatch."""
+    arrays, metadata, config = read_mlp_artifact(path, expected_input_dim)
     state = {name: require_array(path, arrays, name, shape, MLP_REMEDY) for name, shape in state_shapes(config).items()}
     return MlpNumpy(MlpArrays(config, state)), metadata

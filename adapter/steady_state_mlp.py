@@ -30,10 +30,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from adapter.artifact_io import ArtifactFileError, read_artifact, require_array, write_artifact
+from adapter.artifact_io import require_array, write_artifact
 from adapter.mlp_numpy import (  # noqa: F401 - the model's sizes and numpy copy live there (torch-free); re-exported
     COMMAND_DIM, CONFIG_METADATA_KEY, CONTACT_DIM, MLP_FILE_KIND, MLP_FORMAT_VERSION, MLP_REMEDY, NUM_NORM_LAYERS,
-    NUM_RELU_LAYERS, OUTPUT_DIM, MlpConfig, MlpNumpy, config_from_metadata, flatten_observation)
+    NUM_RELU_LAYERS, OUTPUT_DIM, MlpConfig, MlpNumpy, config_from_metadata, flatten_observation, read_mlp_artifact)
 
 MIN_STANDARD_DEVIATION = 1e-6  # floor for standardising a (nearly) constant input or output
 
@@ -112,13 +112,7 @@ def load_mlp(
     path: str | pathlib.Path, expected_input_dim: int | None = None
 ) -> tuple[SteadyStateMlp, dict[str, object]]:
     """Read a model saved by ``save_mlp``; raise ArtifactFileError naming the file on any mismatch."""
-    arrays, metadata = read_artifact(path, MLP_FILE_KIND, MLP_FORMAT_VERSION, MLP_REMEDY)
-    config = config_from_metadata(path, metadata)
-    if expected_input_dim is not None and config.input_dim != expected_input_dim:
-        raise ArtifactFileError(
-            f"{path}: model input size is {config.input_dim}, the adapter builds {expected_input_dim} "
-            f"(check history_steps); {MLP_REMEDY}"
-        )
+    arrays, metadata, config = read_mlp_artifact(path, expected_input_dim)
     model = SteadyStateMlp(config)
     state = {
         name: torch.as_tensor(require_array(path, arrays, name, tuple(value.shape), MLP_REMEDY), dtype=value.dtype)
