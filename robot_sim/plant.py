@@ -17,23 +17,13 @@ import mujoco
 import numpy as np
 
 from robot_sim.actuator import MotorModel
+from robot_sim.imu import GravityReference, ImuConfig, quat_multiply, small_rotation
 from robot_sim.constants import NUM_LEGS, foot_name, joint_names
 from robot_sim.kinematics import inverse_kinematics
 from robot_sim.legs_kernel import motor_torque
 from robot_sim.model import STAND_UP_START_HEIGHT_M, build_mjcf
 from robot_sim.payload import WaterBoxConfig
 from robot_sim.robot_config import RobotConfig
-
-
-@dataclass(frozen=True)
-class ImuConfig:
-    """IMU noise, uniform in +-bound as in the Mini Cheetah simulator."""
-
-    accel_noise_mps2: float = 0.005
-    gyro_noise_rps: float = 0.005
-    orientation_noise_rad: float = 0.003  # bound of a random rotation vector applied to the quaternion
-    encoder_angle_noise_rad: float = 0.0
-    encoder_speed_noise_rps: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -64,18 +54,6 @@ class GroundTruth:
     joint_angle_rad: np.ndarray  # (4, 3), leg order FR, FL, HR, HL; ab/ad, hip, knee
 
 
-def _quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product of two (w, x, y, z) quaternions."""
-    aw, ax, ay, az = a.tolist()
-    bw, bx, by, bz = b.tolist()
-    return np.array([
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    ])
-
-
 class Plant:
     """MuJoCo model and data of one robot, with its motor model and sensors."""
 
@@ -92,6 +70,7 @@ class Plant:
         self._lookup_ids()
         self._cache_views()
         self._impulse_steps_left = 0
+        self._attitude = GravityReference(imu.attitude_reference_s, self.dt)
         self.noise_bounds = np.repeat([imu.orientation_noise_rad, imu.gyro_noise_rps, imu.accel_noise_mps2], 3)
 
     def _lookup_ids(self) -> None:
@@ -161,6 +140,8 @@ class Plant:
         """One physics step with ctrl as it stands (`step` and `step_compiled` set it first; the batched path
         writes each robot's motor torques itself)."""
         mujoco.mj_step(self.model, self.data)
+        if self._attitude.active:
+            self._attitude.step(self.data.sensordata, self._quat_slice)
         if self._impulse_steps_left:
             self._count_down_impulse()
 
@@ -187,6 +168,7 @@ class Plant:
         """Put the robot at rest on the ground, trunk low, legs folded under the hips; gravity as built."""
         mujoco.mj_resetData(self.model, self.data)
         self.model.opt.gravity[:] = self._initial_gravity  # a gravity disturbance may have changed it
+        self._attitude = GravityReference(self.imu_config.attitude_reference_s, self.dt)
         self._impulse_steps_left = 0
         g = self.config.geometry
         foot_z = -(STAND_UP_START_HEIGHT_M - self.config.foot_radius_m)
@@ -206,6 +188,7 @@ class Plant:
     def set_gravity(self, gravity_mps2: np.ndarray) -> None:
         """Set the world gravity vector for the next steps."""
         self.model.opt.gravity[:] = gravity_mps2
+        self._attitude.target(self.model.opt.gravity)
 
     def apply_impulse(self, impulse_ns: np.ndarray, steps: int = 1) -> None:
         """Apply impulse J (N s) through the trunk CoM, spread evenly over the next ``steps`` physics steps."""
@@ -222,7 +205,7 @@ class Plant:
         """IMU and encoder readings with the configured noise."""
         sd = self.data.sensordata
         noise = self.rng.uniform(-1.0, 1.0, 9) * self.noise_bounds
-        quat = _quat_multiply(sd[self._quat_slice], _small_rotation(noise[0:3]))
+        quat = quat_multiply(sd[self._quat_slice], small_rotation(noise[0:3]))
         gyro = sd[self._gyro_slice] + noise[3:6]
         accel = sd[self._accel_slice] + noise[6:9]
         q, qd = self.encoders()  # after the IMU draw: the noise stream's order
@@ -270,13 +253,3 @@ def _as_slice(indices: np.ndarray) -> slice | np.ndarray:
     if np.array_equal(indices, np.arange(indices[0], indices[0] + len(indices))):
         return slice(int(indices[0]), int(indices[0]) + len(indices))
     return indices
-
-
-def _small_rotation(rotation_vector: np.ndarray) -> np.ndarray:
-    """Unit quaternion (w, x, y, z) of a rotation vector."""
-    x, y, z = rotation_vector.tolist()
-    angle = math.sqrt(x * x + y * y + z * z)
-    if angle < 1e-12:
-        return np.array([1.0, 0.0, 0.0, 0.0])
-    scale = math.sin(angle / 2) / angle
-    return np.array([math.cos(angle / 2), scale * x, scale * y, scale * z])

@@ -15,7 +15,7 @@ from typing import Any
 from robot_sim.disturbances import DisturbanceConfig
 from robot_sim.estimator import EstimatorConfig
 from robot_sim.locomotion import LocomotionConfig
-from robot_sim.plant import ImuConfig
+from robot_sim.imu import ImuConfig
 from robot_sim.robot_config import RobotConfig
 from robot_sim.safety import SafetyConfig
 from robot_sim.standup import FallConfig, StandUpConfig

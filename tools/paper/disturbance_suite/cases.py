@@ -20,6 +20,12 @@ from tools.pipeline.impulse_protocol import KICK_PHASE_STREAM, trot_period_s
 
 SUITE_FILE = pathlib.Path(__file__).resolve().parents[3] / "config" / "suite.yaml"
 CONTROL_TICK_S = 0.002  # the kick delays fall on the 2 ms control grid
+# A tilt case is a slope proxy, so its IMU is a real one: its attitude's "down" follows gravity with this
+# time constant (robot_sim.imu.ImuConfig), as an AHRS's tilt correction does. Set from what an AHRS does
+# (settled well inside the 2 s start-up), not tuned on any case. Without it the IMU keeps the
+# simulator's world frame, disagrees with its own accelerometer, and the estimate runs 0.08 m/s slow
+# under a 4 deg pitch tilt at 1 m/s: the framework then answers an estimator bias, not the slope.
+SLOPE_IMU_REFERENCE_S = 0.5
 SPLITS = ("tuning", "validation")
 
 
@@ -151,7 +157,7 @@ def scenario_overrides(case: Case, seed: int) -> dict:
         roll, pitch = math.radians(case.tilt.roll_deg), math.radians(case.tilt.pitch_deg)
         g = GRAVITY_MPS2 * np.array([math.sin(pitch) * math.cos(roll), -math.sin(roll), -math.cos(pitch) * math.cos(roll)])
         disturbances["gravity"] = {"enabled": True, "base_mps2": g.tolist(), "amplitude_mps2": [0.0, 0.0, 0.0]}
-    overrides = {}
+    overrides = {"imu": {"attitude_reference_s": SLOPE_IMU_REFERENCE_S}} if case.tilt is not None else {}
     if robot:
         overrides["robot"] = robot
     if disturbances:
