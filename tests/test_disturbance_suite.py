@@ -9,7 +9,7 @@ from common.typed_config import ConfigError
 from robot_sim.robot_config import RobotConfig
 from tools.paper.disturbance_suite.cases import Load, SUITE_FILE, folded_trunk, load_suite, scenario_overrides
 from tools.paper.disturbance_suite.claims import cells, split_claims
-from tools.paper.disturbance_suite.runs import POLICIES
+from tools.paper.disturbance_suite.runs import POLICIES, stride_planar_error
 
 
 def _magnitudes(case) -> tuple:
@@ -77,3 +77,29 @@ def test_the_claims_see_a_fall_caused_by_adaptation_and_a_column_worse_than_pass
     assert not claims["(c)"]["holds"] and "c/mpc +0.1000" in claims["(c)"]["detail"]
     assert not claims["(d)"]["holds"] and claims["(d)"]["ours"] == pytest.approx(-1.0)
     assert table["c/mpc_unguarded"]["cut_planar"] == pytest.approx(0.5)
+
+
+def test_the_stride_measure_removes_the_gaits_sway_and_keeps_an_offset():
+    period_s, rate_hz = 0.26, 50
+    t = np.arange(0.0, 10.0, 1.0 / rate_hz)
+    sway = 0.05 * np.sin(2 * np.pi * t / period_s)  # one trot cycle: 13 samples at 50 Hz
+    assert stride_planar_error(sway, np.zeros_like(t), period_s) < 0.002  # the sample measure sees ~0.032
+    assert stride_planar_error(sway + 0.02, np.zeros_like(t), period_s) == pytest.approx(0.02, abs=0.002)
+    assert stride_planar_error(np.zeros(5), np.zeros(5), period_s) is None  # shorter than one cycle
+
+
+def test_the_claims_on_the_second_measure_are_labelled_and_judged_on_it():
+    runs = []
+    for seed in (0, 1, 2):
+        for policy in POLICIES:
+            run = _run("c", policy, seed, 0.1 + 0.001 * seed)
+            run["error_stride"] = (0.04 if policy == "passthrough" else 0.01) + 0.001 * seed  # a 75 % cut
+            runs.append(run)
+    table = cells(runs)
+    planar = {c["name"].split(": ")[1][:3]: c for c in split_claims(runs, table, "validation")}
+    stride = {c["name"].split(": ")[1][:3]: c for c in split_claims(runs, table, "validation", "stride")}
+    assert not planar["(d)"]["holds"] and planar["(d)"]["ours"] == pytest.approx(0.0)
+    assert stride["(d)"]["holds"] and stride["(d)"]["ours"] == pytest.approx(0.74, abs=0.02)
+    assert all("[stride measure]" in c["name"] for c in stride.values())
+    old = [{k: v for k, v in r.items() if k != "error_stride"} for r in runs]  # a JSON from before the measure
+    assert "cut_stride" not in cells(old)["c/mpc"]

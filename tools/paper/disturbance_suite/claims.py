@@ -12,6 +12,12 @@ MIN_ENGAGED = 0.8  # (b) ... and is engaged this share of the time after start-u
 STANDARD_ERRORS = 2.0  # (c) worse than passthrough by more than this many standard errors over seeds
 MEDIAN_CUT = 0.25  # (d) median validation cut for mpc
 MEASURE = "planar"  # (b)-(d) are judged on the planar error (config/suite.yaml); "axis" is reported beside it
+# The second measure (runs.stride_planar_error), added after the first suite run: the planar error of
+# the 50 Hz samples holds the trot's own sway, which no adaptation removes (about 0.02 m/s at 1 m/s),
+# so cases whose disturbance moves the steady state little cannot reach a 25 % cut on it. The claims
+# are computed on both; the verdict stays with MEASURE, fixed before the runs.
+SECOND_MEASURE = "stride"
+MEASURES = (("error_axis", "axis"), ("error_planar", "planar"), ("error_stride", "stride"))
 ADAPTING = ("mpc", "mpc_unguarded", "mpc+finetune", "mpc+finetune_unguarded")
 
 
@@ -36,7 +42,9 @@ def cells(runs: list[dict]) -> dict:
                     "runs": len(members), "falls": sum(r["fell"] for r in members)}
             engaged = [r["engaged_fraction"] for r in members if r["engaged_fraction"] is not None and not r["fell"]]
             cell["engaged_fraction"] = float(np.mean(engaged)) if engaged else None
-            for key, label in (("error_axis", "axis"), ("error_planar", "planar")):
+            for key, label in MEASURES:
+                if any(key not in r for r in members):  # a suite JSON written before the measure existed
+                    continue
                 base, ours = _paired(runs, case, policy, key)
                 cell[f"error_{label}"] = float(ours.mean()) if len(ours) else None
                 cell[f"cut_{label}"] = float(1.0 - ours.mean() / base.mean()) if len(ours) and base.mean() > 0 else None
@@ -47,9 +55,11 @@ def cells(runs: list[dict]) -> dict:
     return table
 
 
-def split_claims(runs: list[dict], table: dict, split: str) -> list[dict]:
-    """Claims (a)-(d) and the finetuning check on one split's runs."""
+def split_claims(runs: list[dict], table: dict, split: str, measure: str = MEASURE) -> list[dict]:
+    """Claims (a)-(d) and the finetuning check on one split's runs, (b)-(d) judged on ``measure``."""
     runs = [r for r in runs if r["split"] == split]
+    if measure != "planar":
+        split = f"{split} [{measure} measure]"
     cases = list(dict.fromkeys(r["case"] for r in runs))
     base_fell = {(r["case"], r["seed"]) for r in runs if r["policy"] == "passthrough" and r["fell"]}
     caused = [f"{r['case']}/{r['policy']}/seed {r['seed']}" for r in runs
@@ -60,25 +70,25 @@ def split_claims(runs: list[dict], table: dict, split: str) -> list[dict]:
     for case in cases:
         for policy in GUARDED:
             free, guarded = table[f"{case}/{policy}_unguarded"], table[f"{case}/{policy}"]
-            if free["falls"] or free[f"cut_{MEASURE}"] is None or guarded[f"cut_{MEASURE}"] is None:
+            if free["falls"] or free[f"cut_{measure}"] is None or guarded[f"cut_{measure}"] is None:
                 continue
-            kept = guarded[f"cut_{MEASURE}"] >= min(KEEP_CUT * free[f"cut_{MEASURE}"], free[f"cut_{MEASURE}"])
+            kept = guarded[f"cut_{measure}"] >= min(KEEP_CUT * free[f"cut_{measure}"], free[f"cut_{measure}"])
             engaged = (guarded["engaged_fraction"] or 0.0) >= MIN_ENGAGED
             if not (kept and engaged):
-                misses.append(f"{case}/{policy} cut {guarded[f'cut_{MEASURE}']:.2f} vs unguarded {free[f'cut_{MEASURE}']:.2f}, "
+                misses.append(f"{case}/{policy} cut {guarded[f'cut_{measure}']:.2f} vs unguarded {free[f'cut_{measure}']:.2f}, "
                               f"engaged {guarded['engaged_fraction']:.2f}")
     records.append(claim(f"{split}: (b) guard keeps >= 80 % of the cut and is engaged >= 80 % where unguarded walks",
                          "guard does not throw the benefit away", len(misses), not misses,
                          "misses: " + ("; ".join(misses) or "none")))
-    worse = [f"{case}/{policy} +{cell[f'excess_{MEASURE}']:.4f} m/s (SE {cell[f'excess_{MEASURE}_se']:.4f})"
+    worse = [f"{case}/{policy} +{cell[f'excess_{measure}']:.4f} m/s (SE {cell[f'excess_{measure}_se']:.4f})"
              for case in cases for policy in GUARDED for cell in [table[f"{case}/{policy}"]]
-             if cell[f"excess_{MEASURE}"] is not None
-             and cell[f"excess_{MEASURE}"] > STANDARD_ERRORS * cell[f"excess_{MEASURE}_se"]]
+             if cell[f"excess_{measure}"] is not None
+             and cell[f"excess_{measure}"] > STANDARD_ERRORS * cell[f"excess_{measure}_se"]]
     records.append(claim(f"{split}: (c) mpc and mpc+finetune never worse than passthrough by > 2 SE",
                          "adaptation only ever helps", len(worse), not worse, "worse: " + ("; ".join(worse) or "none")))
-    cuts = [table[f"{case}/mpc"][f"cut_{MEASURE}"] for case in cases if table[f"{case}/mpc"][f"cut_{MEASURE}"] is not None]
+    cuts = [table[f"{case}/mpc"][f"cut_{measure}"] for case in cases if table[f"{case}/mpc"][f"cut_{measure}"] is not None]
     median = float(np.median(cuts)) if cuts else float("nan")
-    records.append(claim(f"{split}: (d) median planar error cut for mpc >= 25 %", "the framework helps",
+    records.append(claim(f"{split}: (d) median {measure} error cut for mpc >= 25 %", "the framework helps",
                          median if cuts else "no cases", bool(cuts) and median >= MEDIAN_CUT,
                          f"over {len(cuts)} cases"))
     records.append(_finetune_claim(runs, table, split, cases))

@@ -17,7 +17,7 @@ import time
 
 from tools.paper.claims import check_claims, claim_lines
 from tools.paper.disturbance_suite.cases import SPLITS, SUITE_FILE, load_suite
-from tools.paper.disturbance_suite.claims import cells, split_claims
+from tools.paper.disturbance_suite.claims import SECOND_MEASURE, cells, split_claims
 from tools.paper.disturbance_suite.plot import plot
 from tools.paper.disturbance_suite.runs import POLICIES, SuiteJob, run_batch
 from tools.paper.disturbance_suite.table import table
@@ -58,12 +58,16 @@ def run(splits=SPLITS, case_names=None, policies=tuple(POLICIES), suite_file: pa
     table = cells(runs)
     has_all = all(p in policies for p in POLICIES)
     claims = {split: split_claims(runs, table, split) if has_all else [] for split in splits}
+    second = {split: split_claims(runs, table, split, SECOND_MEASURE) if has_all else [] for split in splits}
     summary = {"provenance": origin,
                "suite_file": str(suite_file), "duration_s": suite.duration_s, "startup_s": suite.startup_s,
                "wall_s": wall_s, "workers": workers, "seeds": {s: list(getattr(suite, s).seeds) for s in splits},
                "cases": {s: list(dict.fromkeys(r["case"] for r in runs if r["split"] == s)) for s in splits},
                "claims": [record for split in splits for record in claims[split]],  # flat, as tools.paper.report reads
-               "claims_by_split": claims, "cells": table, "runs": runs}
+               "claims_by_split": claims, "cells": table, "runs": runs,
+               # the same claims on the stride-averaged error, a measure added after the first run
+               # (tools.paper.disturbance_suite.claims.SECOND_MEASURE says why); the verdict is "claims"
+               "claims_second_measure": second}
     for split in splits:
         check_claims(claims[split], str(out))
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -99,6 +103,9 @@ def show(summary: dict) -> int:
         if claims:
             print(table(summary, split))
         print("\n".join(claim_lines(claims)))
+        second = summary.get("claims_second_measure", {}).get(split)
+        if second:
+            print("\n".join(claim_lines(second)))
     print(f"wall {summary['wall_s']:.0f} s for {len(summary['runs'])} runs on {summary['workers']} workers")
     return 0
 
