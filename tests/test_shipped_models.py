@@ -4,6 +4,7 @@ import json
 import pathlib
 
 import numpy as np
+import yaml
 
 from adapter.dmdc import load_dmdc
 from adapter.policy import make_policy
@@ -31,9 +32,25 @@ def test_shipped_files_load_and_the_manifest_describes_them():
     network, meta = load_mlp(MODELS / manifest["mlp"]["file"])
     model = load_dmdc(MODELS / manifest["dmdc"]["file"])
     assert network.config.history_steps == 10 and model.A.shape == (30, 30) and model.B.shape == (30, 3)
-    assert manifest["mlp"]["episodes"] >= 1000 and "seed" in manifest["dmdc"]
+    assert manifest["episodes"] >= 1000 and "seed" in manifest["dmdc"]
     assert np.max(np.abs(np.linalg.eigvals(model.A))) < 1.0  # a stable error model
     assert (MODELS / "mlp_h10.npz").stat().st_size < 200_000 and (MODELS / "dmdc.npz").stat().st_size < 200_000
+
+
+def test_the_default_models_are_the_paper_ones_written_by_their_run():
+    manifest = json.loads((MODELS / "manifest.json").read_text())
+    assert manifest["written_by_run"] and manifest["distribution"] == "paper" and manifest["episodes"] == 12_000
+    assert manifest["mlp"]["data"]["episodes_used"] == 12_000 and manifest["heldout"]["episodes"] > 0
+
+
+def test_the_clipped_alternative_is_what_its_manifest_and_policy_config_name():
+    clipped = MODELS / "clipped"
+    manifest = json.loads((clipped / "manifest.json").read_text())
+    for name, digest in manifest["files"].items():
+        assert provenance.sha256_file(clipped / name) == digest, f"clipped/{name} is not the file its manifest describes"
+    policy = make_policy("mpc", yaml.safe_load((MODELS.parents[1] / "config/policies/clipped_models.yaml").read_text()))
+    assert policy.config.mlp_model.endswith("clipped/mlp_h10.npz")
+    assert policy.config.dmdc_model.endswith("clipped/dmdc.npz")
 
 
 def _post_kick_error(policy_name: str) -> float:
