@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from robot_sim.disturbances import DisturbanceConfig
-from robot_sim.estimator import EstimatorConfig
+from robot_sim.linear_kf import EstimatorConfig
 from robot_sim.locomotion import LocomotionConfig
 from robot_sim.plant import ImuConfig
 from robot_sim.robot_config import RobotConfig

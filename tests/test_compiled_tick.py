@@ -7,7 +7,7 @@ import copy
 import numpy as np
 import pytest
 
-from robot_sim.estimator import EstimatorConfig, LinearKFEstimator
+from robot_sim.linear_kf import EstimatorConfig, LinearKFEstimator
 from robot_sim.estimator_kernel import CompiledEstimator
 from robot_sim.kinematics import LegGeometry, contact_point, foot_position_and_jacobian, shank_angular_velocity
 from robot_sim.leg_control import leg_torques

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from robot_sim.constants import GRAVITY_MPS2, NUM_LEGS
-from robot_sim.estimator import EstimatorConfig, LinearKFEstimator, StateEstimator, contact_trust
+from robot_sim.estimator import StateEstimator
+from robot_sim.linear_kf import EstimatorConfig, LinearKFEstimator, contact_trust
 from robot_sim.orientation import OrientationEstimator, quat_to_rotation, rotation_to_rpy
 from common.typed_config import from_mapping
 
