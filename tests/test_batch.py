@@ -10,7 +10,7 @@ from robot_sim.batch import SimulationCache
 from robot_sim.batched_simulation import BatchedSimulation
 from robot_sim.scenario import load_scenario
 from robot_sim.simulation import build_simulation
-from tools.pipeline import collect_steady_state, fit_dmdc, walk_check
+from tools.pipeline import fit_dmdc, steady_state_episodes, walk_check
 
 ONE_SECOND_TICKS = 500
 GRAVITY = "config/scenarios/gravity_fig4.yaml"  # changes the model's gravity during the run
@@ -95,10 +95,10 @@ def test_a_robot_in_a_batch_follows_its_single_robot_trajectory():
 
 def test_a_fall_in_a_batch_is_the_fall_alone_and_leaves_the_others_walking():
     jobs = [(None, 0, index, 1.0, "paper") for index in (0, FALLS_AT_0_24_S, 2)]
-    batched = collect_steady_state.run_episode_batch(jobs)
-    assert [collect_steady_state.is_fall(result) for result in batched] == [False, True, False]
+    batched = steady_state_episodes.run_episode_batch(jobs)
+    assert [steady_state_episodes.is_fall(result) for result in batched] == [False, True, False]
     for job, result in zip(jobs, batched):
-        single = collect_steady_state.run_episode(job)
+        single = steady_state_episodes.run_episode(job)
         assert set(single) == set(result)
         for key in single:
             np.testing.assert_array_equal(result[key], single[key])
@@ -106,10 +106,10 @@ def test_a_fall_in_a_batch_is_the_fall_alone_and_leaves_the_others_walking():
 
 def test_collection_batches_equal_single_episodes():
     jobs = [(None, 0, index, 1.0) for index in range(3)]
-    batched = collect_steady_state.run_episode_batch(jobs)
+    batched = steady_state_episodes.run_episode_batch(jobs)
     assert batched[0]["velocity"].shape == (100, 3)
     for job, result in zip(jobs, batched):
-        single = collect_steady_state.run_episode(job)
+        single = steady_state_episodes.run_episode(job)
         assert set(single) == set(result)
         for key in single:
             np.testing.assert_array_equal(result[key], single[key])

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from parallel_support import BAD_JOB, failing_batch, short_batch, square_batch
-from tools.pipeline import collect_steady_state, parallel, walk_check
+from tools.pipeline import parallel, steady_state_episodes, walk_check
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 JOBS = list(range(10))
@@ -89,8 +89,8 @@ def test_ray_returns_results_in_job_order_and_reports_failures(local_ray):
 
 
 def test_collection_on_ray_is_identical_to_the_process_pool(local_ray):
-    pool = collect_steady_state.collect(3, seed=5, workers=2, duration_s=1.0, quiet=True)
-    ray = collect_steady_state.collect(3, seed=5, workers=2, duration_s=1.0, quiet=True, ray_address=local_ray,
+    pool = steady_state_episodes.collect(3, seed=5, workers=2, duration_s=1.0, quiet=True)
+    ray = steady_state_episodes.collect(3, seed=5, workers=2, duration_s=1.0, quiet=True, ray_address=local_ray,
                                        chunk_size=2)
     assert pool["falls"] == ray["falls"] and pool["arrays"].keys() == ray["arrays"].keys()
     assert pool["arrays"]["velocity"].shape == (3, 100, 3)

@@ -115,17 +115,18 @@ def test_fall_regions_count_falls_per_bin_and_against_the_clip_box():
 
 
 def test_quick_preparation_uses_the_shard_prefix_on_disk_and_never_collects(tmp_path, monkeypatch):
-    from tools.pipeline import collect_steady_state as collect
+    from tools.pipeline import collect_steady_state, steady_state_shards as shards
     from tools.paper import paper_tables
     from tools.pipeline.datasets import load_dataset, shard_directory
 
     path = str(tmp_path / "train.npz")
-    writer = collect._ShardWriter(shard_directory(path), 0, 10, 4, collect.shard_identity(0, None, "paper"))
+    writer = shards._ShardWriter(shard_directory(path), 0, 10, 4, shards.shard_identity(0, None, "paper"))
     for index in range(10):
         writer(index, {"fall_reason": "fake", "fall_time_s": 0.1} if index == 2 else
                {"time_s": np.arange(3) * 0.01, "command": np.zeros((3, 3)), "contact_phase": np.zeros((3, 4)),
                 "velocity": np.zeros((3, 3))})
-    monkeypatch.setattr(collect, "collect", lambda *args, **kwargs: pytest.fail("quick mode collected"))
+    for module in (shards, collect_steady_state):  # the two that call collect (shards, and --grow)
+        monkeypatch.setattr(module, "collect", lambda *args, **kwargs: pytest.fail("quick mode collected"))
     assert paper_tables.prepare(path, 8, 0, "paper", collect=False) == 8
     assert load_dataset(path).meta["episodes_attempted"] == 8 and paper_tables.fall_rate(path, 8) == 1 / 8
     assert paper_tables.prepare(path, 100, 0, "paper", collect=False) == 10
@@ -134,11 +135,11 @@ def test_quick_preparation_uses_the_shard_prefix_on_disk_and_never_collects(tmp_
 
 
 def _synthetic_shards(path: str, seed: int, episodes: int) -> None:
-    from tools.pipeline import collect_steady_state as collect
+    from tools.pipeline import steady_state_shards as shards
     from tools.pipeline.datasets import shard_directory
 
     rng = np.random.default_rng(seed)
-    writer = collect._ShardWriter(shard_directory(path), 0, episodes, 4, collect.shard_identity(seed, None, "paper"))
+    writer = shards._ShardWriter(shard_directory(path), 0, episodes, 4, shards.shard_identity(seed, None, "paper"))
     for index in range(episodes):
         writer(index, {"time_s": np.arange(300) * 0.01, "command": rng.normal(size=(300, 3)),
                        "contact_phase": rng.uniform(size=(300, 4)), "velocity": rng.normal(size=(300, 3))})

@@ -10,7 +10,7 @@ import pytest
 
 from adapter.dmdc import load_dmdc
 from adapter.steady_state_mlp import load_mlp
-from tools.pipeline import collect_steady_state
+from tools.pipeline import steady_state_episodes
 from tools.pipeline.datasets import load_dataset
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -42,7 +42,7 @@ def test_collection_records_commands_phases_and_provenance(dataset):
 
 
 def test_collection_is_deterministic_and_independent_of_the_worker_count(dataset):
-    one_worker = collect_steady_state.collect(2, seed=5, workers=1, quiet=True)["arrays"]
+    one_worker = steady_state_episodes.collect(2, seed=5, workers=1, quiet=True)["arrays"]
     reference = load_dataset(dataset).arrays
     assert np.array_equal(one_worker["velocity"].astype(np.float32), reference["velocity"][:2])
 

@@ -23,7 +23,7 @@ from adapter.policy import make_policy
 from robot_sim.scenario import load_scenario
 from robot_sim.simulation import build_simulation
 from tools.bench import adapter_qp_problems, tick_profile
-from tools.pipeline import collect_steady_state
+from tools.pipeline import steady_state_episodes
 from tools.pipeline.closed_loop import ClosedLoop, constant_command
 
 EPISODES_PER_CORE = 25  # enough that the workers' start-up (imports, kernel cache) is a small part
@@ -52,7 +52,7 @@ class _TimedPolicy:
 def bench_collection() -> dict:
     """Episodes per minute of the parallel collector."""
     workers = os.cpu_count() or 1
-    result = collect_steady_state.collect(EPISODES_PER_CORE * workers, seed=12345, quiet=True,
+    result = steady_state_episodes.collect(EPISODES_PER_CORE * workers, seed=12345, quiet=True,
                                           distribution="clipped")  # as in earlier runs: no falls shorten episodes
     return {"collect_episodes_per_min": round(EPISODES_PER_CORE * workers / result["wall_s"] * 60.0, 1),
             "collect_workers": workers}

@@ -24,7 +24,7 @@ import sys
 
 import numpy as np
 
-from tools.pipeline import collect_steady_state
+from tools.pipeline import steady_state_episodes
 from tools.bench.bench_adapter import EPISODES_PER_CORE
 from tools.pipeline.parallel import CHUNKS_PER_WORKER, MAX_CHUNK_SIZE
 
@@ -52,7 +52,7 @@ def run_path(path: str, episodes: int, workers: int) -> dict:
     """
     chunk_size = previous_chunk_size(episodes, workers) if path == "one_by_one" else None
     cpu_before = _children_cpu_s()
-    result = collect_steady_state.collect(episodes, seed=BENCH_SEED, workers=workers, quiet=True,
+    result = steady_state_episodes.collect(episodes, seed=BENCH_SEED, workers=workers, quiet=True,
                                           distribution=BENCH_DISTRIBUTION, chunk_size=chunk_size,
                                           batched=path == "batched")
     cpu_s = _children_cpu_s() - cpu_before

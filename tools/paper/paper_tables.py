@@ -27,7 +27,7 @@ from tqdm import tqdm
 from adapter.mlp_windows import episode_windows
 from adapter.steady_state_mlp import MlpConfig, load_mlp
 from adapter.train_mlp import LazyWindows, TrainConfig, episode_mae_report, train_steady_state_mlp
-from tools.pipeline import collect_steady_state, fall_regions, provenance
+from tools.pipeline import collect_steady_state, fall_regions, provenance, steady_state_shards
 from tools.pipeline.datasets import load_dataset
 from tools.paper.table_rows import build_tables, missing_row, reached_command, row_from_seeds
 
@@ -63,9 +63,9 @@ def prepare(path: str, episodes: int, seed: int, distribution: str, collect: boo
     if collect:
         collect_steady_state.run(episodes, seed, path, distribution=distribution)  # resumes from the shards
         return episodes
-    in_shards = collect_steady_state.shards_available(path, seed, None, distribution)
+    in_shards = steady_state_shards.shards_available(path, seed, None, distribution)
     if in_shards > in_file:  # shards of a run still going or stopped: use the prefix they cover
-        collect_steady_state.merge(path, min(in_shards, episodes), seed, distribution=distribution)
+        steady_state_shards.merge(path, min(in_shards, episodes), seed, distribution=distribution)
     return min(_in_file(path, seed, distribution), episodes)
 
 

@@ -3,7 +3,7 @@
     python -m tools.pipeline.batch_agreement --episodes 100 --seed 0
 
 Runs the walk check (`tools.pipeline.walk_check`, clipped commands) and a steady-state collection
-(`tools.pipeline.collect_steady_state`, the paper's distribution) both ways, the batched path and the
+(`tools.pipeline.steady_state_episodes`, the paper's distribution) both ways, the batched path and the
 single-robot path, on the same seeds. For each summary (falls; mean absolute tracking errors; the
 mean estimated velocities after the transient) it prints the two means, their standard errors,
 the difference and whether it lies within twice the combined standard error, and the largest
@@ -19,7 +19,7 @@ import sys
 
 import numpy as np
 
-from tools.pipeline import collect_steady_state, walk_check
+from tools.pipeline import steady_state_episodes, walk_check
 
 AGREEMENT_SIGMAS = 2.0  # a difference within this many combined standard errors agrees
 
@@ -49,13 +49,13 @@ def walk_check_rows(episodes: int, seed: int, workers: int | None) -> list[dict]
 
 def collection_rows(episodes: int, seed: int, workers: int | None) -> list[dict]:
     """The collection's summaries compared: falls and the mean estimated [wz, vx, vy] after the transient."""
-    paths = [collect_steady_state.collect(episodes, seed, workers=workers, quiet=True, batched=batched)
+    paths = [steady_state_episodes.collect(episodes, seed, workers=workers, quiet=True, batched=batched)
              for batched in (True, False)]
     rows = [compare("collection falls", *[np.isin(np.arange(episodes), path["falls"]) for path in paths])]
     for column, name in enumerate(("wz", "vx", "vy")):
         means = []
         for path in paths:
-            settled = path["arrays"]["time_s"] >= collect_steady_state.TRANSIENT_S
+            settled = path["arrays"]["time_s"] >= steady_state_episodes.TRANSIENT_S
             means.append(path["arrays"]["velocity"][:, settled, column].mean(axis=1))
         rows.append(compare(f"collection mean estimated {name}", *means))
     return rows
