@@ -8,7 +8,7 @@ import pytest
 
 from adapter.policy import OperatorSwitches
 from common.timing import ADAPTER_PERIOD_S
-from tools.paper import figure7
+from tools.paper import figure7, figure7_sway
 from tools.pipeline.experiment_runs import ExperimentRun, run_experiment
 from tools.paper.slosh_on_robot import band_envelope
 
@@ -19,10 +19,10 @@ DECAY_S = 1.5
 
 def synthetic_error(amplitude: float = AMPLITUDE_MPS) -> tuple[np.ndarray, np.ndarray]:
     """A decaying sway at FREQUENCY_HZ after each pulse's end, nothing else."""
-    t = np.arange(0.0, figure7.DURATION_S, ADAPTER_PERIOD_S)
+    t = np.arange(0.0, figure7_sway.DURATION_S, ADAPTER_PERIOD_S)
     error = np.zeros_like(t)
-    for start in figure7.PULSE_TIMES_S:
-        after = t - (start + figure7.PULSE_WIDTH_S)
+    for start in figure7_sway.PULSE_TIMES_S:
+        after = t - (start + figure7_sway.PULSE_WIDTH_S)
         ring = (after >= 0) & (t < start + 5.0)
         error[ring] += amplitude * np.exp(-after[ring] / DECAY_S) * np.sin(2 * np.pi * FREQUENCY_HZ * after[ring])
     return t, error
@@ -31,10 +31,10 @@ def synthetic_error(amplitude: float = AMPLITUDE_MPS) -> tuple[np.ndarray, np.nd
 def test_sway_decay_and_duration_of_a_known_decaying_oscillation():
     t, error = synthetic_error()
     threshold = 0.005
-    pulses = figure7.pulse_sway(t, figure7.sway_envelope(t, error, FREQUENCY_HZ), threshold)
-    assert len(pulses) == len(figure7.PULSE_TIMES_S)
+    pulses = figure7_sway.pulse_sway(t, figure7_sway.sway_envelope(t, error, FREQUENCY_HZ), threshold)
+    assert len(pulses) == len(figure7_sway.PULSE_TIMES_S)
     expected_sway = DECAY_S * math.log(AMPLITUDE_MPS / threshold)  # 3.1 s
-    expected_amplitude = np.mean(AMPLITUDE_MPS * np.exp(-np.linspace(*figure7.AMPLITUDE_WINDOW_S, 100) / DECAY_S))
+    expected_amplitude = np.mean(AMPLITUDE_MPS * np.exp(-np.linspace(*figure7_sway.AMPLITUDE_WINDOW_S, 100) / DECAY_S))
     for pulse in pulses[:3]:
         assert pulse["decay_time_constant_s"] == pytest.approx(DECAY_S, rel=0.15)
         assert pulse["sway_s"] == pytest.approx(expected_sway, abs=0.25)
@@ -47,7 +47,7 @@ def test_claims_follow_the_numbers():
     quiet_t, small = synthetic_error(amplitude=AMPLITUDE_MPS / 4)
     base = {"time_s": t, "true_vy": error, "u_vy": np.zeros_like(t)}
     adapted = {"time_s": quiet_t, "true_vy": small, "u_vy": np.zeros_like(t)}
-    scores = {label: [{"seed": 0, "fell": False, **figure7.score_run(arrays, FREQUENCY_HZ, 0.005)}]
+    scores = {label: [{"seed": 0, "fell": False, **figure7_sway.score_run(arrays, FREQUENCY_HZ, 0.005)}]
               for label, arrays in (("without", base), ("with", adapted))}
     conditions = {"standing": {label: figure7._summary(scores[label], 0) for label in scores}}
     by_name = {c["name"]: c for c in figure7._claims(conditions)}
@@ -58,11 +58,11 @@ def test_claims_follow_the_numbers():
 
 
 def test_a_pulse_does_not_leak_into_the_sway_before_it():
-    t = np.arange(0.0, figure7.DURATION_S, ADAPTER_PERIOD_S)
-    in_pulse = np.any([(t >= k) & (t < k + figure7.PULSE_WIDTH_S) for k in figure7.PULSE_TIMES_S], axis=0)
+    t = np.arange(0.0, figure7_sway.DURATION_S, ADAPTER_PERIOD_S)
+    in_pulse = np.any([(t >= k) & (t < k + figure7_sway.PULSE_WIDTH_S) for k in figure7_sway.PULSE_TIMES_S], axis=0)
     error = np.where(in_pulse, -0.3, 0.0)  # the robot lags the pulse, and nothing sways after it
-    pulses = figure7.pulse_sway(t, figure7.sway_envelope(t, error, FREQUENCY_HZ), 0.005)
-    assert [p["sway_s"] for p in pulses] == [figure7.RETURN_S] * len(pulses)
+    pulses = figure7_sway.pulse_sway(t, figure7_sway.sway_envelope(t, error, FREQUENCY_HZ), 0.005)
+    assert [p["sway_s"] for p in pulses] == [figure7_sway.RETURN_S] * len(pulses)
     assert max(p["amplitude_mps"] for p in pulses) < 1e-6
 
 
@@ -72,7 +72,7 @@ class OnePulse:
 
     def __call__(self, t: float) -> tuple[np.ndarray, OperatorSwitches]:
         """The command and switches at time t."""
-        in_pulse = PULSE_AT_S <= t < PULSE_AT_S + figure7.PULSE_WIDTH_S
+        in_pulse = PULSE_AT_S <= t < PULSE_AT_S + figure7_sway.PULSE_WIDTH_S
         return np.array([0.0, 0.0, figure7.PULSE_VY_MPS if in_pulse else 0.0]), OperatorSwitches()
 
 
@@ -82,7 +82,7 @@ SCORED_S = (1.0, 2.0)  # after the pulse's end: the first half of Figure 7's amp
 
 def _sway_after_pulse(policy: str, policy_config: dict | None = None) -> float:
     """Mean envelope of the lateral sway (Figure 7's band) 1-3 s after the pulse, m/s."""
-    end = PULSE_AT_S + figure7.PULSE_WIDTH_S
+    end = PULSE_AT_S + figure7_sway.PULSE_WIDTH_S
     run = ExperimentRun(policy, OnePulse(), end + SCORED_S[1], 0, figure7.SCENARIO, policy_config=policy_config)
     arrays, fell = run_experiment(run)
     assert not fell
@@ -105,11 +105,11 @@ def test_the_threshold_comes_from_the_undisturbed_run_and_the_previous_measure_s
     t, sway = synthetic_error()
     start_up = np.where(t < 4.5, 0.03 * np.sin(2 * np.pi * FREQUENCY_HZ * t), 0.0)  # water still sloshing early
     quiet = 0.004 * np.sin(2 * np.pi * FREQUENCY_HZ * t)  # the undisturbed trot's own level in the band
-    runs = {"without": sway + start_up + quiet, figure7.UNDISTURBED: start_up + quiet}
+    runs = {"without": sway + start_up + quiet, figure7_sway.UNDISTURBED: start_up + quiet}
     outputs = {(0, "standing", label): ({"time_s": t, "true_vy": v, "u_vy": np.zeros_like(t)}, False)
                for label, v in runs.items()}
-    current = figure7.sway_threshold(outputs, 0, "standing", FREQUENCY_HZ, "current")
-    previous = figure7.sway_threshold(outputs, 0, "standing", FREQUENCY_HZ, "previous")
+    current = figure7_sway.sway_threshold(outputs, 0, "standing", FREQUENCY_HZ, "current")
+    previous = figure7_sway.sway_threshold(outputs, 0, "standing", FREQUENCY_HZ, "previous")
     assert current == pytest.approx(2 * 0.004, rel=0.1)  # twice the quiet level, the start-up left out
     assert previous > 5 * current  # the earlier floor window (2-4 s) sees the start-up's sloshing
     with pytest.raises(ValueError, match="unknown sway measure"):
