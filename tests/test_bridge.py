@@ -2,7 +2,7 @@
 fake robot the adapter cannot tell from the simulator.
 
 Skipped, with the reason, only when cmake, a C++ compiler or Debian's LCM (liblcm-dev, liblcm-bin)
-is missing: ``.ci/run`` installs them.
+is missing: ``.ci/run`` installs them. The build is kept per version of its inputs (tests/bridge_build.py).
 """
 
 from __future__ import annotations
@@ -10,7 +10,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import pathlib
-import shutil
 import subprocess
 import time
 
@@ -22,6 +21,7 @@ from lcm_types.cheetah_lcm import command_tape_t, robot_state_t
 from adapter.adapter_stats import parse_summary as parse_adapter_summary
 from common.link_profile import load_profile, with_receive_buffer
 from common.summary import parse_summary
+from bridge_build import built_bridge, tool
 from lcm_process_support import (REPO_ROOT, adapter_argv, private_url, process_group, require_multicast, robot_argv,
                                  timeline_argv)
 from robot_sim.robot_loop_stats import parse_summary as parse_robot_summary
@@ -29,54 +29,43 @@ from test_bridge_events import play_in_python, random_events, scripted_events
 from tools.operate import bridge_replay
 from tools.operate.process_group import wait_for_line
 
-LCM_HEADER_DIRS = (pathlib.Path("/usr/include"), pathlib.Path("/usr/local/include"))
-INSTALL_HINT = "sudo apt-get install -y liblcm-dev liblcm-bin g++ cmake (what .ci/run does)"
-BUILD_TIMEOUT_S = 600.0
 REPLAY_DURATION_S = 2.0
 PROCESS_TIMEOUT_S = 240.0  # generous for a loaded 2-core machine
 FAKE_ROBOT_SUMMARY = "fake robot summary json: "
 LOGGER_RECEIVE_BUFFER_BYTES = 4_194_304
 
 
-def _tool(name: str) -> str | None:
-    """The path of a program on PATH or in /usr/bin, or None."""
-    found = shutil.which(name)
-    if found is None and pathlib.Path("/usr/bin", name).exists():
-        found = str(pathlib.Path("/usr/bin", name))
-    return found
-
-
-def _missing_toolchain() -> str | None:
-    """What is missing to build the bridge, or None."""
-    for tool in ("cmake", "ctest", "lcm-gen"):
-        if _tool(tool) is None:
-            return tool
-    if _tool("c++") is None and _tool("g++") is None:
-        return "a C++ compiler (g++)"
-    if not any((directory / "lcm" / "lcm-cpp.hpp").exists() for directory in LCM_HEADER_DIRS):
-        return "the LCM C++ header lcm/lcm-cpp.hpp (liblcm-dev)"
-    return None
-
-
 @pytest.fixture(scope="module")
-def build_dir(tmp_path_factory) -> pathlib.Path:
-    """The bridge built with cmake in a fresh directory."""
-    missing = _missing_toolchain()
-    if missing:
-        pytest.skip(f"C++ bridge not built: {missing} is not installed; {INSTALL_HINT}")
-    build, cmake = tmp_path_factory.mktemp("bridge_build"), _tool("cmake")
-    for argv in ([cmake, "-S", str(REPO_ROOT / "bridge"), "-B", str(build), "-DCMAKE_BUILD_TYPE=Release"],
-                 [cmake, "--build", str(build), "-j", "2"]):
-        result = subprocess.run(argv, capture_output=True, text=True, timeout=BUILD_TIMEOUT_S)
-        assert result.returncode == 0, f"{' '.join(argv)} failed:\n{result.stdout[-3000:]}\n{result.stderr[-3000:]}"
-    return build
+def build_dir() -> pathlib.Path:
+    """The bridge built with cmake (once per version of its sources and toolchain: tests/bridge_build.py)."""
+    return built_bridge()
 
 
 def test_the_cpp_unit_tests_pass(build_dir: pathlib.Path) -> None:
-    result = subprocess.run([_tool("ctest"), "--output-on-failure"], cwd=build_dir, capture_output=True, text=True,
+    result = subprocess.run([tool("ctest"), "--output-on-failure"], cwd=build_dir, capture_output=True, text=True,
                             timeout=120)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-2000:]
     assert "100% tests passed" in result.stdout
+
+
+def test_the_kept_build_is_keyed_by_every_input(tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A changed source or message file is a new key, so a kept build never stands in for other sources."""
+    import shutil
+
+    import bridge_build
+
+    if bridge_build.missing_toolchain():
+        pytest.skip(f"C++ bridge not built: {bridge_build.missing_toolchain()} is not installed")
+    shutil.copytree(REPO_ROOT / "bridge", tmp_path / "bridge")
+    shutil.copytree(REPO_ROOT / "lcm_types", tmp_path / "lcm_types", ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(bridge_build, "REPO_ROOT", tmp_path)
+    keys = [bridge_build.build_key()]
+    assert bridge_build.build_key() == keys[0]  # the same inputs, the same key
+    for changed in ("bridge/src/command_mux.cpp", "lcm_types/robot_state_t.lcm"):
+        with open(tmp_path / changed, "a") as source:
+            source.write("\n")
+        keys.append(bridge_build.build_key())
+    assert len(set(keys)) == 3
 
 
 # ---- the same commands as the Python robot loop ----------------------------------------------
