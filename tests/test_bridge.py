@@ -204,6 +204,8 @@ def _run_against_adapter(url: str, robot: list[str], log: pathlib.Path, timeline
         group.start("operator", timeline_argv(url, str(timeline)))
         robot_child = group.start("robot", robot)
         code = robot_child.wait(PROCESS_TIMEOUT_S)
+        for name in ("operator", "adapter"):  # the publishers first: with them running the log never stops growing
+            group.children[name].stop()
         _wait_until_written(log)
         group.stop_all()
     assert logger.returncode is not None
