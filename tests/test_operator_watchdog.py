@@ -3,14 +3,14 @@ whose operator is killed (commanded and true speed near zero within 1.5 s, back 
 
 The cross-language check (the same bits in C++) is in tests/test_bridge.py. The no-false-trip run
 is 60 s of real time (about 70 s of wall time with start-up): a robot alone with a light operator
-process (a dozen lines publishing at 50 Hz), the cheapest live operator there is.
+process (a dozen lines publishing at 50 Hz), the cheapest live operator there is. It runs in a thread
+beside the other real-time tests (tests/live_operator_run.py, started by tests/conftest.py).
 """
 
 from __future__ import annotations
 
 import re
 import signal
-import sys
 import threading
 import time
 
@@ -20,6 +20,7 @@ import pytest
 
 from lcm_process_support import (StateWatcher, private_url, process_group, require_multicast, robot_argv,
                                  timeline_argv)
+from live_operator_run import LIVE_S, OPERATOR_PERIOD_S
 from lcm_types import channels
 from lcm_types.cheetah_lcm import ground_truth_t, robot_state_t
 from lcm_types.receiving import handle_pending
@@ -27,7 +28,6 @@ from robot_sim.operator_watchdog import OperatorWatchdog, ramp_to_zero, seconds_
 from robot_sim.robot_loop_stats import parse_summary
 from robot_sim.safety import SafetyConfig
 from robot_sim.scenario import load_scenario
-from tools.operate.process_group import wait_for_line
 
 TICK_US = 2000
 WALK = """- {t: 0.0, command: [0.0, 1.0, 0.0]}\n"""
@@ -37,8 +37,6 @@ RUN_S = KILL_AT_S + RESUME_AFTER_S + 3.0
 STOP_WITHIN_S = 1.5  # the issue's bound: commanded and true speed about zero this long after the kill
 TRUE_SPEED_ABOUT_ZERO_MPS = 0.1  # a tenth of the 1 m/s walked: trotting in place sways the trunk by a few cm/s
 WALL_TIMEOUT_S = 120.0
-LIVE_S = 60.0  # the no-false-trip run: this long with a live operator, then silence
-OPERATOR_PERIOD_S = 0.02  # the light operator sends at 50 Hz, as the timeline and teleop do
 TRIP_LINE = re.compile(r"no operator command for [0-9.]+ s at ([0-9.]+) s")
 
 
@@ -189,35 +187,14 @@ def test_lockstep_and_fast_robots_never_trip(mode: str) -> None:
     assert all(total[1] >= 0.5 for total in sim.commands[5:])
 
 
-
-LIGHT_OPERATOR = """
-import sys, time
-import lcm
-from lcm_types.cheetah_lcm import velocity_command_t
-handle, message = lcm.LCM(sys.argv[1]), velocity_command_t()
-message.command = [0.0, 0.3, 0.0]
-next_s = time.monotonic()
-while True:
-    message.sequence += 1
-    handle.publish("operator_command", message.encode())
-    next_s += float(sys.argv[2])
-    time.sleep(max(0.0, next_s - time.monotonic()))
-"""
-
-
-def test_a_live_operator_never_trips_the_watchdog_in_60_s_of_real_time() -> None:
+def test_a_live_operator_never_trips_the_watchdog_in_60_s_of_real_time(live_operator_run) -> None:
     """60 s with commands every 20 ms from a process of their own: no trip. Then the operator is killed, and the
-    same run trips once, after it. Robot time is read from the robot's own progress lines (every 2 s)."""
-    url = private_url()
-    require_multicast(url)
-    with process_group() as group:
-        robot = group.start("robot", robot_argv(url, "realtime", LIVE_S + 1.5))
-        operator = group.start("operator", [sys.executable, "-c", LIGHT_OPERATOR, url, str(OPERATOR_PERIOD_S)])
-        assert wait_for_line(robot, f"t={LIVE_S:6.2f} s", WALL_TIMEOUT_S + LIVE_S), robot.output[-3000:]
-        operator.process.send_signal(signal.SIGKILL)  # silence from here: the watchdog must trip in this very run
-        assert robot.wait(WALL_TIMEOUT_S) == 0, robot.output[-3000:]
-    summary = parse_summary(robot.output)
-    trips = [float(match.group(1)) for match in TRIP_LINE.finditer(robot.output)]
+    same run trips once, after it. Robot time is read from the robot's own progress lines (every 2 s). The run
+    (tests/live_operator_run.py) goes on beside the real-time group's other tests; this test, the group's last,
+    waits for it and checks it."""
+    output = live_operator_run.result()
+    summary = parse_summary(output)
+    trips = [float(match.group(1)) for match in TRIP_LINE.finditer(output)]
     print(f"60 s live operator: {summary['received']['operator_command']} commands, longest silence "
           f"{summary['operator_longest_silence_s']:.3f} s, trips at {trips} s of robot time")
     assert summary["operator_timeouts"] == 1 and len(trips) == 1, (trips, summary["operator_longest_silence_s"])
