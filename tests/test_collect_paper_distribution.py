@@ -8,10 +8,11 @@ from tools.pipeline import steady_state_episodes as episodes, steady_state_shard
 from tools.pipeline.datasets import chain_episodes, load_dataset, merge_shards, shard_chain, shard_directory
 
 DRAWS = 20_000
+CLIPPED_DRAWS = 500  # the clipped test compares the first draws of both distributions
 
 
-def _episode_commands(distribution: str, seed: int = 3) -> np.ndarray:
-    return np.array([episodes.episode_seeds(seed, i, distribution)[0] for i in range(DRAWS)])
+def _episode_commands(distribution: str, seed: int = 3, draws: int = DRAWS) -> np.ndarray:
+    return np.array([episodes.episode_seeds(seed, i, distribution)[0] for i in range(draws)])
 
 
 def test_paper_distribution_has_the_papers_moments_and_is_not_clipped():
@@ -28,7 +29,7 @@ def test_paper_distribution_has_the_papers_moments_and_is_not_clipped():
 
 
 def test_clipped_distribution_is_the_clipped_form_of_the_same_draw():
-    paper, clipped = _episode_commands("paper")[:500], _episode_commands("clipped")[:500]
+    paper, clipped = _episode_commands("paper", draws=CLIPPED_DRAWS), _episode_commands("clipped", draws=CLIPPED_DRAWS)
     limit = np.array(episodes.DISTRIBUTIONS["clipped"].limit)
     assert np.array_equal(clipped, np.clip(paper, -limit, limit))
     assert np.all(np.abs(clipped) <= limit) and np.any(clipped != paper)
