@@ -22,10 +22,11 @@ from adapter.adapter_stats import parse_summary as parse_adapter_summary
 from common.link_profile import load_profile, with_receive_buffer
 from common.summary import parse_summary
 from bridge_build import built_bridge, tool
+from bridge_events import random_events, scripted_events
+from bridge_player import play_in_python
 from lcm_process_support import (REPO_ROOT, adapter_argv, private_url, process_group, require_multicast, robot_argv,
                                  timeline_argv)
 from robot_sim.robot_loop_stats import parse_summary as parse_robot_summary
-from test_bridge_events import play_in_python, random_events, scripted_events
 from tools.operate import bridge_replay
 from tools.operate.process_group import wait_for_line
 
