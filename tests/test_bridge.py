@@ -2,7 +2,8 @@
 fake robot the adapter cannot tell from the simulator.
 
 Skipped, with the reason, only when cmake, a C++ compiler or Debian's LCM (liblcm-dev, liblcm-bin)
-is missing: ``.ci/run`` installs them. The build is kept per version of its inputs (tests/bridge_build.py).
+is missing: ``.ci/run`` installs them. The build is kept per version of its inputs (tests/bridge_build.py); the
+recorded runs are made by tests/bridge_runs.py.
 """
 
 from __future__ import annotations
@@ -16,24 +17,16 @@ import time
 import lcm
 import pytest
 
-from lcm_types import channels, wire
-from lcm_types.cheetah_lcm import command_tape_t, robot_state_t
-from adapter.adapter_stats import parse_summary as parse_adapter_summary
-from common.link_profile import load_profile, with_receive_buffer
+from lcm_types import channels
+from lcm_types.cheetah_lcm import robot_state_t
+from common.link_profile import load_profile
 from common.summary import parse_summary
 from bridge_build import built_bridge, tool
 from bridge_events import random_events, scripted_events
 from bridge_player import play_in_python
-from lcm_process_support import (REPO_ROOT, adapter_argv, private_url, process_group, require_multicast, robot_argv,
-                                 timeline_argv)
-from robot_sim.robot_loop_stats import parse_summary as parse_robot_summary
-from tools.operate import bridge_replay
-from tools.operate.process_group import wait_for_line
-
-REPLAY_DURATION_S = 2.0
-PROCESS_TIMEOUT_S = 240.0  # generous for a loaded 2-core machine
-FAKE_ROBOT_SUMMARY = "fake robot summary json: "
-LOGGER_RECEIVE_BUFFER_BYTES = 4_194_304
+from bridge_runs import (FAKE_ROBOT_SUMMARY, LOGGER_ATTEMPTS, SimulatorRun, read_log, record_simulator_run,
+                         run_fake_robot, tape_fields, tapes_by_sequence)
+from lcm_process_support import REPO_ROOT, private_url, require_multicast
 
 
 @pytest.fixture(scope="module")
@@ -163,132 +156,10 @@ def test_mux_replay_names_a_bad_line(build_dir: pathlib.Path) -> None:
 
 # ---- the fake robot against the adapter -----------------------------------------------------
 
-TIMELINE = """\
-- {t: 0.0, command: [0.0, 0.5, 0.0], flags: [adaptation_enable]}
-- {t: 1.0, command: [0.2, 0.6, 0.0], flags: [adaptation_enable]}
-"""
-
-
-LOGGER_ATTEMPTS = 3
-
-
-def _logger_argv(url: str, path: pathlib.Path) -> list[str]:
-    logger = "/usr/bin/lcm-logger" if pathlib.Path("/usr/bin/lcm-logger").exists() else "lcm-logger"
-    # the fake robot sends each lockstep period's 10 states back to back: give the logger room
-    return [logger, f"--lcm-url={with_receive_buffer(url, LOGGER_RECEIVE_BUFFER_BYTES)}", "--quiet", "--force",
-            str(path)]
-
-
-def _read_log(path: pathlib.Path) -> tuple[dict[int, bytes], dict[int, command_tape_t]]:
-    """States by sequence (RESENT flag cleared) and the first tape answering each state."""
-    states: dict[int, bytes] = {}
-    tapes: dict[int, command_tape_t] = {}
-    for event in lcm.EventLog(str(path), "r"):
-        if event.channel == channels.ADAPTER_STATE:
-            message, reason = wire.decode_or_none(robot_state_t, event.data)
-            assert message is not None, reason
-            message.flags &= ~robot_state_t.FLAG_RESENT
-            states.setdefault(message.sequence, message.encode())
-        elif event.channel == channels.ADAPTER_TAPE:
-            tape, reason = wire.decode_or_none(command_tape_t, event.data)
-            assert tape is not None, reason
-            tapes.setdefault(tape.answers_sequence, tape)
-    return states, tapes
-
-
-def _run_against_adapter(url: str, robot: list[str], log: pathlib.Path, timeline: pathlib.Path):
-    """Logger, adapter (mpc), operator timeline and a robot; the robot's and the adapter's output."""
-    with process_group() as group:
-        logger = group.start("logger", _logger_argv(url, log))
-        adapter = group.start("adapter", adapter_argv(url, "--sync-operator") + ["--policy", "mpc"])
-        assert wait_for_line(adapter, "waiting for robot states", 120.0), adapter.output[-2000:]
-        group.start("operator", timeline_argv(url, str(timeline)))
-        robot_child = group.start("robot", robot)
-        code = robot_child.wait(PROCESS_TIMEOUT_S)
-        for name in ("operator", "adapter"):  # the publishers first: with them running the log never stops growing
-            group.children[name].stop()
-        _wait_until_written(log)
-        group.stop_all()
-    assert logger.returncode is not None
-    return code, robot_child.output, adapter.output
-
-
-def _wait_until_written(log: pathlib.Path, settle_s: float = 0.5, timeout_s: float = 20.0) -> None:
-    """Wait until lcm-logger has written what it received (the file stops growing)."""
-    deadline, size = time.monotonic() + timeout_s, -1
-    while time.monotonic() < deadline:
-        time.sleep(settle_s)
-        current = log.stat().st_size if log.exists() else -1
-        if current == size and current > 0:
-            return
-        size = current
-
-
-def _replay_line(state: bytes) -> str:
-    """The fake robot's input for one recorded state: clock, estimate, phases, operator command."""
-    message = robot_state_t.decode(state)
-    assert message.status == robot_state_t.STATUS_OK, f"state {message.sequence}: status {message.status}"
-    numbers = [*message.command_operator, *message.p, *message.vWorld, *message.vBody, *message.rpy,
-               *message.omegaBody, *message.omegaWorld, *message.quat, *message.contact_phase,
-               *message.stance_progress]
-    return " ".join(["tick", str(message.utime), "0", "0", "0", *(repr(float(value)) for value in numbers)])
-
-
-def _tape_fields(tape: command_tape_t) -> tuple:
-    """Everything in a tape but its utime (the adapter's wall clock)."""
-    return (tape.sequence, tape.answers_sequence, tape.answers_utime, tape.step_s, tape.policy, tape.num_steps,
-            [list(row) for row in tape.delta_u])
-
-
-@dataclasses.dataclass(frozen=True)
-class SimulatorRun:
-    """A recorded lockstep simulator run against the mpc adapter, and the replay file made from it."""
-
-    ticks: int
-    states: dict[int, bytes]
-    tapes: dict[int, command_tape_t]
-    robot_summary: dict
-    adapter_summary: dict
-    replay: pathlib.Path
-    timeline: pathlib.Path
-
-
 @pytest.fixture(scope="module")
 def simulator_run(build_dir: pathlib.Path, tmp_path_factory) -> SimulatorRun:
     """The simulator, in lockstep with the adapter (mpc, synced operator), recorded by lcm-logger."""
-    url, directory = private_url(), tmp_path_factory.mktemp("simulator_run")
-    require_multicast(url)
-    timeline = directory / "timeline.yaml"
-    timeline.write_text(TIMELINE)
-    simulator = robot_argv(url, "lockstep", REPLAY_DURATION_S, "--seed", "3", "--sync-operator")
-    ticks = round(REPLAY_DURATION_S / 0.002)
-    for _ in range(LOGGER_ATTEMPTS):  # the logger is a UDP observer: on a loaded host it may drop
-        code, robot_output, adapter_output = _run_against_adapter(url, simulator, directory / "sim.lcmlog", timeline)
-        summary, adapter_summary = parse_robot_summary(robot_output), parse_adapter_summary(adapter_output)
-        assert code == 0 and summary is not None and summary["misses"] == 0, robot_output[-3000:]
-        assert adapter_summary is not None, adapter_output[-3000:]
-        states, tapes = _read_log(directory / "sim.lcmlog")
-        if sorted(states) == list(range(ticks)):
-            break
-    assert sorted(states) == list(range(ticks)), f"lcm-logger missed simulator states in {LOGGER_ATTEMPTS} runs"
-    assert all(robot_state_t.decode(states[sequence]).status == robot_state_t.STATUS_OK for sequence in range(ticks))
-    replay = directory / "replay.txt"  # with the tool docs/real_robot.md's dry run uses
-    assert bridge_replay.run(log_path=directory / "sim.lcmlog", out=replay) == 0
-    assert replay.read_text() == "".join(_replay_line(states[sequence]) + "\n" for sequence in range(ticks))
-    return SimulatorRun(ticks, states, tapes, summary, adapter_summary, replay, timeline)
-
-
-def _run_fake_robot(build_dir: pathlib.Path, run: SimulatorRun, log: pathlib.Path, mode: str):
-    """The fake robot replaying ``run`` against a fresh adapter: its summary and the adapter's."""
-    url = private_url()
-    fake = [str(build_dir / "fake_robot"), "--lcm-url", url, "--replay", str(run.replay), "--mode", mode]
-    code, fake_output, adapter_output = _run_against_adapter(url, fake, log, run.timeline)
-    assert code == 0, fake_output[-3000:]
-    fake_summary, adapter_summary = parse_summary(fake_output, FAKE_ROBOT_SUMMARY), parse_adapter_summary(adapter_output)
-    assert fake_summary is not None and adapter_summary is not None, fake_output[-3000:] + adapter_output[-3000:]
-    assert fake_summary["ticks"] == run.ticks and fake_summary["bad_input"] == {}, fake_summary
-    assert adapter_summary["bad_total"] == 0 and adapter_summary["ticks"] == run.ticks // 10, adapter_summary
-    return fake_summary, adapter_summary
+    return record_simulator_run(tmp_path_factory.mktemp("simulator_run"))
 
 
 def test_the_adapter_cannot_tell_the_fake_robot_from_the_simulator(build_dir: pathlib.Path, simulator_run: SimulatorRun,
@@ -298,9 +169,9 @@ def test_the_adapter_cannot_tell_the_fake_robot_from_the_simulator(build_dir: pa
     and the bridge publishes byte for byte the states the simulator published."""
     run, ticks = simulator_run, simulator_run.ticks
     for _ in range(LOGGER_ATTEMPTS):  # as in the simulator run: retried only when the logger dropped
-        fake_summary, fake_adapter = _run_fake_robot(build_dir, run, tmp_path / "fake.lcmlog", "lockstep")
+        fake_summary, fake_adapter = run_fake_robot(build_dir, run, tmp_path / "fake.lcmlog", "lockstep")
         assert fake_summary["answered"] == ticks // 10 and fake_summary["misses"] == 0, fake_summary
-        fake_states, fake_tapes = _read_log(tmp_path / "fake.lcmlog")
+        fake_states, fake_tapes = read_log(tmp_path / "fake.lcmlog")
         if sorted(fake_states) == list(range(ticks)):
             break
     assert sorted(fake_states) == list(range(ticks)), f"lcm-logger missed fake robot states in {LOGGER_ATTEMPTS} runs"
@@ -308,7 +179,7 @@ def test_the_adapter_cannot_tell_the_fake_robot_from_the_simulator(build_dir: pa
     assert not differing, f"{len(differing)} states differ, first {differing[0]}"
     assert sorted(fake_tapes) == sorted(run.tapes) == list(range(0, ticks, 10))
     for sequence, tape in run.tapes.items():
-        assert _tape_fields(fake_tapes[sequence]) == _tape_fields(tape), f"tape answering state {sequence} differs"
+        assert tape_fields(fake_tapes[sequence]) == tape_fields(tape), f"tape answering state {sequence} differs"
     largest = max(abs(value) for tape in run.tapes.values() for row in tape.delta_u for value in row)
     assert largest > 0.01, "the adapter only sent zero tapes: the comparison would prove little"
     assert fake_summary["max_abs_delta_u"] == run.robot_summary["max_abs_delta_u"]
@@ -316,25 +187,16 @@ def test_the_adapter_cannot_tell_the_fake_robot_from_the_simulator(build_dir: pa
         assert fake_adapter[key] == run.adapter_summary[key], (key, fake_adapter[key], run.adapter_summary[key])
 
 
-def _tapes_by_sequence(path: pathlib.Path) -> dict[int, command_tape_t]:
-    tapes = {}
-    for event in lcm.EventLog(str(path), "r"):
-        if event.channel == channels.ADAPTER_TAPE:
-            tape = command_tape_t.decode(event.data)
-            tapes.setdefault(tape.sequence, tape)
-    return tapes
-
-
 def test_the_fake_robot_in_real_time_plays_the_adapters_tapes_by_robot_time(
         build_dir: pathlib.Path, simulator_run: SimulatorRun, tmp_path: pathlib.Path) -> None:
     """Paced like hardware (no waiting for the adapter), the bridge takes tapes off the wire at each
     tick. Every published state that plays a tape plays the step robot time has reached, and its
     executed command is u + that step's delta_u exactly."""
-    fake_summary, _ = _run_fake_robot(build_dir, simulator_run, tmp_path / "realtime.lcmlog", "realtime")
+    fake_summary, _ = run_fake_robot(build_dir, simulator_run, tmp_path / "realtime.lcmlog", "realtime")
     assert fake_summary["outcomes"].get("accepted", 0) > simulator_run.ticks // 20, fake_summary
     assert fake_summary["max_abs_delta_u"] > 0.01, fake_summary
-    states, _ = _read_log(tmp_path / "realtime.lcmlog")
-    tapes = _tapes_by_sequence(tmp_path / "realtime.lcmlog")
+    states, _ = read_log(tmp_path / "realtime.lcmlog")
+    tapes = tapes_by_sequence(tmp_path / "realtime.lcmlog")
     playing = 0
     for data in states.values():
         state = robot_state_t.decode(data)
