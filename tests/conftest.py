@@ -4,10 +4,10 @@ Three rules, all about wall time and none about what a test checks:
 
 - A module whose module-scoped fixture is expensive (a C++ build, a recorded simulator run, a trained
   model) keeps all its tests on one worker, so the fixture is built once and not once per worker.
-- The real-time modules (``REALTIME_MODULES``) form one group. The watchdog's 60 s no-false-trip run
-  (``tests/live_operator_run.py``) is started by the group's first test and runs in a thread while the
-  group's other tests run; its test comes last in the group and checks it. The run is mostly waiting
-  on the wall clock, so it costs that worker little.
+- The real-time modules (``REALTIME_MODULES``) form one group. Its two long runs (``tests/realtime_runs.py``:
+  the watchdog's 60 s no-false-trip run and 30 s of adapter kills) are started by the group's first
+  test and go on in threads while the group's other tests run; their tests come last in the group and
+  check them. The runs are mostly waiting on the wall clock, so they cost that worker little.
 - The longest work comes first (``LONGEST_FIRST``, from ``pytest --durations``, longest first, so the
   two workers finish together), and xdist keeps that order (it would otherwise sort groups by their
   number of tests).
@@ -29,12 +29,16 @@ SHARED_FIXTURE_MODULES = ("test_bridge", "test_bridge_events", "test_cmpc_conden
                           "test_framework_policy", "test_parallel", "test_render", "test_model")
 REALTIME_GROUP = "realtime"
 REALTIME_MODULES = ("test_operator_watchdog", "test_adapter_kill", "test_link_faults")
-LIVE_RUN_TEST = "test_a_live_operator_never_trips_the_watchdog_in_60_s_of_real_time"  # last of its group
+BACKGROUND_RUNS = {  # fixture (tests/realtime_runs.py) -> (module, test) that checks it, last in the group
+    "live_operator_run": ("test_operator_watchdog",
+                          "test_a_live_operator_never_trips_the_watchdog_in_60_s_of_real_time"),
+    "repeated_kill_run": ("test_adapter_kill", "test_adapter_killed_every_3_s_for_30_s_never_makes_the_robot_fall"),
+}
 LONGEST_FIRST = (REALTIME_GROUP, "test_soak", "test_bridge", "test_tools_pipeline", "test_bench_lcm",
                  "test_kick_tapes_and_dmdc_log", "test_offline", "test_build_models", "test_parallel", "test_batch",
                  "test_friction_sweep", "test_bench_adapter_lcm", "test_collect_paper_distribution",
                  "test_cmpc_condensed", "test_adapter_fast_tick", "test_bad_input", "test_closed_loop")
-LIVE_RUN_WANTED = pytest.StashKey[bool]()
+RUNS_WANTED = pytest.StashKey[set]()
 
 
 def _module(item: pytest.Item) -> str:
@@ -47,8 +51,9 @@ def _unit(item: pytest.Item) -> str:
     return REALTIME_GROUP if _module(item) in REALTIME_MODULES else _module(item)
 
 
-def _is_live_run_test(item: pytest.Item) -> bool:
-    return _module(item) == "test_operator_watchdog" and item.name == LIVE_RUN_TEST
+def _checked_run(item: pytest.Item) -> str | None:
+    """The background run this item checks, or None."""
+    return next((name for name, test in BACKGROUND_RUNS.items() if test == (_module(item), item.name)), None)
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -59,32 +64,45 @@ def pytest_configure(config: pytest.Config) -> None:
 
 @pytest.hookimpl(trylast=True)  # after -k / -m deselection: the items that run
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Group the shared-fixture and real-time modules; longest work first; the live-run test last in its group."""
+    """Group the shared-fixture and real-time modules; longest work first; the background runs' tests last."""
     for item in items:
         if _module(item) in SHARED_FIXTURE_MODULES:
             item.add_marker(pytest.mark.xdist_group(_module(item)))
         elif _module(item) in REALTIME_MODULES:
             item.add_marker(pytest.mark.xdist_group(REALTIME_GROUP))
     rank = {name: index for index, name in enumerate(LONGEST_FIRST)}
-    items.sort(key=lambda item: (rank.get(_unit(item), len(rank)), _is_live_run_test(item)))  # stable otherwise
-    config.stash[LIVE_RUN_WANTED] = any(_is_live_run_test(item) for item in items)
+    items.sort(key=lambda item: (rank.get(_unit(item), len(rank)), _checked_run(item) is not None))  # stable
+    config.stash[RUNS_WANTED] = {_checked_run(item) for item in items} - {None}
 
 
-@pytest.fixture(scope="session")
-def live_operator_run():
-    """The watchdog's 60 s live-operator run, started now in a thread (``tests/live_operator_run.py``)."""
-    from live_operator_run import LiveOperatorRun
+def _background_run(name: str):
+    """A session fixture's body: the run started now in a thread, stopped at the session's end if still going."""
+    import realtime_runs
 
-    run = LiveOperatorRun()
+    run = realtime_runs.start(name)
     yield run
     run.stop()
 
 
+@pytest.fixture(scope="session")
+def live_operator_run():
+    """The watchdog's 60 s live-operator run (``tests/realtime_runs.py``)."""
+    yield from _background_run("live_operator_run")
+
+
+@pytest.fixture(scope="session")
+def repeated_kill_run():
+    """30 s of a real-time robot whose adapter is killed every 3 s (``tests/realtime_runs.py``)."""
+    yield from _background_run("repeated_kill_run")
+
+
 @pytest.fixture(autouse=True)
-def _real_time_group_starts_the_live_run(request: pytest.FixtureRequest) -> None:
-    """The first test of the real-time group starts the live-operator run, when its test is in this session."""
-    if _module(request.node) in REALTIME_MODULES and request.config.stash.get(LIVE_RUN_WANTED, False):
+def _real_time_group_starts_the_background_runs(request: pytest.FixtureRequest) -> None:
+    """The first test of the real-time group starts the background runs whose tests are in this session."""
+    if _module(request.node) not in REALTIME_MODULES:
+        return
+    for name in sorted(request.config.stash.get(RUNS_WANTED, set())):
         try:
-            request.getfixturevalue("live_operator_run")
+            request.getfixturevalue(name)
         except pytest.skip.Exception:
             pass  # no multicast here: the run's own test reports the skip

@@ -8,6 +8,7 @@ import time
 from lcm_process_support import (SHORT_TIMELINE, StateWatcher, adapter_argv, private_url, process_group,
                                  require_multicast, robot_argv, timeline_argv)
 from lcm_types.cheetah_lcm import robot_state_t
+from realtime_runs import KILLS_RUN_S
 from robot_sim.robot_loop_stats import parse_summary
 from tools.operate.operator_timeline import load_timeline
 
@@ -67,35 +68,15 @@ def test_robot_survives_adapter_kill_and_resumes_with_a_new_adapter() -> None:
     assert summary["tape_expirations"] >= 1 and summary["ticks"] == round(DURATION_S / 0.002)
 
 
-REPEATED_KILL_PERIOD_S = 3.0
-REPEATED_KILL_DURATION_S = 30.0
-
-
-def test_adapter_killed_every_3_s_for_30_s_never_makes_the_robot_fall() -> None:
+def test_adapter_killed_every_3_s_for_30_s_never_makes_the_robot_fall(repeated_kill_run) -> None:
     """SIGKILL the adapter every 3 s of robot time and start a new one at once: each kill that found a
-    tape playing costs one expiration, the robot walks on u alone until the next adapter answers."""
-    url = private_url()
-    require_multicast(url)
-    watcher = StateWatcher(url)
-    deadline = time.monotonic() + WALL_TIMEOUT_S
-    kill_times = []
-    try:
-        with process_group() as group:
-            adapter = group.start("adapter_0", adapter_argv(url))
-            group.start("operator", timeline_argv(url))
-            robot = group.start("robot", robot_argv(url, "realtime", REPEATED_KILL_DURATION_S))
-            for number in range(1, round(REPEATED_KILL_DURATION_S / REPEATED_KILL_PERIOD_S)):
-                _wait_for_robot_time(watcher, number * REPEATED_KILL_PERIOD_S, deadline)
-                adapter.process.kill()
-                kill_times.append(watcher.latest_time_s)
-                adapter = group.start(f"adapter_{number}", adapter_argv(url))
-            code = robot.wait(max(1.0, deadline - time.monotonic()))
-    finally:
-        watcher.close()
-    summary = parse_summary(robot.output)
-    assert code == 0 and summary is not None and not summary["fell"], robot.output[-3000:]
-    assert summary["ticks"] == round(REPEATED_KILL_DURATION_S / 0.002)
-    states = watcher.states
+    tape playing costs one expiration, the robot walks on u alone until the next adapter answers. The run
+    (tests/realtime_runs.py) goes on beside the real-time group's other tests; this test waits for it."""
+    run = repeated_kill_run.result()
+    code, states, kill_times = run.code, run.states, run.kill_times_s
+    summary = parse_summary(run.output)
+    assert code == 0 and summary is not None and not summary["fell"], run.output[-3000:]
+    assert summary["ticks"] == round(KILLS_RUN_S / 0.002)
     playing_at_kill = sum(any(_playing(s.flags) for s in states if k - 0.1 < s.utime * 1e-6 <= k) for k in kill_times)
     print(f"{len(kill_times)} kills, {playing_at_kill} with a tape playing, {summary['tape_expirations']} "
           f"expirations, {summary['expired_ticks']} ticks on u alone")
