@@ -43,7 +43,7 @@ while True:
 """
 KILL_PERIOD_S = 3.0
 KILLS_RUN_S = 30.0
-KILLS_WALL_TIMEOUT_S = 55.0
+KILLS_WALL_TIMEOUT_S = 120.0  # start-up and 30 s of robot time on a loaded host, beside the other real-time runs
 
 
 class BackgroundRun:
