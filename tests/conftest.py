@@ -25,8 +25,9 @@ limit_native_threads()  # before numpy or torch is imported by any test module
 
 import pytest  # noqa: E402  (after the thread limit, which must come before numpy)
 
-SHARED_FIXTURE_MODULES = ("test_bridge", "test_bridge_events", "test_cmpc_condensed", "test_tools_pipeline",
-                          "test_framework_policy", "test_parallel", "test_render", "test_model")
+SHARED_FIXTURE_MODULES = ("test_bridge", "test_cmpc_condensed", "test_tools_pipeline", "test_framework_policy",
+                          "test_parallel", "test_render", "test_model", "test_offline", "test_adapter_qp_solvers",
+                          "test_adapter_fast_tick", "test_harm_guard_recorded", "test_provenance")
 REALTIME_GROUP = "realtime"
 REALTIME_MODULES = ("test_operator_watchdog", "test_adapter_kill", "test_link_faults")
 BACKGROUND_RUNS = {  # fixture (tests/realtime_runs.py) -> (module, test) that checks it, last in the group
@@ -34,10 +35,11 @@ BACKGROUND_RUNS = {  # fixture (tests/realtime_runs.py) -> (module, test) that c
                           "test_a_live_operator_never_trips_the_watchdog_in_60_s_of_real_time"),
     "repeated_kill_run": ("test_adapter_kill", "test_adapter_killed_every_3_s_for_30_s_never_makes_the_robot_fall"),
 }
-LONGEST_FIRST = (REALTIME_GROUP, "test_soak", "test_bridge", "test_tools_pipeline", "test_bench_lcm",
-                 "test_kick_tapes_and_dmdc_log", "test_offline", "test_build_models", "test_parallel", "test_batch",
-                 "test_friction_sweep", "test_bench_adapter_lcm", "test_collect_paper_distribution",
-                 "test_cmpc_condensed", "test_adapter_fast_tick", "test_bad_input", "test_closed_loop")
+LONGEST_FIRST = ("test_soak", REALTIME_GROUP, "test_tools_pipeline", "test_build_models", "test_bridge",
+                 "test_offline", "test_parallel", "test_bench_lcm", "test_kick_tapes_and_dmdc_log",
+                 "test_bench_adapter_lcm", "test_batch", "test_friction_sweep", "test_cmpc_condensed",
+                 "test_adapter_qp_solvers", "test_collect_paper_distribution", "test_adapter_fast_tick",
+                 "test_bad_input", "test_closed_loop", "test_log_to_steady_state", "test_impulse_wire", "test_launch")
 RUNS_WANTED = pytest.StashKey[set]()
 
 
