@@ -74,3 +74,19 @@ def test_report_is_current_with_the_committed_results(tmp_path):
             shutil.copy(path, tmp_path)
     report.run(str(tmp_path), None)
     assert (tmp_path / "REPORT.md").read_text() == (committed / "REPORT.md").read_text()
+
+
+def test_a_datasets_versions_are_those_of_the_imported_modules():
+    """The dataset record reads versions from package metadata (no import); they are the modules' own."""
+    import platform
+
+    import mujoco
+    import numpy as np
+    import osqp
+    import torch
+
+    from tools.pipeline import datasets
+
+    assert datasets.provenance(kind="test")["versions"] == {
+        "python": platform.python_version(), "numpy": np.__version__, "mujoco": mujoco.__version__,
+        "osqp": osqp.__version__, "torch": torch.__version__}

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime
+import importlib.metadata
 import json
 import pathlib
 import platform
@@ -13,6 +14,7 @@ from typing import Any
 import numpy as np
 
 DATASET_FORMAT_VERSION = 1
+VERSIONED = ("mujoco", "osqp", "torch")  # installed versions recorded with every dataset
 META_KEY = "meta_json"
 
 
@@ -35,16 +37,15 @@ def _git_commit() -> str | None:
 
 
 def provenance(**fields: Any) -> dict[str, Any]:
-    """A provenance record: the given fields plus versions, host and time."""
-    import mujoco
-    import osqp
-    import torch
+    """A provenance record: the given fields plus versions, host and time.
 
+    The versions are read from the installed packages' metadata (the same strings as their
+    ``__version__``), so a collection process does not import torch (2 s) to name its version."""
     return {
         "format_version": DATASET_FORMAT_VERSION,
         **fields,
-        "versions": {"python": platform.python_version(), "numpy": np.__version__, "mujoco": mujoco.__version__,
-                     "osqp": osqp.__version__, "torch": torch.__version__},
+        "versions": {"python": platform.python_version(), "numpy": np.__version__,
+                     **{name: importlib.metadata.version(name) for name in VERSIONED}},
         "git_commit": _git_commit(),
         "created_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
     }
