@@ -4,10 +4,12 @@ Three rules, all about wall time and none about what a test checks:
 
 - A module whose module-scoped fixture is expensive (a C++ build, a recorded simulator run, a trained
   model) keeps all its tests on one worker, so the fixture is built once and not once per worker.
-- The real-time modules (``REALTIME_MODULES``) form one group. Its two long runs (``tests/realtime_runs.py``:
-  the watchdog's 60 s no-false-trip run and 30 s of adapter kills) are started by the group's first
-  test and go on in threads while the group's other tests run; their tests come last in the group and
-  check them. The runs are mostly waiting on the wall clock, so they cost that worker little.
+- Two long real-time runs (``tests/realtime_runs.py``: the watchdog's 60 s no-false-trip run and 30 s of
+  adapter kills) go on in threads beside the other tests of one group (``BESIDE_RUNS_MODULES``): its
+  first test starts them, their tests come last in the group and check them. The runs are mostly
+  waiting on the wall clock, so they cost that worker little. The tests beside them are lockstep or
+  offline runs whose results do not depend on the host's load, and the short kill tests; the
+  load-sensitive link-fault tests (a 40 ms delay seen as tape steps) stay out of it.
 - The longest work comes first (``LONGEST_FIRST``, from ``pytest --durations``, longest first, so the
   two workers finish together), and xdist keeps that order (it would otherwise sort groups by their
   number of tests).
@@ -26,20 +28,20 @@ limit_native_threads()  # before numpy or torch is imported by any test module
 import pytest  # noqa: E402  (after the thread limit, which must come before numpy)
 
 SHARED_FIXTURE_MODULES = ("test_bridge", "test_cmpc_condensed", "test_tools_pipeline", "test_framework_policy",
-                          "test_parallel", "test_render", "test_model", "test_offline", "test_adapter_qp_solvers",
+                          "test_parallel", "test_render", "test_model", "test_adapter_qp_solvers",
                           "test_adapter_fast_tick", "test_harm_guard_recorded", "test_provenance")
-REALTIME_GROUP = "realtime"
-REALTIME_MODULES = ("test_operator_watchdog", "test_adapter_kill", "test_link_faults")
-BACKGROUND_RUNS = {  # fixture (tests/realtime_runs.py) -> (module, test) that checks it, last in the group
+BESIDE_RUNS_GROUP = "beside_background_runs"
+BESIDE_RUNS_MODULES = ("test_operator_watchdog", "test_adapter_kill", "test_offline", "test_kick_tapes_and_dmdc_log")
+BACKGROUND_RUNS = {  # fixture (tests/realtime_runs.py) -> (module, test) that checks it, last in its group
     "live_operator_run": ("test_operator_watchdog",
                           "test_a_live_operator_never_trips_the_watchdog_in_60_s_of_real_time"),
     "repeated_kill_run": ("test_adapter_kill", "test_adapter_killed_every_3_s_for_30_s_never_makes_the_robot_fall"),
 }
-LONGEST_FIRST = ("test_soak", REALTIME_GROUP, "test_tools_pipeline", "test_build_models", "test_bridge",
-                 "test_offline", "test_parallel", "test_bench_lcm", "test_kick_tapes_and_dmdc_log",
-                 "test_bench_adapter_lcm", "test_batch", "test_friction_sweep", "test_cmpc_condensed",
-                 "test_adapter_qp_solvers", "test_collect_paper_distribution", "test_adapter_fast_tick",
-                 "test_bad_input", "test_closed_loop", "test_log_to_steady_state", "test_impulse_wire", "test_launch")
+LONGEST_FIRST = ("test_soak", BESIDE_RUNS_GROUP, "test_tools_pipeline", "test_build_models", "test_link_faults",
+                 "test_bridge", "test_parallel", "test_bench_lcm", "test_bench_adapter_lcm", "test_batch",
+                 "test_friction_sweep", "test_cmpc_condensed", "test_adapter_fast_tick", "test_bad_input",
+                 "test_closed_loop", "test_collect_paper_distribution", "test_adapter_qp_solvers",
+                 "test_log_to_steady_state", "test_impulse_wire", "test_launch")
 RUNS_WANTED = pytest.StashKey[set]()
 
 
@@ -50,7 +52,7 @@ def _module(item: pytest.Item) -> str:
 
 def _unit(item: pytest.Item) -> str:
     """The name of the work unit an item belongs to: its group, else its module."""
-    return REALTIME_GROUP if _module(item) in REALTIME_MODULES else _module(item)
+    return BESIDE_RUNS_GROUP if _module(item) in BESIDE_RUNS_MODULES else _module(item)
 
 
 def _checked_run(item: pytest.Item) -> str | None:
@@ -66,12 +68,13 @@ def pytest_configure(config: pytest.Config) -> None:
 
 @pytest.hookimpl(trylast=True)  # after -k / -m deselection: the items that run
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Group the shared-fixture and real-time modules; longest work first; the background runs' tests last."""
+    """Group the shared-fixture modules and those beside the background runs; longest work first; the background
+    runs' tests last in their group."""
     for item in items:
         if _module(item) in SHARED_FIXTURE_MODULES:
             item.add_marker(pytest.mark.xdist_group(_module(item)))
-        elif _module(item) in REALTIME_MODULES:
-            item.add_marker(pytest.mark.xdist_group(REALTIME_GROUP))
+        elif _module(item) in BESIDE_RUNS_MODULES:
+            item.add_marker(pytest.mark.xdist_group(BESIDE_RUNS_GROUP))
     rank = {name: index for index, name in enumerate(LONGEST_FIRST)}
     items.sort(key=lambda item: (rank.get(_unit(item), len(rank)), _checked_run(item) is not None))  # stable
     config.stash[RUNS_WANTED] = {_checked_run(item) for item in items} - {None}
@@ -99,9 +102,9 @@ def repeated_kill_run():
 
 
 @pytest.fixture(autouse=True)
-def _real_time_group_starts_the_background_runs(request: pytest.FixtureRequest) -> None:
-    """The first test of the real-time group starts the background runs whose tests are in this session."""
-    if _module(request.node) not in REALTIME_MODULES:
+def _the_group_starts_the_background_runs(request: pytest.FixtureRequest) -> None:
+    """The first test of the group beside the background runs starts those whose tests are in this session."""
+    if _module(request.node) not in BESIDE_RUNS_MODULES:
         return
     for name in sorted(request.config.stash.get(RUNS_WANTED, set())):
         try:

@@ -1,4 +1,4 @@
-"""The two long real-time runs, each in a thread beside the other real-time tests.
+"""The two long real-time runs, each in a thread beside the tests of one group.
 
 - ``live_operator``: the operator watchdog's no-false-trip run (issue 18): a real-time robot alone
   with a light operator process (a dozen lines publishing at 50 Hz, the cheapest live operator there
@@ -7,9 +7,9 @@
   and a new one started at once, under a real-time robot.
 
 Both are mostly waiting on the wall clock. ``tests/conftest.py`` starts them (the fixtures
-``live_operator_run`` and ``repeated_kill_run``) at the first test of the real-time group; their
-tests, in tests/test_operator_watchdog.py and tests/test_adapter_kill.py, are that group's last and
-check them. The tests in between run meanwhile on their own private ports.
+``live_operator_run`` and ``repeated_kill_run``) at the first test of their group (``BESIDE_RUNS_MODULES``
+there); their tests, in tests/test_operator_watchdog.py and tests/test_adapter_kill.py, are that
+group's last and check them. The tests in between run meanwhile on their own private ports.
 """
 
 from __future__ import annotations

@@ -71,7 +71,7 @@ def test_robot_survives_adapter_kill_and_resumes_with_a_new_adapter() -> None:
 def test_adapter_killed_every_3_s_for_30_s_never_makes_the_robot_fall(repeated_kill_run) -> None:
     """SIGKILL the adapter every 3 s of robot time and start a new one at once: each kill that found a
     tape playing costs one expiration, the robot walks on u alone until the next adapter answers. The run
-    (tests/realtime_runs.py) goes on beside the real-time group's other tests; this test waits for it."""
+    (tests/realtime_runs.py) goes on beside the other tests of its group; this test waits for it."""
     run = repeated_kill_run.result()
     code, states, kill_times = run.code, run.states, run.kill_times_s
     summary = parse_summary(run.output)

@@ -4,7 +4,7 @@ whose operator is killed (commanded and true speed near zero within 1.5 s, back 
 The cross-language check (the same bits in C++) is in tests/test_bridge.py. The no-false-trip run
 is 60 s of real time (about 70 s of wall time with start-up): a robot alone with a light operator
 process (a dozen lines publishing at 50 Hz), the cheapest live operator there is. It runs in a thread
-beside the other real-time tests (tests/realtime_runs.py, started by tests/conftest.py).
+beside the other tests of its group (tests/realtime_runs.py, started by tests/conftest.py).
 """
 
 from __future__ import annotations
@@ -190,7 +190,7 @@ def test_lockstep_and_fast_robots_never_trip(mode: str) -> None:
 def test_a_live_operator_never_trips_the_watchdog_in_60_s_of_real_time(live_operator_run) -> None:
     """60 s with commands every 20 ms from a process of their own: no trip. Then the operator is killed, and the
     same run trips once, after it. Robot time is read from the robot's own progress lines (every 2 s). The run
-    (tests/realtime_runs.py) goes on beside the real-time group's other tests; this test, the group's last,
+    (tests/realtime_runs.py) goes on beside the other tests of its group; this test, the group's last,
     waits for it and checks it."""
     output = live_operator_run.result()
     summary = parse_summary(output)
