@@ -18,13 +18,13 @@ REALTIME_KEYS = ("lcm_roundtrip_ms_p50", "realtime_overruns_per_s", "realtime_ov
 def test_bench_reports_every_figure() -> None:
     require_multicast(private_url())
     result = subprocess.run(python_module("tools.bench.bench_lcm", "--realtime-s", "0.6", "--lockstep-s", "0.4",
-                                          "--lockstep-repeats", "1"),
+                                          "--lockstep-repeats", "2"),
                             cwd=REPO_ROOT, env=TEST_ENVIRONMENT, capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
     figures = json.loads(result.stdout)
     assert all(figures[key] is not None and figures[key] >= 0.0 for key in KEYS), figures
     assert figures["lockstep_misses"] == 0
-    assert figures["lockstep_runs"] == 1  # the median over several runs is checked once, without rt, below
+    assert figures["lockstep_runs"] == 2  # the figure is the median of that many runs
     if realtime_refusal() is None:  # both schedulings ran, interleaved; the headline is the SCHED_FIFO one
         assert figures["realtime_scheduling"].startswith("SCHED_FIFO robot 50 on CPU 1, adapter 40 on CPU 0")
         assert all(figures[f"{key}_without_rt"] >= 0.0 for key in REALTIME_KEYS), figures
@@ -37,13 +37,12 @@ def test_bench_reports_every_figure() -> None:
 def test_bench_without_rt_runs_the_ordinary_scheduler_only() -> None:
     require_multicast(private_url())
     result = subprocess.run(python_module("tools.bench.bench_lcm", "--realtime-s", "0.4", "--lockstep-s", "0.2",
-                                          "--lockstep-repeats", "2", "--no-rt"),
+                                          "--lockstep-repeats", "1", "--no-rt"),
                             cwd=REPO_ROOT, env=TEST_ENVIRONMENT, capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
     figures = json.loads(result.stdout)
     assert figures["realtime_scheduling"] == "ordinary scheduler; real-time scheduling not asked for (--no-rt)"
     assert not [key for key in figures if key.endswith("_without_rt")] and figures["lcm_roundtrip_ms_p50"] > 0.0
-    assert figures["lockstep_runs"] == 2 and figures["lockstep_misses"] == 0  # the figure is the median of 2 runs
 
 
 def test_link_bench_reports_the_added_latency() -> None:
