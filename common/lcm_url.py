@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import random
 import secrets
 import sys
 import time
@@ -35,6 +36,8 @@ LCM_DEFAULT_GROUP = "239.255.76.67"  # what LCM uses for a udpm:// URL without a
 SELF_TEST_PORT = 7661  # no project URL uses it; the port below it when a URL does
 
 
+PRIVATE_PORT_LOW = 10_000  # lowest port a private run's URL takes
+EPHEMERAL_PORT_RANGE = "/proc/sys/net/ipv4/ip_local_port_range"
 PRECEDENCE = "--lcm-url, then --config's lcm_url, then $LCM_DEFAULT_URL, then the ttl=0 default"
 
 
@@ -96,6 +99,29 @@ def add_lcm_url_argument(parser: argparse.ArgumentParser) -> None:
         help=f"LCM URL (default: the --config profile's lcm_url where the tool takes --config, else "
              f"${LCM_URL_ENVIRONMENT_VARIABLE}, else {DEFAULT_LCM_URL})",
     )
+
+
+def _ephemeral_port_low() -> int:
+    """The kernel's first ephemeral port (32768 where it cannot be read)."""
+    try:
+        with open(EPHEMERAL_PORT_RANGE, encoding="ascii") as ranges:
+            return int(ranges.read().split()[0])
+    except (OSError, ValueError, IndexError):
+        return 32_768
+
+
+def private_udpm_url() -> str:
+    """A ``ttl=0`` udpm URL on a random even port of its own (the odd port above it is free too).
+
+    The port lies below the kernel's ephemeral range: every LCM handle's send socket holds an
+    ephemeral UDP port, and a multicast bind on a port such a socket holds fails with "Address
+    already in use" (the socket has no SO_REUSEADDR), which a port drawn from the whole range hit
+    now and then when many runs shared the host. The odd port is for the link emulator's adapter
+    side (``link_emulator.adapter_side_url``).
+    """
+    high = max(PRIVATE_PORT_LOW + 2, _ephemeral_port_low() - 2)
+    port = random.SystemRandom().randrange(PRIVATE_PORT_LOW, high, 2)
+    return f"udpm://{LCM_DEFAULT_GROUP}:{port}?ttl=0"
 
 
 def self_test_url(url: str) -> str:

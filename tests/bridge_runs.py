@@ -89,6 +89,12 @@ def _wait_until_written(log: pathlib.Path, settle_s: float = 0.5, timeout_s: flo
         size = current
 
 
+def missing_states(states: dict[int, bytes], ticks: int) -> str:
+    """Which of the ``ticks`` state sequences a log lacks: count, first and last (where a drop happened)."""
+    missing = sorted(set(range(ticks)) - set(states))
+    return f"{len(missing)} of {ticks} missing, first {missing[0]}, last {missing[-1]}" if missing else "none missing"
+
+
 def _replay_line(state: bytes) -> str:
     """The fake robot's input for one recorded state: clock, estimate, phases, operator command."""
     message = robot_state_t.decode(state)
@@ -134,7 +140,8 @@ def record_simulator_run(directory: pathlib.Path) -> SimulatorRun:
         states, tapes = read_log(directory / "sim.lcmlog")
         if sorted(states) == list(range(ticks)):
             break
-    assert sorted(states) == list(range(ticks)), f"lcm-logger missed simulator states in {LOGGER_ATTEMPTS} runs"
+    assert sorted(states) == list(range(ticks)), f"lcm-logger missed simulator states in {LOGGER_ATTEMPTS} runs " \
+                                             f"(the last: {missing_states(states, ticks)})"
     assert all(robot_state_t.decode(states[sequence]).status == robot_state_t.STATUS_OK for sequence in range(ticks))
     replay = directory / "replay.txt"  # with the tool docs/real_robot.md's dry run uses
     assert bridge_replay.run(log_path=directory / "sim.lcmlog", out=replay) == 0

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import os
 import pathlib
-import random
 import threading
 import time
 from dataclasses import dataclass
@@ -20,7 +19,7 @@ import pytest
 from lcm_types import channels, wire
 from lcm_types.cheetah_lcm import robot_state_t
 from lcm_types.receiving import handle_pending
-from common.lcm_url import multicast_self_test
+from common.lcm_url import multicast_self_test, private_udpm_url
 from tools.operate.process_group import ProcessGroup, python_module
 from common.stop_flag import SINGLE_THREAD_ENVIRONMENT
 
@@ -32,8 +31,7 @@ TEST_ENVIRONMENT = {**os.environ, **SINGLE_THREAD_ENVIRONMENT}
 
 def private_url() -> str:
     """A udpm URL with ttl=0 on a port of its own."""
-    port = random.SystemRandom().randrange(20_000, 60_000)
-    return f"udpm://{MULTICAST_GROUP}:{port}?ttl=0"
+    return private_udpm_url()
 
 
 def require_multicast(url: str) -> None:

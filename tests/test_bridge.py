@@ -24,8 +24,8 @@ from common.summary import parse_summary
 from bridge_build import built_bridge, tool
 from bridge_events import random_events, scripted_events
 from bridge_player import play_in_python
-from bridge_runs import (FAKE_ROBOT_SUMMARY, LOGGER_ATTEMPTS, SimulatorRun, read_log, record_simulator_run,
-                         run_fake_robot, tape_fields, tapes_by_sequence)
+from bridge_runs import (FAKE_ROBOT_SUMMARY, LOGGER_ATTEMPTS, SimulatorRun, missing_states, read_log,
+                         record_simulator_run, run_fake_robot, tape_fields, tapes_by_sequence)
 from lcm_process_support import REPO_ROOT, private_url, require_multicast
 
 
@@ -174,7 +174,8 @@ def test_the_adapter_cannot_tell_the_fake_robot_from_the_simulator(build_dir: pa
         fake_states, fake_tapes = read_log(tmp_path / "fake.lcmlog")
         if sorted(fake_states) == list(range(ticks)):
             break
-    assert sorted(fake_states) == list(range(ticks)), f"lcm-logger missed fake robot states in {LOGGER_ATTEMPTS} runs"
+    assert sorted(fake_states) == list(range(ticks)), \
+        f"lcm-logger missed fake robot states in {LOGGER_ATTEMPTS} runs (last: {missing_states(fake_states, ticks)})"
     differing = [sequence for sequence in range(ticks) if fake_states[sequence] != run.states[sequence]]
     assert not differing, f"{len(differing)} states differ, first {differing[0]}"
     assert sorted(fake_tapes) == sorted(run.tapes) == list(range(0, ticks, 10))

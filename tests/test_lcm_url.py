@@ -5,6 +5,7 @@ from __future__ import annotations
 import pathlib
 import subprocess
 import sys
+import urllib.parse
 
 import yaml
 
@@ -84,3 +85,19 @@ def test_tool_runs_as_subprocess() -> None:
         cwd=REPO_ROOT, capture_output=True, text=True, timeout=30,
     )
     assert result.returncode == 0 and "memq://" in result.stdout
+
+
+def test_private_urls_stay_on_this_host_below_the_ephemeral_ports(monkeypatch, tmp_path: pathlib.Path) -> None:
+    """An LCM send socket holds an ephemeral port without SO_REUSEADDR: a run's URL must never take one."""
+    ranges = tmp_path / "ip_local_port_range"
+    ranges.write_text("32768\t60999\n")
+    monkeypatch.setattr(lcm_url, "EPHEMERAL_PORT_RANGE", str(ranges))
+    ports = set()
+    for _ in range(2000):
+        parsed = urllib.parse.urlparse(lcm_url.private_udpm_url())
+        assert parsed.scheme == "udpm" and lcm_url.url_ttl(lcm_url.private_udpm_url()) == 0
+        assert parsed.port % 2 == 0 and lcm_url.PRIVATE_PORT_LOW <= parsed.port and parsed.port + 1 < 32768
+        ports.add(parsed.port)
+    assert len(ports) > 1000  # drawn at random, not one port for every run
+    ranges.write_text("not a range")
+    assert urllib.parse.urlparse(lcm_url.private_udpm_url()).port + 1 < 32768  # the kernel's default when unreadable

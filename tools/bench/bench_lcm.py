@@ -28,7 +28,6 @@ import argparse
 import json
 import os
 import pathlib
-import random
 import statistics
 import sys
 import time
@@ -45,6 +44,7 @@ from common.realtime import (ADAPTER_RT_PRIORITY, ROBOT_RT_PRIORITY, RealtimeRef
                              request_from_arguments, two_process_options)
 from tools.operate.process_group import ProcessGroup, python_module, wait_for_line
 from common.stop_flag import SINGLE_THREAD_ENVIRONMENT
+from common.lcm_url import private_udpm_url
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[2]
 TIMELINE = str(REPO_ROOT / "config" / "timelines" / "forward_1ms.yaml")
@@ -75,7 +75,7 @@ class BenchError(RuntimeError):
 
 def _private_url() -> str:
     """A ttl=0 URL on a port of its own, so other traffic on the host does not mix in."""
-    return f"udpm://239.255.76.67:{random.SystemRandom().randrange(20_000, 60_000)}?ttl=0"
+    return private_udpm_url()
 
 
 def _two_process_run(mode: str, duration_s: float, seed: int,

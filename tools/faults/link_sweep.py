@@ -18,7 +18,6 @@ import argparse
 import json
 import os
 import pathlib
-import random
 import sys
 import tempfile
 
@@ -32,6 +31,7 @@ from tools.operate.truth_recorder import TruthRecorder
 from tools.operate.link_emulator import parse_summary as parse_link_summary
 from tools.operate.process_group import ProcessGroup, python_module
 from common.stop_flag import SINGLE_THREAD_ENVIRONMENT
+from common.lcm_url import private_udpm_url
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[2]
 SCENARIO = "config/scenarios/impulses_fig6.yaml"
@@ -52,7 +52,7 @@ def _fault_file(directory: pathlib.Path, loss_percent: float, delay_ms: float) -
 
 def run_cell(*, policy: str, mode: str, duration_s: float, seed: int, fault_file: pathlib.Path | None) -> dict:
     """One launch; the kick response, the robot's counters and the emulator's counts."""
-    url = f"udpm://239.255.76.67:{random.SystemRandom().randrange(20_000, 60_000, 2)}?ttl=0"
+    url = private_udpm_url()
     argv = python_module("tools.operate.launch", "--lcm-url", url, "--timeline", TIMELINE, "--scenario", SCENARIO,
                          "--mode", mode, "--duration", str(duration_s), "--policy", policy, "--seed", str(seed),
                          "--ground-truth", *(["--link-faults", str(fault_file)] if fault_file else []))

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import random
 import pathlib
 import re
 import sys
@@ -42,6 +41,7 @@ from tools.faults.soak_probes import StatusListener, resident_set_bytes, udp_que
 from tools.faults.soak_report import write_results
 from tools.pipeline import provenance
 from common.stop_flag import SINGLE_THREAD_ENVIRONMENT, StopFlag
+from common.lcm_url import private_udpm_url
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[2]
 SAMPLE_EVERY_S = 10.0  # robot time between samples
@@ -64,7 +64,7 @@ PROGRESS = re.compile(r"t=\s*(?P<t>[\d.]+) s .*?(roundtrip p50 (?P<p50>[\d.]+) p
 
 def private_lcm_url() -> str:
     """A ttl=0 URL on a random port of its own, so no other traffic on the host mixes in."""
-    return f"udpm://239.255.76.67:{random.SystemRandom().randrange(20_000, 60_000)}?ttl=0"
+    return private_udpm_url()
 
 
 def scenario_mapping(duration_s: float) -> dict:

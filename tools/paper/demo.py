@@ -21,7 +21,6 @@ import argparse
 import json
 import os
 import pathlib
-import random
 import signal
 import sys
 import time
@@ -34,6 +33,7 @@ from tools.operate.gen_lcm_types import LCM_WHEEL_ROOT
 from tools.operate.process_group import ProcessGroup, python_module
 from tools.operate.render import render
 from tools.operate.trajectory import Trajectory, read_log_trajectory, scenario_kicks
+from common.lcm_url import private_udpm_url
 
 # tools.paper.experiments (kick times, kick_response) and robot_sim import mujoco, which reads MUJOCO_GL
 # once: they are imported inside the functions, after main() has chosen the offscreen backend.
@@ -55,7 +55,7 @@ LATERAL = 2  # [wz, vx, vy]
 
 def demo_url() -> str:
     """A private ttl=0 multicast URL (a random port), so the two runs and other traffic never mix."""
-    return f"udpm://239.255.76.67:{random.SystemRandom().randrange(20_000, 60_000, 2)}?ttl=0"
+    return private_udpm_url()
 
 
 def record_run(*, policy: str, duration_s: float, seed: int, log_path: pathlib.Path,

@@ -16,7 +16,6 @@ import argparse
 import json
 import os
 import pathlib
-import random
 import sys
 import tempfile
 
@@ -28,6 +27,7 @@ from common.timing import ADAPTER_PERIOD_S
 from robot_sim.robot_loop_stats import parse_summary as parse_robot_summary
 from tools.operate.process_group import ProcessGroup, python_module
 from tools.operate.truth_recorder import TruthRecorder
+from common.lcm_url import private_udpm_url
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[2]
 MICROSECONDS_PER_SECOND = 1_000_000
@@ -72,7 +72,7 @@ def run_case(*, command: tuple, impulses: list[dict], policy: str, policy_config
     YAML) puts ``tools.operate.link_emulator`` between robot and adapter; ``realtime_scheduling`` runs robot and
     adapter under SCHED_FIFO on a CPU each (``tools.operate.launch --realtime-scheduling``).
     """
-    url = url or f"udpm://239.255.76.67:{random.SystemRandom().randrange(20_000, 60_000, 2)}?ttl=0"
+    url = url or private_udpm_url()
     with tempfile.TemporaryDirectory(prefix="impulse_wire_") as directory:
         files = write_case_files(pathlib.Path(directory), command, impulses, policy_config)
         argv = python_module("tools.operate.launch", "--lcm-url", url, "--timeline", files["timeline"],
