@@ -37,7 +37,8 @@ from adapter.command_change import CommandChangeWatch
 from adapter.dmdc_mpc import MpcStatus, build_dmdc_mpc
 from adapter.framework_config import FrameworkConfig, SteadyStateEstimates
 from adapter import kernels
-from adapter.harm_guard import GuardDecision, GuardReason, HarmGuard
+from adapter.harm_guard import GuardDecision, GuardReason
+from adapter.harm_guard_fast import FastHarmGuard, build_harm_guard
 from adapter.mlp_finetune import (COMMAND_CHANGE_TOLERANCE, FinetunedSteadyStateEstimator, SteadyCommandGate,
                                   SteadyStateEstimate)
 from adapter.mlp_windows import MLP_RATE_HZ, HistoryWindow, sample_rows
@@ -77,7 +78,7 @@ class FrameworkPolicy:
         self.period_s = config.mpc.step_s  # the adapter period the DMDc model steps at
         self.period_states = int(round(ROBOT_RATE_HZ * self.period_s))
         self.safety = AdapterSafety({"error": config.max_error})
-        self.guard = HarmGuard(config.harm_guard, self.max_offset, config.mpc.step_s)
+        self.guard = build_harm_guard(config.harm_guard, self.max_offset, config.mpc.step_s, config.compiled)
         self.kernels_pending = config.compiled  # the numpy path runs until the kernels are in (adapter.kernels)
         if kernels.loads_at_once():  # else the first tick starts the loader, once the process has its scheduling
             self._take_kernels()
@@ -92,6 +93,8 @@ class FrameworkPolicy:
         if self.needs_dmdc:
             self.dmdc_filter.use_kernel(loaded.rls.rls_update)
             self.mpc.use_kernels(loaded.mpc, loaded.warm)
+        if isinstance(self.guard, FastHarmGuard):
+            self.guard.use_kernel(loaded.guard)
         self.kernels_pending = False
 
     def _check_dmdc(self) -> int:

@@ -34,8 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from common.timing import ROBOT_RATE_HZ  # rate of the velocity history, Hz
-
+from adapter.guard_measures import GuardMeasures, attitude_growth, slip_acceleration, window_measures
 
 
 class GuardReason(enum.IntFlag):
@@ -90,6 +89,8 @@ class HarmGuardConfig:
     # forward cell (first-kick error 0.211/0.214 against 0.213 m/s, seeds 1 and 2).
     slip_fade_out_s: float = 0.02  # s, gain 1 -> 0 while feet slip
     fade_in_s: float = 0.5  # s, gain 0 -> 1
+    # The compiled guard (adapter.harm_guard_fast) when the policy is compiled; False: this numpy guard, its oracle
+    compiled: bool = True
 
     def __post_init__(self) -> None:
         for name in ("window_s", "slip_window_s", "fade_out_s", "slip_fade_out_s", "fade_in_s", "attitude_baseline_s",
@@ -113,8 +114,28 @@ class GuardDecision:
     text: str  # human-readable reason, empty when engaged and clear
 
 
+def signs_of_harm(config: HarmGuardConfig, measures: GuardMeasures) -> GuardReason:
+    """The signs of harm that ``measures`` show."""
+    m, reasons = measures, GuardReason.NONE
+    if m.reversals >= config.max_reversals:
+        reasons |= GuardReason.CHATTER
+    if (m.acting_older >= config.large_offset_level and m.error_newer >= config.min_error_energy
+            and m.error_newer > config.error_growth_ratio * m.error_older):
+        reasons |= GuardReason.ERROR_GROWTH
+    acting = m.offset_level >= config.acting_level
+    if m.attitude > config.max_attitude_rad or (acting and m.attitude_growth > config.attitude_growth_rad):
+        reasons |= GuardReason.ATTITUDE
+    if m.slip_acceleration > config.max_slip_acceleration:
+        reasons |= GuardReason.SLIP
+    return reasons
+
+
 class HarmGuard:
-    """Gain on the MPC tape from signs of harm, with a fade and a hold before re-engaging."""
+    """Gain on the MPC tape from signs of harm, with a fade and a hold before re-engaging.
+
+    The numpy guard, kept as the oracle of ``adapter.harm_guard_fast.FastHarmGuard`` (``harm_guard:
+    {compiled: false}`` in a policy config runs it).
+    """
 
     def __init__(self, config: HarmGuardConfig, bounds: np.ndarray, step_s: float):
         self.config = config
@@ -137,6 +158,7 @@ class HarmGuard:
         self.baseline: np.ndarray | None = None  # slow |roll|, |pitch| baseline, rad
         self.attitudes: collections.deque = collections.deque(maxlen=self.cycle_ticks)
         self.latched = GuardReason.NONE  # signs of the last trip, reported until re-engaged
+        self.measures: GuardMeasures | None = None  # the last tick's
 
     def update(self, time_s: float, tape: np.ndarray, error: np.ndarray, rpy: np.ndarray,
                velocity_history: np.ndarray, time_history: np.ndarray | None = None) -> GuardDecision:
@@ -151,7 +173,8 @@ class HarmGuard:
         self.offsets.append(offset)
         self.energies.append(float(np.dot(error, error)))
         growth = self._attitude_growth(np.abs(np.asarray(rpy[:2], dtype=float)))
-        reasons = self._signs(rpy, growth, offset, velocity_history, time_history)
+        self.measures = self._measure(rpy, growth, offset, velocity_history, time_history)
+        reasons = signs_of_harm(self.config, self.measures)
         if reasons or growth > self.config.attitude_clear_rad:
             self.clear_since_s = None
         elif self.clear_since_s is None:
@@ -184,74 +207,23 @@ class HarmGuard:
         return self.last_slip_s is None or time_s - self.last_slip_s >= self.slip_hold_now_s
 
     def _attitude_growth(self, attitude: np.ndarray) -> float:
-        """How far |roll| or |pitch|, averaged over one gait cycle, stands above its baseline (rad).
-
-        The gait-cycle mean removes the trot's own rocking. The baseline follows that mean down at
-        once and up with attitude_baseline_s: a start-up tilt that decays leaves no growth behind, a
-        load's steady tilt becomes the baseline, and a roll that builds up within a second stands out.
-        """
+        """How far |roll| or |pitch|, averaged over one gait cycle, stands above its baseline (rad)."""
         self.attitudes.append(attitude)
-        mean = np.mean(self.attitudes, axis=0)
-        if self.baseline is None:
-            self.baseline = mean.copy()
-        growth = float(np.max(mean - self.baseline))
-        rising = min(1.0, self.step_s / self.config.attitude_baseline_s) * (mean - self.baseline)
-        self.baseline = np.minimum(mean, self.baseline + rising)
+        growth, self.baseline = attitude_growth(self.attitudes, self.baseline,
+                                                min(1.0, self.step_s / self.config.attitude_baseline_s))
         return growth
 
-    def _signs(self, rpy: np.ndarray, growth: float, offset: np.ndarray, velocity_history: np.ndarray,
-               time_history: np.ndarray | None) -> GuardReason:
-        """The signs of harm present on this tick."""
-        config, reasons = self.config, GuardReason.NONE
-        if self._chattering():
-            reasons |= GuardReason.CHATTER
-        if self._error_growing():
-            reasons |= GuardReason.ERROR_GROWTH
-        acting = np.max(np.abs(offset)) >= config.acting_level
-        if np.max(np.abs(rpy[:2])) > config.max_attitude_rad or (acting and growth > config.attitude_growth_rad):
-            reasons |= GuardReason.ATTITUDE
-        if self.slip_acceleration(velocity_history, time_history) > config.max_slip_acceleration:
-            reasons |= GuardReason.SLIP
-        return reasons
-
-    def _chattering(self) -> bool:
-        """A hard-acting du_0 component reversing sign repeatedly over the window."""
-        offsets = np.array(self.offsets)
-        reversals = max(sign_flips(column, self.config.large_offset_level) for column in offsets.T)
-        return reversals >= self.config.max_reversals
-
-    def _error_growing(self) -> bool:
-        """Error energy of the newest half-window well above the oldest, du acting hard since the oldest.
-
-        A kick raises the error before the tape answers it, so du must already act in the oldest half.
-        """
-        if len(self.energies) < self.window_ticks:
-            return False
-        energies, half = np.array(self.energies), self.window_ticks // 2
-        older, newer = energies[:half].mean(), energies[half:].mean()
-        offsets = np.max(np.abs(np.array(self.offsets)), axis=1)
-        acting = offsets[:half].mean() >= self.config.large_offset_level
-        return acting and newer >= self.config.min_error_energy and newer > self.config.error_growth_ratio * older
+    def _measure(self, rpy: np.ndarray, growth: float, offset: np.ndarray, velocity_history: np.ndarray,
+                 time_history: np.ndarray | None) -> GuardMeasures:
+        """Each sign's measure on this tick (the windows hold this tick's offset and error already)."""
+        windows = window_measures(np.array(self.offsets), np.array(self.energies), self.window_ticks,
+                                  self.config.large_offset_level)
+        return GuardMeasures(*windows, float(np.max(np.abs(offset))), growth, float(np.max(np.abs(rpy[:2]))),
+                             self.slip_acceleration(velocity_history, time_history))
 
     def slip_acceleration(self, velocity_history: np.ndarray, time_history: np.ndarray | None = None) -> float:
-        """Median |dv/dt| of the horizontal leg-odometry velocity over the slip window, m/s^2.
-
-        Each difference is divided by its own time step when ``time_history`` is given, so a
-        state lost on the link does not double a step's apparent acceleration.
-        """
-        velocity = np.asarray(velocity_history, dtype=float)
-        if time_history is None:
-            times = np.arange(len(velocity)) / ROBOT_RATE_HZ
-        else:
-            times = np.asarray(time_history, dtype=float)
-        recent = times >= times[-1] - self.config.slip_window_s - 0.5 / ROBOT_RATE_HZ if len(times) else times
-        horizontal, times = velocity[recent, 1:3], times[recent]
-        steps = np.diff(times)
-        moving = steps > 0.0
-        if not moving.any():
-            return 0.0
-        rates = np.linalg.norm(np.diff(horizontal, axis=0), axis=1)[moving] / steps[moving]
-        return float(np.median(rates))
+        """Median |dv/dt| of the horizontal leg-odometry velocity over the slip window, m/s^2 (``slip_acceleration``)."""
+        return slip_acceleration(velocity_history, time_history, self.config.slip_window_s)
 
     def _ramp(self, horizon: int, reasons: GuardReason) -> GuardDecision:
         """Move the gain one tick along its ramp; gains over the tape continue the ramp."""
@@ -264,12 +236,6 @@ class HarmGuard:
         self.gain = float(np.clip(self.gain + rate, 0.0, 1.0))
         gains = np.clip(self.gain + rate * np.arange(horizon), 0.0, 1.0)
         return GuardDecision(gains, self.engaged, reasons, describe(reasons))
-
-
-def sign_flips(values: np.ndarray, active_level: float) -> int:
-    """Sign changes between successive entries whose magnitude exceeds ``active_level``."""
-    signs = np.sign(values[np.abs(values) > active_level])
-    return int(np.count_nonzero(signs[1:] != signs[:-1]))
 
 
 def describe(reasons: GuardReason) -> str:

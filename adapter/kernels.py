@@ -28,12 +28,13 @@ _STATE: dict = {"background": False, "thread": None, "kernels": None, "error": N
 
 @dataclass(frozen=True)
 class Kernels:
-    """The kernel modules: MLP (estimate, inversion, history rows), RLS update, MPC build, QP warm start."""
+    """The kernel modules: MLP (estimate, inversion, history rows), RLS update, MPC build, QP warm start, harm guard."""
 
     mlp: ModuleType
     rls: ModuleType
     mpc: ModuleType
     warm: ModuleType
+    guard: ModuleType
 
 
 def load_in_background() -> None:
@@ -94,9 +95,9 @@ def _demote() -> None:
 
 def _load() -> Kernels:
     """Import the kernel modules and run each once on small inputs of the tick's types (numba loads its cache)."""
-    from adapter import mlp_kernel, mpc_kernel, mpc_warm_kernel, rls_kernel  # noqa: PLC0415 - the point of this module
+    from adapter import guard_kernel, mlp_kernel, mpc_kernel, mpc_warm_kernel, rls_kernel  # noqa: PLC0415 - the point
 
-    kernels = Kernels(mlp_kernel, rls_kernel, mpc_kernel, mpc_warm_kernel)
+    kernels = Kernels(mlp_kernel, rls_kernel, mpc_kernel, mpc_warm_kernel, guard_kernel)
     _warm(kernels)
     return kernels
 
@@ -126,3 +127,8 @@ def _warm(kernels: Kernels) -> None:
     kernels.warm.warm_solve(factor, vector, rows, -np.ones(6), np.ones(6), kernels.warm.shifted_sides(sides, 1, 3),
                             np.zeros(6, dtype=np.bool_), 2)
     kernels.warm.active_sides(rows, vector, -np.ones(6), np.ones(6))
+    counters = np.zeros(5, dtype=np.int64)  # the guard's rings: 2 ticks of 3 offsets, 1 attitude row
+    kernels.guard.guard_measures(vector, np.ones(3), 0.0, vector, matrix, vector, np.zeros((2, 3)), np.zeros(2),
+                                 np.zeros((1, 2)), np.zeros(2), counters, 0.5, 0.01, 0.2, np.zeros(8))
+    kernels.guard.slip_acceleration(matrix, vector, 0.2)
+    kernels.guard.ramp_gains(0.5, 0.04, 3)

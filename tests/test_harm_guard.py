@@ -1,9 +1,14 @@
-"""The do-no-harm guard on synthetic signals: what trips it, what does not, fade shape and hold time."""
+"""The do-no-harm guard on synthetic signals: what trips it, what does not, fade shape and hold time.
+
+Every test runs on the numpy guard and on the fast guard (adapter.harm_guard_fast, compiled measures).
+"""
 
 import numpy as np
 import pytest
 
+from adapter import guard_kernel
 from adapter.harm_guard import GuardReason, HarmGuard, HarmGuardConfig
+from adapter.harm_guard_fast import FastHarmGuard
 
 BOUNDS = np.array([0.5, 0.5, 0.4])
 STEP_S = 0.02
@@ -11,8 +16,18 @@ HORIZON = 10
 CALM_HISTORY = np.tile([0.0, 1.0, 0.0], (101, 1))  # leg odometry at a steady 1 m/s
 
 
+GUARDS = {"numpy": HarmGuard, "fast": lambda *args: FastHarmGuard(*args, kernel=guard_kernel)}
+KIND = ["numpy"]  # the guard the running test builds
+
+
+@pytest.fixture(autouse=True, params=list(GUARDS))
+def guard_kind(request):
+    """Run the test on each guard."""
+    KIND[0] = request.param
+
+
 def _guard(**options) -> HarmGuard:
-    return HarmGuard(HarmGuardConfig(**options), BOUNDS, STEP_S)
+    return GUARDS[KIND[0]](HarmGuardConfig(**options), BOUNDS, STEP_S)
 
 
 def _tick(guard, t, lateral=0.0, error=(0.0, 0.0, 0.0), rpy=(0.0, 0.0, 0.0), history=CALM_HISTORY):
