@@ -70,6 +70,15 @@ class DelayEmbedding:
         self._count = min(self._count + 1, self.n_delays)
         return self._history.reshape(-1).copy()
 
+    def count_push(self) -> None:
+        """Count a push a kernel made in place on ``delays`` (the fused tick, adapter.tick_kernel.learn_step)."""
+        self._count = min(self._count + 1, self.n_delays)
+
+    @property
+    def delays(self) -> np.ndarray:
+        """The errors kept, newest first (n_delays, dim): the buffer itself, for a kernel that pushes in place."""
+        return self._history
+
     def current(self) -> np.ndarray:
         """Return a copy of the current ``z_t`` without pushing."""
         return self._history.reshape(-1).copy()

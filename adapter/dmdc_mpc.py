@@ -36,65 +36,15 @@ model change (recursive DMDc) passes the new G to the same workspace, without a 
 
 from __future__ import annotations
 
-import enum
-from dataclasses import dataclass
-
 import numpy as np
 
-from common.timing import ADAPTER_PERIOD_S
 from adapter.delay_embedding import ERROR_DIM
 from adapter.dmdc import DmdcModel
 from adapter.mpc_condensed import condensed_matrices, state_weight_matrix, weight_root
+from adapter.mpc_config import MpcConfig, MpcResult, MpcStatus
 from adapter.mpc_solvers import make_qp_solver
 
-
-class MpcStatus(str, enum.Enum):
-    """Outcome of one DMDc-MPC solve."""
-
-    SOLVED = "solved"
-    SOLVER_FAILED = "solver_failed"  # the QP solver did not report an optimum; the tape is zero
-    INVALID_STATE = "invalid_state"  # z_0 was not finite; the tape is zero
-
-
-@dataclass(frozen=True)
-class MpcConfig:
-    """Weights, horizon, bounds and solver tolerances of the DMDc-MPC."""
-
-    horizon_steps: int = 10  # H_mpc, tape length in adapter steps
-    step_s: float = ADAPTER_PERIOD_S  # duration of one step (the 50 Hz adapter period), s
-    error_weight: tuple[float, float, float] = (1.0, 1.0, 1.0)  # Q diagonal on e: 1/(rad/s)^2, 1/(m/s)^2, 1/(m/s)^2
-    weight_all_delays: bool = False  # False: Q weighs only the newest error block of z (each e counted once)
-    offset_weight: tuple[float, float, float] = (0.1, 0.1, 0.1)  # R diagonal: 1/(rad/s)^2, 1/(m/s)^2, 1/(m/s)^2
-    max_offset: tuple[float, float, float] = (0.5, 0.5, 0.5)  # |du| bound: rad/s, m/s, m/s
-    # |du_i - du_{i-1}| / step_s bound: rad/s^2, m/s^2, m/s^2; None: no rate limit (the paper's problem)
-    max_offset_rate: tuple[float, float, float] | None = None
-    # the rate limit while the operator command is changing (``solve(..., command_changing=True)``), same units;
-    # None: max_offset_rate throughout. Needs max_offset_rate.
-    command_change_offset_rate: tuple[float, float, float] | None = None
-    command_change_hold_s: float = 1.0  # s after the operator command last changed that it counts as changing
-    fix_first_step: bool = False  # True: du_0 = the offset playing now (the paper's constraint du_0 = du_t)
-    absolute_tolerance: float = 1e-6  # OSQP eps_abs
-    relative_tolerance: float = 1e-6  # OSQP eps_rel
-    max_iterations: int = 4000  # OSQP max_iter
-    polish: bool = False  # OSQP polishing; off: osqp 1.1.3 prints "Polishing not needed" to stdout even when quiet
-    refine_active_set: bool = True  # re-solve exactly on OSQP's active set (our own polish, silent)
-    solver: str = "osqp"  # QP solver (adapter.mpc_solvers): "osqp", the oracle, "daqp" or "warm_daqp"
-
-    def __post_init__(self) -> None:
-        if self.solver not in ("osqp", "daqp", "warm_daqp"):
-            raise ValueError(f"unknown DMDc-MPC solver '{self.solver}': use 'warm_daqp', 'daqp' or 'osqp'")
-
-
-@dataclass(frozen=True, eq=False)  # holds arrays: compare fields explicitly
-class MpcResult:
-    """A control tape (H, m) with the solve's status."""
-
-    tape: np.ndarray
-    status: MpcStatus
-    solver_status: str
-    iterations: int
-    solve_time_s: float
-    refined: bool = False  # True when the tape is the exact solution on the detected active set
+__all__ = ["DmdcMpc", "MpcConfig", "MpcResult", "MpcStatus", "build_dmdc_mpc"]  # the config types live in mpc_config
 
 
 class DmdcMpc:
@@ -109,7 +59,7 @@ class DmdcMpc:
         compiled: bool = False,
     ) -> None:
         self.config = config
-        self._kernel = None
+        self._kernel = self._step_kernel = None
         self.horizon = config.horizon_steps
         self.state_dim, self.input_dim = B.shape
         self._state_weight_root = np.ascontiguousarray(weight_root(np.asarray(Q, dtype=np.float64)))
@@ -136,6 +86,12 @@ class DmdcMpc:
         self._kernel = mpc_kernel
         if hasattr(self._qp, "use_kernel"):
             self._qp.use_kernel(mpc_warm_kernel)
+
+    def use_step_kernel(self, tick_kernel) -> None:
+        """``solve_step`` as one compiled call (``adapter.tick_kernel.mpc_step``) where it can be: on the kernels
+        and warm_daqp; elsewhere it stays ``solve`` and numpy."""
+        if self._kernel is not None and hasattr(self._qp, "solve_fused"):
+            self._step_kernel = tick_kernel
 
     @property
     def rate_limited(self) -> bool:
@@ -196,6 +152,15 @@ class DmdcMpc:
         self._build_condensed(A, B)
         self._qp.set_hessian(self._hessian)
 
+    def take_model(self, hessian: np.ndarray, linear_map: np.ndarray) -> None:
+        """``set_model`` with G and F already built from the new model (the fused tick's learning kernel)."""
+        self._hessian, self._linear_map, self._hessian_factor = hessian, linear_map, None
+        self._qp.set_hessian(hessian)
+
+    def condensed_arguments(self) -> tuple:
+        """What `condensed_matrices` takes besides the model: (L, the stacked R, H)."""
+        return self._state_weight_root, self._stacked_offset_weight, self.horizon
+
     def solve(self, initial_state: np.ndarray, playing: np.ndarray | None = None,
               command_changing: bool = False) -> MpcResult:
         """Solve from ``z_0``; a zero tape and a status flag on failure.
@@ -217,14 +182,41 @@ class DmdcMpc:
                           self.max_offset)
         return MpcResult(tape, MpcStatus.SOLVED, answer.status, answer.iterations, answer.time_s, answer.refined)
 
+    def solve_step(self, initial_state: np.ndarray, totals: np.ndarray, operators: np.ndarray, offset: np.ndarray,
+                   command_changing: bool = False) -> tuple[MpcResult, np.ndarray | None]:
+        """``solve`` with the playing offset ``totals[-1] - operators[-1] - offset`` (the input du - du_ss), and the tape
+        the robot gets: the answer + ``offset`` within the box (None unless solved). ``totals`` and ``operators`` are
+        the history's executed and operator commands."""
+        if self._step_kernel is None:
+            result = self.solve(initial_state, totals[-1] - operators[-1] - offset, command_changing)
+            if result.status != MpcStatus.SOLVED:
+                return result, None
+            return result, np.minimum(np.maximum(result.tape + offset, -self.max_offset), self.max_offset)
+        outcome, answer, tapes = self._qp.solve_fused(self._step_kernel, self, initial_state, totals, operators,
+                                                      offset, self._rate_for(command_changing))
+        if answer is None:
+            return self._zero_result(MpcStatus.INVALID_STATE, "not run", 0, 0.0), None
+        if answer.primal is None:
+            return self._zero_result(MpcStatus.SOLVER_FAILED, answer.status, answer.iterations, answer.time_s), None
+        if tapes is None:  # daqp's answer
+            tape = np.minimum(np.maximum(answer.primal.reshape(self.horizon, self.input_dim), -self.max_offset),
+                              self.max_offset)
+            tapes = tape, np.minimum(np.maximum(tape + offset, -self.max_offset), self.max_offset)
+        result = MpcResult(tapes[0], MpcStatus.SOLVED, answer.status, answer.iterations, answer.time_s, answer.refined)
+        return result, tapes[1]
+
+    def _rate_for(self, command_changing: bool) -> np.ndarray:
+        """This tick's largest du change per step (empty without a rate limit)."""
+        if self._rate_step is None:
+            return self._no_rate
+        return self._change_step if command_changing and self._change_step is not None else self._rate_step
+
     def _qp_vectors(self, initial_state: np.ndarray, playing: np.ndarray,
                     command_changing: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The tick's linear term q = F z_0 and constraint bounds (l, u)."""
         if self._kernel is None:
             return (self._linear_map @ initial_state, *self._bounds(playing, command_changing))
-        rate = self._no_rate
-        if self._rate_step is not None:
-            rate = self._change_step if command_changing and self._change_step is not None else self._rate_step
+        rate = self._rate_for(command_changing)
         return self._kernel.qp_vectors(self._linear_map, np.ascontiguousarray(initial_state, dtype=np.float64),
                                        playing, self._stacked_bound, self.config.fix_first_step, rate, self.input_dim)
 

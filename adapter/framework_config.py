@@ -68,6 +68,9 @@ class FrameworkConfig:
     # (compiled only; it moves du_ss by the difference's error, so it is not the default)
     reference_jacobian: ReferenceJacobian = "difference"
     compiled: bool = True  # numba kernels for the MLP, the filters and the MPC's numpy; False: the numpy oracle
+    # With compiled kernels, each step of the tick as one compiled call where it can be (adapter.framework_mlp);
+    # False: the kernels one by one with the Python between them, the fused tick's oracle
+    fused: bool = True
 
     def __post_init__(self) -> None:
         if self.reference not in ("nominal", "learned"):

@@ -29,18 +29,21 @@ filters bound their covariance; tapes are clipped to the MPC's box limits; and t
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from adapter.delay_embedding import DelayEmbedding
-from adapter.dmdc import load_dmdc, rls_initial_covariance, split_stacked_weights
+from adapter.dmdc import load_dmdc, rls_initial_covariance
 from adapter.command_change import CommandChangeWatch
 from adapter.dmdc_mpc import MpcStatus, build_dmdc_mpc
 from adapter.framework_config import FrameworkConfig, SteadyStateEstimates
+from adapter.framework_learning import FrameworkLearning
+from adapter.framework_mlp import MlpStep
 from adapter import kernels
 from adapter.harm_guard import GuardDecision, GuardReason
 from adapter.harm_guard_fast import FastHarmGuard, build_harm_guard
-from adapter.mlp_finetune import (COMMAND_CHANGE_TOLERANCE, FinetunedSteadyStateEstimator, SteadyCommandGate,
-                                  SteadyStateEstimate)
+from adapter.mlp_finetune import COMMAND_CHANGE_TOLERANCE, FinetunedSteadyStateEstimator, SteadyCommandGate
 from adapter.mlp_windows import MLP_RATE_HZ, HistoryWindow, sample_rows
 from adapter.policy import (COMMAND_SIZE, AdapterMode, FilterFigures, Observation, PolicyOutput, PolicyStatus,
                             StatusFlag, TapeSource)
@@ -56,9 +59,14 @@ GUARD_BITS = tuple((int(reason), int(flag)) for reason, flag in (
     (GuardReason.SETTLING, StatusFlag.GUARD_SETTLING), (GuardReason.CHATTER, StatusFlag.GUARD_CHATTER),
     (GuardReason.ERROR_GROWTH, StatusFlag.GUARD_ERROR_GROWTH), (GuardReason.ATTITUDE, StatusFlag.GUARD_ATTITUDE),
     (GuardReason.SLIP, StatusFlag.GUARD_SLIP)))
+# every combination of guard reasons -> its status flag bits (one lookup a tick instead of five tests)
+GUARD_FLAGS = tuple(sum(flag for reason, flag in GUARD_BITS if bits & reason)
+                    for bits in range(sum(int(reason) for reason in GuardReason) + 1))
+DISENGAGED_BITS = int(StatusFlag.GUARD_DISENGAGED | StatusFlag.LEARNING_FROZEN)
+status_flags = functools.cache(StatusFlag)  # flag bits -> StatusFlag, each built once (the enum call is slow)
 
 
-class FrameworkPolicy:
+class FrameworkPolicy(FrameworkLearning):
     """MLP steady-state estimate, DMDc error model, DMDc-MPC and recursive finetuning."""
 
     def __init__(self, config: FrameworkConfig):
@@ -78,8 +86,10 @@ class FrameworkPolicy:
         self.period_s = config.mpc.step_s  # the adapter period the DMDc model steps at
         self.period_states = int(round(ROBOT_RATE_HZ * self.period_s))
         self.safety = AdapterSafety({"error": config.max_error})
+        self.mlp_step = MlpStep(self.mlp, self.safety, config, self.max_offset)
         self.guard = build_harm_guard(config.harm_guard, self.max_offset, config.mpc.step_s, config.compiled)
         self.kernels_pending = config.compiled  # the numpy path runs until the kernels are in (adapter.kernels)
+        self.learning_kernel = None  # adapter.tick_kernel once the fused tick's kernels are in (FrameworkLearning)
         if kernels.loads_at_once():  # else the first tick starts the loader, once the process has its scheduling
             self._take_kernels()
         self.reset()
@@ -95,6 +105,11 @@ class FrameworkPolicy:
             self.mpc.use_kernels(loaded.mpc, loaded.warm)
         if isinstance(self.guard, FastHarmGuard):
             self.guard.use_kernel(loaded.guard)
+        if self.config.fused:
+            self.mlp_step.use_kernel(loaded.tick)
+            self.learning_kernel = loaded.tick if self.needs_dmdc else None
+            if self.needs_dmdc:
+                self.mpc.use_step_kernel(loaded.tick)
         self.kernels_pending = False
 
     def _check_dmdc(self) -> int:
@@ -144,29 +159,23 @@ class FrameworkPolicy:
         if rows is None:
             return self._hold(AdapterMode.WARMING_UP)
         self._check_period(observation.time_s)
-        commands, contacts = history.command_operator[rows], history.contact_phase[rows]
         velocity = observation.velocity
-        fault = self.safety.check({"operator command": commands, "contact phase": contacts, "velocity": velocity})
-        if fault is not None:
-            return self._freeze(fault)
-        estimate = self.mlp.estimate(np.concatenate([commands.ravel(), contacts.ravel()]))
-        reference = self._reference(commands, contacts, estimate)
-        error = reference.velocity - velocity
-        fault = self.safety.check({"error": error})
-        if fault is not None:
-            return self._freeze(fault)
-        flags = self._learn(observation, rows, estimate, error, mlp_on, dmdc_on,
-                            learning=not (use_mpc and not self.guard.engaged))
+        step = self.mlp_step.run(history, rows, velocity, self.offset, mlp_on)
+        self.offset = step.offset
+        if step.fault is not None:
+            return self._freeze(step.fault)
+        error = step.error
+        flags = self._learn(observation, rows, step, mlp_on, dmdc_on, learning=not (use_mpc and not self.guard.engaged))
         tape, source, solve_ms = np.zeros((self.config.mpc.horizon_steps, COMMAND_SIZE)), TapeSource.ZERO, 0.0
         reason = self.frozen_reason
         if use_mpc and self.embedding.ready:
-            playing = history.command_total[-1] - history.command_operator[-1]  # du_0 replaces it one tick on
             changing = self.command_change.changing(observation.time_s, observation.command_operator)
-            result = self.mpc.solve(self.previous_z, playing - self.offset, changing)  # in the input du - du_ss
+            # in the input du - du_ss, from the offset playing now (du_0 replaces it one tick on)
+            result, played = self.mpc.solve_step(self.previous_z, history.command_total, history.command_operator,
+                                                 self.offset, changing)
             solve_ms = result.solve_time_s * 1e3
             if result.status == MpcStatus.SOLVED:
-                tape = np.minimum(np.maximum(result.tape + self.offset, -self.max_offset), self.max_offset)
-                source = TapeSource.DMDC_MPC
+                tape, source = played, TapeSource.DMDC_MPC
             else:
                 flags |= int(StatusFlag.SOLVER_FAILED)
         if self.needs_dmdc:  # the guard watches even while the MPC is switched off
@@ -179,45 +188,9 @@ class FrameworkPolicy:
         if use_mpc and not self.guard.engaged and source == TapeSource.ZERO:
             mode = AdapterMode.SAFETY_HOLD
         dmdc_gain = self.dmdc_filter.last_gain_norm if self.needs_dmdc else 0.0
-        status = PolicyStatus(mode, StatusFlag(flags), reference.velocity, error, solve_ms, self.mlp.filter.last_gain_norm,
+        status = PolicyStatus(mode, status_flags(flags), step.reference, error, solve_ms, self.mlp.filter.last_gain_norm,
                               dmdc_gain, self._filter_figures(), reason)
         return PolicyOutput(tape, status, source)
-
-    def _learn(self, observation: Observation, rows: np.ndarray, estimate, error: np.ndarray, mlp_on: bool,
-               dmdc_on: bool, learning: bool) -> int:
-        """Push the error into the embedding and run the finetuning that is on; return its StatusFlag bits."""
-        history = observation.history
-        # du that drove z_{t-1} -> z_t: the commands executed over the last adapter period; the state
-        # at t already carries the command for [t, t + dt), so the window ends one state earlier.
-        window = slice(-self.period_states - 1, -1)
-        executed = history.command_total[window] - history.command_operator[window]
-        applied = np.add.reduce(executed, axis=0) / len(executed)  # .mean(axis=0), the same sum and divide
-        z = self.embedding.push(error)
-        learning = learning and not self.frozen_reason
-        flags = int(StatusFlag.NONE if learning else StatusFlag.LEARNING_FROZEN)
-        steady = self.steady_command.steady(observation.time_s, observation.command_operator)
-        if mlp_on and learning:
-            if steady:
-                self.mlp.update(self._regressor_estimate(history, rows, estimate), observation.velocity)
-            flags |= int(StatusFlag.MLP_FINETUNE_ON)
-        if dmdc_on and self.embedding.ready and self.previous_z is not None and learning:
-            if self.dmdc_filter.update(np.concatenate([self.previous_z, applied - self.previous_offset]), z):
-                a_t, b_t = split_stacked_weights(self.dmdc_filter.weights, self.dmdc_model.state_dim)
-                self.mpc.set_model(a_t.T, b_t.T)
-            flags |= int(StatusFlag.DMDC_FINETUNE_ON)
-        self.previous_z = z if self.embedding.ready else None
-        self.previous_offset = self.offset
-        return flags
-
-    def _reference(self, commands: np.ndarray, contacts: np.ndarray, estimate):
-        """The estimate the MPC regulates to; sets du_ss (``reference``, module docstring)."""
-        if self.config.reference == "learned" or self.mlp.filter.num_updates == 0:
-            self.offset = np.zeros(COMMAND_SIZE)
-            return estimate
-        self.offset = self.mlp.command_offset_for(commands, contacts, estimate.pretrained_velocity, self.offset,
-                                                  self.max_offset, self.config.reference_iterations,
-                                                  self.config.reference_jacobian == "analytic")
-        return self.mlp.estimate_for(commands + self.offset, contacts)
 
     def steady_state_estimates(self, observation: Observation) -> SteadyStateEstimates | None:
         """The MLP's estimates for ``observation`` without learning or acting (None while histories fill)."""
@@ -236,26 +209,14 @@ class FrameworkPolicy:
             target += operator.pretrained_velocity - executed.pretrained_velocity
         return SteadyStateEstimates(operator.velocity, executed.velocity, reference, self.offset.copy(), fitted, target)
 
-    def _regressor_estimate(self, history, rows: np.ndarray, estimate):
-        """The MLP pass the update pairs with v: on the executed command u + du (default) or the operator's u."""
-        if self.config.mlp_filter.regressor == "operator":
-            return estimate
-        executed = self.mlp.estimate_for(history.command_total[rows], history.contact_phase[rows])
-        if self.config.mlp_filter.regressor == "compensated":  # operator's features, the tape's effect removed
-            return SteadyStateEstimate(estimate.velocity, executed.pretrained_velocity, estimate.features)
-        return executed
-
     def _apply_guard(self, decision: GuardDecision, tape: np.ndarray, source: TapeSource,
                      flags: int) -> tuple[np.ndarray, TapeSource, int]:
         """The tape scaled by the guard's gains, and the guard's flags (StatusFlag bits)."""
-        reasons = int(decision.reasons)
-        for reason, flag in GUARD_BITS:
-            if reasons & reason:
-                flags |= flag
+        flags |= GUARD_FLAGS[decision.reasons]
         if not decision.engaged:
-            flags |= int(StatusFlag.GUARD_DISENGAGED | StatusFlag.LEARNING_FROZEN)
+            flags |= DISENGAGED_BITS
         tape = tape * decision.gains[:, None]
-        if not np.any(tape):
+        if not tape.any():
             return np.zeros_like(tape), TapeSource.ZERO, flags
         return tape, source, flags
 

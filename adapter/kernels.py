@@ -35,6 +35,7 @@ class Kernels:
     mpc: ModuleType
     warm: ModuleType
     guard: ModuleType
+    tick: ModuleType
 
 
 def load_in_background() -> None:
@@ -95,9 +96,9 @@ def _demote() -> None:
 
 def _load() -> Kernels:
     """Import the kernel modules and run each once on small inputs of the tick's types (numba loads its cache)."""
-    from adapter import guard_kernel, mlp_kernel, mpc_kernel, mpc_warm_kernel, rls_kernel  # noqa: PLC0415 - the point
+    from adapter import guard_kernel, mlp_kernel, mpc_kernel, mpc_warm_kernel, rls_kernel, tick_kernel  # noqa: PLC0415
 
-    kernels = Kernels(mlp_kernel, rls_kernel, mpc_kernel, mpc_warm_kernel, guard_kernel)
+    kernels = Kernels(mlp_kernel, rls_kernel, mpc_kernel, mpc_warm_kernel, guard_kernel, tick_kernel)
     _warm(kernels)
     return kernels
 
@@ -119,6 +120,9 @@ def _warm(kernels: Kernels) -> None:
     kernels.mlp.command_offset(np.zeros(7), np.ones((3, 3)), vector, vector, np.ones(3), 1, *net, matrix, vector,
                                correction, True, False, 0.01, 1e-3, False)
     kernels.mlp.sample_rows(np.arange(10) * 0.01, 0.09, 1, 100.0, 1e-4)
+    rows = np.zeros(1, dtype=np.int64)  # one history row of 3 commands (as 7 inputs: 3 commands, 4 contacts)
+    kernels.tick.mlp_passes(matrix, np.zeros((3, 4)), matrix, rows, vector, vector, np.ones(3), 1, True, True, 3.0,
+                            np.ones((3, 3)), *net, matrix, vector, correction, True, False, 0.01, 1e-3, False)
     kernels.rls.rls_update(np.zeros((3, 2)), np.eye(3), np.ones(3), np.ones(2), 1.0, 0.1, 100.0, np.zeros(6))
     kernels.mpc.condensed_matrices(matrix, matrix, matrix, np.eye(3), 1)
     kernels.mpc.qp_vectors(matrix, vector, vector, np.ones(3), False, np.ones(3), 3)
@@ -127,6 +131,13 @@ def _warm(kernels: Kernels) -> None:
     kernels.warm.warm_solve(factor, vector, rows, -np.ones(6), np.ones(6), kernels.warm.shifted_sides(sides, 1, 3),
                             np.zeros(6, dtype=np.bool_), 2)
     kernels.warm.active_sides(rows, vector, -np.ones(6), np.ones(6))
+    for factor, has_factor in ((np.empty((0, 0)), False), (np.eye(3), True)):  # a new G, then its factor kept
+        kernels.tick.mpc_step(matrix, vector, matrix, matrix, vector, np.ones(3), np.ones(3), False, np.ones(3), 3,
+                              np.eye(3), factor, has_factor, rows, sides, 1, np.zeros(6, dtype=np.bool_), 2)
+    # learning: a 3-error embedding of one delay, DMDc features z and du (6), MLP features 4, a one-step MPC
+    kernels.tick.learn_step(matrix, matrix, 2, vector, np.zeros((1, 3)), True, vector, vector, True, np.zeros((6, 3)),
+                            np.eye(6), 1e5, 1e-3, 100.0, np.zeros(6), True, np.ones(4), vector, np.zeros((4, 3)),
+                            np.eye(4), 1e5, 1e-3, 100.0, np.zeros(6), matrix, matrix, 1)
     counters = np.zeros(5, dtype=np.int64)  # the guard's rings: 2 ticks of 3 offsets, 1 attitude row
     kernels.guard.guard_measures(vector, np.ones(3), 0.0, vector, matrix, vector, np.zeros((2, 3)), np.zeros(2),
                                  np.zeros((1, 2)), np.zeros(2), counters, 0.5, 0.01, 0.2, np.zeros(8))

@@ -203,10 +203,13 @@ class FinetunedSteadyStateEstimator:
 
     def update(self, estimate: SteadyStateEstimate, velocity_measured: np.ndarray) -> bool:
         """One eq. 6 update pairing ``estimate``'s features with the measured ``v``; False if frozen/skipped."""
-        target = velocity_measured
+        return self.filter.update(estimate.features, self.update_target(estimate, velocity_measured))
+
+    def update_target(self, estimate: SteadyStateEstimate, velocity_measured: np.ndarray) -> np.ndarray:
+        """What the filter fits ``estimate``'s features to: v, less the pretrained estimate in correction form."""
         if self.config.form == "correction":
-            target = velocity_measured - estimate.pretrained_velocity
-        return self.filter.update(estimate.features, target)
+            return velocity_measured - estimate.pretrained_velocity
+        return velocity_measured
 
 
 class SteadyCommandGate:

@@ -64,18 +64,34 @@ def _from_first(first, weights, biases, gains, shifts, layout, epsilon):
 
 @njit(cache=True)
 def _affine_columns(weights, biases, row, columns):
-    """``W X + b`` for the layer in ``row`` on k columns side by side (X: (width, k)): loops whose inner runs along k."""
+    """``W X + b`` for the layer in ``row`` on k columns side by side (X: (width, k)).
+
+    Each output is summed over the inputs in order from zero, then the bias added (the order of the
+    first loops, kept to the bit: tests/test_adapter_compiled.py). Four columns at a time run as four
+    independent sums held in registers, which is what makes it fast; any rest goes one by one.
+    """
     out, width, weight_at, bias_at = row[OUT], row[IN], row[WEIGHT_AT], row[BIAS_AT]
     count = columns.shape[1]
-    value = np.zeros((out, count))
+    value = np.empty((out, count))
     for unit in range(out):
-        start = weight_at + unit * width
-        for j in range(width):
-            weight = weights[start + j]
-            for c in range(count):
-                value[unit, c] += weight * columns[j, c]
-        for c in range(count):
-            value[unit, c] += biases[bias_at + unit]
+        start, bias = weight_at + unit * width, biases[bias_at + unit]
+        c = 0
+        while c + 4 <= count:
+            total0 = total1 = total2 = total3 = 0.0
+            for j in range(width):
+                weight = weights[start + j]
+                total0 += weight * columns[j, c]
+                total1 += weight * columns[j, c + 1]
+                total2 += weight * columns[j, c + 2]
+                total3 += weight * columns[j, c + 3]
+            value[unit, c], value[unit, c + 1] = total0 + bias, total1 + bias
+            value[unit, c + 2], value[unit, c + 3] = total2 + bias, total3 + bias
+            c += 4
+        for rest in range(c, count):
+            total = 0.0
+            for j in range(width):
+                total += weights[start + j] * columns[j, rest]
+            value[unit, rest] = total + bias
     return value
 
 

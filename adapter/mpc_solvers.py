@@ -31,6 +31,7 @@ DAQP_OPTIMAL = 1  # daqp exit flag of an optimal solution
 DAQP_EQUALITY = 5  # daqp constraint sense: equality (an immutable active bound)
 DAQP_INEQUALITY = 0
 WARM_STEPS = 6  # active-set steps from the last tick's set before warm_daqp hands the QP to daqp
+NO_FACTOR = np.empty((0, 0))  # stands for G's factor in a fused solve until it is taken
 
 
 @dataclass(frozen=True, eq=False)  # holds arrays
@@ -187,6 +188,33 @@ class WarmActiveSetQp:
         if answer.primal is not None:
             self._sides = kernel.active_sides(self._constraints, answer.primal, lower, upper)
         return answer
+
+
+    def solve_fused(self, tick_kernel, mpc, initial_state: np.ndarray, totals: np.ndarray, operators: np.ndarray,
+                    offset: np.ndarray, rate: np.ndarray) -> tuple[int, QpAnswer | None, np.ndarray | None]:
+        """``mpc``'s solve and the warm start in one call (``adapter.tick_kernel.mpc_step``); daqp when not certified.
+
+        Returns the kernel's outcome, the answer (None for an invalid state) and, when certified, the tape and the
+        played tape (tape + du_ss within the box) as one (2, H, m) pair.
+        """
+        started, factor = time.perf_counter(), self._factor
+        outcome, factor, (linear_term, lower, upper), (primal, sides, steps), tapes = tick_kernel.mpc_step(
+            mpc._linear_map, np.ascontiguousarray(initial_state, dtype=np.float64), totals, operators, offset,
+            mpc.max_offset, mpc._stacked_bound, mpc.config.fix_first_step, rate, mpc.input_dim, mpc._hessian,
+            NO_FACTOR if factor is None else factor, factor is not None, self._constraints, self._sides,
+            self._shape[0], self._never_active, WARM_STEPS)
+        if outcome == tick_kernel.INVALID_STATE:  # not solved: as DmdcMpc.solve, which stops before the solver
+            return outcome, None, None
+        self._factor = factor
+        if outcome == tick_kernel.CERTIFIED:
+            self._sides, self.certified = sides, self.certified + 1
+            return outcome, QpAnswer(primal, "solved", steps, time.perf_counter() - started, True), tapes
+        self.fallbacks += 1
+        answer = self._daqp.solve(mpc._hessian, linear_term, lower, upper, mpc._bounds_move, mpc._unconstrained,
+                                  mpc._stacked_bound)
+        if answer.primal is not None:
+            self._sides = self._kernel.active_sides(self._constraints, answer.primal, lower, upper)
+        return outcome, answer, None
 
 
 SOLVERS = {"osqp": OsqpQp, "daqp": DaqpQp, "warm_daqp": WarmActiveSetQp}

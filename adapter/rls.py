@@ -172,17 +172,27 @@ class RecursiveLeastSquares:
         """``update`` by the kernel, in place on W and P."""
         features = np.ascontiguousarray(features, dtype=np.float64)
         target = np.ascontiguousarray(target, dtype=np.float64)
-        figures = self._figures
-        if self._kernel(self._weights, self._covariance, features, target, self.config.measurement_noise,
-                        self.config.process_noise, self.max_covariance_trace, figures):
+        outcome = self._kernel(self._weights, self._covariance, features, target, self.config.measurement_noise,
+                               self.config.process_noise, self.max_covariance_trace, self._figures)
+        return self.count_compiled_update(outcome, features, target)
+
+    def count_compiled_update(self, outcome: int, features: np.ndarray, target: np.ndarray) -> bool:
+        """Count an update the kernel (``adapter.rls_kernel.rls_update``) made in place with ``figures``; its result."""
+        if outcome:  # SKIPPED: nothing changed
             return self._skip(self._skip_reason(features, target, self.config.measurement_noise
                                                 + features @ self._covariance @ features))
+        figures = self._figures
         self.num_updates += 1
         self.num_trace_clips += int(figures[3])
         self.last_gain_norm, self.last_correction_fraction, self.last_feature_energy = (
             float(figures[0]), float(figures[1]), float(figures[2]))
         self._sizes = (float(figures[4]), float(figures[5]))
         return True
+
+    def compiled_arguments(self) -> tuple:
+        """What the kernel updates in place and its settings: (W, P, R2, R1, trace cap, figures)."""
+        return (self._weights, self._covariance, float(self.config.measurement_noise), float(self.config.process_noise),
+                float(self.max_covariance_trace), self._figures)
 
     def _bound_trace(self) -> None:
         """Rescale P if its trace exceeds the cap (a uniform scale keeps P symmetric and its shape)."""

@@ -64,7 +64,8 @@ def record_form(name: str, run_s: float = RECORD_RUN_S, seed: int = 0) -> Record
     from robot_sim.simulation import build_simulation
     from tools.pipeline.closed_loop import constant_command, run_closed_loop
 
-    policy = make_policy("mpc+finetune", {"mpc": FORMS[name]})
+    # unfused: the QP passes through DmdcMpc._solve_qp, where it is recorded (the fused tick solves the same QPs)
+    policy = make_policy("mpc+finetune", {"mpc": FORMS[name], "fused": False})
     mpc = policy.mpc
     fixed = mpc.input_dim if mpc.config.fix_first_step else 0
     form = RecordedForm(name, mpc.config, mpc._constraints, (mpc.horizon, mpc.input_dim), mpc._stacked_bound, fixed)

@@ -29,29 +29,31 @@ import numpy as np  # noqa: E402
 WARMUP_TICKS = 20  # as bench_adapter: after the histories have filled
 OLD_TICK = {"compiled": False, "mpc": {"solver": "osqp"}}  # the tick before the compiled kernels and daqp (kept)
 WARM_RUN_S = 4.0  # a first run of a throwaway policy loads every compiled kernel (numba's cache) before timing
-# part -> (attribute path from the policy to the object, method name)
+# part -> (attribute path from the policy to the object, method name); a part the tick does not call reads 0
 PART_METHODS: dict[str, tuple[str, str]] = {
-    "mlp_estimate": ("mlp", "estimate"),
-    "reference_inversion": ("", "_reference"),
-    "learning": ("", "_learn"),
-    "mpc_set_model": ("mpc", "set_model"),
-    "mpc": ("mpc", "solve"),
-    "qp_solve": ("mpc", "_solve_qp"),
+    "mlp_step": ("mlp_step", "run"),  # input checks, the estimate, du_ss, the reference, the error (fused: one call)
+    "mlp_estimate": ("mlp", "estimate"),  # the unfused step's MLP estimate
+    "reference_inversion": ("mlp_step", "_reference"),  # the unfused step's inversion and estimate at u + du_ss
+    "learning": ("", "_learn"),  # embedding, both RLS updates, the regressor's MLP pass (fused: with G and F)
+    "mpc_set_model": ("mpc", "set_model"),  # the unfused tick's G and F after a model update
+    "mpc": ("mpc", "solve_step"),  # the MPC's solve (fused: vectors, factor and warm start in one call)
+    "qp_solve": ("mpc", "_solve_qp"),  # the unfused solve's QP
     "harm_guard": ("guard", "update"),
 }
 # (outer, inner) parts timed apart although nested: the inner's time is taken from the outer. Any other
 # part called inside a part (the MLP evaluations of the inversion and of learning) counts as the outer.
-NESTED = (("learning", "mpc_set_model"), ("mpc", "qp_solve"))
+NESTED = (("mlp_step", "mlp_estimate"), ("mlp_step", "reference_inversion"), ("learning", "mpc_set_model"),
+          ("mpc", "qp_solve"))
 # cProfile: (file suffix, function, caller or "" for any) whose cumulative time is each part; the first found
-# (the policy's act calls _tick since the compiled kernels; before, act did the work itself)
 PROFILE_FUNCTIONS: dict[str, tuple[tuple[str, str, str], ...]] = {
-    "mlp_estimate": (("mlp_finetune.py", "estimate", "_tick"), ("mlp_finetune.py", "estimate", "act")),
-    "reference_inversion": (("framework_policy.py", "_reference", ""),),
-    "learning": (("framework_policy.py", "_learn", ""),),
-    "mpc_set_model": (("dmdc_mpc.py", "set_model", "_learn"), ("dmdc_mpc.py", "set_model", "update_model")),
-    "mpc": (("dmdc_mpc.py", "solve", "_tick"), ("dmdc_mpc.py", "solve", "act")),
+    "mlp_step": (("framework_mlp.py", "run", ""),),
+    "mlp_estimate": (("mlp_finetune.py", "estimate", "run"),),
+    "reference_inversion": (("framework_mlp.py", "_reference", ""),),
+    "learning": (("framework_learning.py", "_learn", ""),),
+    "mpc_set_model": (("dmdc_mpc.py", "set_model", "_learn_unfused"),),
+    "mpc": (("dmdc_mpc.py", "solve_step", ""),),
     "qp_solve": (("dmdc_mpc.py", "_solve_qp", ""), ("osqp/interface.py", "solve", "solve")),  # old path: OSQP inline
-    "harm_guard": (("harm_guard.py", "update", "_tick"), ("harm_guard.py", "update", "act")),
+    "harm_guard": (("harm_guard_fast.py", "update", "_tick"), ("harm_guard.py", "update", "_tick")),
     "act": (("framework_policy.py", "act", ""),),
 }
 
@@ -122,10 +124,10 @@ def _exclusive(totals: dict[str, float]) -> dict[str, float]:
 
 
 def _resolve(policy, path: str):
-    """The object at a dotted attribute path from the policy ('' is the policy)."""
+    """The object at a dotted attribute path from the policy ('' is the policy), None where there is none."""
     target = policy
     for name in filter(None, path.split(".")):
-        target = getattr(target, name)
+        target = getattr(target, name, None)
     return target
 
 
@@ -136,7 +138,7 @@ class _SplitTimer:
         self.policy, self.current, self.rows, self.ticks, self.stack = policy, {}, [], 0, []
         for part, (path, method) in PART_METHODS.items():
             target = _resolve(policy, path)
-            if hasattr(target, method):
+            if target is not None and hasattr(target, method):
                 setattr(target, method, self._timed(part, getattr(target, method)))
 
     def _timed(self, part: str, function: Callable) -> Callable:

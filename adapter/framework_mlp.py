@@ -1,0 +1,108 @@
+"""The framework policy's MLP step of one tick: input checks, the estimate, du_ss, the reference and the error.
+
+Two ways to the same numbers. `MlpStep.run` without a tick kernel is the step as it was first written
+(the safety checker on each input, then `FinetunedSteadyStateEstimator`'s estimate, inversion and
+estimate at u + du_ss, then the check of the error): the oracle, and the path of the numpy tick. With
+the tick kernel (``use_kernel``, `adapter.tick_kernel`; the policy gives it once the compiled kernels
+are loaded, unless ``fused: false``) all of it is one compiled call, the estimate for the executed
+command included, and the safety checker runs only to name a fault the kernel found.
+`tests/test_adapter_fused_tick.py` holds the two together to the bit.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from adapter.framework_config import FrameworkConfig
+from adapter.mlp_finetune import INVERSION_DAMPING, JACOBIAN_STEP, FinetunedSteadyStateEstimator, SteadyStateEstimate
+from adapter.policy import COMMAND_SIZE
+from adapter.safety import AdapterSafety, SafetyFault
+
+
+class MlpStepResult(NamedTuple):
+    """One tick's MLP step: a fault, or the estimate, the reference and the error; du_ss either way."""
+
+    fault: SafetyFault | None  # the first failed check (the rest is then None)
+    offset: np.ndarray  # du_ss of this tick (the last tick's when the inputs failed)
+    estimate: SteadyStateEstimate | None = None  # for the operator's command
+    reference: np.ndarray | None = None  # v_ss the MPC regulates to
+    error: np.ndarray | None = None  # e = reference - v
+    executed: SteadyStateEstimate | None = None  # the estimate for the executed command (fused step only)
+
+
+class MlpStep:
+    """The MLP step of `FrameworkPolicy`'s tick, unfused (the oracle) or as one compiled call (module docstring)."""
+
+    def __init__(self, mlp: FinetunedSteadyStateEstimator, safety: AdapterSafety, config: FrameworkConfig,
+                 max_offset: np.ndarray):
+        self.mlp, self.safety, self.config, self.max_offset = mlp, safety, config, max_offset
+        self.kernel = None  # adapter.tick_kernel, once given
+
+    def use_kernel(self, tick_kernel) -> None:
+        """Run the step as one compiled call (``adapter.tick_kernel``) from now on; the MLP must be on its kernels."""
+        self.kernel = tick_kernel
+
+    def run(self, history, rows: np.ndarray, velocity: np.ndarray, offset: np.ndarray, mlp_on: bool) -> MlpStepResult:
+        """The step for the history rows ``rows``, the measured ``velocity`` and the last tick's du_ss ``offset``."""
+        if self.kernel is not None and self.mlp.kernels is not None:
+            fused = self._run_fused(history, rows, velocity, offset, mlp_on)
+            if fused is not None:
+                return fused
+        commands, contacts = history.command_operator[rows], history.contact_phase[rows]
+        fault = self.safety.check({"operator command": commands, "contact phase": contacts, "velocity": velocity})
+        if fault is not None:
+            return MlpStepResult(fault, offset)
+        estimate = self.mlp.estimate(np.concatenate([commands.ravel(), contacts.ravel()]))
+        offset, reference = self._reference(commands, contacts, estimate, offset)
+        error = reference.velocity - velocity
+        return MlpStepResult(self.safety.check({"error": error}), offset, estimate, reference.velocity, error)
+
+    def _inverts(self) -> bool:
+        """Whether this tick inverts the learned map for du_ss (``reference: nominal`` once the MLP has learnt)."""
+        return self.config.reference != "learned" and self.mlp.filter.num_updates > 0
+
+    def _reference(self, commands: np.ndarray, contacts: np.ndarray, estimate, offset: np.ndarray):
+        """(du_ss, the estimate the MPC regulates to) (``reference``, adapter.framework_policy's docstring)."""
+        if not self._inverts():
+            return np.zeros(COMMAND_SIZE), estimate
+        offset = self.mlp.command_offset_for(commands, contacts, estimate.pretrained_velocity, offset,
+                                             self.max_offset, self.config.reference_iterations,
+                                             self.config.reference_jacobian == "analytic")
+        return offset, self.mlp.estimate_for(commands + offset, contacts)
+
+    def _run_fused(self, history, rows, velocity, offset, mlp_on) -> MlpStepResult | None:
+        """The step as one kernel call; None where only the unfused step can say what failed (never expected)."""
+        mlp, config, as_array = self.mlp, self.config, np.ascontiguousarray
+        network = mlp._kernel
+        outcome, (velocity_hat, pretrained, features), new_offset, reference, error, executed = self.kernel.mlp_passes(
+            as_array(history.command_operator, dtype=np.float64), as_array(history.contact_phase, dtype=np.float64),
+            as_array(history.command_total, dtype=np.float64), rows, as_array(velocity, dtype=np.float64),
+            as_array(offset, dtype=np.float64),
+            self.max_offset, config.reference_iterations, self._inverts(),
+            mlp_on and mlp.config.regressor != "operator", float(config.max_error), network.shift_map, *network.net,
+            network.head_weight, network.head_bias, mlp.filter.weights, mlp.config.use_bias_feature,
+            mlp.config.form == "replace", JACOBIAN_STEP, INVERSION_DAMPING, config.reference_jacobian == "analytic")
+        if outcome == self.kernel.INPUT_NOT_FINITE:
+            commands, contacts = history.command_operator[rows], history.contact_phase[rows]
+            fault = self.safety.check({"operator command": commands, "contact phase": contacts, "velocity": velocity})
+            return None if fault is None else MlpStepResult(fault, offset)
+        estimate = SteadyStateEstimate(velocity_hat, pretrained, features)
+        if outcome == self.kernel.ERROR_OUT_OF_RANGE:
+            fault = self.safety.check({"error": error})
+            return None if fault is None else MlpStepResult(fault, new_offset, estimate, reference, error)
+        executed_estimate = SteadyStateEstimate(*executed) if executed[0].size else None
+        return MlpStepResult(None, new_offset, estimate, reference, error, executed_estimate)
+
+    def regressor_estimate(self, history, rows: np.ndarray, step: MlpStepResult) -> SteadyStateEstimate:
+        """The MLP pass the update pairs with v: on the executed command u + du (default) or the operator's u."""
+        estimate, pairing = step.estimate, self.mlp.config.regressor
+        if pairing == "operator":
+            return estimate
+        executed = step.executed
+        if executed is None:
+            executed = self.mlp.estimate_for(history.command_total[rows], history.contact_phase[rows])
+        if pairing == "compensated":  # operator's features, the tape's effect removed
+            return SteadyStateEstimate(estimate.velocity, executed.pretrained_velocity, estimate.features)
+        return executed
