@@ -7,6 +7,7 @@ import sys
 
 import numpy as np
 import pytest
+from numba import njit
 
 from adapter import mlp_kernel
 from adapter.dmdc import load_dmdc
@@ -170,3 +171,30 @@ def test_the_numpy_path_loads_no_numba_even_on_warm_daqp():
             "print('numba' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
     assert out.stdout.strip() == "False"
+
+
+@njit
+def _affine_columns_first(weights, biases, row, columns):
+    """`mlp_kernel._affine_columns` as first written (kept as its oracle): each product added into memory."""
+    out, width, weight_at, bias_at = row[0], row[1], row[2], row[3]
+    count = columns.shape[1]
+    value = np.zeros((out, count))
+    for unit in range(out):
+        start = weight_at + unit * width
+        for j in range(width):
+            weight = weights[start + j]
+            for c in range(count):
+                value[unit, c] += weight * columns[j, c]
+        for c in range(count):
+            value[unit, c] += biases[bias_at + unit]
+    return value
+
+
+def test_affine_columns_in_registers_equal_the_first_loops_to_the_bit():
+    weights, biases, _, _, layout, _ = mlp_kernel.CompiledMlp(load_mlp_numpy(FrameworkConfig().mlp_model)[0]).net
+    rng = np.random.default_rng(3)
+    for row in layout[1:]:
+        for count in range(1, 10):  # four at a time, and the rest one by one
+            columns = rng.normal(size=(row[1], count)) * 10.0 ** rng.uniform(-3, 3, size=(row[1], count))
+            expected = _affine_columns_first(weights, biases, row, columns)
+            assert np.array_equal(mlp_kernel._affine_columns(weights, biases, row, columns), expected)
