@@ -6,7 +6,12 @@ import numpy as np
 
 
 def as_floats(command) -> tuple[float, ...]:
-    """A command as plain floats (the watches compare a 3-vector each tick; numpy costs microseconds there)."""
+    """A command as plain floats (the watches compare a 3-vector each tick; numpy costs microseconds there).
+
+    A tuple is taken as already converted (the framework policy converts the tick's command once for both watches).
+    """
+    if isinstance(command, tuple):
+        return command
     return tuple(np.asarray(command, dtype=float).tolist())
 
 

@@ -64,6 +64,7 @@ class DmdcMpc:
         self.state_dim, self.input_dim = B.shape
         self._state_weight_root = np.ascontiguousarray(weight_root(np.asarray(Q, dtype=np.float64)))
         self._stacked_offset_weight = np.kron(np.eye(self.horizon), np.asarray(R, dtype=np.float64))
+        self._condensed_arguments = (self._state_weight_root, self._stacked_offset_weight, self.horizon)
         self.max_offset = np.broadcast_to(np.asarray(max_offset, dtype=np.float64), (self.input_dim,)).copy()
         num_variables = self.horizon * self.input_dim
         self._stacked_bound = np.tile(self.max_offset, self.horizon)
@@ -159,7 +160,7 @@ class DmdcMpc:
 
     def condensed_arguments(self) -> tuple:
         """What `condensed_matrices` takes besides the model: (L, the stacked R, H)."""
-        return self._state_weight_root, self._stacked_offset_weight, self.horizon
+        return self._condensed_arguments
 
     def solve(self, initial_state: np.ndarray, playing: np.ndarray | None = None,
               command_changing: bool = False) -> MpcResult:

@@ -16,16 +16,21 @@ from adapter.framework_mlp import MlpStepResult
 from adapter.policy import Observation, StatusFlag
 
 NO_STATE = np.empty(0)  # z_{t-1} for the learning kernel when there is none
+NO_FLAGS, FROZEN_FLAGS = int(StatusFlag.NONE), int(StatusFlag.LEARNING_FROZEN)  # as plain ints (enum ops are slow)
+MLP_FINETUNE_BIT, DMDC_FINETUNE_BIT = int(StatusFlag.MLP_FINETUNE_ON), int(StatusFlag.DMDC_FINETUNE_ON)
 
 
 class FrameworkLearning:
     """``_learn`` of `FrameworkPolicy` (its attributes: embedding, filters, MPC, steady-command gate, last z)."""
 
     def _learn(self, observation: Observation, rows: np.ndarray, step: MlpStepResult, mlp_on: bool, dmdc_on: bool,
-               learning: bool) -> int:
-        """Push the error into the embedding and run the finetuning that is on; return its StatusFlag bits."""
+               learning: bool, command: tuple[float, ...] | None = None) -> int:
+        """Push the error into the embedding and run the finetuning that is on; return its StatusFlag bits.
+
+        ``command`` is the operator command as plain floats, if the caller has it (as_floats).
+        """
         if self.learning_kernel is not None:
-            return self._learn_fused(observation, rows, step, mlp_on, dmdc_on, learning)
+            return self._learn_fused(observation, rows, step, mlp_on, dmdc_on, learning, command)
         return self._learn_unfused(observation, rows, step, mlp_on, dmdc_on, learning)
 
     def _learn_unfused(self, observation: Observation, rows: np.ndarray, step: MlpStepResult, mlp_on: bool,
@@ -55,12 +60,13 @@ class FrameworkLearning:
         return flags
 
     def _learn_fused(self, observation: Observation, rows: np.ndarray, step: MlpStepResult, mlp_on: bool,
-                     dmdc_on: bool, learning: bool) -> int:
+                     dmdc_on: bool, learning: bool, command: tuple[float, ...] | None) -> int:
         """``_learn`` in one compiled call; the filters count their updates as the unfused path does."""
         history, mlp_filter, dmdc_filter = observation.history, self.mlp.filter, self.dmdc_filter
         learning = learning and not self.frozen_reason
-        flags = int(StatusFlag.NONE if learning else StatusFlag.LEARNING_FROZEN)
-        steady = self.steady_command.steady(observation.time_s, observation.command_operator)
+        flags = NO_FLAGS if learning else FROZEN_FLAGS
+        command = observation.command_operator if command is None else command
+        steady = self.steady_command.steady(observation.time_s, command)
         mlp_update = mlp_on and learning and steady and not mlp_filter.frozen
         features = target = NO_STATE
         if mlp_update:
@@ -78,12 +84,12 @@ class FrameworkLearning:
         if mlp_outcome != self.learning_kernel.NOT_RUN:
             mlp_filter.count_compiled_update(mlp_outcome, features, target)
         if mlp_on and learning:
-            flags |= int(StatusFlag.MLP_FINETUNE_ON)
+            flags |= MLP_FINETUNE_BIT
         if dmdc_outcome != self.learning_kernel.NOT_RUN and dmdc_filter.count_compiled_update(dmdc_outcome,
                                                                                               dmdc_features, z):
             self.mpc.take_model(hessian, linear_map)
         if dmdc_on and ready and self.previous_z is not None and learning:
-            flags |= int(StatusFlag.DMDC_FINETUNE_ON)
+            flags |= DMDC_FINETUNE_BIT
         self.previous_z = z if ready else None
         self.previous_offset = self.offset
         return flags

@@ -17,14 +17,19 @@ import numpy as np
 
 from adapter.framework_config import FrameworkConfig
 from adapter.mlp_finetune import INVERSION_DAMPING, JACOBIAN_STEP, FinetunedSteadyStateEstimator, SteadyStateEstimate
+from adapter.mlp_windows import MLP_RATE_HZ, sample_rows
 from adapter.policy import COMMAND_SIZE
 from adapter.safety import AdapterSafety, SafetyFault
+
+
+TIME_TOLERANCE_S = 1e-4  # robot time stamps closer than this are the same instant
 
 
 class MlpStepResult(NamedTuple):
     """One tick's MLP step: a fault, or the estimate, the reference and the error; du_ss either way."""
 
     fault: SafetyFault | None  # the first failed check (the rest is then None)
+    rows: np.ndarray  # the history rows at the MLP's sample times
     offset: np.ndarray  # du_ss of this tick (the last tick's when the inputs failed)
     estimate: SteadyStateEstimate | None = None  # for the operator's command
     reference: np.ndarray | None = None  # v_ss the MPC regulates to
@@ -38,26 +43,44 @@ class MlpStep:
     def __init__(self, mlp: FinetunedSteadyStateEstimator, safety: AdapterSafety, config: FrameworkConfig,
                  max_offset: np.ndarray):
         self.mlp, self.safety, self.config, self.max_offset = mlp, safety, config, max_offset
+        self.history_steps = mlp.network.config.history_steps
         self.kernel = None  # adapter.tick_kernel, once given
 
     def use_kernel(self, tick_kernel) -> None:
         """Run the step as one compiled call (``adapter.tick_kernel``) from now on; the MLP must be on its kernels."""
+        network, mlp, config = self.mlp._kernel, self.mlp, self.config
         self.kernel = tick_kernel
+        self._network_arguments = (network.shift_map, *network.net, network.head_weight, network.head_bias)
+        self._settings = (mlp.config.use_bias_feature, mlp.config.form == "replace", JACOBIAN_STEP, INVERSION_DAMPING,
+                          config.reference_jacobian == "analytic")
 
-    def run(self, history, rows: np.ndarray, velocity: np.ndarray, offset: np.ndarray, mlp_on: bool) -> MlpStepResult:
-        """The step for the history rows ``rows``, the measured ``velocity`` and the last tick's du_ss ``offset``."""
+    def rows(self, times: np.ndarray, now_s: float) -> np.ndarray | None:
+        """History rows at the MLP's 100 Hz sample times ending now, or None while any is missing."""
+        if self.mlp.kernels is None:
+            return sample_rows(times, now_s, self.history_steps, TIME_TOLERANCE_S)
+        rows, found = self.mlp.kernels.sample_rows(np.ascontiguousarray(times), now_s, self.history_steps, MLP_RATE_HZ,
+                                                   TIME_TOLERANCE_S)
+        return rows if found else None
+
+    def run(self, history, now_s: float, velocity: np.ndarray, offset: np.ndarray,
+            mlp_on: bool) -> MlpStepResult | None:
+        """The step at ``now_s`` for the measured ``velocity`` and the last tick's du_ss ``offset``; None while the
+        history does not reach back over the MLP's window."""
         if self.kernel is not None and self.mlp.kernels is not None:
-            fused = self._run_fused(history, rows, velocity, offset, mlp_on)
+            fused = self._run_fused(history, now_s, velocity, offset, mlp_on)
             if fused is not None:
                 return fused
+        rows = self.rows(history.time_s, now_s)
+        if rows is None:
+            return None
         commands, contacts = history.command_operator[rows], history.contact_phase[rows]
         fault = self.safety.check({"operator command": commands, "contact phase": contacts, "velocity": velocity})
         if fault is not None:
-            return MlpStepResult(fault, offset)
+            return MlpStepResult(fault, rows, offset)
         estimate = self.mlp.estimate(np.concatenate([commands.ravel(), contacts.ravel()]))
         offset, reference = self._reference(commands, contacts, estimate, offset)
         error = reference.velocity - velocity
-        return MlpStepResult(self.safety.check({"error": error}), offset, estimate, reference.velocity, error)
+        return MlpStepResult(self.safety.check({"error": error}), rows, offset, estimate, reference.velocity, error)
 
     def _inverts(self) -> bool:
         """Whether this tick inverts the learned map for du_ss (``reference: nominal`` once the MLP has learnt)."""
@@ -72,28 +95,30 @@ class MlpStep:
                                              self.config.reference_jacobian == "analytic")
         return offset, self.mlp.estimate_for(commands + offset, contacts)
 
-    def _run_fused(self, history, rows, velocity, offset, mlp_on) -> MlpStepResult | None:
-        """The step as one kernel call; None where only the unfused step can say what failed (never expected)."""
+    def _run_fused(self, history, now_s, velocity, offset, mlp_on) -> MlpStepResult | None:
+        """The step as one kernel call; None where only the unfused step can say what happened (missing rows, or
+        a failure the checker does not name: never expected)."""
         mlp, config, as_array = self.mlp, self.config, np.ascontiguousarray
-        network = mlp._kernel
-        outcome, (velocity_hat, pretrained, features), new_offset, reference, error, executed = self.kernel.mlp_passes(
+        outcome, rows, (velocity_hat, pretrained, features), new_offset, reference, error, executed = \
+            self.kernel.mlp_passes(
+            as_array(history.time_s, dtype=np.float64), float(now_s), self.history_steps, MLP_RATE_HZ, TIME_TOLERANCE_S,
             as_array(history.command_operator, dtype=np.float64), as_array(history.contact_phase, dtype=np.float64),
-            as_array(history.command_total, dtype=np.float64), rows, as_array(velocity, dtype=np.float64),
-            as_array(offset, dtype=np.float64),
-            self.max_offset, config.reference_iterations, self._inverts(),
-            mlp_on and mlp.config.regressor != "operator", float(config.max_error), network.shift_map, *network.net,
-            network.head_weight, network.head_bias, mlp.filter.weights, mlp.config.use_bias_feature,
-            mlp.config.form == "replace", JACOBIAN_STEP, INVERSION_DAMPING, config.reference_jacobian == "analytic")
+            as_array(history.command_total, dtype=np.float64), as_array(velocity, dtype=np.float64),
+            as_array(offset, dtype=np.float64), self.max_offset, config.reference_iterations, self._inverts(),
+            mlp_on and mlp.config.regressor != "operator", float(config.max_error), *self._network_arguments,
+            mlp.filter.weights, *self._settings)
+        if outcome == self.kernel.ROWS_MISSING:
+            return None
         if outcome == self.kernel.INPUT_NOT_FINITE:
             commands, contacts = history.command_operator[rows], history.contact_phase[rows]
             fault = self.safety.check({"operator command": commands, "contact phase": contacts, "velocity": velocity})
-            return None if fault is None else MlpStepResult(fault, offset)
+            return None if fault is None else MlpStepResult(fault, rows, offset)
         estimate = SteadyStateEstimate(velocity_hat, pretrained, features)
         if outcome == self.kernel.ERROR_OUT_OF_RANGE:
             fault = self.safety.check({"error": error})
-            return None if fault is None else MlpStepResult(fault, new_offset, estimate, reference, error)
+            return None if fault is None else MlpStepResult(fault, rows, new_offset, estimate, reference, error)
         executed_estimate = SteadyStateEstimate(*executed) if executed[0].size else None
-        return MlpStepResult(None, new_offset, estimate, reference, error, executed_estimate)
+        return MlpStepResult(None, rows, new_offset, estimate, reference, error, executed_estimate)
 
     def regressor_estimate(self, history, rows: np.ndarray, step: MlpStepResult) -> SteadyStateEstimate:
         """The MLP pass the update pairs with v: on the executed command u + du (default) or the operator's u."""

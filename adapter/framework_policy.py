@@ -35,16 +35,16 @@ import numpy as np
 
 from adapter.delay_embedding import DelayEmbedding
 from adapter.dmdc import load_dmdc, rls_initial_covariance
-from adapter.command_change import CommandChangeWatch
+from adapter.command_change import CommandChangeWatch, as_floats
 from adapter.dmdc_mpc import MpcStatus, build_dmdc_mpc
 from adapter.framework_config import FrameworkConfig, SteadyStateEstimates
 from adapter.framework_learning import FrameworkLearning
-from adapter.framework_mlp import MlpStep
+from adapter.framework_mlp import TIME_TOLERANCE_S, MlpStep
 from adapter import kernels
 from adapter.harm_guard import GuardDecision, GuardReason
 from adapter.harm_guard_fast import FastHarmGuard, build_harm_guard
 from adapter.mlp_finetune import COMMAND_CHANGE_TOLERANCE, FinetunedSteadyStateEstimator, SteadyCommandGate
-from adapter.mlp_windows import MLP_RATE_HZ, HistoryWindow, sample_rows
+from adapter.mlp_windows import MLP_RATE_HZ, HistoryWindow
 from adapter.policy import (COMMAND_SIZE, AdapterMode, FilterFigures, Observation, PolicyOutput, PolicyStatus,
                             StatusFlag, TapeSource)
 from adapter.rls import RecursiveLeastSquares
@@ -53,7 +53,6 @@ from adapter.mlp_numpy import load_mlp_numpy
 from common.timing import ROBOT_RATE_HZ
 
 DEFAULT_DELAYS = 10  # N_e when no DMDc model is loaded (estimate-only policy)
-TIME_TOLERANCE_S = 1e-4  # robot time stamps closer than this are the same instant
 # guard reason -> status flag, as plain ints (enum arithmetic costs microseconds a tick)
 GUARD_BITS = tuple((int(reason), int(flag)) for reason, flag in (
     (GuardReason.SETTLING, StatusFlag.GUARD_SETTLING), (GuardReason.CHATTER, StatusFlag.GUARD_CHATTER),
@@ -155,21 +154,21 @@ class FrameworkPolicy(FrameworkLearning):
         history = observation.history
         if not observation.robot_ok:
             return self._hold(AdapterMode.SAFETY_HOLD)
-        rows = self._mlp_rows(history.time_s, observation.time_s)
-        if rows is None:
+        step = self.mlp_step.run(history, observation.time_s, observation.velocity, self.offset, mlp_on)
+        if step is None:  # the MLP's history is not there yet
             return self._hold(AdapterMode.WARMING_UP)
         self._check_period(observation.time_s)
-        velocity = observation.velocity
-        step = self.mlp_step.run(history, rows, velocity, self.offset, mlp_on)
+        rows = step.rows
         self.offset = step.offset
         if step.fault is not None:
             return self._freeze(step.fault)
         error = step.error
-        flags = self._learn(observation, rows, step, mlp_on, dmdc_on, learning=not (use_mpc and not self.guard.engaged))
+        command = as_floats(observation.command_operator)  # once for the steady-command gate and the change watch
+        flags = self._learn(observation, rows, step, mlp_on, dmdc_on, not (use_mpc and not self.guard.engaged), command)
         tape, source, solve_ms = np.zeros((self.config.mpc.horizon_steps, COMMAND_SIZE)), TapeSource.ZERO, 0.0
         reason = self.frozen_reason
         if use_mpc and self.embedding.ready:
-            changing = self.command_change.changing(observation.time_s, observation.command_operator)
+            changing = self.command_change.changing(observation.time_s, command)
             # in the input du - du_ss, from the offset playing now (du_0 replaces it one tick on)
             result, played = self.mpc.solve_step(self.previous_z, history.command_total, history.command_operator,
                                                  self.offset, changing)
@@ -195,7 +194,7 @@ class FrameworkPolicy(FrameworkLearning):
     def steady_state_estimates(self, observation: Observation) -> SteadyStateEstimates | None:
         """The MLP's estimates for ``observation`` without learning or acting (None while histories fill)."""
         history = observation.history
-        rows = self._mlp_rows(history.time_s, observation.time_s)
+        rows = self.mlp_step.rows(history.time_s, observation.time_s)
         if rows is None:
             return None
         contacts = history.contact_phase[rows]
@@ -215,8 +214,8 @@ class FrameworkPolicy(FrameworkLearning):
         flags |= GUARD_FLAGS[decision.reasons]
         if not decision.engaged:
             flags |= DISENGAGED_BITS
-        tape = tape * decision.gains[:, None]
-        if not tape.any():
+        tape, nonzero = self.guard.apply(decision, tape)
+        if not nonzero:
             return np.zeros_like(tape), TapeSource.ZERO, flags
         return tape, source, flags
 
@@ -226,14 +225,6 @@ class FrameworkPolicy(FrameworkLearning):
             s = observation.switches
             return s.adaptation_enable, s.mlp_finetune, s.dmdc_finetune
         return self.config.use_mpc, self.config.mlp_finetune, self.config.dmdc_finetune
-
-    def _mlp_rows(self, times: np.ndarray, now_s: float) -> np.ndarray | None:
-        """History rows at the MLP's 100 Hz sample times ending now, or None while any is missing."""
-        if self.mlp.kernels is None:
-            return sample_rows(times, now_s, self.history_steps, TIME_TOLERANCE_S)
-        rows, found = self.mlp.kernels.sample_rows(np.ascontiguousarray(times), now_s, self.history_steps, MLP_RATE_HZ,
-                                                   TIME_TOLERANCE_S)
-        return rows if found else None
 
     def _check_period(self, now_s: float) -> None:
         """Forget the last transition when this tick does not follow it by one adapter period."""

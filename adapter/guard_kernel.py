@@ -243,3 +243,16 @@ def ramp_gains(gain, rate, horizon):
     for k in range(horizon):
         gains[k] = min(max(gain + rate * k, 0.0), 1.0)
     return gains
+
+
+@njit(cache=True)
+def scale_tape(tape, gains):
+    """(tape with row i times gains[i], whether any entry is non-zero): HarmGuard.apply's product and ``any``."""
+    scaled = np.empty_like(tape)
+    nonzero = False
+    for i in range(tape.shape[0]):
+        for j in range(tape.shape[1]):
+            value = tape[i, j] * gains[i]
+            scaled[i, j] = value
+            nonzero = nonzero or value != 0.0
+    return scaled, nonzero

@@ -188,6 +188,11 @@ class HarmGuard:
         reported = GuardReason.NONE if self.engaged else reasons or self.latched | GuardReason.SETTLING
         return self._ramp(len(tape), reported)
 
+    def apply(self, decision: GuardDecision, tape: np.ndarray) -> tuple[np.ndarray, bool]:
+        """``tape`` (H, m) with each step scaled by the decision's gain, and whether any of it is non-zero."""
+        scaled = tape * decision.gains[:, None]
+        return scaled, bool(scaled.any())
+
     def _note_slip(self, time_s: float) -> None:
         """A slip sign now: after start-up, start or double the slip hold (a sign held over ticks counts once)."""
         config, previous = self.config, self.last_slip_s

@@ -150,6 +150,12 @@ class FastHarmGuard(HarmGuard):
             return slip_acceleration(velocity, times, self.config.slip_window_s)
         return self.kernel.slip_acceleration(velocity, times, self._slip_window_s)
 
+    def apply(self, decision: GuardDecision, tape: np.ndarray) -> tuple[np.ndarray, bool]:
+        """``tape`` (H, m) with each step scaled by the decision's gain, and whether any of it is non-zero."""
+        if self.kernel is None:
+            return super().apply(decision, tape)
+        return self.kernel.scale_tape(np.ascontiguousarray(tape, dtype=np.float64), decision.gains)
+
     def _ramp_bits(self, horizon: int, reported: int) -> GuardDecision:
         """Move the gain one tick along its ramp; gains over the tape continue the ramp (HarmGuard._ramp)."""
         if self.engaged:

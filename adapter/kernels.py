@@ -120,9 +120,10 @@ def _warm(kernels: Kernels) -> None:
     kernels.mlp.command_offset(np.zeros(7), np.ones((3, 3)), vector, vector, np.ones(3), 1, *net, matrix, vector,
                                correction, True, False, 0.01, 1e-3, False)
     kernels.mlp.sample_rows(np.arange(10) * 0.01, 0.09, 1, 100.0, 1e-4)
-    rows = np.zeros(1, dtype=np.int64)  # one history row of 3 commands (as 7 inputs: 3 commands, 4 contacts)
-    kernels.tick.mlp_passes(matrix, np.zeros((3, 4)), matrix, rows, vector, vector, np.ones(3), 1, True, True, 3.0,
-                            np.ones((3, 3)), *net, matrix, vector, correction, True, False, 0.01, 1e-3, False)
+    # one history row of 3 commands (as 7 inputs: 3 commands, 4 contacts) in a history of 3 states
+    kernels.tick.mlp_passes(np.arange(3) * 0.01, 0.02, 0, 100.0, 1e-4, matrix, np.zeros((3, 4)), matrix, vector,
+                            vector, np.ones(3), 1, True, True, 3.0, np.ones((3, 3)), *net, matrix, vector, correction,
+                            True, False, 0.01, 1e-3, False)
     kernels.rls.rls_update(np.zeros((3, 2)), np.eye(3), np.ones(3), np.ones(2), 1.0, 0.1, 100.0, np.zeros(6))
     kernels.mpc.condensed_matrices(matrix, matrix, matrix, np.eye(3), 1)
     kernels.mpc.qp_vectors(matrix, vector, vector, np.ones(3), False, np.ones(3), 3)
@@ -143,3 +144,4 @@ def _warm(kernels: Kernels) -> None:
                                  np.zeros((1, 2)), np.zeros(2), counters, 0.5, 0.01, 0.2, np.zeros(8))
     kernels.guard.slip_acceleration(matrix, vector, 0.2)
     kernels.guard.ramp_gains(0.5, 0.04, 3)
+    kernels.guard.scale_tape(matrix, vector)

@@ -93,7 +93,7 @@ class RecursiveLeastSquares:
 
     def use_kernel(self, rls_update) -> None:
         """Update by the compiled kernel (``adapter.rls_kernel.rls_update``) from now on."""
-        self._kernel, self._figures = rls_update, np.zeros(6)
+        self._kernel, self._figures, self._arguments = rls_update, np.zeros(6), None
 
     def reset(self) -> None:
         """Return to the initial weights and covariance; clear the counters."""
@@ -107,6 +107,7 @@ class RecursiveLeastSquares:
         self.last_feature_energy = 0.0
         self.last_skip_reason = ""
         self._sizes: tuple[float, float] | None = None  # (trace P, ||W||) from the last compiled update
+        self._arguments: tuple | None = None  # compiled_arguments of this run's arrays
 
     @property
     def weights(self) -> np.ndarray:
@@ -181,18 +182,19 @@ class RecursiveLeastSquares:
         if outcome:  # SKIPPED: nothing changed
             return self._skip(self._skip_reason(features, target, self.config.measurement_noise
                                                 + features @ self._covariance @ features))
-        figures = self._figures
+        gain_norm, fraction, energy, clipped, trace, norm = self._figures.tolist()  # Python floats, each one numpy call
         self.num_updates += 1
-        self.num_trace_clips += int(figures[3])
-        self.last_gain_norm, self.last_correction_fraction, self.last_feature_energy = (
-            float(figures[0]), float(figures[1]), float(figures[2]))
-        self._sizes = (float(figures[4]), float(figures[5]))
+        self.num_trace_clips += int(clipped)
+        self.last_gain_norm, self.last_correction_fraction, self.last_feature_energy = gain_norm, fraction, energy
+        self._sizes = (trace, norm)
         return True
 
     def compiled_arguments(self) -> tuple:
-        """What the kernel updates in place and its settings: (W, P, R2, R1, trace cap, figures)."""
-        return (self._weights, self._covariance, float(self.config.measurement_noise), float(self.config.process_noise),
-                float(self.max_covariance_trace), self._figures)
+        """What the kernel updates in place and its settings: (W, P, R2, R1, trace cap, figures), built once a run."""
+        if self._arguments is None or self._arguments[0] is not self._weights:
+            self._arguments = (self._weights, self._covariance, float(self.config.measurement_noise),
+                               float(self.config.process_noise), float(self.max_covariance_trace), self._figures)
+        return self._arguments
 
     def _bound_trace(self) -> None:
         """Rescale P if its trace exceeds the cap (a uniform scale keeps P symmetric and its shape)."""

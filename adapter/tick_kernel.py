@@ -1,6 +1,6 @@
 """The fused tick's compiled calls: the MLP work of a tick in one, the MPC's solve in another.
 
-`mlp_passes` gathers the MLP's history rows, checks the inputs as the policy's safety checker does,
+`mlp_passes` finds and gathers the MLP's history rows, checks the inputs as the policy's safety checker does,
 and runs the tick's MLP passes: the estimate for the operator's command, the inversion for du_ss
 and the estimate at u + du_ss (``reference: nominal`` once the MLP has learnt), and the estimate for
 the executed command that the finetuning update pairs with v. Each pass is the kernel the unfused
@@ -18,12 +18,12 @@ import math
 import numpy as np
 from numba import njit
 
-from adapter.mlp_kernel import command_offset, estimate
+from adapter.mlp_kernel import command_offset, estimate, sample_rows
 from adapter.mpc_kernel import condensed_matrices, qp_vectors
 from adapter.mpc_warm_kernel import hessian_factor, shifted_sides, warm_solve
 from adapter.rls_kernel import APPLIED, rls_update
 
-PASSED, INPUT_NOT_FINITE, ERROR_OUT_OF_RANGE = 0, 1, 2  # outcomes of `mlp_passes`
+PASSED, INPUT_NOT_FINITE, ERROR_OUT_OF_RANGE, ROWS_MISSING = 0, 1, 2, 3  # outcomes of `mlp_passes`
 INVALID_STATE, CERTIFIED, UNCERTIFIED = 0, 1, 2  # outcomes of `mpc_step`
 NOT_RUN = -1  # an update `learn_step` did not run (else rls_kernel's APPLIED or SKIPPED)
 
@@ -64,19 +64,24 @@ def _all_finite(values):
 
 
 @njit(cache=True)
-def mlp_passes(operator_rows, contact_rows, total_rows, rows, velocity, start, limit, iterations, invert, regress,
-               max_error, shift_map, weights, biases, gains, shifts, layout, epsilon, head_weight, head_bias,
-               correction, bias_feature, replace, step, damping, analytic):
-    """(outcome, estimate (v, pre, phi), du_ss, reference v, error, executed estimate (v, pre, phi)).
+def mlp_passes(times, now_s, history_steps, rate_hz, tolerance_s, operator_rows, contact_rows, total_rows, velocity,
+               start, limit, iterations, invert, regress, max_error, shift_map, weights, biases, gains, shifts, layout,
+               epsilon, head_weight, head_bias, correction, bias_feature, replace, step, damping, analytic):
+    """(outcome, rows, estimate (v, pre, phi), du_ss, reference v, error, executed estimate (v, pre, phi)).
 
-    The outcome is PASSED, or where the policy's safety check must look (the rest is then not computed):
-    INPUT_NOT_FINITE (command, contact phase or velocity), ERROR_OUT_OF_RANGE (|e| beyond ``max_error`` or NaN).
+    The rows are the history's at the MLP's sample times ending at ``now_s`` (`adapter.mlp_kernel.sample_rows`).
+    The outcome is PASSED; or ROWS_MISSING (a sample time has no state yet); or where the policy's safety
+    check must look: INPUT_NOT_FINITE (command, contact phase or velocity), ERROR_OUT_OF_RANGE (|e| beyond
+    ``max_error`` or NaN). What an outcome other than PASSED leaves out is not computed.
     """
     net = (weights, biases, gains, shifts, layout, epsilon, head_weight, head_bias, correction, bias_feature, replace)
     empty = np.empty(0)
+    rows, found = sample_rows(times, now_s, history_steps, rate_hz, tolerance_s)
+    if not found:
+        return ROWS_MISSING, rows, (empty, empty, empty), empty, empty, empty, (empty, empty, empty)
     observation = _gathered(operator_rows, contact_rows, rows)
     if not (_all_finite(observation) and _all_finite(velocity)):
-        return INPUT_NOT_FINITE, (empty, empty, empty), empty, empty, empty, (empty, empty, empty)
+        return INPUT_NOT_FINITE, rows, (empty, empty, empty), empty, empty, empty, (empty, empty, empty)
     velocity_hat, pretrained, features = estimate(observation, *net)
     if invert:
         offset = command_offset(observation, shift_map, pretrained, start, limit, iterations, weights, biases, gains,
@@ -88,12 +93,12 @@ def mlp_passes(operator_rows, contact_rows, total_rows, rows, velocity, start, l
     error = reference - velocity
     for value in error:
         if not abs(value) <= max_error:
-            return ERROR_OUT_OF_RANGE, (velocity_hat, pretrained, features), offset, reference, error, (empty, empty,
-                                                                                                        empty)
+            return ERROR_OUT_OF_RANGE, rows, (velocity_hat, pretrained, features), offset, reference, error, (
+                empty, empty, empty)
     executed = (empty, empty, empty)
     if regress:
         executed = estimate(_gathered(total_rows, contact_rows, rows), *net)
-    return PASSED, (velocity_hat, pretrained, features), offset, reference, error, executed
+    return PASSED, rows, (velocity_hat, pretrained, features), offset, reference, error, executed
 
 
 @njit(cache=True)

@@ -1,7 +1,7 @@
 """The fast harm guard (rings, compiled measures) against the numpy guard, its oracle: every output, every tick.
 
-Compared bit for bit on each tick: each sign's measure (GuardMeasures), the gains over the tape, engaged,
-the reasons and their text, and the state (gain, hold clocks, slip hold, latched signs, attitude baseline).
+Compared bit for bit on each tick: each sign's measure (GuardMeasures), the gains over the tape and the tape
+scaled by them, engaged, the reasons and their text, and the state (gain, hold clocks, slip hold, latched signs, attitude baseline).
 Over the recorded sequences (tests/data/guard_*.npz), synthetic sequences that reach every branch (lost
 and repeated states, NaN attitude, windows longer than numpy's pairwise block, no time history), the
 kernel taking over mid-sequence, and closed-loop runs of the `mpc+finetune` policy with the kicks.
@@ -67,6 +67,9 @@ def _replay(ticks, config: HarmGuardConfig, kernel_from: int = 0) -> dict[int, i
             fast.use_kernel(guard_kernel)
         expected, got = oracle.update(*args), fast.update(*args)
         _check_tick(oracle, fast, expected, got, f"tick {i}")
+        scaled, nonzero = fast.apply(got, args[1])
+        expected_scaled, expected_nonzero = oracle.apply(expected, args[1])
+        assert np.array_equal(scaled, expected_scaled) and nonzero == expected_nonzero, f"tick {i}: scaled tape"
         for reason in GuardReason:
             if reason and reason in expected.reasons:
                 seen[int(reason)] = seen.get(int(reason), 0) + 1
@@ -156,6 +159,12 @@ class _TwinGuard:
         _check_tick(self.oracle, self.fast, expected, got, f"closed-loop tick {self.ticks}")
         self.ticks, self.reasons = self.ticks + 1, self.reasons | int(expected.reasons)
         return got
+
+    def apply(self, decision, tape):
+        scaled, nonzero = self.fast.apply(decision, tape)
+        expected, expected_nonzero = self.oracle.apply(decision, tape)
+        assert np.array_equal(scaled, expected) and nonzero == expected_nonzero
+        return scaled, nonzero
 
 
 def _closed_loop(config: dict, friction: float | None = None, run_s: float = 6.0) -> tuple[np.ndarray, _TwinGuard]:

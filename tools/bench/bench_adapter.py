@@ -6,7 +6,9 @@ the `mpc+finetune` policy (MLP, both filters, MPC) with the shipped models, time
 in-process closed-loop run at 1 m/s, so the observations are real. The old tick (numpy, OSQP:
 ``compiled: false, mpc: {solver: osqp}``) runs in the same run on a second simulation, in
 alternating blocks, so `adapter_tick_speedup` (old median over new) compares like with like on this
-shared machine; `adapter_tick_split_*_ms` are the medians of each part (tools.bench.tick_profile).
+shared machine; `adapter_tick_cpu_*` are the same from the thread's CPU time in each tick (a loaded host
+preempts a long tick more often than a short one, which its wall time counts); `adapter_tick_split_*_ms`
+are the medians of each part (tools.bench.tick_profile).
 `adapter_mpc_solve_ms_p50_<solver>`: set-up of a new G and solve of each QP recorded from the
 figure-like runs (tools.bench.adapter_qp_problems), the solvers taking turns problem by problem.
 """
@@ -34,18 +36,19 @@ OLD_TICK = tick_profile.OLD_TICK  # the tick before the compiled kernels and daq
 
 
 class _TimedPolicy:
-    """A policy wrapper that records the wall time of each act()."""
+    """A policy wrapper that records the wall time of each act(), and the CPU time its thread spent in it."""
 
     def __init__(self, policy):
-        self.policy, self.times_ms = policy, []
+        self.policy, self.times_ms, self.cpu_ms = policy, [], []
 
     def reset(self) -> None:
         self.policy.reset()
 
     def act(self, observation):
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.thread_time()
         output = self.policy.act(observation)
         self.times_ms.append((time.perf_counter() - start) * 1e3)
+        self.cpu_ms.append((time.thread_time() - cpu) * 1e3)
         return output
 
 
@@ -58,8 +61,8 @@ def bench_collection() -> dict:
             "collect_workers": workers}
 
 
-def interleaved_ticks(configs: dict[str, dict], run_s: float = TICK_RUN_S) -> dict[str, np.ndarray]:
-    """Tick times (ms) of each named policy config, each on its own simulation, in alternating blocks."""
+def interleaved_ticks(configs: dict[str, dict], run_s: float = TICK_RUN_S) -> dict[str, _TimedPolicy]:
+    """Each named policy config timed (wall and CPU ms per tick), each on its own simulation, in alternating blocks."""
     runs = []
     for config in configs.values():
         sim = build_simulation(load_scenario(), seed=0)
@@ -72,19 +75,24 @@ def interleaved_ticks(configs: dict[str, dict], run_s: float = TICK_RUN_S) -> di
             for tick in range(block * BLOCK_TICKS, (block + 1) * BLOCK_TICKS):
                 command, delta = loop.command(sim.time_s, sim.state.estimate)
                 loop.observe(tick, sim.step(command, delta), sim)
-    return {name: np.array(policy.times_ms[WARMUP_ACTS:]) for name, (_, _, policy) in zip(configs, runs)}
+    return {name: policy for name, (_, _, policy) in zip(configs, runs)}
 
 
 def bench_adapter_tick() -> dict:
     """Median and p99 of the framework policy's tick with finetuning on, old and new interleaved, and the split."""
     tick_profile.warm_up()
-    times = interleaved_ticks({"new": {}, "old": OLD_TICK})
-    new, old = times["new"], times["old"]
+    timed = interleaved_ticks({"new": {}, "old": OLD_TICK})
+    new, old = (np.array(timed[name].times_ms[WARMUP_ACTS:]) for name in ("new", "old"))
+    new_cpu, old_cpu = (np.array(timed[name].cpu_ms[WARMUP_ACTS:]) for name in ("new", "old"))
     split = tick_profile.timed_split(make_policy("mpc+finetune"), TICK_RUN_S)
     results = {"adapter_tick_ms_p50": round(float(np.percentile(new, 50)), 3),
                "adapter_tick_ms_p99": round(float(np.percentile(new, 99)), 3),
                "adapter_tick_ms_p50_old": round(float(np.percentile(old, 50)), 3),
                "adapter_tick_speedup": round(float(np.median(old) / np.median(new)), 2),
+               # the thread's CPU time in the tick: what a tick costs when the process is not preempted in it
+               "adapter_tick_cpu_ms_p50": round(float(np.median(new_cpu)), 3),
+               "adapter_tick_cpu_ms_p50_old": round(float(np.median(old_cpu)), 3),
+               "adapter_tick_cpu_speedup": round(float(np.median(old_cpu) / np.median(new_cpu)), 2),
                "adapter_ticks_timed": int(new.size)}
     results.update({f"adapter_tick_split_{part}_ms": round(value, 3) for part, value in split.items()})
     return results
