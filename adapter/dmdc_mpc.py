@@ -153,14 +153,15 @@ class DmdcMpc:
         self._build_condensed(A, B)
         self._qp.set_hessian(self._hessian)
 
-    def take_model(self, hessian: np.ndarray, linear_map: np.ndarray) -> None:
-        """``set_model`` with G and F already built from the new model (the fused tick's learning kernel)."""
-        self._hessian, self._linear_map, self._hessian_factor = hessian, linear_map, None
-        self._qp.set_hessian(hessian)
+    def condensed_in_place(self) -> tuple:
+        """What the fused tick's learning kernel needs to build G and F of a new model into the MPC's own arrays:
+        (L, the stacked R, H, G, F); ``took_model`` after it has."""
+        return (*self._condensed_arguments, self._hessian, self._linear_map)
 
-    def condensed_arguments(self) -> tuple:
-        """What `condensed_matrices` takes besides the model: (L, the stacked R, H)."""
-        return self._condensed_arguments
+    def took_model(self) -> None:
+        """``set_model`` for G and F the fused tick's learning kernel wrote in place (``condensed_in_place``)."""
+        self._hessian_factor = None
+        self._qp.set_hessian(self._hessian)
 
     def solve(self, initial_state: np.ndarray, playing: np.ndarray | None = None,
               command_changing: bool = False) -> MpcResult:

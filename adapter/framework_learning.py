@@ -68,26 +68,23 @@ class FrameworkLearning:
         command = observation.command_operator if command is None else command
         steady = self.steady_command.steady(observation.time_s, command)
         mlp_update = mlp_on and learning and steady and not mlp_filter.frozen
-        features = target = NO_STATE
-        if mlp_update:
-            regressor = self.mlp_step.regressor_estimate(history, rows, step)
-            features = np.ascontiguousarray(regressor.features, dtype=np.float64)
-            target = np.ascontiguousarray(self.mlp.update_target(regressor, observation.velocity), dtype=np.float64)
+        features, target = step.update if mlp_update else (NO_STATE, NO_STATE)
         self.embedding.count_push()  # the kernel pushes in place
         ready = self.embedding.ready
         previous_z = NO_STATE if self.previous_z is None else self.previous_z
-        z, mlp_outcome, dmdc_outcome, dmdc_features, (hessian, linear_map) = self.learning_kernel.learn_step(
+        z, mlp_outcome, dmdc_outcome = self.learning_kernel.learn_step(
             history.command_total, history.command_operator, self.period_states,
             np.ascontiguousarray(step.error, dtype=np.float64), self.embedding.delays, ready, previous_z,
             self.previous_offset, dmdc_on and learning and not dmdc_filter.frozen, *dmdc_filter.compiled_arguments(),
-            mlp_update, features, target, *mlp_filter.compiled_arguments(), *self.mpc.condensed_arguments())
+            mlp_update, features, target, *mlp_filter.compiled_arguments(), *self.mpc.condensed_in_place(),
+            self._dmdc_features)
         if mlp_outcome != self.learning_kernel.NOT_RUN:
             mlp_filter.count_compiled_update(mlp_outcome, features, target)
         if mlp_on and learning:
             flags |= MLP_FINETUNE_BIT
-        if dmdc_outcome != self.learning_kernel.NOT_RUN and dmdc_filter.count_compiled_update(dmdc_outcome,
-                                                                                              dmdc_features, z):
-            self.mpc.take_model(hessian, linear_map)
+        if dmdc_outcome != self.learning_kernel.NOT_RUN and dmdc_filter.count_compiled_update(
+                dmdc_outcome, self._dmdc_features, z):
+            self.mpc.took_model()
         if dmdc_on and ready and self.previous_z is not None and learning:
             flags |= DMDC_FINETUNE_BIT
         self.previous_z = z if ready else None

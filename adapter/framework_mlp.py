@@ -31,10 +31,10 @@ class MlpStepResult(NamedTuple):
     fault: SafetyFault | None  # the first failed check (the rest is then None)
     rows: np.ndarray  # the history rows at the MLP's sample times
     offset: np.ndarray  # du_ss of this tick (the last tick's when the inputs failed)
-    estimate: SteadyStateEstimate | None = None  # for the operator's command
+    estimate: SteadyStateEstimate | None = None  # for the operator's command (unfused step)
     reference: np.ndarray | None = None  # v_ss the MPC regulates to
     error: np.ndarray | None = None  # e = reference - v
-    executed: SteadyStateEstimate | None = None  # the estimate for the executed command (fused step only)
+    update: tuple[np.ndarray, np.ndarray] | None = None  # the fused step's phi and target for the MLP update
 
 
 class MlpStep:
@@ -53,6 +53,10 @@ class MlpStep:
         self._network_arguments = (network.shift_map, *network.net, network.head_weight, network.head_bias)
         self._settings = (mlp.config.use_bias_feature, mlp.config.form == "replace", JACOBIAN_STEP, INVERSION_DAMPING,
                           config.reference_jacobian == "analytic")
+        self._pairing = {"operator": tick_kernel.OPERATOR, "executed": tick_kernel.EXECUTED,
+                         "compensated": tick_kernel.COMPENSATED}[mlp.config.regressor]
+        self._correction_form = mlp.config.form == "correction"
+        self._update = (np.empty(mlp.num_features), np.empty(COMMAND_SIZE))  # the update's phi and target, each tick
 
     def rows(self, times: np.ndarray, now_s: float) -> np.ndarray | None:
         """History rows at the MLP's 100 Hz sample times ending now, or None while any is missing."""
@@ -98,36 +102,36 @@ class MlpStep:
     def _run_fused(self, history, now_s, velocity, offset, mlp_on) -> MlpStepResult | None:
         """The step as one kernel call; None where only the unfused step can say what happened (missing rows, or
         a failure the checker does not name: never expected)."""
-        mlp, config, as_array = self.mlp, self.config, np.ascontiguousarray
-        outcome, rows, (velocity_hat, pretrained, features), new_offset, reference, error, executed = \
-            self.kernel.mlp_passes(
+        config, kernel, as_array = self.config, self.kernel, np.ascontiguousarray
+        pairing = self._pairing if mlp_on else kernel.NO_UPDATE
+        outcome, values = kernel.mlp_passes(
             as_array(history.time_s, dtype=np.float64), float(now_s), self.history_steps, MLP_RATE_HZ, TIME_TOLERANCE_S,
             as_array(history.command_operator, dtype=np.float64), as_array(history.contact_phase, dtype=np.float64),
             as_array(history.command_total, dtype=np.float64), as_array(velocity, dtype=np.float64),
-            as_array(offset, dtype=np.float64), self.max_offset, config.reference_iterations, self._inverts(),
-            mlp_on and mlp.config.regressor != "operator", float(config.max_error), *self._network_arguments,
-            mlp.filter.weights, *self._settings)
-        if outcome == self.kernel.ROWS_MISSING:
+            as_array(offset, dtype=np.float64), self.max_offset, config.reference_iterations, self._inverts(), pairing,
+            self._correction_form, float(config.max_error), *self._network_arguments, self.mlp.filter.weights,
+            *self._settings, *self._update)
+        if outcome == kernel.ROWS_MISSING:
             return None
-        if outcome == self.kernel.INPUT_NOT_FINITE:
+        if outcome == kernel.INPUT_NOT_FINITE:
+            rows = self.rows(history.time_s, now_s)
             commands, contacts = history.command_operator[rows], history.contact_phase[rows]
             fault = self.safety.check({"operator command": commands, "contact phase": contacts, "velocity": velocity})
             return None if fault is None else MlpStepResult(fault, rows, offset)
-        estimate = SteadyStateEstimate(velocity_hat, pretrained, features)
-        if outcome == self.kernel.ERROR_OUT_OF_RANGE:
+        size = COMMAND_SIZE
+        offset, reference, error = values[:size], values[size:2 * size], values[2 * size:]  # three views, apart
+        if outcome == kernel.ERROR_OUT_OF_RANGE:
             fault = self.safety.check({"error": error})
-            return None if fault is None else MlpStepResult(fault, rows, new_offset, estimate, reference, error)
-        executed_estimate = SteadyStateEstimate(*executed) if executed[0].size else None
-        return MlpStepResult(None, rows, new_offset, estimate, reference, error, executed_estimate)
+            return None if fault is None else MlpStepResult(fault, None, offset, None, reference, error)
+        return MlpStepResult(None, None, offset, None, reference, error,
+                             None if pairing == kernel.NO_UPDATE else self._update)
 
     def regressor_estimate(self, history, rows: np.ndarray, step: MlpStepResult) -> SteadyStateEstimate:
         """The MLP pass the update pairs with v: on the executed command u + du (default) or the operator's u."""
         estimate, pairing = step.estimate, self.mlp.config.regressor
         if pairing == "operator":
             return estimate
-        executed = step.executed
-        if executed is None:
-            executed = self.mlp.estimate_for(history.command_total[rows], history.contact_phase[rows])
+        executed = self.mlp.estimate_for(history.command_total[rows], history.contact_phase[rows])
         if pairing == "compensated":  # operator's features, the tape's effect removed
             return SteadyStateEstimate(estimate.velocity, executed.pretrained_velocity, estimate.features)
         return executed

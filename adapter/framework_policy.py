@@ -104,11 +104,12 @@ class FrameworkPolicy(FrameworkLearning):
             self.mpc.use_kernels(loaded.mpc, loaded.warm)
         if isinstance(self.guard, FastHarmGuard):
             self.guard.use_kernel(loaded.guard)
-        if self.config.fused:
+        if self.config.fused and self.needs_dmdc:  # the fused steps go together (the estimate-only policy needs none)
             self.mlp_step.use_kernel(loaded.tick)
-            self.learning_kernel = loaded.tick if self.needs_dmdc else None
-            if self.needs_dmdc:
-                self.mpc.use_step_kernel(loaded.tick)
+            self.learning_kernel = loaded.tick
+            self.mpc.use_step_kernel(loaded.tick)
+            # the learning kernel's DMDc features (z_{t-1}, du), written each tick
+            self._dmdc_features = np.empty(self.dmdc_model.state_dim + self.dmdc_model.input_dim)
         self.kernels_pending = False
 
     def _check_dmdc(self) -> int:

@@ -122,23 +122,22 @@ def _warm(kernels: Kernels) -> None:
     kernels.mlp.sample_rows(np.arange(10) * 0.01, 0.09, 1, 100.0, 1e-4)
     # one history row of 3 commands (as 7 inputs: 3 commands, 4 contacts) in a history of 3 states
     kernels.tick.mlp_passes(np.arange(3) * 0.01, 0.02, 0, 100.0, 1e-4, matrix, np.zeros((3, 4)), matrix, vector,
-                            vector, np.ones(3), 1, True, True, 3.0, np.ones((3, 3)), *net, matrix, vector, correction,
-                            True, False, 0.01, 1e-3, False)
-    kernels.rls.rls_update(np.zeros((3, 2)), np.eye(3), np.ones(3), np.ones(2), 1.0, 0.1, 100.0, np.zeros(6))
-    kernels.mpc.condensed_matrices(matrix, matrix, matrix, np.eye(3), 1)
-    kernels.mpc.qp_vectors(matrix, vector, vector, np.ones(3), False, np.ones(3), 3)
+                            vector, np.ones(3), 1, True, 3, True, 3.0, np.ones((3, 3)), *net, matrix, vector, correction,
+                            True, False, 0.01, 1e-3, False, np.zeros(4), np.zeros(3))
     sides, rows = np.zeros(6, dtype=np.int64), np.vstack([matrix, matrix])
     factor = kernels.warm.hessian_factor(np.eye(3))
     kernels.warm.warm_solve(factor, vector, rows, -np.ones(6), np.ones(6), kernels.warm.shifted_sides(sides, 1, 3),
                             np.zeros(6, dtype=np.bool_), 2)
     kernels.warm.active_sides(rows, vector, -np.ones(6), np.ones(6))
-    for factor, has_factor in ((np.empty((0, 0)), False), (np.eye(3), True)):  # a new G, then its factor kept
+    for has_factor in (False, True):  # a new G, then its factor kept
         kernels.tick.mpc_step(matrix, vector, matrix, matrix, vector, np.ones(3), np.ones(3), False, np.ones(3), 3,
-                              np.eye(3), factor, has_factor, rows, sides, 1, np.zeros(6, dtype=np.bool_), 2)
+                              np.eye(3), np.eye(3), has_factor, rows, sides, 1, np.zeros(6, dtype=np.bool_), 2,
+                              np.zeros(3), np.zeros(6), np.zeros(6), np.zeros(6, dtype=np.int64))
     # learning: a 3-error embedding of one delay, DMDc features z and du (6), MLP features 4, a one-step MPC
     kernels.tick.learn_step(matrix, matrix, 2, vector, np.zeros((1, 3)), True, vector, vector, True, np.zeros((6, 3)),
                             np.eye(6), 1e5, 1e-3, 100.0, np.zeros(6), True, np.ones(4), vector, np.zeros((4, 3)),
-                            np.eye(4), 1e5, 1e-3, 100.0, np.zeros(6), matrix, matrix, 1)
+                            np.eye(4), 1e5, 1e-3, 100.0, np.zeros(6), matrix, matrix, 1, np.zeros((3, 3)),
+                            np.zeros((3, 3)), np.zeros(6))
     counters = np.zeros(5, dtype=np.int64)  # the guard's rings: 2 ticks of 3 offsets, 1 attitude row
     kernels.guard.guard_measures(vector, np.ones(3), 0.0, vector, matrix, vector, np.zeros((2, 3)), np.zeros(2),
                                  np.zeros((1, 2)), np.zeros(2), counters, 0.5, 0.01, 0.2, np.zeros(8))

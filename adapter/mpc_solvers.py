@@ -31,7 +31,6 @@ DAQP_OPTIMAL = 1  # daqp exit flag of an optimal solution
 DAQP_EQUALITY = 5  # daqp constraint sense: equality (an immutable active bound)
 DAQP_INEQUALITY = 0
 WARM_STEPS = 6  # active-set steps from the last tick's set before warm_daqp hands the QP to daqp
-NO_FACTOR = np.empty((0, 0))  # stands for G's factor in a fused solve until it is taken
 
 
 @dataclass(frozen=True, eq=False)  # holds arrays
@@ -157,6 +156,7 @@ class WarmActiveSetQp:
                                        for index, row in enumerate(constraints)], dtype=np.bool_)
         self._factor: np.ndarray | None = None
         self._sides = np.zeros(constraints.shape[0], dtype=np.int64)
+        self._fused: list | None = None  # solve_fused's buffers (_fused_buffers)
         self.certified = self.fallbacks = 0  # how often the warm start held, and how often daqp ran
 
     def use_kernel(self, mpc_warm_kernel) -> None:
@@ -197,24 +197,33 @@ class WarmActiveSetQp:
         Returns the kernel's outcome, the answer (None for an invalid state) and, when certified, the tape and the
         played tape (tape + du_ss within the box) as one (2, H, m) pair.
         """
-        started, factor = time.perf_counter(), self._factor
-        outcome, factor, (linear_term, lower, upper), (primal, sides, steps), tapes = tick_kernel.mpc_step(
+        started, buffers = time.perf_counter(), self._fused_buffers(mpc)
+        factor, linear_term, lower, upper, new_sides = buffers
+        outcome, steps, tapes = tick_kernel.mpc_step(
             mpc._linear_map, np.ascontiguousarray(initial_state, dtype=np.float64), totals, operators, offset,
-            mpc.max_offset, mpc._stacked_bound, mpc.config.fix_first_step, rate, mpc.input_dim, mpc._hessian,
-            NO_FACTOR if factor is None else factor, factor is not None, self._constraints, self._sides,
-            self._shape[0], self._never_active, WARM_STEPS)
+            mpc.max_offset, mpc._stacked_bound, mpc.config.fix_first_step, rate, mpc.input_dim, mpc._hessian, factor,
+            self._factor is factor, self._constraints, self._sides, self._shape[0], self._never_active, WARM_STEPS,
+            linear_term, lower, upper, new_sides)
         if outcome == tick_kernel.INVALID_STATE:  # not solved: as DmdcMpc.solve, which stops before the solver
             return outcome, None, None
-        self._factor = factor
+        self._factor = factor  # taken (or kept) in the buffer
         if outcome == tick_kernel.CERTIFIED:
-            self._sides, self.certified = sides, self.certified + 1
-            return outcome, QpAnswer(primal, "solved", steps, time.perf_counter() - started, True), tapes
+            self._sides, self._fused[4], self.certified = new_sides, self._sides, self.certified + 1
+            return outcome, QpAnswer(tapes[0].ravel(), "solved", steps, time.perf_counter() - started, True), tapes[1:]
         self.fallbacks += 1
         answer = self._daqp.solve(mpc._hessian, linear_term, lower, upper, mpc._bounds_move, mpc._unconstrained,
                                   mpc._stacked_bound)
         if answer.primal is not None:
             self._sides = self._kernel.active_sides(self._constraints, answer.primal, lower, upper)
         return outcome, answer, None
+
+    def _fused_buffers(self, mpc) -> list:
+        """The fused solve's arrays, kept between ticks: G's factor, q, l, u and the next sides."""
+        if self._fused is None:
+            rows, size = self._constraints.shape
+            self._fused = [np.empty((size, size)), np.empty(size), np.empty(rows), np.empty(rows),
+                           np.zeros(rows, dtype=np.int64)]
+        return self._fused
 
 
 SOLVERS = {"osqp": OsqpQp, "daqp": DaqpQp, "warm_daqp": WarmActiveSetQp}

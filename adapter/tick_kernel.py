@@ -24,6 +24,7 @@ from adapter.mpc_warm_kernel import hessian_factor, shifted_sides, warm_solve
 from adapter.rls_kernel import APPLIED, rls_update
 
 PASSED, INPUT_NOT_FINITE, ERROR_OUT_OF_RANGE, ROWS_MISSING = 0, 1, 2, 3  # outcomes of `mlp_passes`
+NO_UPDATE, OPERATOR, EXECUTED, COMPENSATED = 0, 1, 2, 3  # the MLP update's pairing in `mlp_passes`
 INVALID_STATE, CERTIFIED, UNCERTIFIED = 0, 1, 2  # outcomes of `mpc_step`
 NOT_RUN = -1  # an update `learn_step` did not run (else rls_kernel's APPLIED or SKIPPED)
 
@@ -65,23 +66,28 @@ def _all_finite(values):
 
 @njit(cache=True)
 def mlp_passes(times, now_s, history_steps, rate_hz, tolerance_s, operator_rows, contact_rows, total_rows, velocity,
-               start, limit, iterations, invert, regress, max_error, shift_map, weights, biases, gains, shifts, layout,
-               epsilon, head_weight, head_bias, correction, bias_feature, replace, step, damping, analytic):
-    """(outcome, rows, estimate (v, pre, phi), du_ss, reference v, error, executed estimate (v, pre, phi)).
+               start, limit, iterations, invert, pairing, correction_form, max_error, shift_map, weights, biases, gains,
+               shifts, layout, epsilon, head_weight, head_bias, correction, bias_feature, replace, step, damping,
+               analytic, update_features, update_target):
+    """(outcome, [du_ss, reference v, error] stacked); the finetuning update's phi and target into the last two.
 
     The rows are the history's at the MLP's sample times ending at ``now_s`` (`adapter.mlp_kernel.sample_rows`).
     The outcome is PASSED; or ROWS_MISSING (a sample time has no state yet); or where the policy's safety
     check must look: INPUT_NOT_FINITE (command, contact phase or velocity), ERROR_OUT_OF_RANGE (|e| beyond
-    ``max_error`` or NaN). What an outcome other than PASSED leaves out is not computed.
+    ``max_error`` or NaN). What an outcome other than PASSED leaves out is not computed. ``pairing``
+    (OPERATOR, EXECUTED, COMPENSATED; NO_UPDATE when the MLP does not learn) chooses the update's phi and the
+    pretrained estimate its target subtracts from v in correction form (adapter.framework_mlp's regressor_estimate and
+    FinetunedSteadyStateEstimator.update_target). Returned arrays are few: numba boxes each at a cost.
     """
     net = (weights, biases, gains, shifts, layout, epsilon, head_weight, head_bias, correction, bias_feature, replace)
-    empty = np.empty(0)
+    size = start.size
+    values = np.empty(3 * size)  # du_ss, the reference, the error
     rows, found = sample_rows(times, now_s, history_steps, rate_hz, tolerance_s)
     if not found:
-        return ROWS_MISSING, rows, (empty, empty, empty), empty, empty, empty, (empty, empty, empty)
+        return ROWS_MISSING, values
     observation = _gathered(operator_rows, contact_rows, rows)
     if not (_all_finite(observation) and _all_finite(velocity)):
-        return INPUT_NOT_FINITE, rows, (empty, empty, empty), empty, empty, empty, (empty, empty, empty)
+        return INPUT_NOT_FINITE, values
     velocity_hat, pretrained, features = estimate(observation, *net)
     if invert:
         offset = command_offset(observation, shift_map, pretrained, start, limit, iterations, weights, biases, gains,
@@ -89,49 +95,61 @@ def mlp_passes(times, now_s, history_steps, rate_hz, tolerance_s, operator_rows,
                                 step, damping, analytic)
         reference, _, _ = estimate(_observation(operator_rows, contact_rows, rows, offset), *net)
     else:
-        offset, reference = np.zeros(start.size), velocity_hat
-    error = reference - velocity
-    for value in error:
-        if not abs(value) <= max_error:
-            return ERROR_OUT_OF_RANGE, rows, (velocity_hat, pretrained, features), offset, reference, error, (
-                empty, empty, empty)
-    executed = (empty, empty, empty)
-    if regress:
-        executed = estimate(_gathered(total_rows, contact_rows, rows), *net)
-    return PASSED, rows, (velocity_hat, pretrained, features), offset, reference, error, executed
+        offset, reference = np.zeros(size), velocity_hat
+    outcome = PASSED
+    for j in range(size):
+        values[j], values[size + j], values[2 * size + j] = offset[j], reference[j], reference[j] - velocity[j]
+        if not abs(values[2 * size + j]) <= max_error:
+            outcome = ERROR_OUT_OF_RANGE
+    if outcome != PASSED or pairing == NO_UPDATE:
+        return outcome, values
+    phi, base = features, pretrained
+    if pairing != OPERATOR:
+        _, executed_pretrained, executed_features = estimate(_gathered(total_rows, contact_rows, rows), *net)
+        base = executed_pretrained
+        if pairing == EXECUTED:
+            phi = executed_features
+    update_features[:] = phi
+    for j in range(size):
+        update_target[j] = velocity[j] - base[j] if correction_form else velocity[j]
+    return outcome, values
 
 
 @njit(cache=True)
 def mpc_step(linear_map, initial_state, totals, operators, offset, max_offset, stacked_bound, fix_first_step, rate,
-             input_dim, hessian, factor, has_factor, constraints, sides, horizon, never_active, max_iterations):
+             input_dim, hessian, factor, has_factor, constraints, sides, horizon, never_active, max_iterations,
+             linear_term, lower, upper, new_sides):
     """The DMDc-MPC's solve from z_0 (`DmdcMpc.solve` with warm_daqp's warm start) and the tape it gives the robot.
 
     The playing offset is ``totals[-1] - operators[-1] - offset`` (the input du - du_ss), checked and
-    clipped to the box as `DmdcMpc.solve` does; q, l, u and the warm start are `adapter.mpc_kernel.qp_vectors`
-    and `adapter.mpc_warm_kernel.warm_solve` from the last sides shifted one step. Returns (outcome, factor,
-    (q, l, u), (U, sides, steps), (tape, tape + offset within the box)); on UNCERTIFIED the caller runs daqp.
+    clipped to the box as `DmdcMpc.solve` does; q, l, u (written into ``linear_term``, ``lower``, ``upper``)
+    and the warm start are `adapter.mpc_kernel.qp_vectors` and `adapter.mpc_warm_kernel.warm_solve` from the
+    last ``sides`` shifted one step; G's factor is taken into ``factor`` unless ``has_factor``, and the new
+    sides written into ``new_sides``. Returns (outcome, steps, (3, H, m): U, the tape, tape + offset within
+    the box); on UNCERTIFIED the caller runs daqp on q, l, u, on INVALID_STATE nothing was solved.
     """
     rows = totals.shape[0]
     playing = np.empty(input_dim)
     for j in range(input_dim):
         playing[j] = totals[rows - 1, j] - operators[rows - 1, j] - offset[j]
-    no_tapes = (np.empty((0, 0)), np.empty((0, 0)))
     if not (_all_finite(initial_state) and _all_finite(playing)):
-        empty = np.empty(0)
-        return INVALID_STATE, factor, (empty, empty, empty), (empty, sides, 0), no_tapes
+        return INVALID_STATE, 0, np.empty((0, horizon, input_dim))
     playing = np.minimum(np.maximum(playing, -max_offset), max_offset)
-    linear_term, lower, upper = qp_vectors(linear_map, initial_state, playing, stacked_bound, fix_first_step, rate,
-                                           input_dim)
+    q, l, u = qp_vectors(linear_map, initial_state, playing, stacked_bound, fix_first_step, rate, input_dim)
+    linear_term[:], lower[:], upper[:] = q, l, u
     if not has_factor:
-        factor = hessian_factor(hessian)
+        factor[:] = hessian_factor(hessian)
     guess = shifted_sides(sides, horizon, input_dim)
-    primal, certified, new_sides, steps = warm_solve(factor, linear_term, constraints, lower, upper, guess,
-                                                     never_active, max_iterations)
+    primal, certified, solved_sides, steps = warm_solve(factor, q, constraints, l, u, guess, never_active,
+                                                        max_iterations)
+    tapes = np.empty((3, horizon, input_dim))
     if not certified:
-        return UNCERTIFIED, factor, (linear_term, lower, upper), (primal, new_sides, steps), no_tapes
-    tape = np.minimum(np.maximum(primal.reshape(horizon, input_dim), -max_offset), max_offset)
-    played = np.minimum(np.maximum(tape + offset, -max_offset), max_offset)
-    return CERTIFIED, factor, (linear_term, lower, upper), (primal, new_sides, steps), (tape, played)
+        return UNCERTIFIED, steps, tapes
+    new_sides[:] = solved_sides
+    tapes[0] = primal.reshape(horizon, input_dim)
+    tapes[1] = np.minimum(np.maximum(tapes[0], -max_offset), max_offset)
+    tapes[2] = np.minimum(np.maximum(tapes[1] + offset, -max_offset), max_offset)
+    return CERTIFIED, steps, tapes
 
 
 @njit(cache=True)
@@ -162,14 +180,15 @@ def _push(delays, error):
 def learn_step(totals, operators, period_states, error, delays, ready, previous_z, previous_offset, dmdc_on,
                dmdc_weights, dmdc_covariance, dmdc_noise, dmdc_process, dmdc_max_trace, dmdc_figures, mlp_on,
                mlp_features, mlp_target, mlp_weights, mlp_covariance, mlp_noise, mlp_process, mlp_max_trace,
-               mlp_figures, state_weight_root, stacked_offset_weight, horizon):
-    """The tick's learning (FrameworkPolicy._learn): (z, MLP outcome, DMDc outcome, DMDc features, (G, F)).
+               mlp_figures, state_weight_root, stacked_offset_weight, horizon, hessian, linear_map, dmdc_features):
+    """The tick's learning (FrameworkPolicy._learn): (z, MLP outcome, DMDc outcome).
 
     Pushes ``error`` into the embedding ``delays`` in place; with ``mlp_on`` runs the MLP filter's update
     on (``mlp_features``, ``mlp_target``); with ``dmdc_on`` and a previous z (and the embedding ``ready``
-    after the push) the DMDc filter's update on (z_{t-1}, mean du applied - du_ss of then) -> z_t, and
-    after an applied one the MPC's G and F of the new model. Each is the unfused tick's kernel on the
-    same numbers (`rls_update`, `condensed_matrices`); outcomes are APPLIED, SKIPPED or NOT_RUN.
+    after the push) the DMDc filter's update on (z_{t-1}, mean du applied - du_ss of then) -> z_t, those
+    features written into ``dmdc_features``, and after an applied one the MPC's G and F of the new model
+    into ``hessian`` and ``linear_map``. Each is the unfused tick's kernel on the same numbers
+    (`rls_update`, `condensed_matrices`); outcomes are APPLIED, SKIPPED or NOT_RUN.
     """
     applied = _applied(totals, operators, period_states)
     z = _push(delays, error)
@@ -177,14 +196,16 @@ def learn_step(totals, operators, period_states, error, delays, ready, previous_
     if mlp_on:
         mlp_outcome = rls_update(mlp_weights, mlp_covariance, mlp_features, mlp_target, mlp_noise, mlp_process,
                                  mlp_max_trace, mlp_figures)
-    features, model = np.empty(0), (np.empty((0, 0)), np.empty((0, 0)))
     if dmdc_on and ready and previous_z.size:
-        features = np.concatenate((previous_z, applied - previous_offset))
-        dmdc_outcome = rls_update(dmdc_weights, dmdc_covariance, features, z, dmdc_noise, dmdc_process,
+        state_dim = z.size
+        dmdc_features[:state_dim] = previous_z
+        dmdc_features[state_dim:] = applied - previous_offset
+        dmdc_outcome = rls_update(dmdc_weights, dmdc_covariance, dmdc_features, z, dmdc_noise, dmdc_process,
                                   dmdc_max_trace, dmdc_figures)
         if dmdc_outcome == APPLIED:
-            state_dim = z.size
             A = np.ascontiguousarray(dmdc_weights[:state_dim].T)
             B = np.ascontiguousarray(dmdc_weights[state_dim:].T)
-            model = condensed_matrices(A, B, state_weight_root, stacked_offset_weight, horizon)
-    return z, mlp_outcome, dmdc_outcome, features, model
+            new_hessian, new_linear_map = condensed_matrices(A, B, state_weight_root, stacked_offset_weight, horizon)
+            hessian[:] = new_hessian
+            linear_map[:] = new_linear_map
+    return z, mlp_outcome, dmdc_outcome

@@ -47,14 +47,15 @@ def _status(output) -> tuple:
         int(output.source),)
 
 
-def _run(config: dict, friction: float | None = None, run_s: float = RUN_S) -> tuple[_Recorder, np.ndarray]:
+def _run(config: dict, friction: float | None = None, run_s: float = RUN_S,
+         policy: str = "mpc+finetune") -> tuple[_Recorder, np.ndarray]:
     """A 1 m/s run with the kicks; the recorder and the final qpos."""
     overrides = {"disturbances": {"impulses": _kick_schedule()}}
     if friction is not None:
         overrides["robot"] = {"ground_friction": friction}
     sim = build_simulation(load_scenario(overrides=overrides), seed=0)
     sim.reset()
-    recorder = _Recorder(make_policy("mpc+finetune", config))
+    recorder = _Recorder(make_policy(policy, config))
     run_closed_loop(sim, recorder, constant_command([0.0, 1.0, 0.0]), run_s)
     return recorder, sim.plant.data.qpos.copy()
 
@@ -100,6 +101,14 @@ def test_fused_tick_equals_the_unfused_tick_in_closed_loop(friction):
 def test_fused_tick_equals_the_unfused_tick_with_other_options(config):
     fused, _ = _run(config, run_s=3.5)
     unfused, _ = _run({**config, **UNFUSED}, run_s=3.5)
+    _assert_same(fused.outputs, unfused.outputs)
+
+
+def test_the_estimate_only_policy_learning_the_mlp_runs_unfused_and_equals_itself():
+    """`mlp` with MLP finetuning has no DMDc part: the fused steps stay off together, and it runs as before."""
+    fused, _ = _run({"mlp_finetune": True}, run_s=3.0, policy="mlp")
+    unfused, _ = _run({"mlp_finetune": True, **UNFUSED}, run_s=3.0, policy="mlp")
+    assert fused.policy.mlp_step.kernel is None and fused.policy.mlp.filter.num_updates > 0
     _assert_same(fused.outputs, unfused.outputs)
 
 
