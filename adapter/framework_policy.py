@@ -166,7 +166,7 @@ class FrameworkPolicy(FrameworkLearning):
         error = step.error
         command = as_floats(observation.command_operator)  # once for the steady-command gate and the change watch
         flags = self._learn(observation, rows, step, mlp_on, dmdc_on, not (use_mpc and not self.guard.engaged), command)
-        tape, source, solve_ms = np.zeros((self.config.mpc.horizon_steps, COMMAND_SIZE)), TapeSource.ZERO, 0.0
+        tape, source, solve_ms = None, TapeSource.ZERO, 0.0
         reason = self.frozen_reason
         if use_mpc and self.embedding.ready:
             changing = self.command_change.changing(observation.time_s, command)
@@ -178,6 +178,8 @@ class FrameworkPolicy(FrameworkLearning):
                 tape, source = played, TapeSource.DMDC_MPC
             else:
                 flags |= int(StatusFlag.SOLVER_FAILED)
+        if tape is None:  # no MPC tape this tick
+            tape = np.zeros((self.config.mpc.horizon_steps, COMMAND_SIZE))
         if self.needs_dmdc:  # the guard watches even while the MPC is switched off
             decision = self.guard.update(observation.time_s, tape, error, observation.rpy, history.velocity,
                                          history.time_s)

@@ -237,12 +237,20 @@ def guard_measures(offset_row, bounds, energy, rpy, velocity, times, offsets, en
 
 
 @njit(cache=True)
-def ramp_gains(gain, rate, horizon):
-    """Gains over the tape: the ramp continued from ``gain`` at ``rate`` per step, clipped to [0, 1] (np.clip)."""
-    gains = np.empty(horizon)
+def ramp_and_scale(gain, rate, tape):
+    """(gains over the tape: the ramp continued from ``gain`` at ``rate`` per step within [0, 1] as np.clip does,
+    the tape with row i times gains[i], whether any of it is non-zero): HarmGuard._ramp's gains and its apply."""
+    horizon, columns = tape.shape
+    gains, scaled = np.empty(horizon), np.empty_like(tape)
+    nonzero = False
     for k in range(horizon):
-        gains[k] = min(max(gain + rate * k, 0.0), 1.0)
-    return gains
+        step_gain = min(max(gain + rate * k, 0.0), 1.0)
+        gains[k] = step_gain
+        for j in range(columns):
+            value = tape[k, j] * step_gain
+            scaled[k, j] = value
+            nonzero = nonzero or value != 0.0
+    return gains, scaled, nonzero
 
 
 @njit(cache=True)

@@ -59,6 +59,7 @@ class FastHarmGuard(HarmGuard):
         self.attitude_ring = np.zeros((self.cycle_ticks, 2))  # |roll|, |pitch|, by tick
         self.baseline_values = np.zeros(2)  # the attitude baseline, rad (valid once counters[HAS_BASELINE])
         self.counters = np.zeros(COUNTERS, dtype=np.int64)
+        self._applied: tuple | None = None  # (tape, gains, scaled tape, any non-zero) of the last update
 
     @property
     def baseline(self) -> np.ndarray | None:
@@ -71,6 +72,7 @@ class FastHarmGuard(HarmGuard):
         config = self.config
         if not config.enabled:
             return GuardDecision(np.ones(len(tape)), True, GuardReason.NONE, "")
+        tape = np.ascontiguousarray(tape, dtype=np.float64)  # the policy's tape as it is (apply then knows it)
         m = self.measures = self._measure_tick(tape, error, rpy, velocity_history, time_history)
         reasons = self._signs(m)
         if reasons or m.attitude_growth > config.attitude_clear_rad:
@@ -84,7 +86,7 @@ class FastHarmGuard(HarmGuard):
         elif not self.engaged and self._held(time_s):
             self.engaged, self.ever_engaged, self.latched = True, True, 0
         reported = 0 if self.engaged else reasons or self.latched | SETTLING
-        return self._ramp_bits(len(tape), reported)
+        return self._ramp_bits(tape, reported)
 
     def _signs(self, m: GuardMeasures) -> int:
         """GuardReason bits of the signs that ``m`` shows (adapter.harm_guard.signs_of_harm)."""
@@ -151,13 +153,23 @@ class FastHarmGuard(HarmGuard):
         return self.kernel.slip_acceleration(velocity, times, self._slip_window_s)
 
     def apply(self, decision: GuardDecision, tape: np.ndarray) -> tuple[np.ndarray, bool]:
-        """``tape`` (H, m) with each step scaled by the decision's gain, and whether any of it is non-zero."""
+        """``tape`` (H, m) with each step scaled by the decision's gain, and whether any of it is non-zero.
+
+        For the tape and decision of the last ``update`` the answer is the one its kernel call made with the gains.
+        """
+        applied = self._applied
+        if applied is not None and applied[0] is tape and applied[1] is decision.gains:
+            return applied[2], applied[3]
         if self.kernel is None:
             return super().apply(decision, tape)
         return self.kernel.scale_tape(np.ascontiguousarray(tape, dtype=np.float64), decision.gains)
 
-    def _ramp_bits(self, horizon: int, reported: int) -> GuardDecision:
-        """Move the gain one tick along its ramp; gains over the tape continue the ramp (HarmGuard._ramp)."""
+    def _ramp_bits(self, tape: np.ndarray, reported: int) -> GuardDecision:
+        """Move the gain one tick along its ramp; gains over the tape continue the ramp (HarmGuard._ramp).
+
+        With the kernel the tape scaled by the gains comes from the same call, for ``apply``.
+        """
+        horizon = len(tape)
         if self.engaged:
             rate = self._fade_in_rate
         elif reported & SLIP and not reported & SETTLING:
@@ -165,10 +177,12 @@ class FastHarmGuard(HarmGuard):
         else:
             rate = self._fade_out_rate
         self.gain = min(max(self.gain + rate, 0.0), 1.0)
-        if self.kernel is None:
+        if self.kernel is None or tape.ndim != 2:
+            self._applied = None
             gains = np.clip(self.gain + rate * np.arange(horizon), 0.0, 1.0)
         else:
-            gains = self.kernel.ramp_gains(self.gain, rate, horizon)
+            gains, scaled, nonzero = self.kernel.ramp_and_scale(self.gain, rate, tape)
+            self._applied = (tape, gains, scaled, nonzero)  # what apply answers for this tape and these gains
         return GuardDecision(gains, self.engaged, REASONS[reported], TEXTS[reported])
 
 

@@ -142,5 +142,5 @@ def _warm(kernels: Kernels) -> None:
     kernels.guard.guard_measures(vector, np.ones(3), 0.0, vector, matrix, vector, np.zeros((2, 3)), np.zeros(2),
                                  np.zeros((1, 2)), np.zeros(2), counters, 0.5, 0.01, 0.2, np.zeros(8))
     kernels.guard.slip_acceleration(matrix, vector, 0.2)
-    kernels.guard.ramp_gains(0.5, 0.04, 3)
+    kernels.guard.ramp_and_scale(0.5, 0.04, matrix)
     kernels.guard.scale_tape(matrix, vector)

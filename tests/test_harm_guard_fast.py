@@ -67,9 +67,10 @@ def _replay(ticks, config: HarmGuardConfig, kernel_from: int = 0) -> dict[int, i
             fast.use_kernel(guard_kernel)
         expected, got = oracle.update(*args), fast.update(*args)
         _check_tick(oracle, fast, expected, got, f"tick {i}")
-        scaled, nonzero = fast.apply(got, args[1])
         expected_scaled, expected_nonzero = oracle.apply(expected, args[1])
-        assert np.array_equal(scaled, expected_scaled) and nonzero == expected_nonzero, f"tick {i}: scaled tape"
+        for tape in (args[1], args[1].copy()):  # the update's own tape (scaled in its kernel call), and another
+            scaled, nonzero = fast.apply(got, tape)
+            assert np.array_equal(scaled, expected_scaled) and nonzero == expected_nonzero, f"tick {i}: scaled tape"
         for reason in GuardReason:
             if reason and reason in expected.reasons:
                 seen[int(reason)] = seen.get(int(reason), 0) + 1
