@@ -1,6 +1,6 @@
 """Where an adapter tick's time goes: a cProfile of ``act`` and a timer split by part, over the bench's run.
 
-    python -m tools.bench.tick_profile [--policy mpc+finetune] [--run-s 10] [--top 25] [--old-tick]
+    python -m tools.bench.tick_profile [--policy mpc+finetune] [--run-s 10] [--top 25] [--old-tick | --kernels]
 
 Both run the bench's in-process closed loop (`tools.bench.bench_adapter`: shipped models, 1 m/s).
 ``profile_run`` enables cProfile only inside ``act`` and reports each part's cumulative share of
@@ -8,6 +8,7 @@ the profiled time (cProfile's own overhead inflates Python-heavy parts; the shar
 measures). ``timed_split`` wraps the parts' methods with wall-clock timers instead (no profiler),
 so its medians are the per-part split the bench quotes. Parts are exclusive: a part nested in
 another (the model update inside learning, the QP solve inside the MPC) is subtracted from it.
+``--kernels`` times only the fused tick's compiled calls (``kernel_split``), by the thread's CPU time.
 """
 
 from __future__ import annotations
@@ -182,6 +183,55 @@ def timed_split(policy, run_s: float = 10.0) -> dict[str, float]:
     return {name: float(np.median(values)) * 1e3 for name, values in parts.items()}
 
 
+KERNEL_CALLS = {"tick": ("mlp_passes", "learn_step", "mpc_step"), "guard": ("guard_measures", "ramp_and_scale")}
+
+
+def kernel_split(policy_name: str = "mpc+finetune", run_s: float = 10.0) -> dict[str, float]:
+    """Median ms (the thread's CPU time) of each of the fused tick's compiled calls and of the tick, per tick."""
+    from adapter import kernels
+    from adapter.policy import make_policy
+
+    loaded, spent = kernels.request(), {}
+    modules = {"tick": loaded.tick, "guard": loaded.guard}
+    originals = {(group, name): getattr(modules[group], name) for group, names in KERNEL_CALLS.items()
+                 for name in names}
+
+    def timed(name, function):
+        def call(*args):
+            start = time.thread_time()
+            try:
+                return function(*args)
+            finally:
+                spent.setdefault(name, []).append(time.thread_time() - start)
+        return call
+
+    policy = make_policy(policy_name)  # takes the modules' functions at each call, so the timers are seen
+    try:
+        for (group, name), function in originals.items():
+            setattr(modules[group], name, timed(name, function))
+        _closed_loop_run(_CpuTimed(policy, spent), run_s)
+    finally:
+        for (group, name), function in originals.items():
+            setattr(modules[group], name, function)
+    return {name: float(np.median(values[WARMUP_TICKS:])) * 1e3 for name, values in spent.items()}
+
+
+class _CpuTimed:
+    """A policy wrapper adding each act's thread CPU time to ``spent["tick"]``."""
+
+    def __init__(self, policy, spent: dict):
+        self.policy, self.spent = policy, spent
+
+    def reset(self) -> None:
+        self.policy.reset()
+
+    def act(self, observation):
+        start = time.thread_time()
+        output = self.policy.act(observation)
+        self.spent.setdefault("tick", []).append(time.thread_time() - start)
+        return output
+
+
 def warm_up(policy_name: str = "mpc+finetune", config: dict | None = None) -> None:
     """Run a throwaway policy once so that kernels load (or compile) before anything is timed."""
     from adapter.policy import make_policy
@@ -210,7 +260,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--run-s", type=float, default=10.0)
     parser.add_argument("--top", type=int, default=25)
     parser.add_argument("--old-tick", action="store_true", help="profile the kept numpy/OSQP tick (the oracle)")
+    parser.add_argument("--kernels", action="store_true", help="only time the fused tick's compiled calls (CPU time)")
     args = parser.parse_args(argv)
+    if args.kernels:
+        warm_up(args.policy)
+        print("\n".join(f"{name:16s} {value:7.3f}" for name, value in kernel_split(args.policy, args.run_s).items()))
+        return 0
     print(run(args.policy, args.run_s, args.top, OLD_TICK if args.old_tick else None))
     return 0
 
