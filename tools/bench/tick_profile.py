@@ -1,6 +1,6 @@
 """Where an adapter tick's time goes: a cProfile of ``act`` and a timer split by part, over the bench's run.
 
-    python -m tools.bench.tick_profile [--policy mpc+finetune] [--run-s 10] [--top 25] [--old-tick]
+    python -m tools.bench.tick_profile [--policy mpc+finetune] [--run-s 10] [--top 25] [--old-tick | --kernels]
 
 Both run the bench's in-process closed loop (`tools.bench.bench_adapter`: shipped models, 1 m/s).
 ``profile_run`` enables cProfile only inside ``act`` and reports each part's cumulative share of
@@ -8,6 +8,7 @@ the profiled time (cProfile's own overhead inflates Python-heavy parts; the shar
 measures). ``timed_split`` wraps the parts' methods with wall-clock timers instead (no profiler),
 so its medians are the per-part split the bench quotes. Parts are exclusive: a part nested in
 another (the model update inside learning, the QP solve inside the MPC) is subtracted from it.
+``--kernels`` times only the fused tick's compiled calls (``kernel_split``), by the thread's CPU time.
 """
 
 from __future__ import annotations
@@ -29,29 +30,31 @@ import numpy as np  # noqa: E402
 WARMUP_TICKS = 20  # as bench_adapter: after the histories have filled
 OLD_TICK = {"compiled": False, "mpc": {"solver": "osqp"}}  # the tick before the compiled kernels and daqp (kept)
 WARM_RUN_S = 4.0  # a first run of a throwaway policy loads every compiled kernel (numba's cache) before timing
-# part -> (attribute path from the policy to the object, method name)
+# part -> (attribute path from the policy to the object, method name); a part the tick does not call reads 0
 PART_METHODS: dict[str, tuple[str, str]] = {
-    "mlp_estimate": ("mlp", "estimate"),
-    "reference_inversion": ("", "_reference"),
-    "learning": ("", "_learn"),
-    "mpc_set_model": ("mpc", "set_model"),
-    "mpc": ("mpc", "solve"),
-    "qp_solve": ("mpc", "_solve_qp"),
+    "mlp_step": ("mlp_step", "run"),  # input checks, the estimate, du_ss, the reference, the error (fused: one call)
+    "mlp_estimate": ("mlp", "estimate"),  # the unfused step's MLP estimate
+    "reference_inversion": ("mlp_step", "_reference"),  # the unfused step's inversion and estimate at u + du_ss
+    "learning": ("", "_learn"),  # embedding, both RLS updates, the regressor's MLP pass (fused: with G and F)
+    "mpc_set_model": ("mpc", "set_model"),  # the unfused tick's G and F after a model update
+    "mpc": ("mpc", "solve_step"),  # the MPC's solve (fused: vectors, factor and warm start in one call)
+    "qp_solve": ("mpc", "_solve_qp"),  # the unfused solve's QP
     "harm_guard": ("guard", "update"),
 }
 # (outer, inner) parts timed apart although nested: the inner's time is taken from the outer. Any other
 # part called inside a part (the MLP evaluations of the inversion and of learning) counts as the outer.
-NESTED = (("learning", "mpc_set_model"), ("mpc", "qp_solve"))
+NESTED = (("mlp_step", "mlp_estimate"), ("mlp_step", "reference_inversion"), ("learning", "mpc_set_model"),
+          ("mpc", "qp_solve"))
 # cProfile: (file suffix, function, caller or "" for any) whose cumulative time is each part; the first found
-# (the policy's act calls _tick since the compiled kernels; before, act did the work itself)
 PROFILE_FUNCTIONS: dict[str, tuple[tuple[str, str, str], ...]] = {
-    "mlp_estimate": (("mlp_finetune.py", "estimate", "_tick"), ("mlp_finetune.py", "estimate", "act")),
-    "reference_inversion": (("framework_policy.py", "_reference", ""),),
-    "learning": (("framework_policy.py", "_learn", ""),),
-    "mpc_set_model": (("dmdc_mpc.py", "set_model", "_learn"), ("dmdc_mpc.py", "set_model", "update_model")),
-    "mpc": (("dmdc_mpc.py", "solve", "_tick"), ("dmdc_mpc.py", "solve", "act")),
+    "mlp_step": (("framework_mlp.py", "run", ""),),
+    "mlp_estimate": (("mlp_finetune.py", "estimate", "run"),),
+    "reference_inversion": (("framework_mlp.py", "_reference", ""),),
+    "learning": (("framework_learning.py", "_learn", ""),),
+    "mpc_set_model": (("dmdc_mpc.py", "set_model", "_learn_unfused"),),
+    "mpc": (("dmdc_mpc.py", "solve_step", ""),),
     "qp_solve": (("dmdc_mpc.py", "_solve_qp", ""), ("osqp/interface.py", "solve", "solve")),  # old path: OSQP inline
-    "harm_guard": (("harm_guard.py", "update", "_tick"), ("harm_guard.py", "update", "act")),
+    "harm_guard": (("harm_guard_fast.py", "update", "_tick"), ("harm_guard.py", "update", "_tick")),
     "act": (("framework_policy.py", "act", ""),),
 }
 
@@ -122,10 +125,10 @@ def _exclusive(totals: dict[str, float]) -> dict[str, float]:
 
 
 def _resolve(policy, path: str):
-    """The object at a dotted attribute path from the policy ('' is the policy)."""
+    """The object at a dotted attribute path from the policy ('' is the policy), None where there is none."""
     target = policy
     for name in filter(None, path.split(".")):
-        target = getattr(target, name)
+        target = getattr(target, name, None)
     return target
 
 
@@ -136,7 +139,7 @@ class _SplitTimer:
         self.policy, self.current, self.rows, self.ticks, self.stack = policy, {}, [], 0, []
         for part, (path, method) in PART_METHODS.items():
             target = _resolve(policy, path)
-            if hasattr(target, method):
+            if target is not None and hasattr(target, method):
                 setattr(target, method, self._timed(part, getattr(target, method)))
 
     def _timed(self, part: str, function: Callable) -> Callable:
@@ -180,6 +183,55 @@ def timed_split(policy, run_s: float = 10.0) -> dict[str, float]:
     return {name: float(np.median(values)) * 1e3 for name, values in parts.items()}
 
 
+KERNEL_CALLS = {"tick": ("mlp_passes", "learn_step", "mpc_step"), "guard": ("guard_measures", "ramp_and_scale")}
+
+
+def kernel_split(policy_name: str = "mpc+finetune", run_s: float = 10.0) -> dict[str, float]:
+    """Median ms (the thread's CPU time) of each of the fused tick's compiled calls and of the tick, per tick."""
+    from adapter import kernels
+    from adapter.policy import make_policy
+
+    loaded, spent = kernels.request(), {}
+    modules = {"tick": loaded.tick, "guard": loaded.guard}
+    originals = {(group, name): getattr(modules[group], name) for group, names in KERNEL_CALLS.items()
+                 for name in names}
+
+    def timed(name, function):
+        def call(*args):
+            start = time.thread_time()
+            try:
+                return function(*args)
+            finally:
+                spent.setdefault(name, []).append(time.thread_time() - start)
+        return call
+
+    policy = make_policy(policy_name)  # takes the modules' functions at each call, so the timers are seen
+    try:
+        for (group, name), function in originals.items():
+            setattr(modules[group], name, timed(name, function))
+        _closed_loop_run(_CpuTimed(policy, spent), run_s)
+    finally:
+        for (group, name), function in originals.items():
+            setattr(modules[group], name, function)
+    return {name: float(np.median(values[WARMUP_TICKS:])) * 1e3 for name, values in spent.items()}
+
+
+class _CpuTimed:
+    """A policy wrapper adding each act's thread CPU time to ``spent["tick"]``."""
+
+    def __init__(self, policy, spent: dict):
+        self.policy, self.spent = policy, spent
+
+    def reset(self) -> None:
+        self.policy.reset()
+
+    def act(self, observation):
+        start = time.thread_time()
+        output = self.policy.act(observation)
+        self.spent.setdefault("tick", []).append(time.thread_time() - start)
+        return output
+
+
 def warm_up(policy_name: str = "mpc+finetune", config: dict | None = None) -> None:
     """Run a throwaway policy once so that kernels load (or compile) before anything is timed."""
     from adapter.policy import make_policy
@@ -208,7 +260,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--run-s", type=float, default=10.0)
     parser.add_argument("--top", type=int, default=25)
     parser.add_argument("--old-tick", action="store_true", help="profile the kept numpy/OSQP tick (the oracle)")
+    parser.add_argument("--kernels", action="store_true", help="only time the fused tick's compiled calls (CPU time)")
     args = parser.parse_args(argv)
+    if args.kernels:
+        warm_up(args.policy)
+        print("\n".join(f"{name:16s} {value:7.3f}" for name, value in kernel_split(args.policy, args.run_s).items()))
+        return 0
     print(run(args.policy, args.run_s, args.top, OLD_TICK if args.old_tick else None))
     return 0
 
