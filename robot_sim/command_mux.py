@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import collections
 import enum
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -118,13 +119,15 @@ class CommandMux:
             return TapeOutcome.BAD_SHAPE
         if delta.shape[0] > self.config.max_tape_steps:
             return TapeOutcome.TOO_MANY_STEPS
-        if not np.isfinite(tape.step_s) or not 0.0 < tape.step_s <= self.config.max_step_s:
+        # array methods and math.isfinite, not np.all/np.any/np.isfinite on a scalar: those wrappers cost
+        # microseconds each, and this runs on the lockstep answer path (same outcomes)
+        if not math.isfinite(tape.step_s) or not 0.0 < tape.step_s <= self.config.max_step_s:
             return TapeOutcome.BAD_STEP
         if round(tape.step_s * MICROSECONDS_PER_SECOND) < 1:
             return TapeOutcome.BAD_STEP
-        if not np.all(np.isfinite(delta)):
+        if not np.isfinite(delta).all():
             return TapeOutcome.NON_FINITE
-        if np.any(np.abs(delta) > self._limit):
+        if (np.abs(delta) > self._limit).any():
             return TapeOutcome.BEYOND_LIMIT
         if tape.answers_utime > now_us:
             return TapeOutcome.FROM_FUTURE

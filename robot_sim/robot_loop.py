@@ -74,6 +74,7 @@ class RobotLoop:
         self._operator_absent = False
         self._published_at: collections.OrderedDict[int, float] = collections.OrderedDict()
         self._roundtrips_reported = 0  # round trips already summarised in a progress line
+        self._report_every_us = round(config.report_every_s * MICROSECONDS_PER_SECOND)
 
     # ---- incoming -------------------------------------------------------------------------
     def _on_operator(self, command: OperatorCommand) -> None:
@@ -166,7 +167,7 @@ class RobotLoop:
         self.stats.count_tick(playback, state)
         self.stats.safety_fallback_ticks += self.safety.fallback
         self.stats.operator_timeout_ticks += self.watchdog.tripped
-        every_us = round(self.config.report_every_s * MICROSECONDS_PER_SECOND)
+        every_us = self._report_every_us
         if every_us > 0 and self._now_us % every_us == 0:
             recent = self.stats.roundtrip_ms[self._roundtrips_reported:]
             self._roundtrips_reported = len(self.stats.roundtrip_ms)

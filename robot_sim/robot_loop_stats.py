@@ -65,7 +65,8 @@ class LoopStats:
         self.ticks += 1
         self.tape_ticks += playback.tape_playing
         self.expired_ticks += playback.tape_expired
-        self.max_abs_delta_u = max(self.max_abs_delta_u, *(abs(value) for value in playback.delta_u.tolist()))
+        wz, vx, vy = playback.delta_u.tolist()  # the max of the same values in the same order, without a generator
+        self.max_abs_delta_u = max(self.max_abs_delta_u, abs(wz), abs(vx), abs(vy))
         self.final_state = state
 
     def finish(self, mux: CommandMux, link: Any) -> None:

@@ -75,10 +75,13 @@ class SafetyConfig:
 
 def check_state(config: SafetyConfig, estimate: StateEstimate) -> SafetyReason | None:
     """The state rules: a finite estimate, then roll and pitch limits."""
-    values = (estimate.position, estimate.velocity_world, estimate.rpy, estimate.omega_body, estimate.quat_wxyz)
-    if not math.isfinite(sum(float(value.dot(value)) for value in values)):  # any NaN or inf makes it so
+    position, velocity, rpy, omega, quat = (estimate.position, estimate.velocity_world, estimate.rpy,
+                                            estimate.omega_body, estimate.quat_wxyz)
+    # the sum of squares, in the order sum() over the five would take: any NaN or inf makes it not finite
+    if not math.isfinite(float(position.dot(position)) + float(velocity.dot(velocity)) + float(rpy.dot(rpy))
+                         + float(omega.dot(omega)) + float(quat.dot(quat))):
         return SafetyReason.NON_FINITE_ESTIMATE
-    roll, pitch, _ = estimate.rpy.tolist()
+    roll, pitch, _ = rpy.tolist()
     if abs(roll) > config.max_roll_rad:
         return SafetyReason.ROLL
     if abs(pitch) > config.max_pitch_rad:
@@ -89,9 +92,38 @@ def check_state(config: SafetyConfig, estimate: StateEstimate) -> SafetyReason |
 def check_command(config: SafetyConfig, delta_u: np.ndarray, previous_delta_u: np.ndarray) -> SafetyReason | None:
     """The command rules on the offset the mux plays: per-axis limits, then the rate away from zero."""
     now, before = np.asarray(delta_u, dtype=float).tolist(), np.asarray(previous_delta_u, dtype=float).tolist()
-    if not all(abs(value) <= limit for value, limit in zip(now, config.max_delta_u)):  # NaN fails too
-        return SafetyReason.DELTA_U_LIMIT
+    for value, limit in zip(now, config.max_delta_u):
+        if not abs(value) <= limit:  # NaN fails too
+            return SafetyReason.DELTA_U_LIMIT
+    if now == before:  # the common tick (a tape step holds for 10): finite (limits passed) and unchanged
+        return None
     for value, last, step in zip(now, before, config.max_delta_u_step):  # plain floats: 3 axes, 500 Hz
+        towards_zero = value * last >= 0.0 and abs(value) <= abs(last)
+        if abs(value - last) > step and not towards_zero:
+            return SafetyReason.DELTA_U_RATE
+    return None
+
+
+def check_state_reference(config: SafetyConfig, estimate: StateEstimate) -> SafetyReason | None:
+    """``check_state`` as first written (its test oracle)."""
+    values = (estimate.position, estimate.velocity_world, estimate.rpy, estimate.omega_body, estimate.quat_wxyz)
+    if not math.isfinite(sum(float(value.dot(value)) for value in values)):
+        return SafetyReason.NON_FINITE_ESTIMATE
+    roll, pitch, _ = estimate.rpy.tolist()
+    if abs(roll) > config.max_roll_rad:
+        return SafetyReason.ROLL
+    if abs(pitch) > config.max_pitch_rad:
+        return SafetyReason.PITCH
+    return None
+
+
+def check_command_reference(config: SafetyConfig, delta_u: np.ndarray,
+                            previous_delta_u: np.ndarray) -> SafetyReason | None:
+    """``check_command`` as first written (its test oracle)."""
+    now, before = np.asarray(delta_u, dtype=float).tolist(), np.asarray(previous_delta_u, dtype=float).tolist()
+    if not all(abs(value) <= limit for value, limit in zip(now, config.max_delta_u)):
+        return SafetyReason.DELTA_U_LIMIT
+    for value, last, step in zip(now, before, config.max_delta_u_step):
         towards_zero = value * last >= 0.0 and abs(value) <= abs(last)
         if abs(value - last) > step and not towards_zero:
             return SafetyReason.DELTA_U_RATE
