@@ -58,7 +58,8 @@ class AdapterLoop:
     def __init__(self, policy: Policy, link_factory: Callable[..., AdapterLink], config: AdapterLoopConfig,
                  sync_operator: bool = False, stop_requested: Callable[[], bool] = lambda: False,
                  log: Callable[[str], None] = print,
-                 shield: Callable[[], ContextManager[None]] = contextlib.nullcontext):
+                 shield: Callable[[], ContextManager[None]] = contextlib.nullcontext,
+                 before_lockstep: Callable[[], object] | None = None):
         policy_period_s = getattr(policy, "period_s", config.period_s)
         if abs(policy_period_s - config.period_s) > PERIOD_TOLERANCE_S:
             raise ValueError(f"the policy steps at {policy_period_s} s but the adapter loop answers every "
@@ -66,6 +67,7 @@ class AdapterLoop:
                              f"policy's period (its DMDc model was fitted at that step)")
         self.policy, self.config, self.sync_operator = policy, config, sync_operator
         self._shield = shield  # wraps each policy call (signals held back while native solvers run)
+        self._before_lockstep = before_lockstep  # called once, before the first answer to a lockstep robot
         self._stop_requested, self._log = stop_requested, log
         self.schedule = AnswerSchedule(round(config.period_s * MICROSECONDS_PER_SECOND),
                                        round(config.restart_gap_s * MICROSECONDS_PER_SECOND))
@@ -130,6 +132,9 @@ class AdapterLoop:
 
     def _answer(self, sample: RobotStateSample, received_s: float) -> None:
         """Run the policy on ``sample`` and publish its tape and the status."""
+        if sample.lockstep and self._before_lockstep is not None:
+            prepare, self._before_lockstep = self._before_lockstep, None
+            prepare()  # the robot waits for this answer: finish what would otherwise happen mid-run
         if self.sync_operator and sample.lockstep:
             self._wait_for_operator(sample.utime)
         observation = self._observation(sample)

@@ -107,8 +107,7 @@ def run(*, policy: str, lcm_url: str | None, policy_config: str | None = None, p
     from adapter.offline import log_url_refusal
     from adapter import kernels
 
-    if not sync_operator:  # numba loads while the first states are answered on the numpy path; in lockstep
-        kernels.load_in_background()  # the kernels load before the first tick, so every run is the same
+    kernels.load_in_background()  # numba loads while a real-time robot's first states are answered on the numpy path
     built = _built(policy, policy_config, profile)
     if built is None:
         return EXIT_STARTUP_FAILED
@@ -122,8 +121,12 @@ def run(*, policy: str, lcm_url: str | None, policy_config: str | None = None, p
         return EXIT_STARTUP_FAILED
     stop = installed_stop_flag()
     try:
+        # a lockstep robot waits for the first answer: the kernels finish loading before it, so every tick of a
+        # lockstep run is on the compiled path and every run is the same (the first tick, a warm-up hold, uses none)
+        compiled = getattr(chosen, "kernels_pending", False)
         loop = AdapterLoop(chosen, functools.partial(AdapterLink, url), config, sync_operator=sync_operator,
-                           stop_requested=stop, log=say, shield=stop.deferred)
+                           stop_requested=stop, log=say, shield=stop.deferred,
+                           before_lockstep=kernels.finish_loading if compiled else None)
     except ValueError as error:
         say(f"adapter: configuration error: {error}")
         return EXIT_STARTUP_FAILED

@@ -60,6 +60,30 @@ def request() -> Kernels | None:
         return None
 
 
+def finish_loading() -> Kernels | None:
+    """The kernels, loaded now: by waiting for the background loader (run at this thread's scheduling meanwhile),
+    or in this thread when none started. For a lockstep robot, which waits for the first answer, so that every
+    tick of the run is on the compiled path. None if loading failed (the numpy path then runs on)."""
+    with _LOCK:
+        thread = _STATE["thread"]
+        if thread is None:
+            _STATE["background"] = False  # nothing is loading: ``request`` below loads at once
+    if thread is None:
+        return request()
+    _lend_scheduling(thread)
+    thread.join()
+    return _STATE["kernels"]
+
+
+def _lend_scheduling(thread: threading.Thread) -> None:
+    """Give the loader this thread's scheduling while this thread waits for it (it demoted itself)."""
+    try:
+        policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+        os.sched_setscheduler(thread.native_id, policy, param)
+    except (AttributeError, OSError, TypeError):  # not Linux, not allowed, or already finished: it loads as it is
+        pass
+
+
 def _load_in_thread() -> None:
     """The background thread: load, or keep the error (the tick then stays on the numpy path) and say so."""
     started, log = time.perf_counter(), logging.getLogger("adapter")
