@@ -107,7 +107,8 @@ def run(*, policy: str, lcm_url: str | None, policy_config: str | None = None, p
     from adapter.offline import log_url_refusal
     from adapter import kernels
 
-    kernels.load_in_background()  # numba loads while a real-time robot's first states are answered on the numpy path
+    if not sync_operator:  # numba loads while the first states are answered on the numpy path; with operator sync
+        kernels.load_in_background()  # (lockstep) they load before listening, taken before the policy's first reset
     built = _built(policy, policy_config, profile)
     if built is None:
         return EXIT_STARTUP_FAILED
@@ -121,8 +122,8 @@ def run(*, policy: str, lcm_url: str | None, policy_config: str | None = None, p
         return EXIT_STARTUP_FAILED
     stop = installed_stop_flag()
     try:
-        # a lockstep robot waits for the first answer: the kernels finish loading before it, so every tick of a
-        # lockstep run is on the compiled path and every run is the same (the first tick, a warm-up hold, uses none)
+        # a lockstep robot waits for the first answer: loading in the background, the kernels finish before it, so
+        # every lockstep run is the same (compiled from the second tick; the first, a warm-up hold, uses none)
         compiled = getattr(chosen, "kernels_pending", False)
         loop = AdapterLoop(chosen, functools.partial(AdapterLink, url), config, sync_operator=sync_operator,
                            stop_requested=stop, log=say, shield=stop.deferred,
