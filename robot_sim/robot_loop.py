@@ -16,7 +16,11 @@ answers. Clock modes:
   operator command alone (the last tape plays out first). After ``max_consecutive_misses`` misses
   the adapter is taken as gone and the loop runs free until a tape arrives again. Messages are
   only handled at lockstep points, so a run with the same seed, adapter and timeline is
-  deterministic. The wait polls for ``lockstep_poll_s`` before it sleeps in select.
+  deterministic. The wait polls for ``lockstep_poll_s`` before it sleeps in select
+  (``robot_sim.lockstep_wait``). A lockstep point's state is known before its tick's control and
+  physics (``Simulation.begin_step``), so it is sent then and the adapter computes its answer while
+  they run (``finish_step``); a fall in them sends the state again, FALLEN, which the adapter takes
+  as a repeat. Every other state is sent after its whole tick, as in the other modes.
 
 The loop owns the clock (wall time for pacing and the round-trip figures only); the simulation
 and the mux take robot time as an argument.
@@ -27,7 +31,6 @@ from __future__ import annotations
 import collections
 import contextlib
 import itertools
-import math
 import time
 from collections.abc import Callable
 from typing import ContextManager
@@ -36,7 +39,8 @@ import numpy as np
 
 from robot_sim.command_mux import VALIDATION_FAILURES, CommandMux, CommandTape, TapeOutcome
 from robot_sim.lcm_bridge import (ClockMode, OperatorCommand, RobotLink, encode_state, ground_truth_message,
-                                  mark_resent, state_flags)
+                                  state_flags)
+from robot_sim.lockstep_wait import LockstepWait
 from robot_sim.operator_watchdog import OperatorWatchdog
 from robot_sim.pacing import DeadlinePacer
 from robot_sim.robot_loop_config import RobotLoopConfig
@@ -48,7 +52,7 @@ MICROSECONDS_PER_SECOND = 1_000_000
 ROUNDTRIP_PENDING_LIMIT = 50  # lockstep-point states remembered for the round-trip figure
 
 
-class RobotLoop:
+class RobotLoop(LockstepWait):
     """Runs a simulation against LCM in one of the three clock modes."""
 
     def __init__(self, sim: Simulation, link_factory: Callable[..., RobotLink], mode: ClockMode,
@@ -145,11 +149,35 @@ class RobotLoop:
         playback = self.safety.command(operator, self._now_us, estimate)
         if self.safety.fallback != was_fallback:
             self._log_fallback()
+        # A lockstep point's state goes out before the tick's control and physics, which run while the adapter
+        # answers; it is known before them (a fall in them sends it again, FALLEN: the adapter answers a repeat).
+        early = self.mode is ClockMode.LOCKSTEP and tick % self.ticks_per_answer == 0
         with self._shield():
-            state = self.sim.step(operator, playback.delta_u)
+            state = (self.sim.begin_step if early else self.sim.step)(operator, playback.delta_u)
+        message = self._send_state(tick, state, playback, overran)
+        if early:
+            with self._shield():
+                final = self.sim.finish_step()
+            if final is not state:
+                state, message = final, self._send_state(tick, final, playback, overran)
         # Sampled after the tick's physics, as the in-process records are (tools.pipeline.closed_loop), so both paths
         # score the same samples: the true state 2 ms after the estimate under the same utime.
-        truth = self.sim.ground_truth() if self.ground_truth else None
+        if self.ground_truth:
+            # the simulator's external trunk force and torque (world frame) and gravity
+            self.link.publish_ground_truth(ground_truth_message(self.sim.ground_truth(), message.utime, tick,
+                                                                *self.sim.plant.disturbance()))
+        self.stats.count_tick(playback, state)
+        self.stats.safety_fallback_ticks += self.safety.fallback
+        self.stats.operator_timeout_ticks += self.watchdog.tripped
+        every_us = self._report_every_us
+        if every_us > 0 and self._now_us % every_us == 0:
+            recent = self.stats.roundtrip_ms[self._roundtrips_reported:]
+            self._roundtrips_reported = len(self.stats.roundtrip_ms)
+            self._log(progress_line(state, playback, recent))
+        return message
+
+    def _send_state(self, tick: int, state, playback, overran: bool):
+        """Encode and publish the state of ``tick``; returns the message."""
         utime = round(state.time_s * MICROSECONDS_PER_SECOND)
         if utime != self._now_us:
             raise RuntimeError(f"simulation time {state.time_s} s does not match tick {tick} ({self._now_us} us)")
@@ -161,17 +189,6 @@ class RobotLoop:
             if len(self._published_at) > ROUNDTRIP_PENDING_LIMIT:
                 self._published_at.popitem(last=False)
         self.link.publish_state(message)
-        if truth is not None:
-            # the simulator's external trunk force and torque (world frame) and gravity
-            self.link.publish_ground_truth(ground_truth_message(truth, utime, tick, *self.sim.plant.disturbance()))
-        self.stats.count_tick(playback, state)
-        self.stats.safety_fallback_ticks += self.safety.fallback
-        self.stats.operator_timeout_ticks += self.watchdog.tripped
-        every_us = self._report_every_us
-        if every_us > 0 and self._now_us % every_us == 0:
-            recent = self.stats.roundtrip_ms[self._roundtrips_reported:]
-            self._roundtrips_reported = len(self.stats.roundtrip_ms)
-            self._log(progress_line(state, playback, recent))
         return message
 
     def _operator_command(self) -> np.ndarray:
@@ -214,69 +231,6 @@ class RobotLoop:
             if remaining_s <= 0.0:
                 return
             self.link.handle(remaining_s)
-
-    # ---- lockstep -------------------------------------------------------------------------
-    def _lockstep_wait(self, message, first: bool) -> None:
-        """Wait for the answer to ``message``; resend on timeouts; count a miss when none comes."""
-        stats, config = self.stats, self.config
-        sequence, utime = message.sequence, message.utime
-        stats.lockstep_points += 1
-        if self._adapter_absent:
-            self.link.handle(0.0)
-            stats.misses += 1
-            return
-        resends = math.ceil(config.startup_wait_s / config.lockstep_timeout_s) if first else config.lockstep_resends
-        waited = time.perf_counter()
-        for attempt in range(resends + 1):
-            if self._wait_for(lambda: self._ready(sequence, utime), config.lockstep_timeout_s):
-                break
-            if attempt < resends and not self._stop_requested():
-                self.link.publish_state(mark_resent(message))
-                stats.resends += 0 if first else 1
-        if first:
-            stats.startup_wait_s = time.perf_counter() - waited
-        else:
-            stats.lockstep_wait_s += time.perf_counter() - waited
-        self._score_answer(sequence, utime)
-
-    def _ready(self, sequence: int, utime: int) -> bool:
-        """Whether the answer (and, when synced, the operator) for this lockstep point is in."""
-        return self._latest_answer >= sequence and self._operator_synced(utime)
-
-    def _operator_synced(self, utime: int) -> bool:
-        """True unless operator sync is on and the operator has not caught up with ``utime``."""
-        if not self.sync_operator or self._operator_absent:
-            return True
-        return self._operator is not None and self._operator.utime >= utime
-
-    def _wait_for(self, condition: Callable[[], bool], timeout_s: float) -> bool:
-        """Handle messages until ``condition()`` or the timeout; returns the condition."""
-        start_s = time.monotonic()
-        deadline_s, poll_until_s = start_s + timeout_s, start_s + self.config.lockstep_poll_s
-        while not condition():
-            now_s = time.monotonic()
-            if now_s >= deadline_s or self._stop_requested():
-                return condition()
-            self.link.handle(0.0 if now_s < poll_until_s else deadline_s - now_s)
-        return True
-
-    def _score_answer(self, sequence: int, utime: int) -> None:
-        """Count the lockstep point as answered or missed, and notice a peer that went away."""
-        stats = self.stats
-        if self._latest_answer >= sequence:
-            stats.answered += 1
-            stats.consecutive_misses = 0
-        else:
-            stats.misses += 1
-            stats.consecutive_misses += 1
-            if stats.consecutive_misses >= self.config.max_consecutive_misses:
-                self._adapter_absent = True
-                self._log(f"no adapter answer for {stats.consecutive_misses} lockstep points: running on the "
-                          f"operator command alone until a tape arrives")
-        if not self._operator_synced(utime):
-            stats.operator_late += 1
-            self._operator_absent = True
-            self._log("operator did not follow robot time: operator sync suspended until it sends again")
 
 
 def _status(fallen: bool, estop: bool, fallback: bool, operator_timeout: bool = False) -> RobotStatus | None:

@@ -2,7 +2,8 @@
 
 `build_simulation(scenario, seed)` wires the parts; `Simulation.reset()` stands the robot up from
 rest; `Simulation.step(command, delta_u)` advances one control tick (2 ms, two physics steps) and
-returns what the robot publishes. Same scenario and seed give the same trajectory.
+returns what the robot publishes; `begin_step` and `finish_step` are its two halves (the state is
+known before the physics runs). Same scenario and seed give the same trajectory.
 `Simulation.estop()` latches a damped stand-down (zero leg forces, joint damping only, status ESTOP)
 until the next `reset()`; an e-stopped robot sitting down is not a fall, tipping beyond the fall
 limit on roll or pitch still is.
@@ -103,7 +104,9 @@ class Simulation:
         # e-stopped: sitting down is expected, so only tipping over beyond the fall limit counts
         self._estop_fall = dataclasses.replace(scenario.fall, min_trunk_height_m=-math.inf)
         self.estopped = False
-        self._tick = self._tick_compiled if backend == "compiled" else self._tick_reference
+        self._begin = self._begin_compiled if backend == "compiled" else self._begin_reference
+        # (state, torque or None, locomotion arguments or None) of a begun tick, None once finished
+        self._pending: tuple | None = None
         self._plant_step = self.plant.step_compiled if backend == "compiled" else self.plant.step
         self.state: RobotState | None = None
 
@@ -137,7 +140,8 @@ class Simulation:
 
     def stand_up_tick(self) -> RobotState:
         """One control tick of the stand-up (`reset` runs them until the stand-up is done)."""
-        return self._tick(_NO_DELTA, _NO_DELTA, standing_up=True)
+        self._begin(_NO_DELTA, _NO_DELTA, standing_up=True)
+        return self.finish_step()
 
     def start_locomotion(self, estimate: StateEstimate) -> RobotState:
         """The last part of `reset`: trotting starts from ``estimate``; returns the state at locomotion time 0."""
@@ -155,14 +159,36 @@ class Simulation:
 
     def step(self, command: np.ndarray, delta_u: np.ndarray | None = None) -> RobotState:
         """Advance one control tick with operator command [wz, vx, vy] and an optional adapter delta."""
+        self.begin_step(command, delta_u)
+        return self.finish_step()
+
+    def begin_step(self, command: np.ndarray, delta_u: np.ndarray | None = None) -> RobotState:
+        """The first half of `step`, sensing and the estimate: returns the state the tick publishes, final unless its
+        physics ends in a fall (`finish_step` then returns it FALLEN). A lockstep robot sends it before `finish_step`."""
         command = np.asarray(command, dtype=float)
         delta = _NO_DELTA if delta_u is None else np.asarray(delta_u, dtype=float)
         if command.shape != (3,) or delta.shape != (3,) or not math.isfinite(sum(command.tolist() + delta.tolist())):
             raise ValueError(f"command and delta_u must be 3 finite numbers [wz rad/s, vx m/s, vy m/s], got "
                              f"{command.tolist()} and {delta.tolist()}; the robot keeps its last state")
         if self.fall is not None:
+            self._pending = None
             return self.state
-        return self._tick(command, delta, standing_up=False)
+        return self._begin(command, delta, standing_up=False)
+
+    def finish_step(self) -> RobotState:
+        """The second half of the tick `begin_step` began: control, physics, the fall check; returns its state."""
+        if self._pending is None:  # fallen before the tick: nothing runs
+            return self.state
+        state, torque, controls = self._pending
+        self._pending = None
+        if controls is not None:  # compiled: the locomotion writes the tick's torque (the last part of the control)
+            torque = self._torque
+            self.locomotion.step_compiled(*controls, torque)
+        self._physics(torque)
+        if self.fall is not None:
+            state = dataclasses.replace(state, status=RobotStatus.FALLEN, fall_reason=self.fall)
+        self.state = state
+        return state
 
     def estop(self) -> None:
         """Latch the damped stand-down: from the next tick the legs only damp their joints, status ESTOP."""
@@ -172,9 +198,9 @@ class Simulation:
         """True state, for tests and plots only."""
         return self.plant.ground_truth()
 
-    # ---- one control tick ------------------------------------------------------------------
-    def _tick_reference(self, command: np.ndarray, delta: np.ndarray, standing_up: bool) -> RobotState:
-        """Sense, estimate, control, and step the physics for one control period (numpy reference)."""
+    # ---- one control tick, up to the physics (finish_step runs the rest) --------------------
+    def _begin_reference(self, command: np.ndarray, delta: np.ndarray, standing_up: bool) -> RobotState:
+        """Sense, estimate and control for one control period (numpy reference); the torque waits in _pending."""
         sensors = self.plant.read_sensors()
         q, qd = sensors.joint_angle_rad, sensors.joint_speed_rps
         foot_leg, jacobian = foot_position_and_jacobian(self.geometry, q)
@@ -197,14 +223,12 @@ class Simulation:
             state = self._publish(estimate, command, total, RobotStatus.OK, phase)
             leg_command = self.locomotion.step(estimate, foot_rel_body, total)
         torque = leg_torques(leg_command, q, qd, foot_leg, foot_vel, jacobian).ravel()
-        self._physics(torque)
-        if self.fall is not None:
-            state = dataclasses.replace(state, status=RobotStatus.FALLEN, fall_reason=self.fall)
-        self.state = state
+        self._pending = (state, torque, None)
         return state
 
-    def _tick_compiled(self, command: np.ndarray, delta: np.ndarray, standing_up: bool) -> RobotState:
-        """`_tick_reference` with the estimator tick and the leg side in compiled code (same arithmetic)."""
+    def _begin_compiled(self, command: np.ndarray, delta: np.ndarray, standing_up: bool) -> RobotState:
+        """`_begin_reference` with the estimator tick and the leg side in compiled code (same arithmetic); walking,
+        the locomotion step (MPC and legs) is left to finish_step, which runs it first."""
         noise = self.rng.uniform(-1.0, 1.0, 9)
         q, qd = self.plant.encoders()
         phase = _STAND_UP_PHASES if standing_up or self.estopped else self.locomotion.gait.stance_progress()
@@ -223,14 +247,10 @@ class Simulation:
                 state = self._publish(estimate, command, _NO_DELTA + command, RobotStatus.ESTOP, phase)
             torque = leg_torques(leg_command, q.reshape(NUM_LEGS, 3), qd.reshape(NUM_LEGS, 3), foot_leg, foot_vel,
                                  jacobian).ravel()
+            self._pending = (state, torque, None)
         else:
             state = self._publish(estimate, command, total, RobotStatus.OK, phase)
-            torque = self._torque
-            self.locomotion.step_compiled(estimate, compiled.legs, total, qd, torque)
-        self._physics(torque)
-        if self.fall is not None:
-            state = dataclasses.replace(state, status=RobotStatus.FALLEN, fall_reason=self.fall)
-        self.state = state
+            self._pending = (state, None, (estimate, compiled.legs, total, qd))
         return state
 
     def _physics(self, torque: np.ndarray) -> None:

@@ -34,6 +34,7 @@ class FakeSimulation:
         self.roll_at = roll_at
         self.state = None
         self.estopped = False
+        self.begun = 0  # ticks stepped in two halves (lockstep points)
 
     def estop(self) -> None:
         self.estopped = True
@@ -51,6 +52,13 @@ class FakeSimulation:
         self.commands.append(command + delta_u)
         self.state = state
         return state
+
+    def begin_step(self, command: np.ndarray, delta_u: np.ndarray) -> types.SimpleNamespace:
+        self.begun += 1
+        return self.step(command, delta_u)
+
+    def finish_step(self) -> types.SimpleNamespace:
+        return self.state
 
 
 class FakeAdapter:
