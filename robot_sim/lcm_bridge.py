@@ -2,7 +2,9 @@
 
 Outgoing: ``encode_state`` turns a ``RobotState`` and the mux's playback into robot_state_t bytes
 with one precompiled ``struct`` (``lcm_types.fixed_layout``); ``state_message`` builds the same
-message through the generated class and stays as its reference. ``ground_truth_message`` turns ``GroundTruth`` into ground_truth_t (debug channel only).
+message through the generated class and stays as its reference. ``encode_ground_truth`` packs
+``GroundTruth`` as ground_truth_t bytes the same way (debug channel only), ``ground_truth_message``
+(the generated class) staying as its reference.
 Incoming: ``RobotLink`` subscribes to operator commands and adapter tapes, decodes them into the
 plain ``OperatorCommand`` and ``CommandTape`` and hands them to callbacks. Tapes are read with
 one ``struct`` per tape length (``lcm_types.tape_layout.TAPE_LAYOUT``, ``tape_from_values``); ``decode_tape`` of the
@@ -30,7 +32,7 @@ from robot_sim.simulation import RobotState, RobotStatus
 
 __all__ = ["ClockMode", "CommandTape", "EncodedState", "OperatorCommand", "RobotLink", "STATE_LAYOUT", "TAPE_LAYOUT",
            "TapeLayout", "decode_tape", "encode_state", "encoded_from_message", "tape_from_values",
-           "ground_truth_message", "mark_resent", "state_flags", "state_message", "wire_status"]
+           "encode_ground_truth", "ground_truth_message", "mark_resent", "state_flags", "state_message", "wire_status"]
 
 STATE_LAYOUT = FixedLayout(robot_state_t)
 _FLAGS_INDEX = STATE_LAYOUT.fields["flags"]
@@ -169,6 +171,25 @@ def ground_truth_message(truth: GroundTruth, utime: int, sequence: int, disturba
     return message
 
 
+GROUND_TRUTH_LAYOUT = FixedLayout(ground_truth_t)
+_GROUND_TRUTH_ORDER = ("utime", "sequence", "position_world", "quat", "velocity_world", "velocity_body",
+                       "angular_velocity_world", "angular_velocity_body", "foot_contact", "disturbance_force_world",
+                       "disturbance_torque_world", "gravity_world", "joint_angle")
+if _GROUND_TRUTH_ORDER != tuple(ground_truth_t.__slots__):
+    raise RuntimeError("ground_truth_t changed: update encode_ground_truth (python -m tools.operate.gen_lcm_types)")
+
+
+def encode_ground_truth(truth: GroundTruth, utime: int, sequence: int, disturbance_force_world: np.ndarray,
+                        disturbance_torque_world: np.ndarray, gravity_world: np.ndarray) -> bytes:
+    """The ground_truth_t bytes of one control tick in one ``struct`` call, equal to ``ground_truth_message``'s."""
+    values = [int(utime), int(sequence), *truth.position_m.tolist(), *truth.quat_wxyz.tolist(),
+              *truth.velocity_world_mps.tolist(), *truth.velocity_body_mps.tolist(), *truth.omega_world_rps.tolist(),
+              *truth.omega_body_rps.tolist(), *(bool(contact) for contact in truth.foot_contact),
+              *_floats(disturbance_force_world), *_floats(disturbance_torque_world), *_floats(gravity_world),
+              *np.asarray(truth.joint_angle_rad, dtype=float).ravel().tolist()]
+    return GROUND_TRUTH_LAYOUT.pack(values)
+
+
 def decode_operator(message: velocity_command_t) -> OperatorCommand:
     """Plain operator command of a decoded velocity_command_t."""
     return OperatorCommand(int(message.utime), int(message.sequence), np.array(message.command, dtype=float),
@@ -211,9 +232,9 @@ class RobotLink:
         """Send one encoded state on the adapter_state channel."""
         self.lcm.publish(channels.ADAPTER_STATE, message.data)
 
-    def publish_ground_truth(self, message: ground_truth_t) -> None:
-        """Send one ground-truth sample on its debug channel."""
-        self.lcm.publish(channels.GROUND_TRUTH, message.encode())
+    def publish_ground_truth(self, message: ground_truth_t | bytes) -> None:
+        """Send one ground-truth sample (a message, or its bytes from ``encode_ground_truth``) on its debug channel."""
+        self.lcm.publish(channels.GROUND_TRUTH, message if isinstance(message, bytes) else message.encode())
 
     def handle(self, timeout_s: float = 0.0) -> int:
         """Run the handlers of queued messages, waiting up to ``timeout_s`` for the first."""

@@ -252,17 +252,24 @@ class Plant:
         R_wb = d.xmat[self.trunk_id].reshape(3, 3).copy()
         v_world = d.qvel[self.root_qvel:self.root_qvel + 3].copy()
         omega_body = d.qvel[self.root_qvel + 3:self.root_qvel + 6].copy()
-        contacts = np.zeros(NUM_LEGS, dtype=bool)
-        trunk_contact = False
-        for geom1, geom2 in zip(d.contact.geom1[:d.ncon], d.contact.geom2[:d.ncon]):
-            for geom in (geom1, geom2):
-                contacts |= self.foot_geoms == geom
-                trunk_contact |= geom == self.trunk_geom
+        touching = set(d.contact.geom[:d.ncon].ravel().tolist())  # geoms in a contact now (a set: 500 Hz path)
+        contacts = np.array([geom in touching for geom in self.foot_geoms.tolist()])
+        trunk_contact = self.trunk_geom in touching
         return GroundTruth(
             float(d.time), d.qpos[self.root_qpos:self.root_qpos + 3].copy(), quat, R_wb, v_world,
             R_wb.T @ v_world, R_wb @ omega_body, omega_body, contacts, bool(trunk_contact),
             d.qpos[self.joint_qpos].reshape(NUM_LEGS, 3),
         )
+
+
+def contacts_reference(plant: Plant) -> tuple[np.ndarray, bool]:
+    """Foot and trunk contacts as ``Plant.ground_truth`` first scanned them, pair by pair (its test oracle)."""
+    d, contacts, trunk_contact = plant.data, np.zeros(NUM_LEGS, dtype=bool), False
+    for geom1, geom2 in zip(d.contact.geom1[:d.ncon], d.contact.geom2[:d.ncon]):
+        for geom in (geom1, geom2):
+            contacts |= plant.foot_geoms == geom
+            trunk_contact |= geom == plant.trunk_geom
+    return contacts, bool(trunk_contact)
 
 
 def _as_slice(indices: np.ndarray) -> slice | np.ndarray:

@@ -38,7 +38,7 @@ from typing import ContextManager
 import numpy as np
 
 from robot_sim.command_mux import VALIDATION_FAILURES, CommandMux, CommandTape, TapeOutcome
-from robot_sim.lcm_bridge import (ClockMode, OperatorCommand, RobotLink, encode_state, ground_truth_message,
+from robot_sim.lcm_bridge import (ClockMode, OperatorCommand, RobotLink, encode_ground_truth, encode_state,
                                   state_flags)
 from robot_sim.lockstep_wait import LockstepWait
 from robot_sim.operator_watchdog import OperatorWatchdog
@@ -164,8 +164,8 @@ class RobotLoop(LockstepWait):
         # score the same samples: the true state 2 ms after the estimate under the same utime.
         if self.ground_truth:
             # the simulator's external trunk force and torque (world frame) and gravity
-            self.link.publish_ground_truth(ground_truth_message(self.sim.ground_truth(), message.utime, tick,
-                                                                *self.sim.plant.disturbance()))
+            self.link.publish_ground_truth(encode_ground_truth(self.sim.ground_truth(), message.utime, tick,
+                                                               *self.sim.plant.disturbance()))
         self.stats.count_tick(playback, state)
         self.stats.safety_fallback_ticks += self.safety.fallback
         self.stats.operator_timeout_ticks += self.watchdog.tripped
