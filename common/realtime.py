@@ -37,6 +37,9 @@ CPU_LATENCY_FILE = "/dev/cpu_dma_latency"  # PM QoS: the request lasts while the
 _held_latency: list[int] = []  # file descriptors of this process's PM QoS requests, open until it exits
 # --rt-priority defaults: the robot above the adapter, so a long policy solve never holds up the 500 Hz tick
 ROBOT_RT_PRIORITY, ADAPTER_RT_PRIORITY = 50, 40
+# the operator timeline beside the adapter, above it: a lockstep adapter with operator sync waits for its command
+OPERATOR_RT_PRIORITY = 45
+LOGGER_RT_PRIORITY = 30  # a recorder (lcm-logger) of a real-time or fast lockstep run: below the loops, above the host
 
 
 class RealtimeRefused(RuntimeError):
@@ -163,6 +166,17 @@ def _undo(threads: list[int]) -> None:
         except OSError:
             pass
 
+
+
+def fifo_for_process(pid: int, priority: int) -> None:
+    """SCHED_FIFO at ``priority`` for every thread of another (already started) process, e.g. lcm-logger,
+    which has no --rt-priority of its own; RealtimeRefused after undoing it when the OS refuses."""
+    tasks = f"/proc/{pid}/task"
+    try:
+        threads = sorted(int(name) for name in os.listdir(tasks))
+    except FileNotFoundError:
+        raise RealtimeRefused(f"process {pid} is gone ({tasks} does not exist)") from None
+    _set_fifo(threads, priority)
 
 
 def two_process_options(robot_priority: int, adapter_priority: int) -> tuple[tuple[str, ...], tuple[str, ...]]:

@@ -89,7 +89,10 @@ def test_realtime_scheduling_gives_robot_and_adapter_fifo_on_a_cpu_each_and_is_r
         argv = fifo[name]
         assert argv[argv.index("--rt-priority") + 1] == priority
         assert argv[argv.index("--cpus") + 1] == str(cpu)
-    assert "--rt-priority" not in fifo["operator"]
+    operator = fifo["operator"]  # beside the adapter, above it: a synced lockstep adapter waits for the timeline
+    assert operator[operator.index("--rt-priority") + 1] == "45"
+    assert operator[operator.index("--cpus") + 1] == str(cpus[0])
+    assert "--rt-priority" not in plain["operator"]
     with pytest.raises(SystemExit) as refused:
         launch.main(["--mode", "fast", "--realtime-scheduling", "--lcm-url", private_url()])
     assert refused.value.code == 2

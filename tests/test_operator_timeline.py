@@ -69,3 +69,19 @@ def test_publisher_answers_robot_time() -> None:
     assert commands[0].utime == 0 and np.allclose(commands[0].command, [0.0, 0.3, 0.0])  # keepalive before states
     answer = next(c for c in commands if c.utime == 3_000_000)
     assert np.allclose(answer.command, [0.0, 0.6, 0.0]) and code == 0
+
+
+def test_the_timeline_runs_under_sched_fifo_when_asked() -> None:
+    from common.realtime import OPERATOR_RT_PRIORITY, RealtimeRefused, request_from_arguments
+
+    try:
+        request_from_arguments(OPERATOR_RT_PRIORITY, None)
+    except RealtimeRefused as refusal:
+        pytest.skip(f"real-time scheduling is refused here: {refusal}")
+    url = private_url()
+    require_multicast(url)
+    with process_group() as group:
+        operator = group.start("operator", timeline_argv(url) + ["--rt-priority", "--duration", "1"])
+        assert wait_for_line(operator, "operator: timeline", WALL_TIMEOUT_S), operator.output
+        code = operator.wait(WALL_TIMEOUT_S)
+    assert code == 0 and f"SCHED_FIFO priority {OPERATOR_RT_PRIORITY} on the loop's thread" in operator.output

@@ -30,7 +30,7 @@ import time
 from common.duration import add_duration_argument, as_argument
 from common.lcm_url import add_lcm_url_argument, multicast_self_test, resolve_lcm_url_saying
 from common.link_profile import load_profile
-from common.realtime import ADAPTER_RT_PRIORITY, ROBOT_RT_PRIORITY, two_process_options
+from common.realtime import ADAPTER_RT_PRIORITY, OPERATOR_RT_PRIORITY, ROBOT_RT_PRIORITY, two_process_options
 from common.stop_flag import SINGLE_THREAD_ENVIRONMENT, StopFlag
 from tools.operate.link_emulator import READY_LINE, adapter_side_url
 from tools.operate.link_faults import load_link_faults
@@ -51,10 +51,12 @@ def part_commands(*, timeline: str, mode: str, duration_s: float | None, lcm_url
     """argv of each part, in start order.
 
     ``realtime_scheduling``: robot and adapter run under SCHED_FIFO, each pinned to a CPU of its own
-    (``common.realtime.two_process_options``, the processes' own default priorities).
+    (``common.realtime.two_process_options``, the processes' own default priorities), and the timeline
+    on the adapter's CPU above it (a synced lockstep adapter waits for its command at every point).
     """
     robot_rt, adapter_rt = (two_process_options(ROBOT_RT_PRIORITY, ADAPTER_RT_PRIORITY) if realtime_scheduling
                             else ((), ()))
+    operator_rt = ("--rt-priority", str(OPERATOR_RT_PRIORITY), "--cpus", adapter_rt[-1]) if adapter_rt else ()
     common = ["--lcm-url", lcm_url] + (["--config", profile] if profile else [])
     sync = ["--sync-operator"] if mode == "lockstep" else []
     commands = {}
@@ -68,7 +70,8 @@ def part_commands(*, timeline: str, mode: str, duration_s: float | None, lcm_url
         commands["adapter"] = python_module("adapter.adapter_process", "--policy", policy, *adapter_common, *sync,
                                             *adapter_rt,
                                             *(["--policy-config", policy_config] if policy_config else []))
-    commands["operator"] = python_module("tools.operate.operator_timeline", "--timeline", timeline, *common)
+    commands["operator"] = python_module("tools.operate.operator_timeline", "--timeline", timeline, *common,
+                                         *operator_rt)
     commands["robot"] = python_module("robot_sim.robot_process", "--mode", mode, "--duration", as_argument(duration_s),
                                       "--seed", str(seed), *common, *sync, *robot_rt,
                                       *(["--scenario", scenario] if scenario else []),
@@ -146,8 +149,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--viewer", action="store_true", help="the robot opens MuJoCo's viewer (needs a display)")
     parser.add_argument("--timeout", type=float, default=None, help="give up after this many wall seconds")
     parser.add_argument("--realtime-scheduling", action="store_true",
-                        help="robot and adapter under SCHED_FIFO, each pinned to a CPU (needs root or CAP_SYS_NICE; "
-                             "--mode realtime or lockstep)")
+                        help="robot and adapter under SCHED_FIFO, each pinned to a CPU, the timeline beside the "
+                             "adapter (needs root or CAP_SYS_NICE; --mode realtime or lockstep)")
     parser.add_argument("--link-faults", default=None,
                         help="link fault YAML: put tools.operate.link_emulator between robot and adapter")
     args = parser.parse_args(argv)

@@ -10,6 +10,9 @@ robot time (and at a lockstep resend of it) the command for that state's time is
 ``utime`` set to the state's utime, so the timeline works in real-time, fast and lockstep modes,
 and a lockstep robot or adapter started with ``--sync-operator`` can wait for it. Before any state
 arrives, the command for t = 0 is sent with utime 0 every ``KEEPALIVE_S``. Runs until SIGINT/SIGTERM.
+``--rt-priority`` and ``--cpus`` (``common.realtime``) schedule it as ``tools.operate.launch
+--realtime-scheduling`` does: with robot and adapter under SCHED_FIFO, an ordinary-scheduled timeline
+waits behind them and the host's load, and a synced lockstep run waits for it at every point.
 """
 
 from __future__ import annotations
@@ -31,6 +34,8 @@ from lcm_types.cheetah_lcm import robot_state_t, velocity_command_t
 from lcm_types.fixed_layout import FixedLayout
 from lcm_types.receiving import BadInputLog, handle_pending
 from common.lcm_url import add_lcm_url_argument, multicast_self_test, resolve_lcm_url_saying
+from common.realtime import (OPERATOR_RT_PRIORITY, RealtimeRefused, RealtimeRequest, add_realtime_arguments,
+                             apply_realtime, request_from_arguments)
 from common.link_profile import DEFAULT_RECEIVE_BUFFER_BYTES, load_profile, with_receive_buffer
 from common.stop_flag import StopFlag
 
@@ -162,7 +167,8 @@ class TimelinePublisher:
             self.serve_once(KEEPALIVE_S / 2)
 
 
-def run(*, timeline: str, lcm_url: str, duration_s: float | None = None) -> int:
+def run(*, timeline: str, lcm_url: str, duration_s: float | None = None,
+        realtime: RealtimeRequest = RealtimeRequest()) -> int:
     """Load the timeline, self-test and publish until stopped; returns the exit status."""
     try:
         loaded = load_timeline(timeline)
@@ -177,6 +183,12 @@ def run(*, timeline: str, lcm_url: str, duration_s: float | None = None) -> int:
     stop = StopFlag()
     stop.install()
     publisher = TimelinePublisher(loaded, lcm_url)
+    if realtime.wanted:
+        try:
+            print(f"operator: {apply_realtime(realtime)}", flush=True)  # after the LCM handle: its thread too
+        except RealtimeRefused as error:
+            print(f"operator: {error}", flush=True)
+            return 2
     print(f"operator: timeline {timeline} ({len(loaded.times_s)} entries), LCM {lcm_url}", flush=True)
     publisher.serve(stop, duration_s)
     print(f"operator: sent {publisher.sent} commands; bad messages {publisher.bad_input.by_channel()}", flush=True)
@@ -190,9 +202,15 @@ def main(argv: list[str] | None = None) -> int:
     add_lcm_url_argument(parser)
     parser.add_argument("--config", default=None, help="link profile YAML (only its lcm_url is used)")
     parser.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds")
+    add_realtime_arguments(parser, OPERATOR_RT_PRIORITY)
     args = parser.parse_args(argv)
+    try:
+        realtime = request_from_arguments(args.rt_priority, args.cpus)
+    except RealtimeRefused as error:
+        print(f"operator: {error}", flush=True)
+        return 2
     url = resolve_lcm_url_saying(args.lcm_url, load_profile(args.config).lcm_url, "operator_timeline")
-    return run(timeline=args.timeline, lcm_url=url, duration_s=args.duration)
+    return run(timeline=args.timeline, lcm_url=url, duration_s=args.duration, realtime=realtime)
 
 
 if __name__ == "__main__":
