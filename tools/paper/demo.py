@@ -7,7 +7,11 @@ Runs ``tools.operate.launch`` twice in lockstep (robot, adapter, operator timeli
 and 20 s): once with the ``passthrough`` policy (the base controller alone) and once with ``mpc``
 (the DMDc-MPC framework). Beside each run ``lcm-logger`` records the robot's ``ground_truth``
 (``--ground-truth``) and ``adapter_state``; the logs stay in the output directory
-(``demo_without.lcmlog``, ``demo_with.lcmlog``). From the logs it writes ``demo.mp4`` (the two
+(``demo_without.lcmlog``, ``demo_with.lcmlog``). Where the OS grants real-time scheduling the
+launches run with ``--realtime-scheduling`` (robot, adapter and timeline under SCHED_FIFO) and
+lcm-logger under SCHED_FIFO below them, so it keeps every message of the faster runs; lockstep makes
+the runs the same either way, only their wall time differs (``--no-rt``: the ordinary scheduler).
+From the logs it writes ``demo.mp4`` (the two
 runs side by side, ``tools.operate.render``), ``demo.png`` (the lateral error with the kicks marked) and
 prints two summary lines and a last line of JSON. The post-kick error is
 ``tools.pipeline.impulse_protocol.kick_response``'s: mean |true v_y - commanded v_y| over the 2 s after each kick,
@@ -58,19 +62,38 @@ def demo_url() -> str:
     return f"udpm://239.255.76.67:{random.SystemRandom().randrange(20_000, 60_000, 2)}?ttl=0"
 
 
+def realtime_refusal() -> str | None:
+    """Why the OS will not give these runs real-time scheduling, or None when it will."""
+    from common.realtime import ROBOT_RT_PRIORITY, RealtimeRefused, request_from_arguments
+
+    try:
+        request_from_arguments(ROBOT_RT_PRIORITY, None)
+    except RealtimeRefused as error:
+        return str(error)
+    return None
+
+
 def record_run(*, policy: str, duration_s: float, seed: int, log_path: pathlib.Path,
-               output_path: pathlib.Path) -> int:
-    """One lockstep launch with ground truth, recorded by lcm-logger; returns the launch's exit status."""
+               output_path: pathlib.Path, realtime: bool = False) -> int:
+    """One lockstep launch with ground truth, recorded by lcm-logger; returns the launch's exit status.
+
+    ``realtime``: the launch with ``--realtime-scheduling`` and lcm-logger under SCHED_FIFO below it.
+    """
+    from common.realtime import LOGGER_RT_PRIORITY, fifo_for_process
+
     url = demo_url()
     logger_argv = [str(LCM_WHEEL_ROOT / "bin" / "lcm-logger"), f"--lcm-url={url}&recv_buf_size="
                    f"{LOGGER_RECEIVE_BUFFER_BYTES}", f"--channel={LOGGED_CHANNELS}", "--force", "--quiet",
                    str(log_path)]
     launch_argv = python_module("tools.operate.launch", "--lcm-url", url, "--timeline", TIMELINE, "--scenario", SCENARIO,
                                 "--mode", "lockstep", "--duration", str(duration_s), "--policy", policy,
-                                "--seed", str(seed), "--ground-truth")
+                                "--seed", str(seed), "--ground-truth",
+                                *(["--realtime-scheduling"] if realtime else []))
     with ProcessGroup(cwd=REPO_ROOT, env={**os.environ, **SINGLE_THREAD_ENVIRONMENT}) as group:
         logger = group.start("lcm-logger", logger_argv)
-        time.sleep(LOGGER_START_S)
+        time.sleep(LOGGER_START_S)  # subscribed, its threads started: they all get the priority
+        if realtime:
+            fifo_for_process(logger.process.pid, LOGGER_RT_PRIORITY)
         launch = group.start("launch", launch_argv)
         code = launch.wait(WALL_TIMEOUT_S + WALL_PER_ROBOT_S * duration_s)
         if code is None:
@@ -163,15 +186,19 @@ def plot(runs: dict[str, dict[str, np.ndarray]], captions: dict[str, str], path:
     plt.close(figure)
 
 
-def run(*, duration_s: float, seed: int, fps: float, out_dir: pathlib.Path, video: bool = True) -> int:
+def run(*, duration_s: float, seed: int, fps: float, out_dir: pathlib.Path, video: bool = True,
+        realtime: bool = True) -> int:
     """Both runs, the video, the plot and the summary; returns the exit status."""
     out_dir.mkdir(parents=True, exist_ok=True)
     trajectories, scored, captions = {}, {}, {}
+    refusal = realtime_refusal() if realtime else "not asked for (--no-rt)"
+    print(f"demo: {'ordinary scheduler; real-time scheduling ' + refusal if refusal else 'real-time scheduling'}",
+          flush=True)
     for label, policy, caption in RUNS:
         log_path = out_dir / f"demo_{label}.lcmlog"
         started = time.monotonic()
         code = record_run(policy=policy, duration_s=duration_s, seed=seed, log_path=log_path,
-                          output_path=out_dir / f"demo_{label}.txt")
+                          output_path=out_dir / f"demo_{label}.txt", realtime=refusal is None)
         print(f"demo: {caption}: launch exit status {code} after {time.monotonic() - started:.0f} s "
               f"(output in {out_dir / f'demo_{label}.txt'})", flush=True)
         if code != 0:
@@ -205,13 +232,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--fps", type=float, default=DEFAULT_FPS, help="video frames per second")
     parser.add_argument("--out-dir", type=pathlib.Path, default=REPO_ROOT / "out")
     parser.add_argument("--no-video", action="store_true", help="skip demo.mp4")
+    parser.add_argument("--no-rt", action="store_true",
+                        help="run the launches under the ordinary scheduler even where real-time scheduling is allowed")
     args = parser.parse_args(argv)
     from tools.pipeline.impulse_protocol import KICK_TIMES_S, RESPONSE_WINDOW_S
 
     if args.duration < KICK_TIMES_S[0] + RESPONSE_WINDOW_S:
         parser.error(f"--duration {args.duration:g} s ends before the first kick's window "
                      f"({KICK_TIMES_S[0] + RESPONSE_WINDOW_S:g} s)")
-    return run(duration_s=args.duration, seed=args.seed, fps=args.fps, out_dir=args.out_dir, video=not args.no_video)
+    return run(duration_s=args.duration, seed=args.seed, fps=args.fps, out_dir=args.out_dir, video=not args.no_video,
+               realtime=not args.no_rt)
 
 
 if __name__ == "__main__":
