@@ -12,6 +12,9 @@
   tapes, under a robot already walking in real time, median of ``starts`` adapter starts (each stopped
   once its kernels are loaded; the next starts after the robot has let the last tape run out).
 Both runs use the headline scheduling of bench_lcm (SCHED_FIFO where the host allows it).
+``lockstep_against_commit()`` gives the first two with an earlier commit's checkout (``BASE_COMMIT``, the
+exchange before its own work) in alternation: the same keys ending ``_base``, ``lockstep_speedup_mpc_over_base``
+and ``lcm_roundtrip_ratio_mpc_base_over_new``.
 """
 
 from __future__ import annotations
@@ -41,6 +44,8 @@ TAPE_GAP_S = 0.5  # the robot plays no tape for this long before the next adapte
 FIRST_TAPE_TIMEOUT_S = 30.0
 ROBOT_RUN_S = 600.0  # robot time of the real-time robot under the starts (stopped when they are done)
 BEFORE_COMMIT = "709676e"  # the adapter before the compiled tick, daqp and the torch-free start (issue 18)
+BASE_COMMIT = "d52989e"  # the lockstep exchange before its own work (issue 18, item 2): the base of lockstep_against
+WARM_TIMEOUT_S = 900.0  # a fresh checkout compiles numba's caches once (about 90 s of both cores here)
 
 
 def _scheduling() -> tuple[tuple[tuple[str, ...], tuple[str, ...]], str]:
@@ -77,6 +82,56 @@ def lockstep_and_roundtrip(runs: int, lockstep_s: float, realtime_s: float, seed
         "realtime_adapter_tick_ms_p50_mpc": realtime[1]["tick_ms_p50"],
         "adapter_lcm_scheduling": described,
     }
+
+
+def lockstep_against(old_root: str, runs: int = 3, lockstep_s: float = 10.0, realtime_s: float = 20.0,
+                     seed: int = 0) -> dict[str, Any]:
+    """The lockstep factor and the real-time round trip with `mpc+finetune`, of this checkout and of the one at
+    ``old_root``, their runs alternating (the same processes and scheduling, all three from each checkout)."""
+    scheduling, described = _scheduling()
+    roots = {"": bench_lcm.REPO_ROOT, "_base": old_root}
+    lockstep: dict[str, list] = {key: [] for key in roots}
+    realtime: dict[str, tuple] = {}
+    for _ in range(runs):
+        for key, root in roots.items():
+            lockstep[key].append(bench_lcm._two_process_run("lockstep", lockstep_s, seed, scheduling, POLICY, root))
+    for key, root in roots.items():
+        realtime[key] = bench_lcm._two_process_run("realtime", realtime_s, seed, scheduling, POLICY, root)
+    figures: dict[str, Any] = {}
+    for key in roots:
+        factors = [robot["realtime_factor"] for robot, _ in lockstep[key]]
+        figures.update({
+            f"lockstep_realtime_factor_mpc{key}": round(statistics.median(factors), 3),
+            f"lockstep_realtime_factor_mpc_range{key}": [min(factors), max(factors)],
+            f"lockstep_adapter_tick_ms_p50_mpc{key}": round(statistics.median(a["tick_ms_p50"]
+                                                                              for _, a in lockstep[key]), 3),
+            f"lockstep_misses_mpc{key}": sum(robot["misses"] for robot, _ in lockstep[key]),
+            f"lcm_roundtrip_ms_p50_mpc{key}": realtime[key][0]["roundtrip_ms_p50"],
+            f"lcm_roundtrip_ms_p99_mpc{key}": realtime[key][0]["roundtrip_ms_p99"],
+            f"realtime_adapter_tick_ms_p50_mpc{key}": realtime[key][1]["tick_ms_p50"],
+        })
+    figures["lockstep_speedup_mpc_over_base"] = round(figures["lockstep_realtime_factor_mpc"]
+                                                      / figures["lockstep_realtime_factor_mpc_base"], 2)
+    figures["lcm_roundtrip_ratio_mpc_base_over_new"] = round(figures["lcm_roundtrip_ms_p50_mpc_base"]
+                                                             / figures["lcm_roundtrip_ms_p50_mpc"], 2)
+    figures.update({"lockstep_runs_mpc": runs, "adapter_lcm_scheduling": described})
+    return figures
+
+
+def warm_checkout(root: str) -> None:
+    """Compile a fresh checkout's numba caches (robot and adapter kernels) once, untimed, before it is measured."""
+    code = ("from adapter import kernels; kernels.request(); from robot_sim.simulation import build_simulation; "
+            "build_simulation(seed=0).reset()")
+    subprocess.run([sys.executable, "-c", code], cwd=root, env=bench_lcm.ENVIRONMENT, check=True,
+                   timeout=WARM_TIMEOUT_S, capture_output=True)
+
+
+def lockstep_against_commit(commit: str = BASE_COMMIT) -> dict[str, Any]:
+    """``lockstep_against`` the checkout of ``commit`` (git archive into a temporary folder, its caches warmed)."""
+    with tempfile.TemporaryDirectory() as folder:
+        old_root = old_checkout(commit, folder)
+        warm_checkout(old_root)
+        return {**lockstep_against(old_root), "lockstep_base_commit": commit}
 
 
 class _TapeWatch:
@@ -193,10 +248,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--first-tape-only", action="store_true", help="only adapter_first_tape_s")
     parser.add_argument("--old-root", default=None,
                         help="a checkout of an earlier commit whose adapter starts in alternation (e.g. git archive)")
+    parser.add_argument("--against-root", default=None, metavar="DIR",
+                        help="only the lockstep factor and round trip, alternating with the checkout in DIR "
+                             "(lockstep_against; the section lockstep_against_commit unpacks BASE_COMMIT itself)")
     args = parser.parse_args(argv)
     try:
-        if args.first_tape_only:
-            results: dict[str, Any] = first_tape_figures(args.starts, args.old_root)
+        if args.against_root:
+            results: dict[str, Any] = lockstep_against(args.against_root, args.runs, args.lockstep_s, args.realtime_s)
+        elif args.first_tape_only:
+            results = first_tape_figures(args.starts, args.old_root)
         else:
             results = run(args.runs, args.lockstep_s, args.realtime_s, args.starts, args.old_root)
     except bench_lcm.BenchError as error:

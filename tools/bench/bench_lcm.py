@@ -80,12 +80,13 @@ def _private_url() -> str:
 
 def _two_process_run(mode: str, duration_s: float, seed: int,
                      scheduling: tuple[tuple[str, ...], tuple[str, ...]] = ORDINARY_SCHEDULING,
-                     adapter_args: tuple[str, ...] = ()) -> tuple[dict[str, Any], dict[str, Any]]:
+                     adapter_args: tuple[str, ...] = (), root: str | pathlib.Path = REPO_ROOT,
+                     ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Robot (``mode``) + adapter (passthrough unless ``adapter_args`` say) + timeline, with (robot, adapter)
-    scheduling options; returns their summaries."""
+    scheduling options, all three from the checkout at ``root``; returns their summaries."""
     url = _private_url()
     robot_options, adapter_options = scheduling
-    with ProcessGroup(cwd=REPO_ROOT, env=ENVIRONMENT) as group:
+    with ProcessGroup(cwd=root, env=ENVIRONMENT) as group:
         adapter = group.start("adapter", python_module("adapter.adapter_process", "--lcm-url", url, *adapter_options,
                                                        *adapter_args))
         group.start("operator", python_module("tools.operate.operator_timeline", "--lcm-url", url, "--timeline", TIMELINE))
