@@ -163,8 +163,8 @@ class Simulation:
         return self.finish_step()
 
     def begin_step(self, command: np.ndarray, delta_u: np.ndarray | None = None) -> RobotState:
-        """The first half of `step`, sensing and the estimate: returns the state the tick publishes, final unless its
-        physics ends in a fall (`finish_step` then returns it FALLEN). A lockstep robot sends it before `finish_step`."""
+        """The first half of `step`, sensing and the estimate: returns the state the tick publishes, final unless
+        its physics ends in a fall (`finish_step` returns it FALLEN). A lockstep robot sends it before `finish_step`."""
         command = np.asarray(command, dtype=float)
         delta = _NO_DELTA if delta_u is None else np.asarray(delta_u, dtype=float)
         if command.shape != (3,) or delta.shape != (3,) or not math.isfinite(sum(command.tolist() + delta.tolist())):
