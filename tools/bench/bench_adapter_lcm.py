@@ -13,8 +13,8 @@
   once its kernels are loaded; the next starts after the robot has let the last tape run out).
 Both runs use the headline scheduling of bench_lcm (SCHED_FIFO where the host allows it).
 ``lockstep_against_commit()`` gives the first two with an earlier commit's checkout (``BASE_COMMIT``, the
-exchange before its own work) in alternation: the same keys ending ``_base``, ``lockstep_speedup_mpc_over_base``
-and ``lcm_roundtrip_ratio_mpc_base_over_new``.
+exchange before its own work; unpacked and warmed once under ``out/bench_checkouts``) in alternation: the same
+keys ending ``_base``, ``lockstep_speedup_mpc_over_base`` and ``lcm_roundtrip_ratio_mpc_base_over_new``.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import pathlib
+import shutil
 import statistics
 import subprocess
 import sys
@@ -45,7 +46,9 @@ FIRST_TAPE_TIMEOUT_S = 30.0
 ROBOT_RUN_S = 600.0  # robot time of the real-time robot under the starts (stopped when they are done)
 BEFORE_COMMIT = "709676e"  # the adapter before the compiled tick, daqp and the torch-free start (issue 18)
 BASE_COMMIT = "d52989e"  # the lockstep exchange before its own work (issue 18, item 2): the base of lockstep_against
-WARM_TIMEOUT_S = 900.0  # a fresh checkout compiles numba's caches once (about 90 s of both cores here)
+WARM_TIMEOUT_S = 3600.0  # a fresh checkout compiles numba's caches once (5 to over 15 min on this loaded host)
+WARM_TICKS = 300  # walking ticks of the warm-up: several convex MPC solves and every leg kernel
+CHECKOUTS = bench_lcm.REPO_ROOT / "out" / "bench_checkouts"  # earlier commits unpacked for comparison (not in git)
 
 
 def _scheduling() -> tuple[tuple[tuple[str, ...], tuple[str, ...]], str]:
@@ -119,19 +122,42 @@ def lockstep_against(old_root: str, runs: int = 3, lockstep_s: float = 10.0, rea
 
 
 def warm_checkout(root: str) -> None:
-    """Compile a fresh checkout's numba caches (robot and adapter kernels) once, untimed, before it is measured."""
+    """Compile a fresh checkout's numba caches (robot and adapter kernels) once, untimed, before it is measured:
+    every adapter kernel, and the robot standing up and walking (its walking kernels compile on first use)."""
     code = ("from adapter import kernels; kernels.request(); from robot_sim.simulation import build_simulation; "
-            "build_simulation(seed=0).reset()")
+            "sim = build_simulation(seed=0); sim.reset(); [sim.step([0.0, 1.0, 0.0]) for _ in range(WARM_TICKS)]"
+            ).replace("WARM_TICKS", str(WARM_TICKS))
     subprocess.run([sys.executable, "-c", code], cwd=root, env=bench_lcm.ENVIRONMENT, check=True,
                    timeout=WARM_TIMEOUT_S, capture_output=True)
 
 
+def kept_checkout(commit: str) -> str:
+    """``commit``'s files under ``CHECKOUTS`` with warm caches, unpacked and warmed once and reused after."""
+    folder = CHECKOUTS / commit
+    unpacked, warmed = folder / ".unpacked", folder / ".warmed"
+    if not unpacked.exists():
+        shutil.rmtree(folder, ignore_errors=True)
+        folder.mkdir(parents=True)
+        old_checkout(commit, str(folder))
+        unpacked.write_text(commit + "\n")
+    if not warmed.exists():  # a warm-up cut short keeps the caches it wrote: the next call goes on from there
+        warm_checkout(str(folder))
+        warmed.write_text(commit + "\n")
+    return str(folder)
+
+
 def lockstep_against_commit(commit: str = BASE_COMMIT) -> dict[str, Any]:
-    """``lockstep_against`` the checkout of ``commit`` (git archive into a temporary folder, its caches warmed)."""
-    with tempfile.TemporaryDirectory() as folder:
-        old_root = old_checkout(commit, folder)
-        warm_checkout(old_root)
-        return {**lockstep_against(old_root), "lockstep_base_commit": commit}
+    """``lockstep_against`` the checkout of ``commit`` (``kept_checkout``: git archive, caches warmed, kept)."""
+    return {**lockstep_against(kept_checkout(commit)), "lockstep_base_commit": commit,
+            "lockstep_commit": _head_commit()}
+
+
+def _head_commit() -> str:
+    """This checkout's commit, marked ``+changes`` when its tracked files differ from it."""
+    def git(*args: str) -> str:
+        return subprocess.run(["git", *args], cwd=bench_lcm.REPO_ROOT, capture_output=True, text=True,
+                              timeout=60).stdout.strip()
+    return git("rev-parse", "--short", "HEAD") + ("+changes" if git("status", "--porcelain", "-uno") else "")
 
 
 class _TapeWatch:
