@@ -95,11 +95,19 @@ _STATE_FIELDS = tuple(STATE_LAYOUT.fields[name] for name in (
     "p", "vWorld", "vBody", "rpy", "omegaBody", "omegaWorld", "contact_phase", "command_operator", "command_total"))
 _UTIME, _SEQUENCE, _STATUS, _CLOCK_MODE, _FLAGS = (STATE_LAYOUT.fields[name] for name in (
     "utime", "sequence", "status", "clock_mode", "flags"))
+# The float fields sit in one run of the flat values: one array of the run, the fields as slices of it.
+_FLOAT_RUN = slice(_STATE_FIELDS[0].start, _STATE_FIELDS[-1].stop)
+_RUN_FIELDS = tuple(slice(field.start - _FLOAT_RUN.start, field.stop - _FLOAT_RUN.start) for field in _STATE_FIELDS)
 
 
 def state_from_values(values: tuple) -> RobotStateSample:
-    """Plain values of a robot_state_t from its flat value tuple (``STATE_LAYOUT``); the 500 Hz path."""
-    arrays = [np.array(values[field], dtype=float) for field in _STATE_FIELDS]
+    """Plain values of a robot_state_t from its flat value tuple (``STATE_LAYOUT``); the 500 Hz path.
+
+    Its arrays are slices of one array of the message's floats (one conversion instead of nine), the
+    values ``decode_state`` gives (tests/test_fixed_layout.py).
+    """
+    run = np.array(values[_FLOAT_RUN], dtype=float)
+    arrays = [run[field] for field in _RUN_FIELDS]
     return RobotStateSample(
         values[_UTIME], values[_SEQUENCE], *arrays, values[_STATUS] == robot_state_t.STATUS_OK,
         values[_CLOCK_MODE] == robot_state_t.CLOCK_LOCKSTEP, bool(values[_FLAGS] & robot_state_t.FLAG_RESENT))
