@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import signal
+import threading
 
 import pytest
 
@@ -30,6 +31,11 @@ def _blocked() -> set[int]:
     return {int(number) for number in signal.pthread_sigmask(signal.SIG_BLOCK, [])}
 
 
+def _signal_this_thread(number: int) -> None:
+    """Send ``number`` to this thread (a signal to the process may go to another thread, e.g. pytest-xdist's)."""
+    signal.pthread_kill(threading.get_ident(), number)
+
+
 def test_the_fast_path_is_the_one_used_on_linux() -> None:
     if os.uname().sysname != "Linux":
         pytest.skip("the libc path is for Linux")
@@ -43,7 +49,7 @@ def test_a_signal_inside_the_block_arrives_when_it_ends(flag: StopFlag, name: st
     before = _blocked()
     with BLOCKS[name]():
         assert {int(n) for n in STOP_SIGNALS} <= _blocked()
-        os.kill(os.getpid(), number)
+        _signal_this_thread(number)
         assert not flag()
     assert flag.signal_name == signal.Signals(number).name
     assert _blocked() == before
@@ -54,7 +60,7 @@ def test_nested_blocks_hold_the_signal_until_the_outer_one_ends(flag: StopFlag, 
     before = _blocked()
     with BLOCKS[name]():
         with BLOCKS[name]():
-            os.kill(os.getpid(), signal.SIGINT)
+            _signal_this_thread(signal.SIGINT)
         assert not flag() and int(signal.SIGINT) in _blocked()
     assert flag.signal_name == "SIGINT"
     assert _blocked() == before
