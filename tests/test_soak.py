@@ -56,7 +56,7 @@ def test_short_soak_passes_its_meaningful_criteria(tmp_path) -> None:
                          "--plot", str(plot), "--quiet")
     result = subprocess.run(argv, cwd=REPO_ROOT, env=TEST_ENVIRONMENT, capture_output=True, text=True,
                             timeout=WALL_TIMEOUT_S)
-    assert out.is_file() and plot.stat().st_size > 0, result.stdout[-3000:] + result.stderr[-3000:]
+    assert out.is_file() and plot.is_file() and plot.stat().st_size > 0, result.stdout[-3000:] + result.stderr[-3000:]
     results = json.loads(out.read_text())
     criteria = results["pass"]
     assert criteria["completed"] and criteria["no_fall"] and results["falls"] == 0, results["run"]
