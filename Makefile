@@ -13,6 +13,7 @@ $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev,cluster]'
+	$(PY) -m tools.operate.warm_caches
 	touch $(STAMP)
 
 ## The main job: robot, adapter and timeline over LCM (lockstep), forward 0.5, then 1.0 (2-8 s), then 0.5 m/s,

@@ -14,12 +14,20 @@ Three rules, all about wall time and none about what a test checks:
   two workers finish together), and xdist keeps that order (it would otherwise sort groups by their
   number of tests).
 
+Before any worker starts, the session compiles or loads numba's on-disk caches once
+(``tools/operate/warm_caches.py``; a few seconds when they are warm). On a fresh clone, or after a
+kernel's source changed, the first adapter otherwise compiles for minutes inside whichever test
+started it, past that test's start-up waits.
+
 Each worker's numerical libraries (torch, OpenBLAS) get one thread, as the robot and adapter
 processes do (``common.stop_flag.limit_native_threads``): two workers with a thread per core each
 fight over the two cores, and a 4 s MLP training test took 82 s beside another worker.
 """
 
 from __future__ import annotations
+
+import os
+import sys
 
 from common.stop_flag import limit_native_threads
 
@@ -58,6 +66,22 @@ def _unit(item: pytest.Item) -> str:
 def _checked_run(item: pytest.Item) -> str | None:
     """The background run this item checks, or None."""
     return next((name for name, test in BACKGROUND_RUNS.items() if test == (_module(item), item.name)), None)
+
+
+@pytest.hookimpl(tryfirst=True)  # before xdist starts its workers
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Warm numba's caches once, in the controller (or the only process without xdist)."""
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        return
+    from tools.operate.warm_caches import WarmError, warm
+
+    try:
+        elapsed = warm()
+    except WarmError as error:  # the tests that use the kernels report what is wrong
+        print(f"conftest: {error}", file=sys.stderr)
+        return
+    if elapsed > 30.0:
+        print(f"conftest: numba's caches compiled in {elapsed:.0f} s before the tests", file=sys.stderr)
 
 
 def pytest_configure(config: pytest.Config) -> None:

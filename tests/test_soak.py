@@ -82,3 +82,20 @@ def test_probes_read_this_process() -> None:
     queue = udp_queues(os.getpid(), port)
     assert queue is not None and queue.sockets >= 1 and queue.rx_queue_bytes >= 0
     del handle
+
+
+def test_the_plot_is_written_when_the_adapter_never_reported_its_filters(tmp_path) -> None:
+    """A soak whose adapter sent no filter figures (it was still loading, or it failed) has NaN traces, norms and
+    caps in every sample: the plot is still written (matplotlib refuses a log axis of NaN alone), so the FAIL shows."""
+    from tools.faults.soak_plot import plot_soak
+
+    nan = float("nan")
+    samples = [{"robot_time_s": 10.0 * (i + 1), "rss_bytes_robot": 1e8, "rss_bytes_adapter": 2e8,
+                "udp_rx_queue_bytes_robot": 0, "udp_rx_queue_bytes_adapter": 0, "tape_latency_ms_p50": nan,
+                "tape_latency_ms_p99": nan, "filters_max": {}} for i in range(6)]
+    results = {"samples": samples, "p_trace_cap": {"dmdc": nan, "mlp": nan}, "pass": {"all": False}, "falls": 0,
+               "run": {"warmup_s": 20.0, "policy": "mpc+finetune", "minutes_robot_time": 1.0, "wall_s": 30.0},
+               "robot_summary": {"robot_time_s": 60.0}}
+    plot = tmp_path / "soak.png"
+    plot_soak(results, str(plot))
+    assert plot.stat().st_size > 0

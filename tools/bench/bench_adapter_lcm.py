@@ -37,6 +37,7 @@ from lcm_types.cheetah_lcm import robot_state_t
 from lcm_types.receiving import handle_pending
 from tools.bench import bench_lcm
 from tools.operate.process_group import ProcessGroup, python_module, wait_for_line
+from tools.operate.warm_caches import warm
 
 POLICY = ("--policy", "mpc+finetune")
 OLD_TICK_CONFIG = "compiled: false\nmpc: {solver: osqp}\n"  # the tick before the compiled kernels and daqp
@@ -46,8 +47,6 @@ FIRST_TAPE_TIMEOUT_S = 30.0
 ROBOT_RUN_S = 600.0  # robot time of the real-time robot under the starts (stopped when they are done)
 BEFORE_COMMIT = "709676e"  # the adapter before the compiled tick, daqp and the torch-free start (issue 18)
 BASE_COMMIT = "d52989e"  # the lockstep exchange before its own work (issue 18, item 2): the base of lockstep_against
-WARM_TIMEOUT_S = 3600.0  # a fresh checkout compiles numba's caches once (5 to over 15 min on this loaded host)
-WARM_TICKS = 300  # walking ticks of the warm-up: several convex MPC solves and every leg kernel
 CHECKOUTS = bench_lcm.REPO_ROOT / "out" / "bench_checkouts"  # earlier commits unpacked for comparison (not in git)
 
 
@@ -122,13 +121,8 @@ def lockstep_against(old_root: str, runs: int = 3, lockstep_s: float = 10.0, rea
 
 
 def warm_checkout(root: str) -> None:
-    """Compile a fresh checkout's numba caches (robot and adapter kernels) once, untimed, before it is measured:
-    every adapter kernel, and the robot standing up and walking (its walking kernels compile on first use)."""
-    code = ("from adapter import kernels; kernels.request(); from robot_sim.simulation import build_simulation; "
-            "sim = build_simulation(seed=0); sim.reset(); [sim.step([0.0, 1.0, 0.0]) for _ in range(WARM_TICKS)]"
-            ).replace("WARM_TICKS", str(WARM_TICKS))
-    subprocess.run([sys.executable, "-c", code], cwd=root, env=bench_lcm.ENVIRONMENT, check=True,
-                   timeout=WARM_TIMEOUT_S, capture_output=True)
+    """Compile a fresh checkout's numba caches (robot and adapter kernels) once, untimed, before it is measured."""
+    warm(root)
 
 
 def kept_checkout(commit: str) -> str:

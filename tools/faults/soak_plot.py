@@ -27,6 +27,15 @@ def _filter_column(samples: list[dict], key: str) -> list[float]:
     return [s["filters_max"].get(key, float("nan")) for s in samples]
 
 
+def _log_scale_where_positive(axis) -> None:
+    """A log y axis when the axis holds a positive value; linear otherwise (matplotlib refuses log of none).
+
+    A short soak can end before a filter's first update, leaving its norm 0 or NaN in every sample."""
+    values = [value for line in axis.lines for value in line.get_ydata() if value == value]
+    if any(value > 0.0 for value in values):
+        axis.set_yscale("log")
+
+
 def plot_soak(results: dict, path: str) -> None:
     """Write the five-panel soak figure to ``path``."""
     samples, run = results["samples"], results["run"]
@@ -42,9 +51,9 @@ def plot_soak(results: dict, path: str) -> None:
         axes[1].axhline(results["p_trace_cap"][name], linestyle="--", linewidth=0.8,
                         color=axes[1].lines[-1].get_color(), label=f"cap {name}")
         axes[2].plot(minutes, _filter_column(samples, f"{name}_weight_norm"), label=f"||W|| {name}")
-    axes[1].set_yscale("log")
+    _log_scale_where_positive(axes[1])
     axes[1].set_ylabel("trace P (max per 10 s)")
-    axes[2].set_yscale("log")
+    _log_scale_where_positive(axes[2])
     axes[2].set_ylabel("||W||_F (max per 10 s)")
     axes[3].set_ylabel("UDP rx queue, bytes")
     axes[4].plot(minutes, _column(samples, "tape_latency_ms_p50"), label="p50")

@@ -107,7 +107,11 @@ def run(*, timeout_s: float | None = None, echo=sys.stdout, **parts) -> int:
                 failed = "the link emulator did not start"
                 break
             if name in READY_LINES and not wait_for_line(child, READY_LINES[name], ADAPTER_STARTUP_S):
-                failed = f"the {name} did not start"
+                exited = child.returncode is not None
+                failed = (f"the {name} exited (status {child.returncode}) before it listened" if exited
+                          else f"the {name} did not say it was listening within {ADAPTER_STARTUP_S:g} s; on a first "
+                               f"run numba may still be compiling its kernels (minutes here): run `python -m "
+                               f"tools.operate.warm_caches` once (make setup does), then launch again")
                 break
         robot = group.children.get("robot")
         if robot is None:
