@@ -119,6 +119,21 @@ def test_attitude_growing_while_du_rests_does_not_trip():
     assert all(r == GuardReason.NONE for r in reasons)
 
 
+def test_after_an_attitude_trip_the_attitude_must_settle_before_re_engaging():
+    """The clear level still holds the guard off after the tape's own attitude trip, until the roll settles."""
+    guard = _guard(hold_s=1.0)
+    t = _settle(guard)
+    rolls = 0.03 + np.linspace(0.0, 0.2, 25)
+    for k, roll in enumerate(rolls):  # du acting hard while the roll grows: ATTITUDE
+        decision = _tick(guard, t + k * STEP_S, lateral=0.3, rpy=(roll, 0.0, 0.0))
+    assert GuardReason.ATTITUDE in decision.reasons
+    t += len(rolls) * STEP_S
+    held = [_tick(guard, t + k * STEP_S, lateral=0.02, rpy=(0.23, 0.0, 0.0)).engaged for k in range(10)]
+    assert not any(held)  # du rests, no sign, but the roll stays 0.2 rad above its 0.03 baseline for the first ticks
+    growth = guard.measures.attitude_growth
+    assert growth > HarmGuardConfig().attitude_clear_rad
+
+
 def test_error_growing_while_the_tape_pushes_hard_trips():
     guard = _guard()
     t = _settle(guard)

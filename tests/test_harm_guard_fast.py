@@ -105,7 +105,7 @@ def _synthetic(seed: int, ticks: int = 600) -> list[tuple]:
     return out
 
 
-@pytest.mark.parametrize("name", ["guard_slippery_kick_fall.npz", "guard_load_startup.npz"])
+@pytest.mark.parametrize("name", ["guard_slippery_kick_fall.npz", "guard_load_startup.npz", "guard_gravity_sway.npz"])
 @pytest.mark.parametrize("config", CONFIGS.values(), ids=CONFIGS.keys())
 def test_fast_guard_equals_the_numpy_guard_on_the_recorded_sequences(name, config):
     seen = _replay(_recorded(name), config)
