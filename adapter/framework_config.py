@@ -43,14 +43,18 @@ class FrameworkConfig:
     follow_switches: bool = False  # the operator's switches decide the three above during a run
     max_error: float = 3.0  # |e| component beyond which the state is not trusted: zero tape, learning frozen
     # |du| bounds inside the robot's tape limits (robot_sim.command_mux: 1.0, 0.6, 0.4), which reject more
-    # Rate limit on du: 2 m/s^2 is below mu g = 2.45 m/s^2 on the slipperiest ground of the friction sweep
-    # (mu = 0.25), so a tape never asks for a faster velocity change than the feet can give; yaw: the same
-    # acceleration at the feet's ~0.25 m lever arm, 8 rad/s^2.
+    # Rate limit on du: 1 m/s^2. A tape's acceleration adds to the base controller's own recovery after a kick
+    # (1.0-1.8 m/s^2, median about 1.2, on passthrough after the Figure 6 kicks at friction 0.25-0.5), so the
+    # two together stay near mu g = 2.45 m/s^2 on the slipperiest walkable ground of the friction sweep
+    # (mu = 0.25); yaw: the same acceleration at the feet's ~0.25 m lever arm, 4 rad/s^2. Chosen among 2 (the
+    # earlier rate, 8 rad/s^2 yaw), 1.5 and 1 m/s^2 on the friction sweep's cells at friction 0.25, 0.3 and
+    # 0.5, both trots, seeds 0-2 (2 m/s^2: 3 falls where passthrough walks, 1.5: 4, 1: none); judged on seeds
+    # 3-5 (results/friction_sweep_heldout.json) and the suite's validation cases (docs/guard.md).
     # While the operator command changes, 0.5 m/s^2 (yaw: 2 rad/s^2 at the same lever arm), so the tape does
     # not sharpen a command step into a payload-shaking burst (adapter.dmdc_mpc; docs/experiments.md, Figure 7).
     # The QP on warm_daqp: it measured fastest and matches OSQP, the oracle (docs/performance_adapter.md).
     mpc: MpcConfig = field(default_factory=lambda: MpcConfig(max_offset=(0.5, 0.5, 0.4),
-                                                             max_offset_rate=(8.0, 2.0, 2.0),
+                                                             max_offset_rate=(4.0, 1.0, 1.0),
                                                              command_change_offset_rate=(2.0, 0.5, 0.5),
                                                              solver="warm_daqp"))
     # MLP finetuning R2 = 1e5 (m/s)^2, 100 x the paper's 1e3: at the paper's value the filter follows the lateral

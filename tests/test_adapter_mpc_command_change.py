@@ -57,7 +57,7 @@ def test_the_framework_default_slows_command_changes_and_the_old_path_stays_an_o
     assert make_policy("mpc").config.mpc.command_change_offset_rate == (2.0, 0.5, 0.5)
     old = make_policy("mpc", {"mpc": {"command_change_offset_rate": None}})
     assert old.config.mpc.command_change_offset_rate is None
-    assert old.config.mpc.max_offset_rate == (8.0, 2.0, 2.0)
+    assert old.config.mpc.max_offset_rate == (4.0, 1.0, 1.0)
 
 
 def test_a_command_counts_as_changing_for_the_hold_after_it_moves_but_the_first_one_does_not():

@@ -94,5 +94,5 @@ def test_policy_config_sets_the_form_and_keeps_the_framework_limits():
     policy = make_policy("mpc", {"mpc": {"fix_first_step": True}})
     assert policy.config.mpc.fix_first_step
     assert policy.config.mpc.max_offset == (0.5, 0.5, 0.4)
-    assert policy.config.mpc.max_offset_rate == (8.0, 2.0, 2.0)
+    assert policy.config.mpc.max_offset_rate == (4.0, 1.0, 1.0)
     assert not make_policy("mpc").config.mpc.fix_first_step

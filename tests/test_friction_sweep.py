@@ -35,13 +35,15 @@ def test_friction_sweep_runs_as_a_command_line_tool(tmp_path):
 
     command = [sys.executable, "-m", "tools.faults.friction_sweep", "--frictions", "0.5", "--points", "lateral_trot",
                "--policies", "passthrough", "--seeds", "1", "--duration", "6", "--workers", "1",
-               "--out-dir", str(tmp_path)]
+               "--out-dir", str(tmp_path), "--first-seed", "3", "--name", "heldout"]
     done = subprocess.run(command, capture_output=True, text=True, timeout=180, env=os.environ.copy())
     assert done.returncode == 0, done.stderr
-    summary = json.loads((tmp_path / "friction_sweep.json").read_text())
+    summary = json.loads((tmp_path / "heldout.json").read_text())
     assert summary["adaptation_never_falls_where_base_walks"]
     assert summary["runs"][0]["post_kick_error"] is not None
-    assert (tmp_path / "friction_sweep.png").stat().st_size > 0
+    assert summary["runs"][0]["seed"] == 3 and summary["seed_list"] == [3]
+    assert summary["provenance"]["seeds"] == [3]
+    assert (tmp_path / "heldout.png").stat().st_size > 0
 
 
 def test_rate_limited_mpc_alone_does_not_fall_after_the_first_kick_at_friction_0_25_on_the_lateral_trot():
@@ -56,3 +58,24 @@ def test_rate_limited_mpc_alone_does_not_fall_after_the_first_kick_at_friction_0
     _, fell = run_experiment(ExperimentRun("mpc", constant_command((0.0, 0.0, 0.33)), 8.0, 0,
                                            scenario_overrides=overrides))
     assert not fell
+
+
+def test_the_default_rate_limit_keeps_mpc_finetune_up_at_friction_0_3_where_the_earlier_rate_fell():
+    """Friction sweep cell 0.3 / forward trot / mpc+finetune / seed 2: with the earlier du rate limit
+    (8 rad/s^2, 2 m/s^2) the tape's push after the first kick (5.04 s) added to the base controller's own
+    recovery, the feet slid and the robot fell at 5.9 s, where passthrough walks; the default 1 m/s^2 walks."""
+    from adapter.framework_config import FrameworkConfig
+    from tools.pipeline.closed_loop import constant_command
+    from tools.pipeline.experiment_runs import ExperimentRun, run_experiment
+    from tools.pipeline.impulse_protocol import impulse_schedule
+
+    overrides = {"disturbances": {"impulses": impulse_schedule("vy", 2)}, "robot": {"ground_friction": 0.3}}
+
+    def fell(policy_config):
+        run = ExperimentRun("mpc+finetune", constant_command((0.0, 1.0, 0.0)), 7.0, 2, scenario_overrides=overrides,
+                            policy_config=policy_config)
+        return run_experiment(run)[1]
+
+    assert FrameworkConfig().mpc.max_offset_rate == (4.0, 1.0, 1.0)
+    assert fell({"mpc": {"max_offset_rate": [8.0, 2.0, 2.0]}})
+    assert not fell(None)

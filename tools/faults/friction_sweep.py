@@ -1,6 +1,7 @@
 """Friction sweep: does the adaptation ever fall where the base controller alone walks?
 
     python -m tools.faults.friction_sweep [--workers 2 | --ray ADDRESS] [--seeds 3]
+    python -m tools.faults.friction_sweep --workers 2 --first-seed 3 --name friction_sweep_heldout
     python -m tools.faults.friction_sweep --frictions 0.5 --points lateral_trot --policies passthrough \
         --seeds 1 --duration 6 --out-dir /tmp/sweep      # a tiny grid
 
@@ -9,6 +10,8 @@ friction, for `passthrough`, `mpc` and `mpc+finetune`, each over several seeds. 
 `results/friction_sweep.json` (per cell: falls over seeds, mean post-kick error of the runs that
 walked) with the claim computed from the data, and `results/friction_sweep.png`. Runs go to worker
 processes through `tools.pipeline.parallel` (one reused simulation per scenario in each worker task).
+The adapter's du rate limit was chosen on seeds 0-2 (adapter.framework_config); seeds 3-5
+(``--first-seed 3 --name friction_sweep_heldout``) are its held-out check.
 """
 
 from __future__ import annotations
@@ -92,14 +95,17 @@ def _base_fell(runs: list[dict], run: dict) -> bool:
 
 
 def run(frictions=FRICTIONS, points=SWEEP_POINTS, policies=POLICIES, seeds: int = 3, workers: int | None = None,
-        ray_address: str | None = None, duration_s: float = DURATION_S, out_dir: pathlib.Path = RESULTS) -> dict:
-    """Run the sweep, write the JSON and PNG, return the summary."""
-    block = provenance.record(seeds=list(range(seeds)))
-    jobs = [(*cell, duration_s) for cell in itertools.product(frictions, points, policies, range(seeds))]
+        ray_address: str | None = None, duration_s: float = DURATION_S, out_dir: pathlib.Path = RESULTS,
+        first_seed: int = 0, name: str = "friction_sweep") -> dict:
+    """Run the sweep over seeds first_seed .. first_seed + seeds - 1; write <name>.json and .png, return the summary."""
+    seed_list = list(range(first_seed, first_seed + seeds))
+    block = provenance.record(seeds=seed_list)
+    jobs = [(*cell, duration_s) for cell in itertools.product(frictions, points, policies, seed_list)]
     runs = parallel.run_jobs(run_sweep_batch, jobs, workers, ray_address)
-    summary = {**summarise(runs), "seeds": seeds, "duration_s": duration_s, "runs": runs, "provenance": block}
-    provenance.write_json(summary, out_dir / "friction_sweep.json")
-    plot(summary, list(frictions), list(points), list(policies), out_dir / "friction_sweep.png")
+    summary = {**summarise(runs), "seeds": seeds, "seed_list": seed_list, "duration_s": duration_s, "runs": runs,
+               "provenance": block}
+    provenance.write_json(summary, out_dir / f"{name}.json")
+    plot(summary, list(frictions), list(points), list(policies), out_dir / f"{name}.png")
     return summary
 
 
@@ -163,7 +169,10 @@ def plot(summary: dict, frictions: list, points: list, policies: list, path: pat
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--seeds", type=int, default=3, help="how many seeds")
+    parser.add_argument("--first-seed", type=int, default=0,
+                        help="first seed; 3 runs the held-out seeds 3-5 that no parameter was chosen on")
+    parser.add_argument("--name", default="friction_sweep", help="output file name, without .json/.png")
     parser.add_argument("--frictions", type=float, nargs="+", default=list(FRICTIONS))
     parser.add_argument("--points", nargs="+", default=list(SWEEP_POINTS), choices=sorted(OPERATING_POINTS))
     parser.add_argument("--policies", nargs="+", default=list(POLICIES))
@@ -173,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     summary = run(frictions=tuple(args.frictions), points=tuple(args.points), policies=tuple(args.policies),
                   seeds=args.seeds, workers=args.workers, ray_address=args.ray, duration_s=args.duration,
-                  out_dir=args.out_dir)
+                  out_dir=args.out_dir, first_seed=args.first_seed, name=args.name)
     print(table(summary))
     print(json.dumps({k: v for k, v in summary.items() if k not in ("runs", "grid")}, indent=2))
     return 0 if summary["adaptation_never_falls_where_base_walks"] else 1
