@@ -15,7 +15,10 @@ checks four signs of harm over a short window:
   sustained time (median over a window, so a single kick does not count), i.e. feet slipping.
 
 On any of them the gain on the tape ramps to zero over `fade_out_s`; the guard re-engages after
-every sign has been clear for `hold_s`, ramping the gain back up over `fade_in_s`. A slip trip
+every sign has been clear for `hold_s` (after an ATTITUDE trip, with the attitude also back within
+`attitude_clear_rad` of its baseline), ramping the gain back up over `fade_in_s`. A sway the robot
+has without adaptation (a periodic roll under a swaying gravity) is no sign and never holds the
+guard off by itself. A slip trip
 also holds the guard off for a slip hold that starts at `slip_hold_s` and doubles with each
 further slip trip within `slip_memory_s` (up to `slip_hold_max_s`): one slip costs seconds, ground
 that keeps slipping keeps the framework off, where its error cannot be trusted. While feet slip the
@@ -67,7 +70,7 @@ class HarmGuardConfig:
     gait_cycle_s: float = 0.26  # s, one trot cycle: the attitude is averaged over it (the trot's rocking)
     attitude_baseline_s: float = 2.0  # s, time constant of the attitude's baseline (a load's steady tilt)
     attitude_growth_rad: float = 0.1  # |att| above |baseline| by this while du acts trips (5.7 deg)
-    attitude_clear_rad: float = 0.05  # |att| above |baseline| by less counts as clear (2.9 deg)
+    attitude_clear_rad: float = 0.05  # after an ATTITUDE trip, |att| above |baseline| by less counts as clear (2.9 deg)
     acting_level: float = 0.25  # |du| / bound above which du counts as acting, for attitude growth
     slip_window_s: float = 0.2  # s, window of the leg-odometry acceleration median
     max_slip_acceleration: float = 5.0  # m/s^2, median |dv/dt| of horizontal leg odometry
@@ -175,7 +178,7 @@ class HarmGuard:
         growth = self._attitude_growth(np.abs(np.asarray(rpy[:2], dtype=float)))
         self.measures = self._measure(rpy, growth, offset, velocity_history, time_history)
         reasons = signs_of_harm(self.config, self.measures)
-        if reasons or growth > self.config.attitude_clear_rad:
+        if reasons or (growth > self.config.attitude_clear_rad and GuardReason.ATTITUDE in self.latched):
             self.clear_since_s = None
         elif self.clear_since_s is None:
             self.clear_since_s = time_s

@@ -75,7 +75,7 @@ class FastHarmGuard(HarmGuard):
         tape = np.ascontiguousarray(tape, dtype=np.float64)  # the policy's tape as it is (apply then knows it)
         m = self.measures = self._measure_tick(tape, error, rpy, velocity_history, time_history)
         reasons = self._signs(m)
-        if reasons or m.attitude_growth > config.attitude_clear_rad:
+        if reasons or (m.attitude_growth > config.attitude_clear_rad and self.latched & ATTITUDE):
             self.clear_since_s = None
         elif self.clear_since_s is None:
             self.clear_since_s = time_s

@@ -7,9 +7,8 @@
   0.03/0.05/0.03 m off its centre (`mpc`, seed 0): the stand-up leaves the robot rolled 22 deg and its
   feet slide. The guard must engage within seconds and stay engaged.
 - guard_gravity_sway.npz: the first 8 s of Figure 4's matched run (forward trot at 1 m/s, g_y = 1.5 sin(2 pi
-  t / 3) m/s^2, seed 0; `python -m tools.paper.guard_record gravity_sway`). No sign shows on any tick, yet
-  the attitude clear level keeps the guard in SETTLING throughout (docs/guard.md: tried and reverted). Only
-  the fast guard's equality with this guard is tested on it (tests/test_harm_guard_fast.py).
+  t / 3) m/s^2, seed 0; `python -m tools.paper.guard_record gravity_sway`): the base controller's own roll
+  sway, du at rest (the MPC comes on at 20 s). No sign shows; the guard must engage and stay engaged.
 
 Each file holds, per adapter tick, the guard's inputs: time_s, the MPC's proposed tape, the error, the
 estimated roll/pitch/yaw and the last 101 velocity samples with their times (recorded by wrapping
@@ -84,3 +83,12 @@ def test_a_recorded_start_up_under_a_load_does_not_latch_the_guard():
     assert engaged_at < 2.5
     assert all(d.engaged and d.reasons == GuardReason.NONE for t, d, _ in replay if t >= engaged_at)
     assert max(attitude for t, _, attitude in replay if t < 0.5) > np.radians(20.0)  # the start-up really tilts
+
+
+def test_a_recorded_sway_without_adaptation_does_not_hold_the_guard_off():
+    """Its gait-cycle mean roll rises above the clear level within every second; only an attitude trip's own
+    settling waits for that level (before, this sway held the guard in SETTLING through all 40 s of Figure 4,
+    and through these 8 s)."""
+    replay = _replay("guard_gravity_sway.npz")
+    engaged_at = next(t for t, d, _ in replay if d.engaged)
+    assert engaged_at < 2.5 and all(d.engaged for t, d, _ in replay if t >= engaged_at)
