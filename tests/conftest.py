@@ -36,7 +36,7 @@ limit_native_threads()  # before numpy or torch is imported by any test module
 import pytest  # noqa: E402  (after the thread limit, which must come before numpy)
 
 SHARED_FIXTURE_MODULES = ("test_bridge", "test_cmpc_condensed", "test_tools_pipeline", "test_framework_policy",
-                          "test_parallel", "test_render", "test_model", "test_adapter_qp_solvers",
+                          "test_framework_learning", "test_parallel", "test_render", "test_model", "test_adapter_qp_solvers",
                           "test_adapter_fast_tick", "test_harm_guard_recorded", "test_provenance")
 BESIDE_RUNS_GROUP = "beside_background_runs"
 BESIDE_RUNS_MODULES = ("test_operator_watchdog", "test_adapter_kill", "test_offline", "test_kick_tapes_and_dmdc_log")
