@@ -90,3 +90,17 @@ def test_a_datasets_versions_are_those_of_the_imported_modules():
     assert datasets.provenance(kind="test")["versions"] == {
         "python": platform.python_version(), "numpy": np.__version__, "mujoco": mujoco.__version__,
         "osqp": osqp.__version__, "torch": torch.__version__}
+
+
+def test_an_archived_result_is_listed_with_its_reason_and_passes_strict(figure3_result, tmp_path):
+    """results/suite_before.json is the guard before its change, on older models: archived, not stale.
+    The same stale hashes under another name are refused by --strict."""
+    _, result = figure3_result
+    result["provenance"]["models"]["adapter/models/mlp_h10.npz"] = "0" * 64
+    (tmp_path / "suite_before.json").write_text(json.dumps({**result, "claims": []}))
+    text = report.run(str(tmp_path), None, strict=True)
+    assert "| results/suite_before.json | archived |" in text and "f1fea12" in text
+    assert "0 of 1 results current, 1 archived." in text
+    (tmp_path / "suite_again.json").write_text(json.dumps({**result, "claims": []}))
+    with pytest.raises(SystemExit, match="suite_again"):
+        report.run(str(tmp_path), None, strict=True)

@@ -99,7 +99,7 @@ def _entry_status(figure: Figure, data: dict | None, shipped: dict[str, str] | N
     held = sum(record["holds"] for record in data["claims"])
     pending = sum(record.get("status") == NEEDS_RERUN for record in data["claims"])
     seeds = data.get("seeds", data.get("metadata", {}).get("seeds", "not recorded"))
-    state, _ = provenance.staleness(data.get("provenance"), provenance.shipped_models() if shipped is None else shipped)
+    state, _ = report_provenance.state(figure.name, data, provenance.shipped_models() if shipped is None else shipped)
     return (f"{held} of {len(data['claims'])} claims hold" + (f" ({pending} need a rerun)" if pending else "")
             + f"; seeds {seeds}; {report_provenance.status_text(state)}")
 
@@ -213,7 +213,7 @@ def run(results_dir: str = "results", readme: str | None = "README.md", run_log:
         strict: bool = False) -> str:
     """Write results/REPORT.md (and README's section); return the report text.
 
-    With ``strict``, SystemExit after writing when a result is stale or has no provenance."""
+    With ``strict``, SystemExit after writing when a result is stale or has no provenance (archived ones pass)."""
     directory = pathlib.Path(results_dir)
     log_path = directory / RUN_LOG_NAME
     if run_log is not None:
