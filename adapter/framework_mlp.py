@@ -20,9 +20,15 @@ from adapter.mlp_finetune import INVERSION_DAMPING, JACOBIAN_STEP, FinetunedStea
 from adapter.mlp_windows import MLP_RATE_HZ, sample_rows
 from adapter.policy import COMMAND_SIZE
 from adapter.safety import AdapterSafety, SafetyFault
+from common.timing import ROBOT_RATE_HZ
 
 
 TIME_TOLERANCE_S = 1e-4  # robot time stamps closer than this are the same instant
+# A lost robot state is stood in for by its neighbour, one robot period (2 ms) away: the MLP's window takes the
+# state nearest each 100 Hz sample time within this, and a tick that comes one state early or late (its boundary
+# state lost) still follows the last by one adapter period. Without loss every pick is the exact state, as with
+# TIME_TOLERANCE_S; with any loss the adapter would otherwise hold its tape at zero (docs/link_faults.md).
+STATE_GAP_TOLERANCE_S = 1.0 / ROBOT_RATE_HZ + TIME_TOLERANCE_S
 
 
 class MlpStepResult(NamedTuple):
@@ -59,11 +65,11 @@ class MlpStep:
         self._update = (np.empty(mlp.num_features), np.empty(COMMAND_SIZE))  # the update's phi and target, each tick
 
     def rows(self, times: np.ndarray, now_s: float) -> np.ndarray | None:
-        """History rows at the MLP's 100 Hz sample times ending now, or None while any is missing."""
+        """History rows nearest the MLP's 100 Hz sample times ending now, or None while any is missing."""
         if self.mlp.kernels is None:
-            return sample_rows(times, now_s, self.history_steps, TIME_TOLERANCE_S)
+            return sample_rows(times, now_s, self.history_steps, STATE_GAP_TOLERANCE_S)
         rows, found = self.mlp.kernels.sample_rows(np.ascontiguousarray(times), now_s, self.history_steps, MLP_RATE_HZ,
-                                                   TIME_TOLERANCE_S)
+                                                   STATE_GAP_TOLERANCE_S)
         return rows if found else None
 
     def run(self, history, now_s: float, velocity: np.ndarray, offset: np.ndarray,
@@ -105,7 +111,8 @@ class MlpStep:
         config, kernel, as_array = self.config, self.kernel, np.ascontiguousarray
         pairing = self._pairing if mlp_on else kernel.NO_UPDATE
         outcome, values = kernel.mlp_passes(
-            as_array(history.time_s, dtype=np.float64), float(now_s), self.history_steps, MLP_RATE_HZ, TIME_TOLERANCE_S,
+            as_array(history.time_s, dtype=np.float64), float(now_s), self.history_steps, MLP_RATE_HZ,
+            STATE_GAP_TOLERANCE_S,
             as_array(history.command_operator, dtype=np.float64), as_array(history.contact_phase, dtype=np.float64),
             as_array(history.command_total, dtype=np.float64), as_array(velocity, dtype=np.float64),
             as_array(offset, dtype=np.float64), self.max_offset, config.reference_iterations, self._inverts(), pairing,

@@ -39,7 +39,7 @@ from adapter.command_change import CommandChangeWatch, as_floats
 from adapter.dmdc_mpc import MpcStatus, build_dmdc_mpc
 from adapter.framework_config import FrameworkConfig, SteadyStateEstimates
 from adapter.framework_learning import FrameworkLearning
-from adapter.framework_mlp import TIME_TOLERANCE_S, MlpStep
+from adapter.framework_mlp import STATE_GAP_TOLERANCE_S, MlpStep
 from adapter import kernels
 from adapter.harm_guard import GuardDecision, GuardReason
 from adapter.harm_guard_fast import FastHarmGuard, build_harm_guard
@@ -230,9 +230,10 @@ class FrameworkPolicy(FrameworkLearning):
         return self.config.use_mpc, self.config.mlp_finetune, self.config.dmdc_finetune
 
     def _check_period(self, now_s: float) -> None:
-        """Forget the last transition when this tick does not follow it by one adapter period."""
+        """Forget the last transition when this tick does not follow it by one adapter period (within one robot
+        state: a tick whose boundary state was lost comes on the next one)."""
         previous, self.previous_time_s = self.previous_time_s, now_s
-        if previous is None or abs(now_s - previous - self.period_s) > TIME_TOLERANCE_S:
+        if previous is None or abs(now_s - previous - self.period_s) > STATE_GAP_TOLERANCE_S:
             self.previous_z = None
             if previous is not None:
                 self.embedding.reset()  # z would span a gap in time

@@ -212,21 +212,27 @@ def command_offset(observation, shift_map, target, start, limit, iterations, wei
 
 @njit(cache=True)
 def sample_rows(times, now_s, history_steps, rate_hz, tolerance_s):
-    """(rows, found) of ``adapter.mlp_windows.sample_rows``: the same binary search (numpy's searchsorted, left)."""
+    """(rows, found) of ``adapter.mlp_windows.sample_rows``: the same search (numpy's searchsorted, left, then
+    the nearer of that row and the one before it, the earlier on a tie)."""
     rows = np.empty(history_steps + 1, dtype=np.int64)
     count = times.size
+    if count == 0:
+        return rows, False
     for k in range(history_steps + 1):
         wanted = now_s - (history_steps - k) / rate_hz
-        target, low, high = wanted - tolerance_s, 0, count
+        low, high = 0, count
         while low < high:
             middle = (low + high) // 2
-            if times[middle] < target:
+            if times[middle] < wanted:
                 low = middle + 1
             else:
                 high = middle
-        if low >= count or abs(times[low] - wanted) > tolerance_s:
+        after = min(low, count - 1)
+        before = max(after - 1, 0)
+        row = before if abs(times[before] - wanted) <= abs(times[after] - wanted) else after
+        if abs(times[row] - wanted) > tolerance_s:
             return rows, False
-        rows[k] = low
+        rows[k] = row
     return rows, True
 
 

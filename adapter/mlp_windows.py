@@ -69,10 +69,14 @@ class HistoryWindow:
 
 
 def sample_rows(times: np.ndarray, now_s: float, history_steps: int, tolerance_s: float) -> np.ndarray | None:
-    """Rows of ``times`` at the MLP's 100 Hz sample times ending at ``now_s``, or None while any is missing."""
+    """Rows of ``times`` nearest the MLP's 100 Hz sample times ending at ``now_s`` (the earlier of two equally
+    near), or None while any sample time has no row within ``tolerance_s``."""
+    if len(times) == 0:
+        return None
     wanted = now_s - np.arange(history_steps, -1, -1) / MLP_RATE_HZ
-    rows = np.searchsorted(times, wanted - tolerance_s)
-    if rows[0] < 0 or rows[-1] >= len(times) or np.any(np.abs(times[np.minimum(rows, len(times) - 1)]
-                                                               - wanted) > tolerance_s):
+    after = np.minimum(np.searchsorted(times, wanted), len(times) - 1)
+    before = np.maximum(after - 1, 0)
+    rows = np.where(np.abs(times[before] - wanted) <= np.abs(times[after] - wanted), before, after)
+    if np.any(np.abs(times[rows] - wanted) > tolerance_s):
         return None
     return rows

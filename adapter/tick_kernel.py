@@ -9,6 +9,10 @@ the fused tick is the unfused one to the bit (`tests/test_adapter_fused_tick.py`
 between the calls (gathers, concatenations, dataclasses, safety-check calls) is gone. `mpc_step` is
 `adapter.dmdc_mpc.DmdcMpc.solve` on warm_daqp up to daqp (the input checks, q, l, u, G's factor and
 the warm start) and the tape's clipping, likewise from the unfused tick's kernels.
+
+numba's on-disk cache of a kernel here is keyed on this file alone, not on the kernels it calls from
+other modules: a change to one of those (as when ``sample_rows`` came to take the nearest state) must come
+with a change to this file, or a warm cache keeps running the old callee.
 """
 
 from __future__ import annotations

@@ -146,20 +146,36 @@ def test_compiled_condensed_matrices_and_bounds_equal_numpy():
             assert np.array_equal(b[1], a[1]) and np.array_equal(b[2], a[2])
 
 
-def test_compiled_sample_rows_equal_numpy_with_gaps_and_missing_samples():
+def _first_within(times, now_s, history_steps, tolerance_s):
+    """The window search before lost states were stood in for (first row at or after wanted - tolerance): the
+    oracle the nearest-row search must equal at the exact-instant tolerance."""
+    from adapter.mlp_windows import MLP_RATE_HZ
+
+    wanted = now_s - np.arange(history_steps, -1, -1) / MLP_RATE_HZ
+    rows = np.searchsorted(times, wanted - tolerance_s)
+    if rows[-1] >= len(times) or np.any(np.abs(times[np.minimum(rows, len(times) - 1)] - wanted) > tolerance_s):
+        return None
+    return rows
+
+
+@pytest.mark.parametrize("tolerance_s", [1e-4, 2.1e-3], ids=["exact instant", "one robot state"])
+def test_compiled_sample_rows_equal_numpy_with_gaps_and_missing_samples(tolerance_s):
     from adapter.mlp_windows import MLP_RATE_HZ, sample_rows
 
     rng = np.random.default_rng(7)
     found = missing = 0
     for _ in range(200):
         times = np.round(np.arange(200) * 0.002 + rng.uniform(0.0, 5.0), 6)
-        times = np.delete(times, rng.choice(200, rng.integers(0, 4), replace=False))  # states lost on the link
+        times = np.delete(times, rng.choice(200, rng.integers(0, 12), replace=False))  # states lost on the link
         now = times[-1] - rng.choice([0.0, 0.0, 0.002, 0.35])
-        expected = sample_rows(times, now, 10, 1e-4)
-        rows, ok = mlp_kernel.sample_rows(times, now, 10, MLP_RATE_HZ, 1e-4)
+        expected = sample_rows(times, now, 10, tolerance_s)
+        rows, ok = mlp_kernel.sample_rows(times, now, 10, MLP_RATE_HZ, tolerance_s)
         assert ok == (expected is not None)
         if ok:
             assert np.array_equal(rows, expected)
+        if tolerance_s < 1e-3:  # at the exact instant the nearest row is the one the earlier search found
+            oracle = _first_within(times, now, 10, tolerance_s)
+            assert (oracle is None) == (expected is None) and (oracle is None or np.array_equal(oracle, expected))
         found, missing = found + ok, missing + (not ok)
     assert found > 50 and missing > 20
 

@@ -128,6 +128,18 @@ def _corrupted(observation: Observation, field: str, value: float) -> Observatio
     return dataclasses.replace(observation, **{field: array})
 
 
+def _replay(observations: list[Observation], configs: dict[str, dict]) -> dict[str, list]:
+    """Each config's mpc+finetune outputs over the same observations, by name."""
+    outputs = {}
+    for name, config in configs.items():
+        recorder = _Recorder(make_policy("mpc+finetune", config))
+        recorder.reset()
+        for observation in observations:
+            recorder.act(observation)
+        outputs[name] = recorder.outputs
+    return outputs
+
+
 @pytest.fixture(scope="module")
 def recorded():
     """Observations of a fused closed-loop run to replay."""
@@ -143,13 +155,29 @@ def recorded():
 def test_fused_tick_equals_the_unfused_tick_on_bad_input(recorded, field, value, flag):
     bad_at = {100, 101, 130}
     observations = [_corrupted(o, field, value) if tick in bad_at else o for tick, o in enumerate(recorded)]
-    outputs = {}
-    for name, config in (("fused", {}), ("unfused", UNFUSED)):
-        recorder = _Recorder(make_policy("mpc+finetune", config))
-        recorder.reset()
-        for observation in observations:
-            recorder.act(observation)
-        outputs[name] = recorder.outputs
+    outputs = _replay(observations, {"fused": {}, "unfused": UNFUSED})
     _assert_same(outputs["fused"], outputs["unfused"])
     flags = dict(outputs["fused"][100][2][:-1])["flags"]
     assert flags & flag
+
+
+def _with_lost_states(observation: Observation, rng: np.random.Generator, share: float) -> Observation:
+    """``observation`` with ``share`` of its history states lost on the link (never the newest)."""
+    history = observation.history
+    keep = rng.random(len(history.time_s)) >= share
+    keep[-1] = True
+    fields = {f.name: np.asarray(getattr(history, f.name))[keep] for f in dataclasses.fields(history)}
+    return dataclasses.replace(observation, history=dataclasses.replace(history, **fields))
+
+
+def test_fused_tick_equals_the_unfused_and_numpy_ticks_with_5_percent_of_the_states_lost(recorded):
+    """Each lost window state is stood in for by its neighbour on every path alike, and the framework keeps
+    adapting (before, any lost window state held the tape at zero for that tick and restarted the embedding)."""
+    rng = np.random.default_rng(3)
+    observations = [_with_lost_states(o, rng, 0.05) for o in recorded]
+    outputs = _replay(observations, {"fused": {}, "unfused": UNFUSED, "numpy": {"compiled": False}})
+    _assert_same(outputs["fused"], outputs["unfused"])
+    modes = [dict(status[:-1])["mode"] for _, _, status in outputs["fused"]]
+    assert sum(mode == modes[-1] for mode in modes[-50:]) == 50 and modes[-1].name == "ADAPTING"
+    for (tape, _, _), (tape_0, _, _) in zip(outputs["fused"], outputs["numpy"]):
+        np.testing.assert_allclose(tape, tape_0, rtol=0, atol=1e-6)

@@ -111,16 +111,37 @@ def test_a_skipped_adapter_period_is_not_learned_as_one_transition(models):
     assert not policy.embedding.ready  # the delay embedding restarts after the gap
 
 
-def test_mlp_window_is_taken_by_time_stamp(models):
-    policy = FrameworkPolicy(FrameworkConfig(mlp_model=str(models / "mlp.npz"), use_mpc=False))
-    full = _observation(1.0, [0.0, 0.5, 0.0])
+def _without_states(observation, *back: int):
+    """``observation`` with the history states ``back`` rows from the newest removed (lost on the link)."""
     keep = np.ones(HISTORY, dtype=bool)
-    keep[-26] = False  # drop the state 50 ms back: one of the MLP's 100 Hz samples
-    gappy = StateHistory(*(np.asarray(field)[keep] for field in (full.history.time_s, full.history.command_operator,
-                                                                full.history.command_total,
-                                                                full.history.contact_phase, full.history.velocity)))
-    output = policy.act(dataclasses.replace(full, history=gappy))
-    assert output.status.mode == AdapterMode.WARMING_UP
+    keep[list(back)] = False
+    history = observation.history
+    return dataclasses.replace(observation, history=StateHistory(*(
+        np.asarray(field)[keep] for field in (history.time_s, history.command_operator, history.command_total,
+                                              history.contact_phase, history.velocity))))
+
+
+def test_a_lost_window_state_is_stood_in_for_by_its_neighbour_and_a_lost_run_of_three_waits(models):
+    """The state 50 ms back is one of the MLP's 100 Hz samples: lost alone, the state 2 ms beside it stands in;
+    lost with both neighbours, nothing is within one robot period and the tick waits (WARMING_UP)."""
+    full = _observation(1.0, [0.0, 0.5, 0.0])
+    exact = FrameworkPolicy(FrameworkConfig(mlp_model=str(models / "mlp.npz"), use_mpc=False)).act(full)
+    config = FrameworkConfig(mlp_model=str(models / "mlp.npz"), use_mpc=False)
+    one_lost = FrameworkPolicy(config).act(_without_states(full, -26))
+    assert one_lost.status.mode == AdapterMode.ESTIMATING
+    assert np.allclose(one_lost.status.velocity_steady_state, exact.status.velocity_steady_state, atol=0.05)
+    three_lost = FrameworkPolicy(config).act(_without_states(full, -25, -26, -27))
+    assert three_lost.status.mode == AdapterMode.WARMING_UP
+
+
+def test_a_tick_one_robot_state_late_still_follows_the_last_by_one_period(models):
+    """Its boundary state lost, a tick comes on the next state, 22 ms after the last: still one transition."""
+    policy = _policy(models, dmdc_finetune=True)
+    for k in range(12):
+        policy.act(_observation(1.0 + 0.02 * k, [0.0, 0.8, 0.0]))
+    updates = policy.dmdc_filter.num_updates
+    policy.act(_observation(1.0 + 0.02 * 12 + 0.002, [0.0, 0.8, 0.0]))
+    assert policy.embedding.ready and policy.dmdc_filter.num_updates == updates + 1
 
 
 def test_harm_guard_is_on_by_default_and_holds_zero_tapes_while_settling(models):
