@@ -11,7 +11,7 @@ from adapter.framework_config import FrameworkConfig
 from adapter.framework_policy import FrameworkPolicy
 from adapter.harm_guard import HarmGuardConfig
 from adapter.mlp_finetune import FinetuneConfig
-from adapter.policy import AdapterMode, OperatorSwitches, StateHistory, StatusFlag, make_policy
+from adapter.policy import AdapterMode, OperatorSwitches, StatusFlag, make_policy
 from tests.framework_policy_support import HISTORY, write_models
 from tests.framework_policy_support import framework_policy as _policy
 from tests.framework_policy_support import observation as _observation
@@ -116,9 +116,8 @@ def _without_states(observation, *back: int):
     keep = np.ones(HISTORY, dtype=bool)
     keep[list(back)] = False
     history = observation.history
-    return dataclasses.replace(observation, history=StateHistory(*(
-        np.asarray(field)[keep] for field in (history.time_s, history.command_operator, history.command_total,
-                                              history.contact_phase, history.velocity))))
+    fields = {f.name: np.asarray(getattr(history, f.name))[keep] for f in dataclasses.fields(history)}
+    return dataclasses.replace(observation, history=dataclasses.replace(history, **fields))
 
 
 def test_a_lost_window_state_is_stood_in_for_by_its_neighbour_and_a_lost_run_of_three_waits(models):

@@ -10,6 +10,7 @@ exit non-zero unless every one is current or archived.
 
 from __future__ import annotations
 
+import collections
 from collections.abc import Mapping
 
 from tools.pipeline import provenance
@@ -61,13 +62,13 @@ def _row(name: str, data: dict, state: str, reasons: list[str]) -> str:
 def section(results: Mapping[str, dict], shipped: Mapping[str, str]) -> list[str]:
     """The report's provenance section: the shipped model hashes and one row per result."""
     checked = states(results, shipped)
+    counts = collections.Counter(state_ for state_, _ in checked.values())
+    archived = f", {counts['archived']} archived" if counts["archived"] else ""
     lines = ["### Provenance", "",
              "Shipped models: " + ", ".join(f"`{path}` sha256 {digest[:12]}" for path, digest in shipped.items())
              + ". A result is stale when a shipped model it loaded has changed since its run "
-             "(`python -m tools.paper.report --strict` exits non-zero unless every result is current).", "",
-             f"{sum(s == 'current' for s, _ in checked.values())} of {len(results)} results current"
-             + (f", {sum(s == 'archived' for s, _ in checked.values())} archived" if any(
-                 s == "archived" for s, _ in checked.values()) else "") + ".", "",
+             "(`python -m tools.paper.report --strict` exits non-zero unless every result is current or archived).",
+             "", f"{counts['current']} of {len(results)} results current{archived}.", "",
              "| result | state | commit | seeds | models (sha256) | why |", "|---|---|---|---|---|---|"]
     lines += [_row(name, results[name], *checked[name]) for name in sorted(results)]
     return lines
