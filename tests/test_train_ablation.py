@@ -28,12 +28,20 @@ def _dataset(path, seed: int, episodes: int) -> str:
 
 def test_every_variant_trains_and_is_scored_on_the_same_held_out_episodes(tmp_path):
     data, test = _dataset(tmp_path / "train.npz", 0, 12), _dataset(tmp_path / "test.npz", 1, 4)
-    variants = {name: train_ablation.VARIANTS[name] for name in ("paper_recipe", "cosine_lr", "longer_training")}
+    names = ("paper_recipe", "cosine_lr", "longer_training", "batch_128_8x")
+    variants = {name: train_ablation.VARIANTS[name] for name in names}
     result = train_ablation.run(data, test, None, seeds=(0,), variants=variants, iterations=40,
-                                out=str(tmp_path / "ablation.json"))
+                                out=str(tmp_path / "ablation.json"), workers=2)
     assert json.loads((tmp_path / "ablation.json").read_text())["provenance"]["seeds"] == [0]
     rows = result["variants"]
     assert rows["longer_training"]["options"]["iterations"] == train_ablation.LONGER * 40
+    assert rows["batch_128_8x"]["options"] == {"batch_size": 128, "evaluation_interval": 2000, "iterations": 320}
     for row in rows.values():
         assert 0 < row["mean"]["heldout_median_episode_mae"] <= row["mean"]["heldout_max_episode_mae"]
+        assert row["mean"]["best_validation_loss"] > 0
     assert rows["cosine_lr"]["per_seed"][0]["iterations_run"] == 40
+    # a worker process trains what this process trains: the figures do not depend on --workers
+    here = train_ablation.train_one(train_ablation.AblationJob("cosine_lr", tuple(sorted(variants["cosine_lr"].items())),
+                                                               0, data, test, None, 10, 40))
+    there = rows["cosine_lr"]["per_seed"][0]
+    assert {k: here[k] for k in train_ablation.FIGURES} == {k: there[k] for k in train_ablation.FIGURES}

@@ -6,9 +6,12 @@
 Variants (``VARIANTS``, fields of ``adapter.train_mlp.TrainConfig``): the paper's recipe (AdamW, weight
 decay 1e-2, lr 1e-3 x0.1 on plateau, 15,000 iterations, standardised inputs), no input normalisation,
 a cosine or constant learning rate, no or more weight decay, early stopping on the validation split,
-and four times longer training. The test set and the metric are the tables' (max over held-out
-episodes of the per-episode MAE); the report gives max / p95 / median per variant over seeds and the
-training time, and writes ``results/training_ablation.json`` with provenance.
+four times longer training, and a batch of 128 for eight times the iterations (32 times the samples).
+The test set and the metric are the tables' (max over held-out episodes of the per-episode MAE); the
+report gives max / p95 / median per variant over seeds, the best loss on the training data's own
+validation episodes (the criterion a recipe can be chosen by without looking at the test set) and the
+training time, and writes ``results/training_ablation.json`` with provenance. Each (variant, seed) is
+one job: ``--workers`` trains several at once (one thread each, so the numbers do not depend on it).
 """
 
 from __future__ import annotations
@@ -17,10 +20,11 @@ import argparse
 import json
 import sys
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
-from tools.pipeline import provenance, train_steady_state
+from tools.pipeline import parallel, provenance, train_steady_state
 
 ITERATIONS = 15_000
 LONGER = 4  # the "longer" variant's iterations, in multiples of the paper's
@@ -33,35 +37,67 @@ VARIANTS: dict[str, dict] = {
     "weight_decay_0.1": {"weight_decay": 0.1},
     "early_stopping": {"early_stopping_patience": 8},
     "longer_training": {"iterations_factor": LONGER},
+    # Added after a trial on seed 0 (held-out max 0.030 -> 0.024): seeds 1 and 2 judge it. Validation
+    # every 2,000 iterations keeps the plateau schedule's patience near the same share of the run.
+    "batch_128_8x": {"batch_size": 128, "iterations_factor": 8, "evaluation_interval": 2000},
 }
-FIGURES = ("heldout_max_episode_mae", "heldout_p95_episode_mae", "heldout_median_episode_mae")
+FIGURES = ("heldout_max_episode_mae", "heldout_p95_episode_mae", "heldout_median_episode_mae", "best_validation_loss")
 
 
-def run_variant(data: str, test_data: str, episodes: int | None, options: dict, seeds, history: int = 10,
-                iterations: int = ITERATIONS) -> dict:
-    """One variant over ``seeds``: the held-out figures per seed and their means, and the training time."""
+@dataclass(frozen=True)
+class AblationJob:
+    """One variant trained with one seed (picklable, for a worker process)."""
+
+    variant: str
+    options: tuple  # sorted (key, value) pairs of TrainConfig fields and iterations_factor
+    seed: int
+    data: str
+    test_data: str
+    episodes: int | None
+    history: int
+    iterations: int
+
+
+def train_one(job: AblationJob) -> dict:
+    """The held-out figures, validation loss and training time of one (variant, seed)."""
+    options = dict(job.options)
+    steps = job.iterations * options.pop("iterations_factor", 1)
+    start = time.perf_counter()
+    summary = train_steady_state.run(job.data, None, job.history, job.episodes, steps, job.seed, job.test_data,
+                                     quiet=True, options=options)
+    return {"seed": job.seed, **{key: summary[key] for key in FIGURES},
+            "best_iteration": summary["best_iteration"], "iterations_run": summary["iterations_run"],
+            "train_s": round(time.perf_counter() - start, 1)}
+
+
+def train_batch(jobs: list[AblationJob]) -> list[dict]:
+    """The jobs of one worker task."""
+    return [train_one(job) for job in jobs]
+
+
+def _row(options: dict, per_seed: list[dict], iterations: int) -> dict:
+    """One variant's table row: its options, each seed's figures and their means."""
     options = dict(options)
     steps = iterations * options.pop("iterations_factor", 1)
-    per_seed = []
-    for seed in seeds:
-        start = time.perf_counter()
-        summary = train_steady_state.run(data, None, history, episodes, steps, seed, test_data, quiet=True,
-                                         options=options)
-        per_seed.append({"seed": seed, **{key: summary[key] for key in FIGURES},
-                         "best_iteration": summary["best_iteration"], "iterations_run": summary["iterations_run"],
-                         "train_s": round(time.perf_counter() - start, 1)})
     means = {key: float(np.mean([row[key] for row in per_seed])) for key in FIGURES}
     return {"options": {**options, "iterations": steps}, "per_seed": per_seed, "mean": means}
 
 
 def run(data: str, test_data: str, episodes: int | None = None, seeds=(0, 1, 2), variants: dict | None = None,
-        iterations: int = ITERATIONS, out: str | None = "results/training_ablation.json") -> dict:
+        iterations: int = ITERATIONS, out: str | None = "results/training_ablation.json", history: int = 10,
+        workers: int | None = 1) -> dict:
     """Every variant over ``seeds``; the table, with the paper's recipe as the reference row."""
     block = provenance.record(seeds=list(seeds), models=[])
     block["data"] = provenance.file_hashes([data, test_data])
-    rows = {name: run_variant(data, test_data, episodes, options, seeds, iterations=iterations)
-            for name, options in (VARIANTS if variants is None else variants).items()}
+    variants = VARIANTS if variants is None else variants
+    jobs = [AblationJob(name, tuple(sorted(options.items())), seed, data, test_data, episodes, history, iterations)
+            for name, options in variants.items() for seed in seeds]
+    results = (train_batch(jobs) if workers == 1
+               else parallel.run_jobs(train_batch, jobs, workers, chunk_size=1, progress="ablation"))
+    rows = {name: _row(options, [r for job, r in zip(jobs, results) if job.variant == name], iterations)
+            for name, options in variants.items()}
     result = {"metric": "max over held-out episodes of the per-episode MAE (the tables'); p95 and median beside",
+              "selection": "best_validation_loss: MSE (standardised) on the training file's validation episodes",
               "data": data, "test_data": test_data, "episodes": episodes, "seeds": list(seeds), "variants": rows,
               "provenance": block}
     if out:
@@ -79,9 +115,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--variants", nargs="+", choices=sorted(VARIANTS), default=sorted(VARIANTS))
     parser.add_argument("--iterations", type=int, default=ITERATIONS)
     parser.add_argument("--out", default="results/training_ablation.json")
+    parser.add_argument("--workers", type=int, default=1, help="(variant, seed) runs trained at once")
     args = parser.parse_args(argv)
     result = run(args.data, args.test_data, args.episodes, args.seeds, {name: VARIANTS[name] for name in args.variants},
-                 args.iterations, args.out)
+                 args.iterations, args.out, workers=args.workers)
     print(json.dumps({name: row["mean"] for name, row in result["variants"].items()}, indent=2))
     return 0
 

@@ -64,6 +64,8 @@ def run(data: str, out: str | None = None, history_steps: int = 10, episodes: in
         "max_test_episode_mae_per_component": result.test_report.max_episode_mae_per_component.tolist(),
         "test_episodes": int(result.split.test.size), "best_iteration": result.best_iteration,
         "iterations_run": result.validation_history[-1][0] if result.validation_history else 0,
+        # the checkpoint's criterion, from the training data's own validation episodes (never the test set)
+        "best_validation_loss": min((loss for _, loss, _ in result.validation_history), default=None),
         "train_s": round(time.perf_counter() - start, 1),
     }
     if test_data:
