@@ -37,7 +37,7 @@ class TrainConfig:
     validation_fraction: float = 0.15  # share of episodes
     test_fraction: float = 0.15  # share of episodes
     seed: int = 0
-    # Ablation options (tools.pipeline.train_ablation); the defaults are the paper's recipe above.
+    # Ablation options (tools.paper.train_ablation); the defaults are the paper's recipe above.
     normalise_inputs: bool = True  # standardise each input column by the training rows (False: raw inputs)
     lr_schedule: str = "plateau"  # "plateau" (x plateau_factor on a validation plateau), "cosine" or "constant"
     early_stopping_patience: int | None = None  # stop after this many evaluations without a better validation loss

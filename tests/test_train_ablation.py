@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 
-from tools.pipeline import train_ablation
+from tools.paper import train_ablation
 from tools.pipeline.datasets import DATASET_FORMAT_VERSION, save_dataset
 
 STEPS, HZ = 400, 100.0
@@ -45,3 +45,28 @@ def test_every_variant_trains_and_is_scored_on_the_same_held_out_episodes(tmp_pa
                                                                0, data, test, None, 10, 40))
     there = rows["cosine_lr"]["per_seed"][0]
     assert {k: here[k] for k in train_ablation.FIGURES} == {k: there[k] for k in train_ablation.FIGURES}
+
+
+def _rows(figures: dict[str, list[tuple[float, float]]]) -> dict:
+    """Ablation rows from (validation loss, held-out max) per seed for each variant."""
+    rows = {}
+    for name, per_seed in figures.items():
+        seeds = [{"seed": seed, "best_validation_loss": loss, "heldout_max_episode_mae": worst}
+                 for seed, (loss, worst) in enumerate(per_seed)]
+        rows[name] = {"per_seed": seeds, "mean": {key: sum(row[key] for row in seeds) / len(seeds)
+                                                  for key in ("best_validation_loss", "heldout_max_episode_mae")}}
+    return {"variants": rows}
+
+
+def test_the_claims_follow_the_validation_choice_and_fail_where_it_does_not_help():
+    helps = train_ablation.claims(_rows({"paper_recipe": [(0.30, 0.030), (0.31, 0.029)],
+                                         "longer": [(0.20, 0.020), (0.21, 0.021)],
+                                         "lucky_on_test": [(0.40, 0.010), (0.40, 0.010)]}))
+    assert [c["holds"] for c in helps] == [True, True]  # longer is chosen (validation), not lucky_on_test
+    assert "chosen: longer" in helps[0]["detail"]
+    # the validation choice does not lower the test max in one seed, and its mean is above the paper's
+    mixed = train_ablation.claims(_rows({"paper_recipe": [(0.30, 0.030), (0.31, 0.029)],
+                                         "longer": [(0.20, 0.025), (0.21, 0.031)]}))
+    assert [c["holds"] for c in mixed] == [False, False] and mixed[0]["ours"] == 1.0
+    # the paper's recipe itself chosen: nothing was improved
+    assert not train_ablation.claims(_rows({"paper_recipe": [(0.10, 0.020)], "other": [(0.20, 0.010)]}))[0]["holds"]

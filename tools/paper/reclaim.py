@@ -3,7 +3,7 @@
     python -m tools.paper.reclaim [--results results]     # then: make report
 
 For results whose run recorded what a claim's new measure needs (Figure 4's 15-20 s tracking, Figure
-6's per-seed scores and peaks, Figure 3's and Figure 7's summaries), the claims are rebuilt by the
+6's per-seed scores and peaks, Figure 3's and Figure 7's summaries, the training ablation's rows), the claims are rebuilt by the
 figure's own claim code; what the run did not record is listed "needs rerun". The runs themselves are
 not redone, so their provenance is unchanged (none for runs before it was recorded); the JSON gets a
 ``claims_recomputed`` note naming the commit of the code that recomputed them.
@@ -17,7 +17,7 @@ import pathlib
 import sys
 from collections.abc import Callable
 
-from tools.paper import figure3, figure4_claims, figure6, figure7
+from tools.paper import figure3, figure4_claims, figure6, figure7, train_ablation
 from tools.paper.claims import check_claims
 from tools.pipeline import provenance
 
@@ -34,7 +34,7 @@ def _figure7(result: dict) -> list[dict]:
 
 RECOMPUTE: dict[str, Callable[[dict], list[dict]]] = {
     "figure3": _figure3, "gravity": figure4_claims.recompute_claims, "impulse": figure6.recompute_claims,
-    "water": _figure7,
+    "water": _figure7, "training_ablation": train_ablation.claims,
 }
 
 

@@ -1,6 +1,6 @@
 """A small ablation of the MLP's training: each option against the paper's recipe, on the same data, over seeds.
 
-    python -m tools.pipeline.train_ablation --data data/steady_state_paper_train.npz \
+    python -m tools.paper.train_ablation --data data/steady_state_paper_train.npz \
         --test-data data/steady_state_paper_test.npz --episodes 12000 --seeds 0 1 2
 
 Variants (``VARIANTS``, fields of ``adapter.train_mlp.TrainConfig``): the paper's recipe (AdamW, weight
@@ -24,6 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tools.paper.claims import claim
+from tools.paper.paper_tables import PAPER_TABLE1
 from tools.pipeline import parallel, provenance, train_steady_state
 
 ITERATIONS = 15_000
@@ -41,6 +43,7 @@ VARIANTS: dict[str, dict] = {
     # every 2,000 iterations keeps the plateau schedule's patience near the same share of the run.
     "batch_128_8x": {"batch_size": 128, "iterations_factor": 8, "evaluation_interval": 2000},
 }
+REFERENCE = "paper_recipe"
 FIGURES = ("heldout_max_episode_mae", "heldout_p95_episode_mae", "heldout_median_episode_mae", "best_validation_loss")
 
 
@@ -83,6 +86,38 @@ def _row(options: dict, per_seed: list[dict], iterations: int) -> dict:
     return {"options": {**options, "iterations": steps}, "per_seed": per_seed, "mean": means}
 
 
+def chosen_variant(rows: dict) -> str:
+    """The variant with the lowest mean validation loss: chosen from the training file alone, never the test set."""
+    return min(rows, key=lambda name: rows[name]["mean"]["best_validation_loss"])
+
+
+def claims(result: dict) -> list[dict]:
+    """The ablation's claims: the recipe chosen by validation loss against the paper's, on the held-out max."""
+    rows = result["variants"]
+    if REFERENCE not in rows or len(rows) < 2:
+        return []
+    chosen = chosen_variant(rows)
+    reference = {row["seed"]: row["heldout_max_episode_mae"] for row in rows[REFERENCE]["per_seed"]}
+    ours = {row["seed"]: row["heldout_max_episode_mae"] for row in rows[chosen]["per_seed"]}
+    seeds = sorted(set(reference) & set(ours))
+    lower = [seed for seed in seeds if ours[seed] < reference[seed]]
+    mean = rows[chosen]["mean"]["heldout_max_episode_mae"]
+    paper_max = PAPER_TABLE1["12000"]
+    pairs = ", ".join(f"seed {seed} {ours[seed]:.4f} vs {reference[seed]:.4f}" for seed in seeds)
+    return [
+        claim("Ablation: the recipe chosen by validation loss lowers the held-out max in every seed",
+              "the paper's recipe (AdamW, batch 32, 15,000 iterations)", float(len(lower)),
+              bool(seeds) and chosen != REFERENCE and len(lower) == len(seeds),
+              f"chosen: {chosen} (lowest mean validation loss); {pairs}",
+              threshold="ours: every seed lower, paired, so one lucky seed does not carry it; the choice "
+                        "never sees the test set"),
+        claim("Ablation: the chosen recipe's held-out max reaches the paper's 12,000-episode max",
+              f"{paper_max} (Table 1, 12,000 episodes)", mean, mean <= paper_max,
+              f"{chosen}, mean over seeds {seeds}; the paper's recipe {rows[REFERENCE]['mean']['heldout_max_episode_mae']:.4f}",
+              threshold="the paper's number"),
+    ]
+
+
 def run(data: str, test_data: str, episodes: int | None = None, seeds=(0, 1, 2), variants: dict | None = None,
         iterations: int = ITERATIONS, out: str | None = "results/training_ablation.json", history: int = 10,
         workers: int | None = 1) -> dict:
@@ -100,6 +135,7 @@ def run(data: str, test_data: str, episodes: int | None = None, seeds=(0, 1, 2),
               "selection": "best_validation_loss: MSE (standardised) on the training file's validation episodes",
               "data": data, "test_data": test_data, "episodes": episodes, "seeds": list(seeds), "variants": rows,
               "provenance": block}
+    result["claims"] = claims(result)
     if out:
         provenance.write_json(result, out)
     return result
