@@ -61,9 +61,11 @@ report: setup
 tables: setup
 	$(PY) -m tools.paper.paper_tables $(TABLES_ARGS)
 
-## Disturbance suite (config/suite.yaml: tuning and validation cases), guard on and off: results/suite.json and .png.
+## Disturbance suite (config/suite.yaml: tuning and validation cases), guard on and off: results/suite.json and .png;
+## then each case's floor (the MLP's own error against the disturbance's part): results/suite_floor.json.
 suite: setup
 	nice -n 10 $(PY) -m tools.paper.disturbance_suite.cli --workers 2
+	nice -n 10 $(PY) -m tools.paper.disturbance_suite.floor --workers 2
 
 clean:
 	rm -rf $(VENV) build out .pytest_cache

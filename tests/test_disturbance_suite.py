@@ -7,6 +7,7 @@ import pytest
 
 from common.typed_config import ConfigError
 from robot_sim.robot_config import RobotConfig
+from tools.paper.disturbance_suite import floor
 from tools.paper.disturbance_suite.cases import Load, SUITE_FILE, folded_trunk, load_suite, scenario_overrides
 from tools.paper.disturbance_suite.claims import cells, split_claims
 from tools.paper.disturbance_suite.runs import POLICIES, stride_planar_error
@@ -103,3 +104,22 @@ def test_the_claims_on_the_second_measure_are_labelled_and_judged_on_it():
     assert all("[stride measure]" in c["name"] for c in stride.values())
     old = [{k: v for k, v in r.items() if k != "error_stride"} for r in runs]  # a JSON from before the measure
     assert "cut_stride" not in cells(old)["c/mpc"]
+
+
+def test_the_floor_predicts_harm_where_the_mlps_own_error_outweighs_the_disturbance():
+    def row(case, point, seed, e, tracking):
+        return {"case": case, "point": point, "seed": seed, "fell": False, "e": e, "tracking": tracking,
+                "estimator": [0.0, 0.0]}
+
+    # the MLP reads 0.01 m/s fast at this point; a small load slows the robot by 0.002, a large one by 0.03
+    runs = [row(floor.UNDISTURBED, "forward_slow", 0, [0.010, 0.0], [0.006, 0.0]),
+            row("small", "forward_slow", 0, [0.012, 0.0], [0.004, 0.0]),
+            row("large", "forward_slow", 0, [0.040, 0.0], [-0.024, 0.0])]
+    small, large = floor.case_floor(runs, "small", "forward_slow"), floor.case_floor(runs, "large", "forward_slow")
+    assert small["mlp_bias_planar"] == pytest.approx(0.010) and small["disturbance_part_planar"] == pytest.approx(0.002)
+    assert small["predicted_worse"] and small["steady_offset_if_e_cancelled"] == pytest.approx(0.016)
+    assert not large["predicted_worse"] and large["steady_offset_if_e_cancelled"] == pytest.approx(0.016)
+    suite = {"cells": {"small/mpc": {"excess_planar": 0.004, "excess_planar_se": 0.0001},
+                       "large/mpc": {"excess_planar": -0.01, "excess_planar_se": 0.0001}}}
+    assert floor.measured_worse(suite, "small") and not floor.measured_worse(suite, "large")
+    assert floor.measured_worse(suite, "never_run") is None
