@@ -70,3 +70,15 @@ def test_the_claims_follow_the_validation_choice_and_fail_where_it_does_not_help
     assert [c["holds"] for c in mixed] == [False, False] and mixed[0]["ours"] == 1.0
     # the paper's recipe itself chosen: nothing was improved
     assert not train_ablation.claims(_rows({"paper_recipe": [(0.10, 0.020)], "other": [(0.20, 0.010)]}))[0]["holds"]
+
+
+def test_the_table_marks_the_variant_chosen_by_validation_loss(tmp_path, capsys):
+    result = _rows({"paper_recipe": [(0.30, 0.030)], "longer": [(0.20, 0.020)]})
+    for row in result["variants"].values():
+        row["mean"].update(heldout_p95_episode_mae=0.01, heldout_median_episode_mae=0.005)
+        row["per_seed"][0]["train_s"] = 60.0
+    path = tmp_path / "ablation.json"
+    path.write_text(json.dumps(result))
+    assert train_ablation.main(["--show", str(path)]) == 0
+    shown = capsys.readouterr().out
+    assert "| longer (chosen) | 0.0200 |" in shown and "| paper_recipe | 0.0300 |" in shown

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import pathlib
 import sys
 import time
 from dataclasses import dataclass
@@ -141,11 +142,25 @@ def run(data: str, test_data: str, episodes: int | None = None, seeds=(0, 1, 2),
     return result
 
 
+def table(result: dict) -> str:
+    """Markdown table of the ablation: means over seeds, the chosen variant marked."""
+    rows = result["variants"]
+    chosen = chosen_variant(rows) if rows else None
+    lines = ["| variant | held-out max | p95 | median | validation loss | train s (mean) |", "|---|---|---|---|---|---|"]
+    for name, row in rows.items():
+        mean, seconds = row["mean"], np.mean([seed["train_s"] for seed in row["per_seed"]])
+        mark = " (chosen)" if name == chosen else ""
+        lines.append(f"| {name}{mark} | {mean['heldout_max_episode_mae']:.4f} | {mean['heldout_p95_episode_mae']:.4f} | "
+                     f"{mean['heldout_median_episode_mae']:.4f} | {mean['best_validation_loss']:.4f} | {seconds:.0f} |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", required=True)
-    parser.add_argument("--test-data", required=True)
+    parser.add_argument("--show", default=None, help="print the table of an existing ablation JSON and stop")
+    parser.add_argument("--data")
+    parser.add_argument("--test-data")
     parser.add_argument("--episodes", type=int, default=None, help="first N attempted training episodes")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--variants", nargs="+", choices=sorted(VARIANTS), default=sorted(VARIANTS))
@@ -153,9 +168,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="results/training_ablation.json")
     parser.add_argument("--workers", type=int, default=1, help="(variant, seed) runs trained at once")
     args = parser.parse_args(argv)
+    if args.show:
+        print(table(json.loads(pathlib.Path(args.show).read_text())))
+        return 0
+    if not (args.data and args.test_data):
+        parser.error("--data and --test-data are needed to train (or --show an existing JSON)")
     result = run(args.data, args.test_data, args.episodes, args.seeds, {name: VARIANTS[name] for name in args.variants},
                  args.iterations, args.out, workers=args.workers)
-    print(json.dumps({name: row["mean"] for name, row in result["variants"].items()}, indent=2))
+    print(table(result))
     return 0
 
 
