@@ -123,3 +123,5 @@ def test_the_floor_predicts_harm_where_the_mlps_own_error_outweighs_the_disturba
                        "large/mpc": {"excess_planar": -0.01, "excess_planar_se": 0.0001}}}
     assert floor.measured_worse(suite, "small") and not floor.measured_worse(suite, "large")
     assert floor.measured_worse(suite, "never_run") is None
+    fallen = [{**runs[0], "case": "slippery", "fell": True}]
+    assert floor.case_floor(runs + fallen, "slippery", "forward_slow")["predicted_worse"] is None

@@ -76,7 +76,12 @@ def case_floor(runs: list[dict], case: str, point: str) -> dict:
     """b, d and the predicted offsets of one case, from its runs and the undisturbed runs of the same seeds."""
     mine = [r for r in runs if r["case"] == case and not r["fell"]]
     seeds = {r["seed"] for r in mine}
-    base = [r for r in runs if r["case"] == UNDISTURBED and r["point"] == point and r["seed"] in seeds]
+    base = [r for r in runs if r["case"] == UNDISTURBED and r["point"] == point and r["seed"] in seeds
+            and not r["fell"]]
+    if not base:  # the robot fell in every seed without the framework: there is no steady state to compare
+        return {"point": point, "seeds": [], "fell_in_every_seed": True, "predicted_worse": None}
+    seeds = {r["seed"] for r in base}
+    mine = [r for r in mine if r["seed"] in seeds]
     bias, seen, tracking = _mean(base, "e"), _mean(mine, "e"), _mean(mine, "tracking")
     effect = seen - bias
     passthrough, cancelled = float(np.hypot(*tracking)), float(np.hypot(*(tracking + seen)))
@@ -118,7 +123,7 @@ def run(suite_file: pathlib.Path = SUITE_FILE, out: pathlib.Path = RESULTS / "su
             row = {"split": split, **case_floor(runs, case.name, case.point)}
             row["measured_worse"] = measured_worse(measured, case.name)
             cases[case.name] = row
-    judged = [row for row in cases.values() if row["measured_worse"] is not None]
+    judged = [row for row in cases.values() if row["measured_worse"] is not None and row["predicted_worse"] is not None]
     agree = sum(row["predicted_worse"] == row["measured_worse"] for row in judged)
     result = {"provenance": origin, "suite_file": str(suite_file),
               "suite_result": str(suite_result) if measured else None,
@@ -134,6 +139,9 @@ def show(result: dict) -> str:
     """One line per case: b, d, the offsets, the prediction and the measured verdict."""
     lines = [f"{'case':34s} {'split':10s} {'|b|':>7s} {'|d|':>7s} {'pass':>7s} {'e=0':>7s}  predicted  measured"]
     for name, row in result["cases"].items():
+        if row["predicted_worse"] is None:
+            lines.append(f"{name:34s} {row['split']:10s} fell in every seed without the framework")
+            continue
         verdict = {None: "-", True: "worse", False: "not worse"}[row["measured_worse"]]
         lines.append(f"{name:34s} {row['split']:10s} {row['mlp_bias_planar']:7.4f} {row['disturbance_part_planar']:7.4f} "
                      f"{row['steady_offset_passthrough']:7.4f} {row['steady_offset_if_e_cancelled']:7.4f}  "
