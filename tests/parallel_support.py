@@ -20,3 +20,12 @@ def failing_batch(jobs: list[int]) -> list[int]:
 def short_batch(jobs: list[int]) -> list[int]:
     """A broken batch function: one result too few."""
     return jobs[:-1]
+
+
+def dying_batch(jobs: list[int]) -> list[int]:
+    """Its worker is killed on BAD_JOB, as the out-of-memory killer kills one (SIGKILL, no exception)."""
+    if BAD_JOB in jobs:
+        import signal  # noqa: PLC0415 - only the dying worker needs it
+
+        os.kill(os.getpid(), signal.SIGKILL)
+    return jobs

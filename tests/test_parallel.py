@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from parallel_support import BAD_JOB, failing_batch, short_batch, square_batch
+from parallel_support import BAD_JOB, dying_batch, failing_batch, short_batch, square_batch
 from tools.pipeline import parallel, steady_state_episodes, walk_check
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -54,6 +54,12 @@ def test_a_failing_job_raises_job_failed_naming_the_jobs_and_the_error():
     assert f"ValueError: job {BAD_JOB} is bad" in message
     with pytest.raises(parallel.JobFailed, match="returned 1 results for 2 jobs"):
         parallel.run_jobs(short_batch, [1, 2], workers=1, chunk_size=2)
+
+
+def test_a_worker_killed_mid_run_raises_job_failed_instead_of_waiting_forever():
+    # a multiprocessing.Pool replaced a killed worker and waited for its lost chunk without end
+    with pytest.raises(parallel.JobFailed, match="worker process died while running jobs .*out-of-memory killer"):
+        parallel.run_jobs(dying_batch, JOBS, workers=2, chunk_size=2)
 
 
 def test_ray_missing_gives_the_install_command(monkeypatch):

@@ -11,7 +11,8 @@ The test set and the metric are the tables' (max over held-out episodes of the p
 report gives max / p95 / median per variant over seeds, the best loss on the training data's own
 validation episodes (the criterion a recipe can be chosen by without looking at the test set) and the
 training time, and writes ``results/training_ablation.json`` with provenance. Each (variant, seed) is
-one job: ``--workers`` trains several at once (one thread each, so the numbers do not depend on it).
+one job: ``--workers`` trains several at once (one thread each, so the numbers do not depend on it;
+each holds about 9 GB at 12,000 episodes, so two need about 19 GB free).
 """
 
 from __future__ import annotations

@@ -15,6 +15,7 @@ on either backend. Ray is optional and imported only when an address is given.
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import contextlib
 import importlib
 import math
@@ -175,13 +176,33 @@ class _ChunkTask:
         return _run_chunk(self.run_batch, chunk)
 
 
+WORKER_DIED = ("a worker process died while running jobs {first}..{last} ({error}); it was killed by a signal, "
+               "most often the kernel's out-of-memory killer (see dmesg): run fewer --workers or free memory")
+
+
 def _pool_outcomes(run_batch: BatchFunction, chunks: list[_Chunk], workers: int) -> Iterator[_Outcome]:
-    """Chunk outcomes from a spawn process pool, as they complete."""
-    with _environment(SINGLE_THREAD_ENVIRONMENT):
-        pool = multiprocessing.get_context("spawn").Pool(min(workers, len(chunks)))
-    with pool:
-        for outcome in pool.imap_unordered(_ChunkTask(run_batch), chunks):
+    """Chunk outcomes from a spawn process pool, as they complete.
+
+    A worker that dies (SIGKILL, the out-of-memory killer) raises JobFailed naming its jobs: the
+    executor sees the death, where a multiprocessing.Pool would replace the worker and wait forever for
+    its lost chunk. On an early stop the chunks not started are cancelled; running ones finish.
+    """
+    task = _ChunkTask(run_batch)
+    with _environment(SINGLE_THREAD_ENVIRONMENT):  # the workers start at the first submits, inside this block
+        executor = concurrent.futures.ProcessPoolExecutor(min(workers, len(chunks)),
+                                                          mp_context=multiprocessing.get_context("spawn"))
+        futures = {executor.submit(task, chunk): chunk for chunk in chunks}
+    try:
+        for future in concurrent.futures.as_completed(futures):
+            try:
+                outcome = future.result()
+            except concurrent.futures.process.BrokenProcessPool as error:
+                chunk = futures[future]
+                raise JobFailed(WORKER_DIED.format(first=chunk.first, last=chunk.first + len(chunk.jobs) - 1,
+                                                   error=error)) from error
             yield outcome
+    finally:
+        executor.shutdown(wait=False, cancel_futures=True)
 
 
 def _ray_outcomes(run_batch: BatchFunction, chunks: list[_Chunk]) -> Iterator[_Outcome]:
