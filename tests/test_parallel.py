@@ -58,7 +58,7 @@ def test_a_failing_job_raises_job_failed_naming_the_jobs_and_the_error():
 
 def test_a_worker_killed_mid_run_raises_job_failed_instead_of_waiting_forever():
     # a multiprocessing.Pool replaced a killed worker and waited for its lost chunk without end
-    with pytest.raises(parallel.JobFailed, match="worker process died while running jobs .*out-of-memory killer"):
+    with pytest.raises(parallel.JobFailed, match="worker process died, and jobs .* were lost .*out-of-memory killer"):
         parallel.run_jobs(dying_batch, JOBS, workers=2, chunk_size=2)
 
 

@@ -176,14 +176,15 @@ class _ChunkTask:
         return _run_chunk(self.run_batch, chunk)
 
 
-WORKER_DIED = ("a worker process died while running jobs {first}..{last} ({error}); it was killed by a signal, "
-               "most often the kernel's out-of-memory killer (see dmesg): run fewer --workers or free memory")
+WORKER_DIED = ("a worker process died, and jobs {first}..{last} and every other chunk not yet returned were lost "
+               "({error}); it was killed by a signal, most often the kernel's out-of-memory killer (see dmesg): "
+               "run fewer --workers or free memory")
 
 
 def _pool_outcomes(run_batch: BatchFunction, chunks: list[_Chunk], workers: int) -> Iterator[_Outcome]:
     """Chunk outcomes from a spawn process pool, as they complete.
 
-    A worker that dies (SIGKILL, the out-of-memory killer) raises JobFailed naming its jobs: the
+    A worker that dies (SIGKILL, the out-of-memory killer) raises JobFailed naming a lost chunk: the
     executor sees the death, where a multiprocessing.Pool would replace the worker and wait forever for
     its lost chunk. On an early stop the chunks not started are cancelled; running ones finish.
     """
