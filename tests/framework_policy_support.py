@@ -1,5 +1,7 @@
 """Shared by the framework policy tests: synthetic models on disk, observations, a policy on them."""
 
+import dataclasses
+
 import numpy as np
 import torch
 
@@ -36,6 +38,13 @@ def observation(t: float, velocity, switches=OperatorSwitches(), ok=True) -> Obs
                            np.tile(velocity, (HISTORY, 1)))
     return Observation(t, int(t * 500), command, command, phases[-1], np.asarray(velocity, float), np.zeros(3),
                        switches, ok, history)
+
+
+def with_states_kept(observation: Observation, keep: np.ndarray) -> Observation:
+    """``observation`` with only the history states where ``keep`` is true (the others lost on the link)."""
+    history = observation.history
+    fields = {f.name: np.asarray(getattr(history, f.name))[keep] for f in dataclasses.fields(history)}
+    return dataclasses.replace(observation, history=dataclasses.replace(history, **fields))
 
 
 def framework_policy(models, **options) -> FrameworkPolicy:

@@ -17,6 +17,7 @@ from adapter.policy import Observation, StatusFlag, make_policy
 from robot_sim.scenario import load_scenario
 from robot_sim.simulation import build_simulation
 from tools.bench.adapter_qp_problems import _kick_schedule
+from tests.framework_policy_support import with_states_kept
 from tools.pipeline.closed_loop import constant_command, run_closed_loop
 
 UNFUSED = {"fused": False}
@@ -163,11 +164,9 @@ def test_fused_tick_equals_the_unfused_tick_on_bad_input(recorded, field, value,
 
 def _with_lost_states(observation: Observation, rng: np.random.Generator, share: float) -> Observation:
     """``observation`` with ``share`` of its history states lost on the link (never the newest)."""
-    history = observation.history
-    keep = rng.random(len(history.time_s)) >= share
+    keep = rng.random(len(observation.history)) >= share
     keep[-1] = True
-    fields = {f.name: np.asarray(getattr(history, f.name))[keep] for f in dataclasses.fields(history)}
-    return dataclasses.replace(observation, history=dataclasses.replace(history, **fields))
+    return with_states_kept(observation, keep)
 
 
 def test_fused_tick_equals_the_unfused_and_numpy_ticks_with_5_percent_of_the_states_lost(recorded):

@@ -1,7 +1,5 @@
 """The adaptation framework as an adapter policy: switches, safety, model files (synthetic models)."""
 
-import dataclasses
-
 import numpy as np
 import pytest
 
@@ -15,6 +13,7 @@ from adapter.policy import AdapterMode, OperatorSwitches, StatusFlag, make_polic
 from tests.framework_policy_support import HISTORY, write_models
 from tests.framework_policy_support import framework_policy as _policy
 from tests.framework_policy_support import observation as _observation
+from tests.framework_policy_support import with_states_kept
 
 
 @pytest.fixture(scope="module")
@@ -115,17 +114,15 @@ def _without_states(observation, *back: int):
     """``observation`` with the history states ``back`` rows from the newest removed (lost on the link)."""
     keep = np.ones(HISTORY, dtype=bool)
     keep[list(back)] = False
-    history = observation.history
-    fields = {f.name: np.asarray(getattr(history, f.name))[keep] for f in dataclasses.fields(history)}
-    return dataclasses.replace(observation, history=dataclasses.replace(history, **fields))
+    return with_states_kept(observation, keep)
 
 
 def test_a_lost_window_state_is_stood_in_for_by_its_neighbour_and_a_lost_run_of_three_waits(models):
     """The state 50 ms back is one of the MLP's 100 Hz samples: lost alone, the state 2 ms beside it stands in;
     lost with both neighbours, nothing is within one robot period and the tick waits (WARMING_UP)."""
     full = _observation(1.0, [0.0, 0.5, 0.0])
-    exact = FrameworkPolicy(FrameworkConfig(mlp_model=str(models / "mlp.npz"), use_mpc=False)).act(full)
     config = FrameworkConfig(mlp_model=str(models / "mlp.npz"), use_mpc=False)
+    exact = FrameworkPolicy(config).act(full)
     one_lost = FrameworkPolicy(config).act(_without_states(full, -26))
     assert one_lost.status.mode == AdapterMode.ESTIMATING
     assert np.allclose(one_lost.status.velocity_steady_state, exact.status.velocity_steady_state, atol=0.05)

@@ -63,10 +63,15 @@ class AblationJob:
     iterations: int
 
 
+def _training_options(options: dict, iterations: int) -> tuple[dict, int]:
+    """A variant's TrainConfig fields and its iterations (``iterations_factor`` times the paper's)."""
+    options = dict(options)
+    return options, iterations * options.pop("iterations_factor", 1)
+
+
 def train_one(job: AblationJob) -> dict:
     """The held-out figures, validation loss and training time of one (variant, seed)."""
-    options = dict(job.options)
-    steps = job.iterations * options.pop("iterations_factor", 1)
+    options, steps = _training_options(dict(job.options), job.iterations)
     start = time.perf_counter()
     summary = train_steady_state.run(job.data, None, job.history, job.episodes, steps, job.seed, job.test_data,
                                      quiet=True, options=options)
@@ -82,8 +87,7 @@ def train_batch(jobs: list[AblationJob]) -> list[dict]:
 
 def _row(options: dict, per_seed: list[dict], iterations: int) -> dict:
     """One variant's table row: its options, each seed's figures and their means."""
-    options = dict(options)
-    steps = iterations * options.pop("iterations_factor", 1)
+    options, steps = _training_options(options, iterations)
     means = {key: float(np.mean([row[key] for row in per_seed])) for key in FIGURES}
     return {"options": {**options, "iterations": steps}, "per_seed": per_seed, "mean": means}
 

@@ -55,11 +55,10 @@ def run_one(job: FloorJob) -> dict:
     arrays, fell = run_experiment(ExperimentRun("mlp", constant_command(job.command), job.duration_s, job.seed,
                                                 scenario_overrides=overrides))
     scored = arrays["time_s"] >= job.startup_s
-    means = {name: [float(np.mean(values(axis)[scored])) for axis in PLANAR] for name, values in (
-        ("e", lambda a: arrays[f"e_{a}"]), ("estimator", lambda a: arrays[f"v_{a}"] - arrays[f"true_{a}"]),
-        ("tracking", lambda a: arrays[f"true_{a}"] - arrays[f"u_{a}"]))}
+    e, v, true, u = (np.stack([arrays[f"{key}_{axis}"][scored] for axis in PLANAR]) for key in ("e", "v", "true", "u"))
     return {"case": UNDISTURBED if job.case is None else job.case.name, "point": job.point, "seed": job.seed,
-            "fell": bool(fell), **means}
+            "fell": bool(fell), "e": e.mean(axis=1).tolist(), "estimator": (v - true).mean(axis=1).tolist(),
+            "tracking": (true - u).mean(axis=1).tolist()}
 
 
 def run_batch(jobs: list[FloorJob]) -> list[dict]:
@@ -74,18 +73,16 @@ def _mean(rows: list[dict], key: str) -> np.ndarray:
 
 def case_floor(runs: list[dict], case: str, point: str) -> dict:
     """b, d and the predicted offsets of one case, from its runs and the undisturbed runs of the same seeds."""
-    mine = [r for r in runs if r["case"] == case and not r["fell"]]
-    seeds = {r["seed"] for r in mine}
-    base = [r for r in runs if r["case"] == UNDISTURBED and r["point"] == point and r["seed"] in seeds
-            and not r["fell"]]
-    if not base:  # the robot fell in every seed without the framework: there is no steady state to compare
+    walked = {r["seed"]: r for r in runs if r["case"] == case and not r["fell"]}
+    undisturbed = {r["seed"]: r for r in runs if r["case"] == UNDISTURBED and r["point"] == point and not r["fell"]}
+    seeds = sorted(walked.keys() & undisturbed.keys())
+    if not seeds:  # the robot fell in every seed without the framework: there is no steady state to compare
         return {"point": point, "seeds": [], "fell_in_every_seed": True, "predicted_worse": None}
-    seeds = {r["seed"] for r in base}
-    mine = [r for r in mine if r["seed"] in seeds]
+    mine, base = [walked[s] for s in seeds], [undisturbed[s] for s in seeds]
     bias, seen, tracking = _mean(base, "e"), _mean(mine, "e"), _mean(mine, "tracking")
     effect = seen - bias
     passthrough, cancelled = float(np.hypot(*tracking)), float(np.hypot(*(tracking + seen)))
-    return {"point": point, "seeds": sorted(seeds), "mlp_bias": bias.tolist(), "disturbance_part": effect.tolist(),
+    return {"point": point, "seeds": seeds, "mlp_bias": bias.tolist(), "disturbance_part": effect.tolist(),
             "mlp_bias_planar": float(np.hypot(*bias)), "disturbance_part_planar": float(np.hypot(*effect)),
             "steady_offset_passthrough": passthrough, "steady_offset_if_e_cancelled": cancelled,
             "predicted_worse": cancelled > passthrough}
